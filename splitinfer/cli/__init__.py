@@ -1,0 +1,70 @@
+"""The ``splitinfer`` command: a thin layer of subcommands over the library.
+
+Each subcommand lives in its own module with ``add_arguments(parser)`` and ``run(args) -> int``;
+modules are imported lazily so ``splitinfer --help`` and ``profile`` stay quick. Results go to
+stdout, progress to stderr; bad input is one line on stderr and exit status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from splitinfer.errors import UserError
+
+#: subcommand -> (module, one-line help)
+COMMANDS = {
+    "profile": ("splitinfer.cli.profile_cmd", "per-layer costs of a net (c_j, m_j, K_j, shapes)"),
+    "launch": ("splitinfer.cli.launch_cmd", "start a swarm of emulated UAV workers and run a scenario"),
+    "worker": ("splitinfer.cli.worker_cmd", "run one emulated UAV that joins a swarm over Zenoh"),
+    "plan": ("splitinfer.cli.plan_cmd", "evaluate planners on the cost model over seeded scenarios"),
+    "train": ("splitinfer.cli.train_cmd", "train a PPO/A2C planner and save a run folder"),
+}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr (no usage block), exit status 2."""
+
+    def error(self, message: str):  # noqa: D102 - argparse hook
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser(commands: dict | None = None) -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="splitinfer", description=__doc__.splitlines()[0])
+    from splitinfer import __version__
+
+    parser.add_argument("--version", action="version", version=f"splitinfer {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
+    for name, (module_name, help_text) in (commands or COMMANDS).items():
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name != module_name:
+                raise
+            continue  # a subcommand not built yet
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except UserError as exc:
+        print(f"splitinfer {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"splitinfer {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

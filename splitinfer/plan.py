@@ -1,0 +1,188 @@
+"""What a planner sees (:class:`SwarmState`) and returns (:class:`SlotPlan`), and the one
+function that scores a plan against the cost model (:func:`evaluate`).
+
+Planners, the gym environment, the runtime's predictions and the reports all score plans here,
+so every one of them optimises the latency the runtime is predicted to produce.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+from splitinfer.channel import Grid, rate_table_bps
+from splitinfer.config import DeviceKind, Scenario
+from splitinfer.costs import NetProfile
+from splitinfer.latency import Timed, isolated_s, shared_bytes, simulate
+
+
+@dataclass(frozen=True)
+class Request:
+    """One inference request: captured by UAV ``source`` at ``offset_s`` into slot ``slot``."""
+
+    request_id: int
+    source: int
+    slot: int
+    offset_s: float
+    image: int  # index into the run's image set
+
+
+@dataclass(frozen=True)
+class UavState:
+    uav_id: int
+    kind: DeviceKind
+    cell: int  # position at the start of the slot (before this slot's move)
+
+
+@dataclass(frozen=True)
+class SwarmState:
+    """Everything a planner may use for one slot: roster, resources, positions, hot cells, requests."""
+
+    scenario: Scenario
+    profile: NetProfile
+    slot: int
+    uavs: tuple[UavState, ...]
+    hot_cells: tuple[int, ...]
+    requests: tuple[Request, ...]
+
+    @property
+    def grid(self) -> Grid:
+        return self.scenario.grid.grid()
+
+    @property
+    def uav_ids(self) -> tuple[int, ...]:
+        return tuple(u.uav_id for u in self.uavs)
+
+    def kind(self, uav_id: int) -> DeviceKind:
+        return next(u.kind for u in self.uavs if u.uav_id == uav_id)
+
+    def mults_per_s(self) -> dict[int, float]:
+        return {u.uav_id: u.kind.mults_per_s for u in self.uavs}
+
+    def compute_cap(self, uav_id: int) -> float:
+        """c_bar_i: multiplications UAV i may take on in one slot (eq. 8b)."""
+        return self.kind(uav_id).mults_per_s * self.scenario.slot_s
+
+    def positions(self) -> dict[int, int]:
+        return {u.uav_id: u.cell for u in self.uavs}
+
+
+@dataclass
+class SlotPlan:
+    """A planner's answer: where each UAV is during the slot, and the UAV for each layer of each request."""
+
+    positions: dict[int, int]
+    routes: dict[int, tuple[int, ...]]
+    planner: str = ""
+    decision_s: float = 0.0
+    info: dict = field(default_factory=dict)  # planner-specific facts (bound, gap, ...)
+
+
+@dataclass(frozen=True)
+class RequestCost:
+    request_id: int
+    isolated_s: float  # alone on an idle swarm (the paper's latency)
+    predicted_s: float  # with FIFO queueing behind this slot's other requests
+    shared_bytes: int
+
+
+@dataclass
+class PlanCost:
+    requests: dict[int, RequestCost]
+    violations: list[str]
+
+    @property
+    def feasible(self) -> bool:
+        return not self.violations
+
+    @property
+    def mean_s(self) -> float:
+        return sum(r.predicted_s for r in self.requests.values()) / max(len(self.requests), 1)
+
+    @property
+    def total_shared_bytes(self) -> int:
+        return sum(r.shared_bytes for r in self.requests.values())
+
+
+def rate_fn(state: SwarmState, positions: Mapping[int, int]):
+    table = rate_table_bps(state.scenario.channel.channel(), state.grid, positions)
+    return lambda i, k: table[(i, k)]
+
+
+def memory_use(state: SwarmState, routes: Mapping[int, Sequence[int]]) -> dict[int, int]:
+    """Weight bytes each UAV must hold for these routes, under the scenario's memory reading."""
+    use = {u: 0 for u in state.uav_ids}
+    if state.scenario.memory_mode == "per_request":  # eq. 8a as written: one copy per request
+        for route in routes.values():
+            for j, uav in enumerate(route, start=1):
+                use[uav] += state.profile.layers[j - 1].weight_bytes
+        return use
+    resident: dict[int, set[int]] = {u: set() for u in state.uav_ids}
+    for route in routes.values():
+        for j, uav in enumerate(route, start=1):
+            resident[uav].add(j)
+    return {u: sum(state.profile.layers[j - 1].weight_bytes for j in layers) for u, layers in resident.items()}
+
+
+def compute_use(state: SwarmState, routes: Mapping[int, Sequence[int]]) -> dict[int, float]:
+    use = {u: 0.0 for u in state.uav_ids}
+    for route in routes.values():
+        for j, uav in enumerate(route, start=1):
+            use[uav] += state.profile.layers[j - 1].mults
+    return use
+
+
+def violations(state: SwarmState, plan: SlotPlan) -> list[str]:
+    """Every constraint of eqs. 8a-8h (plus the mobility limit) that ``plan`` breaks."""
+    out: list[str] = []
+    ids = set(state.uav_ids)
+    grid = state.grid
+    pos = plan.positions
+    if set(pos) != ids:
+        out.append(f"positions given for {sorted(pos)}, roster is {sorted(ids)}")
+        return out
+    if any(not grid.contains(c) for c in pos.values()):
+        out.append("a UAV is placed outside the grid")
+    if len(set(pos.values())) != len(pos):
+        out.append("two UAVs share a cell (8g)")
+    missing_hot = [h for h in state.hot_cells if h not in set(pos.values())]
+    if missing_hot:
+        out.append(f"hot cells {missing_hot} not covered (8h)")
+    limit = state.scenario.mobility_cells
+    if limit:
+        for u in state.uavs:
+            if grid.moves(u.cell, pos[u.uav_id]) > limit:
+                out.append(f"UAV {u.uav_id} moves more than {limit} cells")
+    for req in state.requests:
+        route = plan.routes.get(req.request_id)
+        if route is None:
+            out.append(f"request {req.request_id} has no route (8c)")
+        elif len(route) != state.profile.n_layers or any(u not in ids for u in route):
+            out.append(f"request {req.request_id}: route {route} is not one roster UAV per layer (8c)")
+    if out:
+        return out
+    for uav, used in memory_use(state, plan.routes).items():
+        if used > state.kind(uav).memory_bytes:
+            out.append(f"UAV {uav} needs {used} weight bytes, budget {state.kind(uav).memory_bytes} (8a)")
+    for uav, used in compute_use(state, plan.routes).items():
+        if used > state.compute_cap(uav) * (1 + 1e-12):
+            out.append(f"UAV {uav} takes {used:.0f} mults, cap {state.compute_cap(uav):.0f} per slot (8b)")
+    return out
+
+
+def evaluate(state: SwarmState, plan: SlotPlan) -> PlanCost:
+    """Constraint violations and, per request, isolated and queued latency and shared bytes."""
+    bad = violations(state, plan)
+    if any("(8c)" in v or "roster" in v for v in bad):
+        return PlanCost({}, bad)
+    rates = rate_fn(state, plan.positions)
+    e = state.mults_per_s()
+    timed = [Timed(r.request_id, r.source, r.offset_s, tuple(plan.routes[r.request_id]))
+             for r in sorted(state.requests, key=lambda r: (r.offset_s, r.request_id))]
+    finish = simulate(state.profile, timed, e, rates)
+    costs = {
+        t.request_id: RequestCost(t.request_id, isolated_s(state.profile, t.source, t.route, e, rates),
+                                  finish[t.request_id] - t.arrival_s,
+                                  shared_bytes(state.profile, t.source, t.route))
+        for t in timed
+    }
+    return PlanCost(costs, bad)
