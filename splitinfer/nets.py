@@ -287,3 +287,20 @@ def _check_no_extra_keys(reference: nn.Module, state: dict, source: str) -> None
     extra = sorted(set(state) - set(reference.state_dict()))
     if extra:
         raise UserError(f"weights file {source} has tensors this net does not use, e.g. {extra[0]!r}")
+
+
+def validate_weights(net: str, path: str | Path) -> None:
+    """Check a state-dict file against every layer of ``net`` (names, shapes, no extras)."""
+    state = read_state_dict(path)
+    specs = unit_specs(net)
+    for spec in specs:
+        load_unit_weights(spec.build("meta"), spec, _MetaState(state), str(path))
+    reference = _torch_model(net)
+    _check_no_extra_keys(reference, state, str(path))
+
+
+class _MetaState(dict):
+    """A state dict view whose tensors only need names and shapes (copying into meta is a no-op)."""
+
+    def __init__(self, state: dict[str, torch.Tensor]) -> None:
+        super().__init__({k: torch.empty(v.shape, device="meta") for k, v in state.items()})

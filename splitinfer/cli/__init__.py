@@ -15,6 +15,7 @@ from splitinfer.errors import UserError
 #: subcommand -> (module, one-line help)
 COMMANDS = {
     "profile": ("splitinfer.cli.profile_cmd", "per-layer costs of a net (c_j, m_j, K_j, shapes)"),
+    "scenario": ("splitinfer.cli.scenario_cmd", "show the resolved scenario and what it implies"),
     "launch": ("splitinfer.cli.launch_cmd", "start a swarm of emulated UAV workers and run a scenario"),
     "worker": ("splitinfer.cli.worker_cmd", "run one emulated UAV that joins a swarm over Zenoh"),
     "plan": ("splitinfer.cli.plan_cmd", "evaluate planners on the cost model over seeded scenarios"),

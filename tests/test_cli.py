@@ -1,0 +1,79 @@
+"""The command line as users meet it: JSON shape, tables, and one-line errors for bad input."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from splitinfer.cli import COMMANDS, build_parser
+
+
+def run_cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "splitinfer", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_profile_json_has_exactly_the_documented_shape():
+    out = run_cli("profile", "--net", "alexnet", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert set(data) == {"net", "input_shape", "layers", "total_mults", "total_weight_bytes"}
+    assert data["net"] == "alexnet" and data["input_shape"] == [3, 227, 227]
+    assert [l["index"] for l in data["layers"]] == list(range(1, 9))
+    for layer in data["layers"]:
+        assert set(layer) == {"index", "name", "mults", "weight_bytes", "out_bytes", "out_shape"}
+        assert all(isinstance(layer[k], int) for k in ("index", "mults", "weight_bytes", "out_bytes"))
+    assert data["total_mults"] == 716_767_232 == sum(l["mults"] for l in data["layers"])
+    assert data["total_weight_bytes"] == 4 * 61_100_840
+
+
+def test_profile_table_lists_every_layer_and_totals():
+    out = run_cli("profile", "--net", "lenet")
+    assert out.returncode == 0
+    for name in ("conv1", "conv2", "fc1", "fc2", "fc3", "651,720", "248,024"):
+        assert name in out.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (("profile", "--net", "resnet"), "invalid choice: 'resnet'"),
+    (("scenario", "--weights", "/no/such/file.pt"), "weights file not found"),
+    (("scenario", "--set", "channel.bandwidth_hz=-1"), "bandwidth_hz must be positive"),
+    (("scenario", "--set", "channel.bandwith_hz=5"), "unknown setting 'channel.bandwith_hz'"),
+    (("scenario", "--uavs", "30"), "do not fit a 5x5 grid"),
+    (("scenario", "--grid", "5by5"), "--grid takes ROWSxCOLS"),
+    (("scenario", "--hot-cells", "6"), "6 hot cells need at least 6 UAVs"),
+    (("scenario", "--config", "/no/such.toml"), "config file not found"),
+    (("scenario", "--devices", "rpi-999"), "unknown device kind 'rpi-999'"),
+    (("nonsense",), "invalid choice: 'nonsense'"),
+])
+def test_bad_input_is_one_line_on_stderr_and_nonzero(args, message):
+    out = run_cli(*args)
+    assert out.returncode != 0
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert message in lines[0]
+    assert "Traceback" not in out.stderr
+
+
+def test_toml_config_and_set_layering(tmp_path):
+    cfg = tmp_path / "swarm.toml"
+    cfg.write_text('net = "alexnet"\nuavs = 4\n[channel]\nbandwidth_hz = 5e6\n')
+    out = run_cli("scenario", "--config", str(cfg), "--set", "uavs=3", "--json")
+    assert out.returncode == 0, out.stderr
+    s = json.loads(out.stdout)
+    assert (s["net"], s["uavs"], s["channel"]["bandwidth_hz"]) == ("alexnet", 3, 5e6)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("net = \n")
+    out = run_cli("scenario", "--config", str(bad))
+    assert out.returncode == 2 and "not valid TOML" in out.stderr
+
+
+def test_every_command_is_documented_in_the_readme():
+    from pathlib import Path
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    parser = build_parser()
+    registered = parser._subparsers._group_actions[0].choices
+    for name in registered:
+        assert f"splitinfer {name}" in readme, f"README does not show 'splitinfer {name}'"
+    assert set(registered) <= set(COMMANDS)

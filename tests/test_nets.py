@@ -1,0 +1,147 @@
+"""The split networks: independent operation counts, totals, exact reproduction, weight files."""
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from splitinfer.costs import net_profile
+from splitinfer.errors import UserError
+from splitinfer.nets import (NET_NAMES, LeNet5, UnitSpec, build_split_net, build_unit, unit_specs,
+                             validate_weights)
+
+TOTALS = {  # the issue's figures: sum c_j, parameters
+    "lenet": (651_720, 62_006),
+    "alexnet": (716_767_232, 61_100_840),
+    "vgg16": (15_470_264_320, 138_357_544),
+}
+LAYERS = {"lenet": 5, "alexnet": 8, "vgg16": 16}
+
+
+@pytest.mark.parametrize("net", NET_NAMES)
+def test_totals_match_the_published_counts(net):
+    profile = net_profile(net)
+    mults, params = TOTALS[net]
+    assert profile.n_layers == LAYERS[net]
+    assert profile.total_mults == mults
+    assert profile.total_weight_bytes == 4 * params
+
+
+@pytest.mark.parametrize("net", NET_NAMES)
+def test_every_layer_count_equals_fvcore(net):
+    """fvcore counts one multiply-add per conv/linear MAC; compare layer by layer on real modules."""
+    from fvcore.nn import FlopCountAnalysis
+
+    profile = net_profile(net)
+    shape = profile.input_shape
+    for spec, layer in zip(unit_specs(net), profile.layers):
+        unit = spec.build("meta").to_empty(device="cpu")
+        counts = FlopCountAnalysis(unit, torch.zeros((1, *shape)))
+        counts.unsupported_ops_warnings(False).uncalled_modules_warnings(False)
+        by_module = counts.by_module()
+        weighted = [str(i) for i, m in enumerate(unit) if isinstance(m, (nn.Conv2d, nn.Linear))]
+        assert len(weighted) == 1, spec
+        assert by_module[weighted[0]] == layer.mults, (net, spec.name)
+        shape = layer.out_shape
+
+
+def test_lenet_layer_costs_by_hand():
+    layers = net_profile("lenet").layers
+    # conv1: 3 in, 5x5, 6 out, 28x28 out; conv2: 6 in, 5x5, 16 out, 10x10 out; then 400-120-84-10.
+    assert [l.mults for l in layers] == [3 * 25 * 6 * 28 * 28, 6 * 25 * 16 * 10 * 10, 400 * 120, 120 * 84, 84 * 10]
+    assert [l.out_shape for l in layers] == [(6, 14, 14), (16, 5, 5), (120,), (84,), (10,)]
+    assert [l.out_bytes for l in layers] == [6 * 14 * 14 * 4, 16 * 25 * 4, 480, 336, 40]
+    assert net_profile("lenet").input_bytes == 3 * 32 * 32 * 4
+
+
+def test_alexnet_units_follow_torchvision_structure():
+    names = [[m.type for m in s.modules] for s in unit_specs("alexnet")]
+    assert names[0] == ["Conv2d", "ReLU", "MaxPool2d"]
+    assert names[4] == ["Conv2d", "ReLU", "MaxPool2d"]
+    # forward() flattens with a function call; the split makes it an explicit module in fc1
+    assert names[5] == ["AdaptiveAvgPool2d", "Flatten", "Dropout", "Linear", "ReLU"]
+    assert names[7] == ["Linear"]
+    assert net_profile("alexnet").layers[0].out_shape == (64, 27, 27)  # conv1 56x56 -> pool 27x27
+
+
+def _round_trip(t: torch.Tensor) -> torch.Tensor:
+    """float32 -> bytes -> numpy -> tensor, as activations cross processes."""
+    raw = t.detach().numpy().astype(np.float32).tobytes()
+    return torch.from_numpy(np.frombuffer(raw, dtype=np.float32).copy()).reshape(t.shape)
+
+
+@pytest.mark.parametrize("net", NET_NAMES)
+def test_split_chain_with_byte_round_trips_equals_unsplit_model_bitwise(net):
+    split = build_split_net(net, seed=3)
+    if net != "lenet":
+        import torchvision
+
+        assert type(split.reference) is getattr(torchvision.models, {"alexnet": "AlexNet", "vgg16": "VGG"}[net])
+    x = torch.randn((1, *split.input_shape), generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        expected = split.reference(x)
+        y = _round_trip(x)
+        for unit in split.units:
+            y = _round_trip(unit(y))
+    assert torch.equal(y, expected)
+    assert expected.abs().sum() > 0  # not a degenerate all-zero output
+
+
+def test_workers_rebuild_identical_layers_from_data_alone():
+    """A worker gets UnitSpec JSON and a seed; it must build the very same weights."""
+    split = build_split_net("alexnet", seed=5)
+    for spec, unit in zip(split.specs, split.units):
+        rebuilt = build_unit(UnitSpec.from_json(spec.to_json()), "alexnet", seed=5)
+        for a, b in zip(unit.state_dict().values(), rebuilt.state_dict().values()):
+            assert torch.equal(a, b)
+    other = build_unit(split.specs[0], "alexnet", seed=6)
+    assert not torch.equal(other[0].weight, split.units[0][0].weight)
+
+
+def test_torchvision_state_dict_loads_and_matches_torchvision_forward(tmp_path):
+    import torchvision
+
+    torch.manual_seed(0)
+    tv = torchvision.models.alexnet(weights=None).eval()
+    path = tmp_path / "alexnet.pt"
+    torch.save(tv.state_dict(), path)
+    split = build_split_net("alexnet", weights=path)
+    x = torch.randn(1, 3, 227, 227)
+    with torch.no_grad():
+        assert torch.equal(split.forward_split(x), tv(x))
+
+
+def test_bundled_lenet_weights_are_the_default_and_classify_digits():
+    from splitinfer.images import image_set
+
+    split = build_split_net("lenet")
+    images = image_set("lenet")
+    assert len(images) == 360 and images.labels is not None
+    with torch.no_grad():
+        right = sum(int(split.forward_split(x).argmax()) == y for x, y in zip(images.images, images.labels))
+    assert right / len(images) > 0.95
+
+
+def test_bad_weight_files_give_one_line_errors(tmp_path):
+    with pytest.raises(UserError, match="not found"):
+        build_split_net("lenet", weights=tmp_path / "missing.pt")
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a torch file")
+    with pytest.raises(UserError, match="cannot read"):
+        validate_weights("lenet", garbage)
+    state = LeNet5().state_dict()
+    wrong = dict(state, **{"classifier.0.weight": torch.zeros(120, 401)})
+    torch.save(wrong, tmp_path / "wrong.pt")
+    with pytest.raises(UserError, match="classifier.0.weight has shape"):
+        validate_weights("lenet", tmp_path / "wrong.pt")
+    missing = {k: v for k, v in state.items() if k != "features.3.bias"}
+    torch.save(missing, tmp_path / "missing_key.pt")
+    with pytest.raises(UserError, match="no tensor 'features.3.bias'"):
+        build_split_net("lenet", weights=tmp_path / "missing_key.pt")
+    torch.save(state, tmp_path / "lenet.pt")
+    with pytest.raises(UserError, match="features.0.weight has shape"):  # a LeNet file is no AlexNet
+        validate_weights("alexnet", tmp_path / "lenet.pt")
+
+
+def test_unknown_net_is_a_user_error():
+    with pytest.raises(UserError, match="unknown net"):
+        unit_specs("resnet50")
