@@ -1,7 +1,19 @@
-"""Residual memory and compute per UAV while a planner fills a slot (eqs. 8a, 8b)."""
+"""Residual memory and compute per UAV while a planner fills a slot (eqs. 8a, 8b).
+
+:class:`Ledger` tracks what each UAV has left. :class:`Lookahead` adds the look-ahead that makes
+masks safe: it keeps a *witness*, a placement of every layer still to come (this request's and
+the slot's later requests') that fits the residual resources. A candidate UAV for the next layer
+is allowed only if a witness still exists after taking it, so a planner that only picks allowed
+UAVs can never be forced into a violation later in the slot. The witness is found by first-fit
+packing; when no packing is found for the whole slot (the slot asks for more than the swarm
+has), the look-ahead degrades to "fits now" and the resulting plan shows the violation.
+"""
 from __future__ import annotations
 
+from collections import Counter
 from splitinfer.plan import SwarmState
+
+_EPS = 1 + 1e-12
 
 
 class Ledger:
@@ -22,7 +34,7 @@ class Ledger:
 
     def fits(self, uav: int, j: int) -> bool:
         return (self.mem_cost(uav, j) <= self.mem_left[uav]
-                and self.profile.layers[j - 1].mults <= self.cpu_left[uav] * (1 + 1e-12))
+                and self.profile.layers[j - 1].mults <= self.cpu_left[uav] * _EPS)
 
     def candidates(self, j: int, remaining_after: int = 0) -> list[int]:
         """UAVs that can take layer j; all UAVs if none can (the plan will then show a violation)."""
@@ -33,3 +45,140 @@ class Ledger:
         self.mem_left[uav] -= self.mem_cost(uav, j)
         self.cpu_left[uav] -= self.profile.layers[j - 1].mults
         self.resident[uav].add(j)
+
+
+class Lookahead(Ledger):
+    """A ledger that places layers in a fixed order and only offers UAVs that keep the rest packable.
+
+    ``n_requests`` requests of ``L`` layers each are placed request by request, layer by layer.
+    :meth:`allowed` lists the UAVs for the next layer that leave a feasible completion;
+    :meth:`take_next` commits one of them.
+    """
+
+    def __init__(self, state: SwarmState, n_requests: int) -> None:
+        super().__init__(state)
+        L = self.profile.n_layers
+        self.items = [j for _ in range(n_requests) for j in range(1, L + 1)]
+        self.pos = 0
+        self.ids = list(state.uav_ids)
+        self._c = [0.0] + [layer.mults for layer in self.profile.layers]
+        self._m = [0] + [layer.weight_bytes for layer in self.profile.layers]
+        self._cache: dict[int, list[int] | None] = {}
+        self._set_witness(self._complete(0, None))
+        self.packable = self.witness is not None  # False: the slot cannot be served within the caps
+
+    # -- witness bookkeeping -------------------------------------------------------------
+    def _set_witness(self, witness: list[int] | None) -> None:
+        self.witness = witness
+        self.w_cpu = {u: 0.0 for u in self.ids}
+        self.w_layers: dict[int, Counter] = {u: Counter() for u in self.ids}
+        if witness is not None:
+            for j, u in zip(self.items[self.pos:], witness):
+                self.w_cpu[u] += self._c[j]
+                self.w_layers[u][j] += 1
+        self.w_mem = {u: self._wmem(u) for u in self.ids}
+
+    def _wmem(self, u: int) -> int:
+        if self.per_request:
+            return sum(self._m[j] * n for j, n in self.w_layers[u].items())
+        return sum(self._m[j] for j, n in self.w_layers[u].items() if n > 0 and j not in self.resident[u])
+
+    def _complete(self, start: int, first: int | None) -> list[int] | None:
+        """First-fit packing of items[start:] (items[start] forced onto ``first``), or None."""
+        cpu = dict(self.cpu_left)
+        mem = dict(self.mem_left)
+        hosted = {u: set(self.resident[u]) for u in self.ids}
+        rest = list(range(start, len(self.items)))
+        out: dict[int, int] = {}
+
+        def put(k: int, u: int) -> bool:
+            j = self.items[k]
+            need_m = 0 if (not self.per_request and j in hosted[u]) else self._m[j]
+            if need_m > mem[u] or self._c[j] > cpu[u] * _EPS:
+                return False
+            mem[u] -= need_m
+            cpu[u] -= self._c[j]
+            hosted[u].add(j)
+            out[k] = u
+            return True
+
+        if first is not None:
+            if not put(start, first):
+                return None
+            rest = rest[1:]
+        # big layers first (first-fit decreasing), preferring UAVs that already hold the weights
+        for k in sorted(rest, key=lambda k: (-self._m[self.items[k]], -self._c[self.items[k]])):
+            j = self.items[k]
+            order = sorted(self.ids, key=lambda u: (j not in hosted[u] or self.per_request, -cpu[u]))
+            if not any(put(k, u) for u in order):
+                return None
+        return [out[k] for k in range(start, len(self.items))]
+
+    # -- public ----------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        return self.pos >= len(self.items)
+
+    @property
+    def next_layer(self) -> int:
+        return self.items[self.pos]
+
+    def _fast_ok(self, u: int) -> bool:
+        """Swap the next item onto ``u`` in the current witness and keep everything else."""
+        j = self.items[self.pos]
+        if self.per_request:
+            extra = self._m[j]
+        else:
+            extra = 0 if (j in self.resident[u] or self.w_layers[u][j] > 0) else self._m[j]
+        return (self.w_cpu[u] + self._c[j] <= self.cpu_left[u] * _EPS
+                and self.w_mem[u] + extra <= self.mem_left[u])
+
+    def ok(self, u: int) -> bool:
+        """May the next layer go to UAV ``u`` without making the rest of the slot unpackable?"""
+        if self.witness is None:
+            return self.fits(u, self.items[self.pos])
+        if u == self.witness[0] or self._fast_ok(u):
+            return True
+        if u not in self._cache:
+            self._cache[u] = self._complete(self.pos, u)
+        return self._cache[u] is not None
+
+    def allowed(self) -> list[int]:
+        """UAVs the next layer may go to; every roster UAV if none fits (a violation follows)."""
+        ok = [u for u in self.ids if self.ok(u)]
+        return ok or list(self.ids)
+
+    def take_next(self, u: int) -> None:
+        j = self.items[self.pos]
+        w = self.witness
+        if w is None:
+            new = None
+        elif u == w[0] or self._fast_ok(u):
+            new = w[1:]
+        else:
+            new = self._cache.get(u)
+            new = new[1:] if new is not None else None
+        self.take(u, j)
+        self.pos += 1
+        self._cache = {}
+        if w is not None and new is not None and u != w[0] and len(new) == len(w) - 1 and new == w[1:]:
+            # fast swap: only the next item moved; update totals incrementally
+            self.w_cpu[w[0]] -= self._c[j]
+            self.w_layers[w[0]][j] -= 1
+            for v in {u, w[0]}:
+                self.w_mem[v] = self._wmem(v)
+            self.witness = new
+        elif w is not None and new is not None and u == w[0]:
+            self.w_cpu[u] -= self._c[j]
+            self.w_layers[u][j] -= 1
+            self.w_mem[u] = self._wmem(u)
+            self.witness = new
+        else:
+            self._set_witness(new)
+            if new is None and not self.done:
+                self._set_witness(self._complete(self.pos, None))
+
+
+def packable(state: SwarmState) -> bool:
+    """Whether the slot's requests can all be placed within memory and compute caps (first-fit)."""
+    return Lookahead(state, len(state.requests)).packable

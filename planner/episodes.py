@@ -1,0 +1,73 @@
+"""Slot states to plan: a seeded run of the scenario's workload, or random slots for training.
+
+:func:`run_planner` plays one seeded run (``scenario.slots`` slots of the workload) with one
+planner, each slot starting from the positions the planner chose for the previous one, as the
+runtime does. :func:`sample_slot` draws one random slot (hot cells, positions, requests and,
+optionally, a changed roster) for the gym environment and for evaluation over many episodes.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from splitinfer.config import DEVICE_KINDS, Scenario
+from splitinfer.costs import net_profile
+from splitinfer.plan import PlanCost, Request, SlotPlan, SwarmState, UavState, evaluate
+from splitinfer.workload import make_workload
+
+from planner.resources import packable
+
+
+def run_planner(planner, scenario: Scenario) -> list[tuple[SwarmState, SlotPlan, PlanCost]]:
+    """Every slot of the scenario's seeded workload, planned by ``planner`` and scored."""
+    profile = net_profile(scenario.net)
+    w = make_workload(scenario, 1)
+    kinds = scenario.device_kinds()
+    cells = dict(w.start_cells)
+    out = []
+    for slot in range(scenario.slots):
+        state = SwarmState(scenario, profile, slot,
+                           tuple(UavState(u, kinds[u], cells[u]) for u in range(scenario.uavs)),
+                           w.hot_cells, w.slot_requests(slot))
+        plan = planner.plan(state)
+        out.append((state, plan, evaluate(state, plan)))
+        cells = {u: plan.positions.get(u, cells[u]) for u in cells}
+    return out
+
+
+def sample_slot(scenario: Scenario, rng: np.random.Generator, max_requests: int | None = None,
+                roster: tuple[int, int] | None = None, feasible: bool = True) -> SwarmState:
+    """One random slot: hot cells, distinct start cells covering them, requests in the slot.
+
+    ``roster=(lo, hi)`` draws the number of UAVs from lo..hi (UAVs joining or leaving; ids are
+    then not contiguous); the device kinds follow the scenario's mix. With ``feasible`` the
+    request count is lowered until the slot can be served within the caps.
+    """
+    profile = net_profile(scenario.net)
+    n_cells = scenario.grid.rows * scenario.grid.cols
+    n = scenario.uavs if roster is None else int(rng.integers(roster[0], roster[1] + 1))
+    n = max(n, scenario.n_hot_cells if not scenario.hot_cells else len(scenario.hot_cells), 1)
+    pool = np.arange(max(n, scenario.uavs) + 3)
+    ids = sorted(int(i) for i in (rng.choice(pool, size=n, replace=False) if roster else range(n)))
+    mix = scenario.devices
+    uav_kinds = {u: DEVICE_KINDS[mix[u % len(mix)]] for u in ids}
+    hot = scenario.hot_cells or tuple(sorted(int(c) for c in rng.choice(n_cells, scenario.n_hot_cells, replace=False)))
+    others = [int(c) for c in rng.permutation(n_cells) if c not in hot]
+    start = list(hot) + others[: n - len(hot)]
+    rng.shuffle(start)
+    uavs = tuple(UavState(u, uav_kinds[u], start[k]) for k, u in enumerate(ids))
+    mean = scenario.requests / scenario.slots
+    k = int(rng.poisson(mean)) if max_requests is None else int(rng.integers(1, max_requests + 1))
+    k = max(k, 1)
+    while True:
+        offsets = np.sort(rng.uniform(0, scenario.slot_s, size=k))
+        reqs = tuple(Request(r, int(ids[rng.integers(len(ids))]), 0, float(t), 0) for r, t in enumerate(offsets))
+        state = SwarmState(scenario, profile, 0, uavs, tuple(hot), reqs)
+        if not feasible or k == 1 or packable(state):
+            return state
+        k -= 1
+
+
+def with_roster(scenario: Scenario, uavs: int) -> Scenario:
+    return replace(scenario, uavs=uavs)

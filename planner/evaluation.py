@@ -1,0 +1,82 @@
+"""Every planner over the same seeded runs, scored on the cost model (``splitinfer plan``).
+
+For each planner and seed: the scenario's workload is played slot by slot (:func:`run_planner`);
+per request the FIFO-queued latency the runtime is predicted to show (:func:`splitinfer.plan.evaluate`)
+and the paper's isolated latency; per slot constraint respect (:mod:`planner.metrics`), hot-cell
+coverage, shared bytes and decision time. The gap of each planner is its mean queued latency
+against ``optimal``'s on the same seeds.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from splitinfer.config import Scenario
+
+from planner.base import make_planner
+from planner.episodes import run_planner
+from planner.metrics import Respect, respect
+
+
+@dataclass
+class PlannerStats:
+    planner: str
+    latencies: list[float] = field(default_factory=list)
+    isolated: list[float] = field(default_factory=list)
+    shared: int = 0
+    respect: Respect = field(default_factory=lambda: Respect(0, 0, 0, 0, True))
+    slots: int = 0
+    hot_ok: int = 0
+    decision_s: list[float] = field(default_factory=list)
+    per_layer_s: list[float] = field(default_factory=list)
+    gaps_reported: list[float] = field(default_factory=list)
+
+    def add(self, state, plan, cost) -> None:
+        self.latencies += [r.predicted_s for r in cost.requests.values()]
+        self.isolated += [r.isolated_s for r in cost.requests.values()]
+        self.shared += cost.total_shared_bytes
+        r = respect(state, plan)
+        self.respect = self.respect + r
+        self.slots += 1
+        self.hot_ok += r.hot_covered
+        self.decision_s.append(plan.decision_s)
+        n_layer = len(state.requests) * state.profile.n_layers
+        if n_layer:
+            self.per_layer_s.append(plan.info.get("per_layer_s", plan.decision_s / n_layer))
+        if "gap" in plan.info:
+            self.gaps_reported.append(plan.info["gap"])
+
+    def summary(self, reference_mean: float | None) -> dict:
+        lat = np.array(self.latencies) if self.latencies else np.array([np.nan])
+        mean = float(lat.mean())
+        return {
+            "planner": self.planner,
+            "requests": len(self.latencies),
+            "mean_s": mean,
+            "p95_s": float(np.percentile(lat, 95)),
+            "isolated_mean_s": float(np.mean(self.isolated)) if self.isolated else float("nan"),
+            "gap_to_optimal": (mean / reference_mean - 1.0) if reference_mean else None,
+            "respect_steps": self.respect.steps_ok / max(self.respect.steps, 1),
+            "respect_requests": self.respect.requests_ok / max(self.respect.requests, 1),
+            "hot_coverage": self.hot_ok / max(self.slots, 1),
+            "shared_bytes_per_request": self.shared / max(len(self.latencies), 1),
+            "decision_ms_per_slot": 1e3 * float(np.mean(self.decision_s)),
+            "decision_ms_per_layer": 1e3 * float(np.mean(self.per_layer_s)) if self.per_layer_s else 0.0,
+            "reported_gap_max": max(self.gaps_reported) if self.gaps_reported else None,
+        }
+
+
+def evaluate_planners(scenario: Scenario, planners: list[str], seeds: list[int], progress=None,
+                      planner_kwargs: dict | None = None) -> list[dict]:
+    stats = {name: PlannerStats(name) for name in planners}
+    for name in planners:
+        for seed in seeds:
+            s = replace(scenario, seed=seed)
+            planner = make_planner(name, s, **(planner_kwargs or {}).get(name, {}))
+            for state, plan, cost in run_planner(planner, s):
+                stats[name].add(state, plan, cost)
+            if progress:
+                progress(name, seed)
+    ref = stats["optimal"].summary(None)["mean_s"] if "optimal" in stats else None
+    return [stats[name].summary(ref) for name in planners]

@@ -1,0 +1,98 @@
+"""Queue-aware improvement of placements, scored by the runtime's own FIFO latency model.
+
+The MILP in :mod:`planner.exact` is exact for the paper's isolated latency; the runtime's
+latency also queues requests that share a UAV's compute or radio (:func:`splitinfer.latency.simulate`).
+:func:`improve` is a first-improvement local search on that queued objective: move one layer,
+move a request's tail (layers j..L) to one UAV, or a whole request to one UAV, keeping 8a-8b.
+:func:`enumerate_routes` is exhaustive for instances small enough to list.
+"""
+from __future__ import annotations
+
+import itertools
+import time
+from typing import Mapping
+
+from splitinfer.latency import Timed, simulate
+from splitinfer.plan import SwarmState, compute_use, memory_use, rate_fn
+
+
+class QueuedScorer:
+    """Total FIFO-queued latency of routes at fixed positions (rates computed once)."""
+
+    def __init__(self, state: SwarmState, positions: Mapping[int, int]) -> None:
+        self.state = state
+        self.rates = rate_fn(state, positions)
+        self.e = state.mults_per_s()
+        self.reqs = sorted(state.requests, key=lambda r: (r.offset_s, r.request_id))
+        self.mem = {u.uav_id: u.kind.memory_bytes for u in state.uavs}
+        self.cap = {u: state.compute_cap(u) * (1 + 1e-12) for u in state.uav_ids}
+
+    def total(self, routes: Mapping[int, tuple[int, ...]]) -> float:
+        timed = [Timed(r.request_id, r.source, r.offset_s, tuple(routes[r.request_id])) for r in self.reqs]
+        finish = simulate(self.state.profile, timed, self.e, self.rates)
+        return sum(finish[t.request_id] - t.arrival_s for t in timed)
+
+    def feasible(self, routes: Mapping[int, tuple[int, ...]]) -> bool:
+        mem = memory_use(self.state, routes)
+        cpu = compute_use(self.state, routes)
+        return all(mem[u] <= self.mem[u] and cpu[u] <= self.cap[u] for u in self.state.uav_ids)
+
+
+def _moves(routes: dict[int, tuple[int, ...]], ids: list[int], L: int):
+    for rid, route in routes.items():
+        for u in ids:
+            if any(v != u for v in route):
+                yield rid, (u,) * L
+        for j in range(L):
+            for u in ids:
+                if route[j] != u:
+                    yield rid, route[:j] + (u,) + route[j + 1:]
+                    if j + 1 < L and any(v != u for v in route[j:]):
+                        yield rid, route[:j] + (u,) * (L - j)
+
+
+def improve(scorer: QueuedScorer, routes: Mapping[int, tuple[int, ...]], deadline_s: float = 2.0,
+            max_passes: int = 20) -> tuple[dict[int, tuple[int, ...]], float]:
+    """First-improvement local search on the queued total; keeps feasibility if it starts feasible."""
+    best = dict(routes)
+    best_total = scorer.total(best)
+    keep_feasible = scorer.feasible(best)
+    ids = list(scorer.state.uav_ids)
+    L = scorer.state.profile.n_layers
+    end = time.perf_counter() + deadline_s
+    for _ in range(max_passes):
+        improved = False
+        for rid, route in _moves(best, ids, L):
+            cand = {**best, rid: route}
+            if keep_feasible and not scorer.feasible(cand):
+                continue
+            total = scorer.total(cand)
+            if total < best_total - 1e-12:
+                best, best_total, improved = cand, total, True
+            if time.perf_counter() > end:
+                return best, best_total
+        if not improved:
+            break
+    return best, best_total
+
+
+def count_routes(state: SwarmState) -> int:
+    return len(state.uavs) ** (state.profile.n_layers * len(state.requests))
+
+
+def enumerate_routes(scorer: QueuedScorer) -> tuple[dict[int, tuple[int, ...]] | None, float]:
+    """The feasible placement with the least queued total, by listing all of them."""
+    state = scorer.state
+    ids = list(state.uav_ids)
+    L = state.profile.n_layers
+    rids = [r.request_id for r in state.requests]
+    best, best_total = None, float("inf")
+    single = list(itertools.product(ids, repeat=L))
+    for combo in itertools.product(single, repeat=len(rids)):
+        routes = dict(zip(rids, combo))
+        if not scorer.feasible(routes):
+            continue
+        total = scorer.total(routes)
+        if total < best_total:
+            best, best_total = routes, total
+    return best, best_total

@@ -1,0 +1,233 @@
+"""One slot's decisions as a sequence, shared by the gym environment and the learned planners.
+
+A :class:`SlotSession` walks a :class:`~splitinfer.plan.SwarmState` through the per-layer
+formulation: first one *cell* decision per UAV (positions once per slot), then one *UAV*
+decision per layer of every request in arrival order. At each step it gives the observation
+vector, the action mask (no constraint violation is reachable through allowed actions; see
+:mod:`planner.formation` and :class:`planner.resources.Lookahead`) and, after an action, the
+reward: minus the latency the step adds, in units of ``scale`` (one request's compute on the
+fastest device), using the same FIFO queues as :func:`splitinfer.latency.simulate` in request
+order; the last step adds the exact correction, so an episode's rewards sum to minus the
+slot's total queued latency from :func:`splitinfer.plan.evaluate`, divided by ``scale``.
+
+The environment trains on sessions, and the learned planner runs a session on the runtime's
+state with the trained policy, so training and serving see the same numbers.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from splitinfer.channel import transfer_s
+from splitinfer.plan import SlotPlan, SwarmState, evaluate, rate_fn
+
+from planner.formation import allowed_cells
+from planner.resources import Lookahead
+
+#: the most UAVs a learned policy's observation holds (slots beyond the roster read as absent)
+MAX_UAVS = 8
+N_GLOBAL = 8
+N_PER_UAV = 11
+N_PER_CELL = 5
+REF_MULTS_PER_S = 560e6
+VIOLATION_PENALTY = 1.0
+
+
+def obs_size(n_cells: int) -> int:
+    return N_GLOBAL + MAX_UAVS * N_PER_UAV + n_cells * N_PER_CELL
+
+
+def n_actions(n_cells: int) -> int:
+    return max(n_cells, MAX_UAVS)
+
+
+class SlotSession:
+    def __init__(self, state: SwarmState, masked: bool = True) -> None:
+        from splitinfer.errors import UserError
+
+        if len(state.uavs) > MAX_UAVS:
+            raise UserError(f"the learned planners handle at most {MAX_UAVS} UAVs, the roster has {len(state.uavs)}")
+        self.state = state
+        self.masked = masked
+        self.profile = state.profile
+        self.grid = state.grid
+        self.ids = sorted(state.uav_ids)
+        self.slot_of = {u: k for k, u in enumerate(self.ids)}
+        self.e = state.mults_per_s()
+        self.scale = self.profile.total_mults / max(self.e.values())
+        self.reqs = sorted(state.requests, key=lambda r: (r.offset_s, r.request_id))
+        self.L = self.profile.n_layers
+        self.n_cells = self.grid.n_cells
+        self.placed: dict[int, int] = {}
+        self.routes: dict[int, list[int]] = {r.request_id: [] for r in self.reqs}
+        self.look = Lookahead(state, len(self.reqs))
+        self.cpu_free = {u: 0.0 for u in self.ids}
+        self.tx_free = {u: 0.0 for u in self.ids}
+        self.approx_total = 0.0
+        self.violations = 0
+        self.steps = 0
+        self.step_ok = 0
+        self._rates = None
+        self._tail = np.array([sum(l.mults for l in self.profile.layers[j - 1:]) for j in range(1, self.L + 2)]
+                              + [0.0])
+        hot = list(state.hot_cells)
+        centers = np.array([self.grid.center_m(c) for c in range(self.n_cells)])
+        self._centers = centers
+        self._diag = float(np.hypot(self.grid.rows, self.grid.cols) * self.grid.cell_m)
+        ref = centers[hot].mean(axis=0) if hot else centers.mean(axis=0)
+        self._dist_hot = np.hypot(*(centers - ref).T) / self._diag
+        self._sources = {u: sum(r.source == u for r in self.reqs) / max(len(self.reqs), 1) for u in self.ids}
+        self._hot = np.zeros(self.n_cells)
+        self._hot[hot] = 1.0
+
+    # -- progress --------------------------------------------------------------------------
+    @property
+    def positioning(self) -> bool:
+        return len(self.placed) < len(self.ids)
+
+    @property
+    def done(self) -> bool:
+        return not self.positioning and self.look.done
+
+    def _current(self):
+        req = self.reqs[self.look.pos // self.L]
+        return req, self.look.pos % self.L + 1
+
+    @property
+    def rates(self):
+        if self._rates is None:
+            self._rates = rate_fn(self.state, self.placed)
+        return self._rates
+
+    # -- masks -----------------------------------------------------------------------------
+    def cell_options(self) -> list[int]:
+        return allowed_cells(self.state, self.placed, self.ids[len(self.placed)])
+
+    def mask(self) -> np.ndarray:
+        m = np.zeros(n_actions(self.n_cells), dtype=bool)
+        if self.done:
+            m[0] = True
+            return m
+        if not self.masked:
+            if self.positioning:
+                m[: self.n_cells] = True
+            else:
+                m[: len(self.ids)] = True
+            return m
+        if self.positioning:
+            opts = self.cell_options()
+            m[opts if opts else list(range(self.n_cells))] = True
+        else:
+            for u in self.look.allowed():
+                m[self.slot_of[u]] = True
+        return m
+
+    # -- observation -----------------------------------------------------------------------
+    def _holder_ready(self):
+        req, j = self._current()
+        route = self.routes[req.request_id]
+        if not route:
+            return req, j, req.source, req.offset_s
+        return req, j, route[-1], self._ready
+
+    def observation(self, mask: np.ndarray | None = None) -> np.ndarray:
+        obs = np.zeros(obs_size(self.n_cells), dtype=np.float32)
+        if self.done:
+            return obs
+        mask = self.mask() if mask is None else mask
+        g = obs[:N_GLOBAL]
+        per_uav = obs[N_GLOBAL:N_GLOBAL + MAX_UAVS * N_PER_UAV].reshape(MAX_UAVS, N_PER_UAV)
+        per_cell = obs[N_GLOBAL + MAX_UAVS * N_PER_UAV:].reshape(self.n_cells, N_PER_CELL)
+        g[6] = len(self.reqs) / 10.0
+        g[7] = len(self.ids) / MAX_UAVS
+        for k, u in enumerate(self.ids):
+            per_uav[k, 0] = 1.0
+            per_uav[k, 1] = self.e[u] / REF_MULTS_PER_S
+        if self.positioning:
+            g[0] = 1.0
+            uav = self.ids[len(self.placed)]
+            per_uav[self.slot_of[uav], 2] = 1.0
+            for u, c in self.placed.items():
+                per_cell[c, 1] = 1.0
+            per_cell[:, 0] = self._hot
+            per_cell[:, 2] = mask[: self.n_cells]
+            per_cell[:, 3] = self._dist_hot
+            if self.placed:
+                pc = self._centers[list(self.placed.values())].mean(axis=0)
+                per_cell[:, 4] = np.hypot(*(self._centers - pc).T) / self._diag
+            g[2] = self.e[uav] / REF_MULTS_PER_S
+            g[3] = len(self.placed) / len(self.ids)
+            g[4] = self._sources[uav]
+            return obs
+        req, j, holder, ready = self._holder_ready()
+        g[1] = 1.0
+        g[2] = j / self.L
+        g[3] = self.profile.layers[j - 1].mults / self.profile.total_mults
+        g[4] = (self.look.pos // self.L) / max(len(self.reqs), 1)
+        g[5] = req.offset_s / self.state.scenario.slot_s
+        n_in = self.profile.in_bytes(j)
+        c_j = self.profile.layers[j - 1].mults
+        look = self.look
+        for k, u in enumerate(self.ids):
+            f = per_uav[k]
+            f[2] = u == holder
+            f[3] = look.cpu_left[u] / self.state.compute_cap(u)
+            f[4] = look.mem_left[u] / self.state.kind(u).memory_bytes
+            f[5] = j in look.resident[u]
+            f[6] = mask[k]
+            if u == holder:
+                arrive, link = ready, 0.0
+            else:
+                link = transfer_s(n_in, self.rates(holder, u))
+                arrive = max(ready, self.tx_free[holder]) + link
+            start = max(arrive, self.cpu_free[u])
+            f[7] = min((start + c_j / self.e[u] - ready) / self.scale, 10.0)
+            f[8] = min((start + self._tail[j - 1] / self.e[u] - ready) / self.scale, 10.0)
+            f[9] = min(max(0.0, self.cpu_free[u] - ready) / self.scale, 10.0)
+            f[10] = min(link / self.scale, 10.0)
+        return obs
+
+    # -- transitions -----------------------------------------------------------------------
+    def step(self, action: int) -> float:
+        """Apply one action; returns the step's reward (see module docstring)."""
+        action = int(action)
+        self.steps += 1
+        if self.positioning:
+            uav = self.ids[len(self.placed)]
+            ok = action in self.cell_options()
+            if not ok and self.masked:
+                opts = self.cell_options()
+                action = opts[0] if opts else action
+            self.step_ok += ok
+            self.placed[uav] = action if action < self.n_cells else self.state.positions()[uav]
+            reward = 0.0 if ok else -VIOLATION_PENALTY
+            if not self.positioning:
+                self._rates = None
+            return reward
+        req, j, holder, ready = self._holder_ready()
+        u = self.ids[action] if action < len(self.ids) else None
+        ok = u is not None and self.look.ok(u)
+        if not ok and (self.masked or u is None):
+            u = self.look.allowed()[0] if u is None or self.masked else u
+        self.step_ok += ok
+        if u != holder:
+            tx_start = max(ready, self.tx_free[holder])
+            arrive = tx_start + transfer_s(self.profile.in_bytes(j), self.rates(holder, u))
+            self.tx_free[holder] = arrive
+        else:
+            arrive = ready
+        finish = max(arrive, self.cpu_free[u]) + self.profile.layers[j - 1].mults / self.e[u]
+        self.cpu_free[u] = finish
+        self.look.take_next(u)
+        self.routes[req.request_id].append(u)
+        self._ready = finish
+        reward = -(finish - ready) / self.scale - (0.0 if ok else VIOLATION_PENALTY)
+        if j == self.L:
+            self.approx_total += finish - req.offset_s
+        if self.done:
+            exact = sum(r.predicted_s for r in evaluate(self.state, self.plan()).requests.values())
+            reward -= (exact - self.approx_total) / self.scale
+        return float(reward)
+
+    def plan(self) -> SlotPlan:
+        positions = {u: self.placed.get(u, self.state.positions()[u]) for u in self.ids}
+        return SlotPlan(positions, {rid: tuple(r) for rid, r in self.routes.items()})
