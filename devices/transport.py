@@ -1,0 +1,80 @@
+"""A UAV's Zenoh side: its publishers (one per peer, BLOCK congestion control) and subscribers.
+
+Data and control use ``CongestionControl.BLOCK`` and reliable delivery, so a slow receiver
+slows its sender instead of losing messages; subscribers use small explicit FIFO channels.
+Every publisher waits (bounded) for a matching subscriber before anything is put on it: a put
+made before the receiver is known is lost.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Iterable
+
+from splitinfer.wire import key_ctl, key_data, key_up
+
+#: Subscriber queue depths: small, so BLOCK back-pressure reaches the sender early.
+DATA_FIFO = 32
+CTL_FIFO = 64
+
+
+class _Pub:
+    """A publisher with a lock: radio, compute and control threads may share one."""
+
+    def __init__(self, session, key: str, express: bool) -> None:
+        import zenoh
+
+        self.key = key
+        self.pub = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                             reliability=zenoh.Reliability.RELIABLE, express=express)
+        self.lock = threading.Lock()
+
+    def put(self, payload, attachment: bytes | None) -> None:
+        with self.lock:
+            self.pub.put(payload, attachment=attachment)
+
+    @property
+    def matching(self) -> bool:
+        return bool(self.pub.matching_status.matching)
+
+
+def wait_matching(pubs: Iterable[_Pub], timeout_s: float) -> list[str]:
+    """Wait until every publisher has a subscriber; returns the keys still unmatched."""
+    pending = list(pubs)
+    deadline = time.monotonic() + timeout_s
+    while pending and time.monotonic() < deadline:
+        pending = [p for p in pending if not p.matching]
+        if pending:
+            time.sleep(0.01)
+    return [p.key for p in pending]
+
+
+class ZenohTransport:
+    """What :class:`devices.uav.Uav` sends through, for one UAV in one session."""
+
+    def __init__(self, session, swarm: str, uav_id: int) -> None:
+        self.session = session
+        self.swarm = swarm
+        self.uav_id = uav_id
+        self.up = _Pub(session, key_up(swarm), express=True)
+        self.data: dict[int, _Pub] = {}
+        self.ctl: dict[int, _Pub] = {}
+
+    def connect_peers(self, peers: Iterable[int], timeout_s: float) -> list[str]:
+        """Publishers to every other UAV's data and control keys, matched (bounded)."""
+        for k in peers:
+            if k == self.uav_id:
+                continue
+            if k not in self.data:
+                self.data[k] = _Pub(self.session, key_data(self.swarm, k), express=True)
+                self.ctl[k] = _Pub(self.session, key_ctl(self.swarm, k), express=True)
+        return wait_matching(list(self.data.values()) + list(self.ctl.values()), timeout_s)
+
+    def send_chunk(self, dest: int, header: bytes, payload) -> None:
+        self.data[dest].put(bytes(payload), header)
+
+    def send_ctl(self, dest: int, message: bytes, payload: bytes | None = None) -> None:
+        self.ctl[dest].put(payload if payload is not None else b"", message)
+
+    def send_up(self, message: bytes, payload: bytes | None = None) -> None:
+        self.up.put(payload if payload is not None else b"", message)

@@ -1,0 +1,54 @@
+"""``splitinfer worker``: one emulated UAV that joins a swarm over Zenoh.
+
+``launch`` starts its workers with this very command; on another machine, run it by hand with
+``--connect tcp/COORDINATOR_HOST:PORT --listen tcp/THIS_HOST_IP:0`` (see README, multi-host).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+#: glibc malloc settings that keep 1-4 MB activations off the mmap/trim churn (DESIGN.md §4).
+MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": "67108864", "MALLOC_TRIM_THRESHOLD_": "268435456"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from splitinfer.config import DEVICE_KINDS
+
+    parser.add_argument("--uav-id", type=int, required=True, help="this UAV's id in the swarm (0 .. N-1)")
+    parser.add_argument("--device", required=True, choices=list(DEVICE_KINDS), help="emulated device kind")
+    parser.add_argument("--connect", action="append", required=True, metavar="ENDPOINT",
+                        help="the coordinator's hub, e.g. tcp/10.0.0.5:7447 (repeatable)")
+    parser.add_argument("--listen", action="append", metavar="ENDPOINT",
+                        help="where other UAVs reach this one (default tcp/127.0.0.1:0; "
+                             "across hosts give this host's address, e.g. tcp/10.0.0.7:0)")
+    parser.add_argument("--swarm", default="swarm", help="swarm name; must match the coordinator's")
+    parser.add_argument("--memory-mib", type=float, metavar="MIB",
+                        help="weight-memory budget in MiB (default: the device kind's)")
+    parser.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
+                        help="seconds to wait for the coordinator")
+    parser.add_argument("--verbose", action="store_true", help="say why the worker stops")
+
+
+def run(args: argparse.Namespace) -> int:
+    from splitinfer.errors import UserError
+
+    started_as_command = sys.argv[1:2] == ["worker"]  # not when called in-process
+    if started_as_command and any(os.environ.get(k) != v for k, v in MALLOC_ENV.items()):
+        # malloc reads these at process start only: start again with them set
+        env = {**os.environ, **MALLOC_ENV}
+        os.execve(sys.executable, [sys.executable, "-m", "splitinfer", *sys.argv[1:]], env)
+    from devices.worker import WorkerConfig, main
+    from devices.zconf import check_endpoint
+
+    if args.uav_id < 0:
+        raise UserError(f"--uav-id must be >= 0, got {args.uav_id}")
+    if args.memory_mib is not None and args.memory_mib < 0:
+        raise UserError("--memory-mib must be >= 0")
+    connect = tuple(check_endpoint(e) for e in args.connect)
+    listen = tuple(check_endpoint(e) for e in (args.listen or ["tcp/127.0.0.1:0"]))
+    conf = WorkerConfig(args.uav_id, args.device, connect, listen, args.swarm,
+                        None if args.memory_mib is None else int(args.memory_mib * (1 << 20)),
+                        args.join_timeout, args.verbose)
+    return main(conf)

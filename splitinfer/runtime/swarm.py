@@ -1,0 +1,180 @@
+"""The coordinator's side of the swarm: its Zenoh session (the hub), the worker processes it
+started, and the stream of events coming back from the workers.
+
+Workers are separate OS processes started as ``python -m splitinfer worker ...`` (never forked
+after ``zenoh.open``). The session listens on the hub endpoint, declares the coordinator's
+liveliness token (workers exit when it disappears), one control publisher per UAV (BLOCK,
+matched before use) and one subscriber for everything the workers report.
+"""
+from __future__ import annotations
+
+import os
+import queue
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+from splitinfer.errors import UserError
+from splitinfer.wire import WireError, decode_msg, key_alive, key_coord, key_ctl, key_up, uav_from_key
+
+WORKER_ENV = {"MALLOC_MMAP_THRESHOLD_": "67108864", "MALLOC_TRIM_THRESHOLD_": "268435456"}
+
+
+@dataclass
+class Event:
+    kind: str  # "up" (a worker's message), "alive", "gone" (liveliness), "exit" (process ended)
+    uav: int
+    msg: dict
+    payload: bytes = b""
+
+
+class Swarm:
+    """Session, worker processes and events; use as a context manager so everything is stopped."""
+
+    def __init__(self, swarm: str, listen: str, n_uavs: int) -> None:
+        self.swarm = swarm
+        self.listen = listen
+        self.n_uavs = n_uavs
+        self.events: queue.Queue[Event] = queue.Queue()
+        self.procs: dict[int, subprocess.Popen] = {}
+        self._logs: dict[int, Path] = {}
+        self._logdir = tempfile.TemporaryDirectory(prefix="splitinfer-workers-")
+        self.session = None
+        self._pubs: dict[int, object] = {}
+        self._pub_lock = threading.Lock()
+        self._threads: list[threading.Thread] = []
+
+    # --- session -------------------------------------------------------------------------------
+
+    def open(self) -> "Swarm":
+        import zenoh
+
+        from devices.zconf import peer_config
+
+        zenoh.init_log_from_env_or("warn")
+        try:
+            self.session = zenoh.open(peer_config([self.listen]))
+        except zenoh.ZError as exc:
+            raise UserError(f"cannot listen on {self.listen}: {exc}") from None
+        s = self.session
+        self._token = s.liveliness().declare_token(key_coord(self.swarm))
+        self._up = s.declare_subscriber(key_up(self.swarm), zenoh.handlers.FifoChannel(1024))
+        self._alive = s.liveliness().declare_subscriber(key_alive(self.swarm), zenoh.handlers.FifoChannel(256),
+                                                        history=True)
+        for uav in range(self.n_uavs):
+            self._pubs[uav] = s.declare_publisher(key_ctl(self.swarm, uav),
+                                                  congestion_control=zenoh.CongestionControl.BLOCK,
+                                                  reliability=zenoh.Reliability.RELIABLE, express=True)
+        for target in (self._up_loop, self._alive_loop):
+            t = threading.Thread(target=target, daemon=True, name=f"coord-{target.__name__}")
+            t.start()
+            self._threads.append(t)
+        return self
+
+    def _up_loop(self) -> None:
+        import zenoh
+
+        while True:
+            try:
+                sample = self._up.recv()
+            except zenoh.ZError:
+                return
+            try:
+                msg = decode_msg(sample.attachment.to_bytes() if sample.attachment else b"")
+            except WireError:
+                continue  # not ours: counted nowhere, never trusted
+            self.events.put(Event("up", int(msg.get("uav", -1)), msg, sample.payload.to_bytes()))
+
+    def _alive_loop(self) -> None:
+        import zenoh
+
+        while True:
+            try:
+                sample = self._alive.recv()
+            except zenoh.ZError:
+                return
+            try:
+                uav = uav_from_key(str(sample.key_expr))
+            except WireError:
+                continue
+            kind = "alive" if sample.kind == zenoh.SampleKind.PUT else "gone"
+            self.events.put(Event(kind, uav, {}))
+
+    def send(self, uav: int, message: bytes, payload: bytes = b"") -> None:
+        with self._pub_lock:
+            self._pubs[uav].put(payload, attachment=message)
+
+    def matched(self, uav: int) -> bool:
+        return bool(self._pubs[uav].matching_status.matching)
+
+    # --- processes -----------------------------------------------------------------------------
+
+    def spawn(self, uav: int, device: str, hub: str, extra: Sequence[str] = ()) -> None:
+        """Start one UAV as ``python -m splitinfer worker`` (a fresh interpreter, no fork)."""
+        root = Path(__file__).resolve().parents[2]
+        env = {**os.environ, **WORKER_ENV,
+               "PYTHONPATH": os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])])}
+        cmd = [sys.executable, "-m", "splitinfer", "worker", "--uav-id", str(uav), "--device", device,
+               "--connect", hub, "--swarm", self.swarm, *extra]
+        log = Path(self._logdir.name) / f"uav{uav}.log"
+        self._logs[uav] = log
+        with open(log, "wb") as fh:
+            self.procs[uav] = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
+                                               env=env)
+
+    def exited(self) -> dict[int, int]:
+        return {u: p.returncode for u, p in self.procs.items() if p.poll() is not None}
+
+    def log_tail(self, uav: int, lines: int = 5) -> str:
+        path = self._logs.get(uav)
+        if path is None or not path.exists():
+            return ""
+        text = path.read_text(errors="replace").strip().splitlines()
+        return " | ".join(text[-lines:])
+
+    def stop_processes(self, grace_s: float = 4.0) -> None:
+        """Every worker this swarm started ends: asked by message, then SIGTERM, then SIGKILL."""
+        deadline = time.monotonic() + grace_s
+        for stage in ("wait", "term", "kill"):
+            for uav, p in self.procs.items():
+                if p.poll() is None and stage == "term":
+                    p.send_signal(signal.SIGTERM)
+                elif p.poll() is None and stage == "kill":
+                    p.kill()
+            for p in self.procs.values():
+                try:
+                    p.wait(timeout=max(0.05, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+            if all(p.poll() is not None for p in self.procs.values()):
+                return
+            deadline = time.monotonic() + (2.0 if stage == "wait" else 5.0)
+
+    # --- context -------------------------------------------------------------------------------
+
+    def __enter__(self) -> "Swarm":
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        try:
+            self.stop_processes(grace_s=0.5 if self.procs else 0)
+        finally:
+            if self.session is not None:
+                try:
+                    self._token.undeclare()
+                except Exception:
+                    pass
+                self.session.close()
+                self.session = None
+            for t in self._threads:
+                t.join(1.0)
+            self._logdir.cleanup()
