@@ -1,0 +1,95 @@
+"""Warm start for the learned planners: behaviour cloning of a fast queue-aware expert.
+
+The expert plans a sampled slot the way ``optimal`` does minus the MILP (formation hill climb
+scored by greedy placement, then the queue-aware local search of :mod:`planner.search` from the
+greedy routes); its plan is replayed through a :class:`~planner.session.SlotSession` to record
+(observation, mask, action, return-to-go) at every step. The policy's actor is fitted to the
+expert's actions (masked cross-entropy) and its critic to the returns, then PPO takes over
+from there (:func:`planner.training.train`), so the shipped policy is still an RL policy whose
+every decision comes from the network.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from splitinfer.plan import SlotPlan, SwarmState
+
+from planner.episodes import sample_slot
+from planner.greedy import greedy_routes
+from planner.optimal import OptimalPlanner
+from planner.search import QueuedScorer, improve
+from planner.session import SlotSession
+
+
+def expert_plan(state: SwarmState, search_s: float = 0.3) -> SlotPlan:
+    finder = OptimalPlanner(state.scenario, formation_rounds=1, global_bound=False)
+    _, pos = finder._formations(state)[0]
+    scorer = QueuedScorer(state, pos)
+    routes, _ = improve(scorer, greedy_routes(state, pos), deadline_s=search_s)
+    if not scorer.feasible(routes):
+        routes = greedy_routes(state, pos)
+    return SlotPlan(pos, routes)
+
+
+def replay(state: SwarmState, plan: SlotPlan):
+    """(obs, mask, action, reward) for every step of ``plan`` in the per-layer formulation."""
+    s = SlotSession(state, masked=True)
+    out = []
+    order = sorted(state.requests, key=lambda r: (r.offset_s, r.request_id))
+    actions = [plan.positions[u] for u in s.ids]
+    actions += [s.slot_of[u] for r in order for u in plan.routes[r.request_id]]
+    for a in actions:
+        mask = s.mask()
+        if not mask[a]:  # expert step the masks forbid (look-ahead is stricter): take the policy-safe one
+            a = int(np.flatnonzero(mask)[0])
+        obs = s.observation(mask)
+        out.append((obs, mask, a, s.step(a)))
+    return out
+
+
+def collect(scenario, n_slots: int, seed: int, roster=None, progress=None):
+    rng = np.random.default_rng([seed, 99])
+    obs, masks, acts, rtg = [], [], [], []
+    for k in range(n_slots):
+        state = sample_slot(scenario, rng, roster=roster)
+        steps = replay(state, expert_plan(state))
+        g, ret = 0.0, []
+        for *_, r in reversed(steps):
+            g = r + 0.99 * g
+            ret.append(g)
+        ret.reverse()
+        for (o, m, a, _), G in zip(steps, ret):
+            obs.append(o)
+            masks.append(m)
+            acts.append(a)
+            rtg.append(G)
+        if progress:
+            progress(k + 1, n_slots)
+    return (np.array(obs, np.float32), np.array(masks, bool), np.array(acts, np.int64), np.array(rtg, np.float32))
+
+
+def clone(model, data, epochs: int = 30, batch: int = 256, lr: float = 1e-3, seed: int = 0) -> float:
+    """Fit the actor to the expert's actions and the critic to returns; returns the final accuracy."""
+    import torch
+
+    obs, masks, acts, rtg = (torch.as_tensor(x) for x in data)
+    policy = model.policy
+    opt = torch.optim.Adam(policy.parameters(), lr=lr)
+    gen = torch.Generator().manual_seed(seed)
+    n = len(acts)
+    for _ in range(epochs):
+        perm = torch.randperm(n, generator=gen)
+        for start in range(0, n, batch):
+            idx = perm[start:start + batch]
+            features = policy.extract_features(obs[idx])
+            latent_pi, latent_vf = policy.mlp_extractor(features)
+            logits = policy.action_net(latent_pi).masked_fill(~masks[idx], -1e8)
+            loss = torch.nn.functional.cross_entropy(logits, acts[idx])
+            loss = loss + 0.5 * torch.nn.functional.mse_loss(policy.value_net(latent_vf).squeeze(-1), rtg[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        latent_pi, _ = policy.mlp_extractor(policy.extract_features(obs))
+        pred = policy.action_net(latent_pi).masked_fill(~masks, -1e8).argmax(-1)
+    return float((pred == acts).float().mean())

@@ -1,0 +1,105 @@
+"""Trained policies as small numpy files, and the scenario signature that says where they apply.
+
+A policy file (``.npz``) holds the 2x64 tanh MLP of the actor (SB3's ``mlp_extractor.policy_net``
+and ``action_net``) and a JSON signature of the scenario it was trained for. Serving needs only
+numpy: a forward pass is a few microseconds, far below SB3's ``predict``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from splitinfer.config import Scenario
+from splitinfer.errors import UserError
+
+POLICY_DIR = Path(__file__).parent / "policies"
+FORMAT = "splitinfer-policy-1"
+
+
+def signature(s: Scenario) -> dict:
+    """What a policy depends on: everything that changes costs, caps or the observation."""
+    ch = s.channel
+    return {"net": s.net, "uavs": s.uavs, "grid": [s.grid.rows, s.grid.cols, s.grid.cell_m],
+            "devices": list(s.devices), "n_hot_cells": len(s.hot_cells) or s.n_hot_cells,
+            "slot_s": s.slot_s, "memory_mode": s.memory_mode, "mobility_cells": s.mobility_cells,
+            "channel": [ch.bandwidth_hz, ch.tx_power_w, ch.noise_w, ch.h0, ch.interference_activity]}
+
+
+def mismatch(trained: dict, wanted: dict) -> list[str]:
+    return [f"{k} {trained.get(k)!r} (scenario has {wanted[k]!r})" for k in wanted if trained.get(k) != wanted[k]]
+
+
+@dataclass
+class NumpyPolicy:
+    layers: list[tuple[np.ndarray, np.ndarray]]  # hidden layers (W, b), tanh
+    head: tuple[np.ndarray, np.ndarray]
+    signature: dict
+    meta: dict
+
+    def logits(self, obs: np.ndarray) -> np.ndarray:
+        x = obs
+        for w, b in self.layers:
+            x = np.tanh(w @ x + b)
+        return self.head[0] @ x + self.head[1]
+
+    def act(self, obs: np.ndarray, mask: np.ndarray) -> int:
+        z = self.logits(obs)
+        z = np.where(mask, z, -np.inf)
+        return int(np.argmax(z))
+
+
+def from_sb3(model, sig: dict, meta: dict) -> NumpyPolicy:
+    import torch
+
+    pol = model.policy
+    hidden = []
+    for mod in pol.mlp_extractor.policy_net:
+        if isinstance(mod, torch.nn.Linear):
+            hidden.append((mod.weight.detach().cpu().numpy().astype(np.float64),
+                           mod.bias.detach().cpu().numpy().astype(np.float64)))
+    head = (pol.action_net.weight.detach().cpu().numpy().astype(np.float64),
+            pol.action_net.bias.detach().cpu().numpy().astype(np.float64))
+    return NumpyPolicy(hidden, head, sig, meta)
+
+
+def save(policy: NumpyPolicy, path: str | Path) -> Path:
+    path = Path(path)
+    arrays = {f"w{k}": w for k, (w, _) in enumerate(policy.layers)}
+    arrays.update({f"b{k}": b for k, (_, b) in enumerate(policy.layers)})
+    header = json.dumps({"format": FORMAT, "signature": policy.signature, "meta": policy.meta,
+                         "n_hidden": len(policy.layers)})
+    np.savez_compressed(path, head_w=policy.head[0].astype(np.float32), head_b=policy.head[1].astype(np.float32),
+                        header=np.array(header), **{k: v.astype(np.float32) for k, v in arrays.items()})
+    return path
+
+
+def load(path: str | Path) -> NumpyPolicy:
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"policy file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(str(z["header"]))
+            if header.get("format") != FORMAT:
+                raise ValueError
+            n = header["n_hidden"]
+            layers = [(z[f"w{k}"].astype(np.float64), z[f"b{k}"].astype(np.float64)) for k in range(n)]
+            head = (z["head_w"].astype(np.float64), z["head_b"].astype(np.float64))
+    except (ValueError, KeyError, OSError):
+        raise UserError(f"{path} is not a splitinfer policy file") from None
+    return NumpyPolicy(layers, head, header["signature"], header["meta"])
+
+
+def bundled_name(algo: str, sig: dict) -> str:
+    return f"{algo}-{sig['net']}-{sig['uavs']}uav.npz"
+
+
+def find_bundled(algo: str, scenario: Scenario) -> Path | None:
+    """The bundled policy for this scenario, if one was shipped and its signature matches."""
+    path = POLICY_DIR / bundled_name(algo, signature(scenario))
+    if not path.is_file():
+        return None
+    return path if not mismatch(load(path).signature, signature(scenario)) else None

@@ -1,0 +1,211 @@
+"""Training runs: one folder per run with the policy, the resolved config, the reward curve and
+an evaluation, so every figure traces back to its command (rl-baselines3-zoo's habit).
+
+Defaults are the paper's Table 2, which are stable-baselines v2 PPO2's defaults: gamma 0.99,
+lr 2.5e-4, 4 envs x 128 steps = batch 512, 4 epochs (4 minibatches of 128), GAE lambda 0.95,
+clip 0.2, MlpPolicy 2x64 (tanh). ``masked`` trains sb3-contrib's MaskablePPO on
+``splitinfer/Layer-v0``; unmasked trains SB3's PPO on the paper's MDP (``splitinfer/Paper-v0``)
+or, with ``env="layer"``, on the per-layer env without masks. A2C (the paper's actor-critic
+comparison) has no masked variant in SB3: it trains unmasked on the per-layer env and is served
+with masks.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from splitinfer.config import Scenario
+
+
+@dataclass
+class TrainConfig:
+    scenario: Scenario
+    algo: str = "ppo"  # ppo | a2c
+    masked: bool = True
+    env: str = "layer"  # layer | paper (paper only unmasked/masked PPO comparison)
+    steps: int = 200_000
+    seed: int = 0
+    n_envs: int = 4
+    n_steps: int = 128
+    learning_rate: float = 2.5e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    n_epochs: int = 4
+    batch_size: int = 128
+    ent_coef: float = 0.01
+    roster: tuple[int, int] | None = None  # train over rosters of lo..hi UAVs (joins/leaves)
+    imitation_slots: int = 600  # expert slots for the behaviour-cloning warm start (0 = pure RL)
+    bc_epochs: int = 30
+    eval_episodes: int = 200
+    out: Path = field(default_factory=lambda: Path("runs"))
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["scenario"] = self.scenario.to_json()
+        d["out"] = str(self.out)
+        return d
+
+
+def make_env(cfg: TrainConfig, masked: bool | None = None):
+    from planner.env import LayerEnv, PaperEnv
+
+    masked = cfg.masked if masked is None else masked
+    if cfg.env == "paper":
+        return PaperEnv(cfg.scenario, masked=masked)
+    return LayerEnv(cfg.scenario, masked=masked, roster=cfg.roster)
+
+
+def _model(cfg: TrainConfig, venv):
+    policy_kwargs = {"net_arch": {"pi": [64, 64], "vf": [64, 64]}}
+    common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+                  n_steps=cfg.n_steps, policy_kwargs=policy_kwargs, seed=cfg.seed, verbose=0,
+                  ent_coef=cfg.ent_coef, device="cpu")
+    if cfg.algo == "a2c":
+        from stable_baselines3 import A2C
+
+        common["n_steps"] = 5
+        common["learning_rate"] = 7e-4
+        return A2C("MlpPolicy", venv, **common)
+    if cfg.masked:
+        from sb3_contrib import MaskablePPO
+
+        return MaskablePPO("MlpPolicy", venv, n_epochs=cfg.n_epochs, batch_size=cfg.batch_size,
+                           clip_range=cfg.clip_range, **common)
+    from stable_baselines3 import PPO
+
+    return PPO("MlpPolicy", venv, n_epochs=cfg.n_epochs, batch_size=cfg.batch_size,
+               clip_range=cfg.clip_range, **common)
+
+
+def _callback(curve: list, total: int, progress):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Curve(BaseCallback):
+        def _on_step(self) -> bool:
+            for info, done in zip(self.locals["infos"], self.locals["dones"]):
+                ep = info.get("episode")
+                if done and ep:
+                    curve.append((self.num_timesteps, float(ep["r"]), int(ep["l"])))
+            if progress:
+                progress(self.num_timesteps, total, "training")
+            return True
+
+    return Curve()
+
+
+def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
+    import torch
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from planner import policy_io
+
+    torch.set_num_threads(1)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    venv = DummyVecEnv([lambda k=k: Monitor(make_env(cfg)) for k in range(cfg.n_envs)])
+    venv.seed(cfg.seed)
+    model = _model(cfg, venv)
+    curve: list[tuple[int, float, int]] = []
+    t0 = time.perf_counter()
+    bc_accuracy = None
+    if cfg.imitation_slots and cfg.env == "layer":
+        from planner.imitation import clone, collect
+
+        data = collect(cfg.scenario, cfg.imitation_slots, cfg.seed, cfg.roster,
+                       progress=(lambda k, n: progress(0, cfg.steps, f"expert slots {k}/{n}")) if progress else None)
+        bc_accuracy = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed)
+    bc_s = time.perf_counter() - t0
+    model.learn(total_timesteps=cfg.steps, callback=_callback(curve, cfg.steps, progress))
+    wall = time.perf_counter() - t0
+    model.save(run_dir / "model.zip")
+    meta = {"algo": cfg.algo, "masked": cfg.masked, "env": cfg.env, "steps": cfg.steps, "seed": cfg.seed,
+            "train_s": wall, "imitation_s": bc_s, "bc_accuracy": bc_accuracy}
+    if cfg.env == "layer":
+        policy_io.save(policy_io.from_sb3(model, policy_io.signature(cfg.scenario), meta), run_dir / "policy.npz")
+    (run_dir / "config.json").write_text(json.dumps(cfg.to_json(), indent=2))
+    write_curve(curve, run_dir)
+    return {"train_s": wall, "episodes": len(curve), "final_return": _tail_mean(curve), "meta": meta,
+            "model": model}
+
+
+def _tail_mean(curve, frac: float = 0.1) -> float | None:
+    if not curve:
+        return None
+    k = max(1, int(len(curve) * frac))
+    return float(np.mean([r for _, r, _ in curve[-k:]]))
+
+
+def plateau_step(curve: list[tuple[int, float, int]], window: int = 200, tol: float = 0.02) -> int | None:
+    """First timestep whose trailing-window mean return is within ``tol`` (relative) of the final one."""
+    if len(curve) < 2 * window:
+        return None
+    r = np.array([c[1] for c in curve])
+    means = np.convolve(r, np.ones(window) / window, mode="valid")
+    final = means[-1]
+    for k, m in enumerate(means):
+        if abs(m - final) <= tol * abs(final):
+            return int(curve[k + window - 1][0])
+    return None
+
+
+def write_curve(curve, run_dir: Path) -> None:
+    with open(run_dir / "reward_curve.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["timestep", "episode_return", "episode_length"])
+        w.writerows(curve)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    if curve:
+        t = np.array([c[0] for c in curve])
+        r = np.array([c[1] for c in curve])
+        ax.plot(t, r, ".", ms=1, alpha=0.3, label="episode return")
+        k = max(1, len(r) // 50)
+        ax.plot(t[k - 1:], np.convolve(r, np.ones(k) / k, mode="valid"), label=f"mean of {k}")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("episode return")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(run_dir / "reward_curve.png", dpi=120)
+    plt.close(fig)
+
+
+def evaluate_policy_env(cfg: TrainConfig, model, episodes: int, masked: bool, seed: int = 10_000) -> dict:
+    """Constraint respect per step and per request of a trained SB3 model over fresh episodes."""
+    from planner.metrics import respect
+
+    env = make_env(cfg, masked=masked)
+    total = None
+    returns = []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        done, ret = False, 0.0
+        while not done:
+            if cfg.masked or masked:
+                kw = {"action_masks": env.action_masks()} if cfg.masked and cfg.algo == "ppo" else {}
+                action, _ = model.predict(obs, deterministic=True, **kw)
+                if masked and cfg.env == "layer" and not kw:
+                    m = env.action_masks()
+                    if not m[int(action)]:
+                        action = int(np.flatnonzero(m)[0])
+            else:
+                action, _ = model.predict(obs, deterministic=True)
+            obs, r, done, _, _ = env.step(action)
+            ret += r
+        returns.append(ret)
+        state = env.state if cfg.env == "paper" else env.session.state
+        rs = respect(state, env.plan())
+        total = rs if total is None else total + rs
+    return {"episodes": episodes, "masked_inference": masked,
+            "respect_requests": total.requests_ok / max(total.requests, 1),
+            "respect_steps": total.steps_ok / max(total.steps, 1), "requests": total.requests,
+            "mean_return": float(np.mean(returns))}

@@ -1,0 +1,80 @@
+"""``splitinfer plan``: every planner over the same seeded runs, scored on the cost model."""
+from __future__ import annotations
+
+import argparse
+import json
+
+from splitinfer.cli.options import add_scenario_options
+
+ALL = ["ppo", "a2c", "greedy", "random", "static", "optimal"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_options(parser, net_default="lenet")
+    p = parser.add_argument_group("evaluation")
+    p.add_argument("--planners", default=None,
+                   help=f"comma-separated subset of {','.join(ALL)} (default: all that are available)")
+    p.add_argument("--runs", type=int, default=10, help="seeded runs (seeds SEED..SEED+RUNS-1)")
+    p.add_argument("--policy", metavar="RUN_DIR|FILE.npz", help="policy for ppo (default: the bundled one)")
+    p.add_argument("--a2c-policy", metavar="RUN_DIR|FILE.npz", help="policy for a2c (default: the bundled one)")
+    p.add_argument("--time-limit", type=float, default=10.0, help="MILP time limit per slot for optimal/static")
+    p.add_argument("--out", metavar="FILE.json", help="also write the results here")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from splitinfer.cli.options import scenario_from_args
+    from splitinfer.errors import UserError
+
+    from planner.evaluation import evaluate_planners
+    from planner.policy_io import find_bundled
+
+    scenario = scenario_from_args(args)
+    if args.runs < 1:
+        raise UserError("--runs must be >= 1")
+    if args.planners:
+        names = [n.strip() for n in args.planners.split(",") if n.strip()]
+        bad = [n for n in names if n not in ALL]
+        if bad:
+            raise UserError(f"unknown planner {bad[0]!r}; choose from {', '.join(ALL)}")
+    else:
+        names = [n for n in ALL if n not in ("ppo", "a2c") or find_bundled(n, scenario)
+                 or (n == "ppo" and args.policy) or (n == "a2c" and args.a2c_policy)]
+    kwargs = {"optimal": {"time_limit_s": args.time_limit}, "static": {"time_limit_s": args.time_limit}}
+    if args.policy:
+        kwargs["ppo"] = {"policy": args.policy}
+    if args.a2c_policy:
+        kwargs["a2c"] = {"policy": args.a2c_policy}
+    seeds = list(range(scenario.seed, scenario.seed + args.runs))
+
+    from rich.console import Console
+    from rich.progress import Progress
+
+    with Progress(console=Console(stderr=True), transient=True) as bar:
+        task = bar.add_task("planning", total=len(names) * len(seeds))
+        results = evaluate_planners(scenario, names, seeds, progress=lambda n, s: bar.advance(task),
+                                    planner_kwargs=kwargs)
+    doc = {"scenario": scenario.to_json(), "seeds": seeds, "results": results,
+           "command": "splitinfer " + " ".join(sys.argv[1:])}
+    if args.out:
+        from pathlib import Path
+
+        Path(args.out).write_text(json.dumps(doc, indent=2))
+    if args.json:
+        print(json.dumps(doc, indent=2))
+        return 0
+    from splitinfer.report import print_table
+
+    def pct(x):
+        return "-" if x is None else f"{100 * x:.1f} %"
+
+    rows = [[r["planner"], str(r["requests"]), f"{r['mean_s']:.4g}", f"{r['p95_s']:.4g}",
+             f"{r['isolated_mean_s']:.4g}", pct(r["gap_to_optimal"]), pct(r["respect_steps"]),
+             pct(r["respect_requests"]), pct(r["hot_coverage"]), f"{r['shared_bytes_per_request']:.0f}",
+             f"{r['decision_ms_per_slot']:.3g}", f"{r['decision_ms_per_layer']:.3g}"] for r in results]
+    print_table(f"{scenario.net}, {scenario.uavs} UAVs, {len(seeds)} runs x {scenario.slots} slots (queued latency, s)",
+                ["planner", "requests", "mean", "p95", "isolated", "gap to optimal", "steps ok", "requests ok",
+                 "hot covered", "shared B/req", "ms/slot", "ms/layer"], rows)
+    return 0
