@@ -1,0 +1,152 @@
+"""Planners: every one gives legal plans through one interface; optimal equals brute force."""
+from __future__ import annotations
+
+import itertools
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from splitinfer.config import resolve_scenario
+from splitinfer.costs import net_profile
+from splitinfer.errors import UserError
+from splitinfer.plan import Request, SlotPlan, SwarmState, UavState, evaluate, violations
+from splitinfer.config import DEVICE_KINDS
+
+from planner.base import make_planner
+from planner.episodes import run_planner, sample_slot
+from planner.exact import solve_placement
+
+
+def tiny_state(net="lenet", n_uavs=2, rows=2, cols=2, requests=((0, 0.0), (1, 0.0005)), slot_s=None,
+               hot=(0,), memory_mode="resident"):
+    over = {"net": net, "uavs": n_uavs, "grid.rows": rows, "grid.cols": cols, "hot_cells": ",".join(map(str, hot)),
+            "memory_mode": memory_mode}
+    if slot_s:
+        over["slot_s"] = slot_s
+    s = resolve_scenario(overrides=over)
+    kinds = s.device_kinds()
+    cells = list(hot) + [c for c in range(rows * cols) if c not in hot]
+    uavs = tuple(UavState(u, kinds[u], cells[u]) for u in range(n_uavs))
+    reqs = tuple(Request(k, src, 0, off, 0) for k, (src, off) in enumerate(requests))
+    return SwarmState(s, net_profile(net), 0, uavs, tuple(hot), reqs)
+
+
+def brute_force(state):
+    """Least mean queued latency over every legal formation and every placement, by listing them."""
+    ids = list(state.uav_ids)
+    best = np.inf
+    L = state.profile.n_layers
+    for cells in itertools.permutations(range(state.grid.n_cells), len(ids)):
+        pos = dict(zip(ids, cells))
+        for combo in itertools.product(itertools.product(ids, repeat=L), repeat=len(state.requests)):
+            plan = SlotPlan(pos, {r.request_id: c for r, c in zip(state.requests, combo)})
+            if violations(state, plan):
+                continue
+            best = min(best, evaluate(state, plan).mean_s)
+    return best
+
+
+@pytest.mark.parametrize("kw", [{}, {"requests": ((1, 0.0), (1, 0.0001))}, {"net": "lenet", "slot_s": 0.0015}])
+def test_optimal_equals_brute_force_on_tiny_instances(kw):
+    state = tiny_state(**kw)
+    plan = make_planner("optimal", state.scenario).plan(state)
+    assert plan.info["status"] == "exact"
+    assert violations(state, plan) == []
+    assert evaluate(state, plan).mean_s == pytest.approx(brute_force(state), rel=1e-12)
+
+
+def test_milp_equals_brute_force_on_the_papers_objective_with_binding_caps():
+    # 3 UAVs, one AlexNet request, a slot so short that no single UAV can run the whole net
+    state = tiny_state("alexnet", n_uavs=3, rows=2, cols=2, requests=((2, 0.0),), slot_s=1.0)
+    pos = state.positions()
+    res = solve_placement(state, pos)
+    ids = list(state.uav_ids)
+    best = np.inf
+    for route in itertools.product(ids, repeat=state.profile.n_layers):
+        plan = SlotPlan(pos, {0: route})
+        if not violations(state, plan):
+            best = min(best, evaluate(state, plan).requests[0].isolated_s)
+    assert res.status == "optimal"
+    assert res.objective == pytest.approx(best, rel=1e-7)
+    assert violations(state, SlotPlan(pos, res.routes)) == []
+    assert len(set(res.routes[0])) > 1  # the caps forced a split
+
+
+def test_optimal_reports_bound_and_gap_when_time_limit_stops_it():
+    s = resolve_scenario(overrides={"net": "vgg16"})
+    state = sample_slot(s, np.random.default_rng(1), max_requests=4)
+    plan = make_planner("optimal", s, time_limit_s=0.05, formation_rounds=0, search_s=0.05).plan(state)
+    info = plan.info
+    assert info["status"] in ("time_limit", "milp_optimal")
+    assert 0.0 <= info["bound_s"] <= evaluate(state, plan).mean_s + 1e-9
+    assert info["gap"] == pytest.approx((info["mean_s"] - info["bound_s"]) / info["mean_s"])
+    assert info["global_bound_s"] <= info["bound_s"] + 1e-9
+
+
+@pytest.mark.parametrize("name", ["greedy", "random", "static", "optimal", "ppo"])
+@pytest.mark.parametrize("net", ["lenet", "alexnet"])
+def test_every_planner_gives_legal_plans_for_any_roster(name, net):
+    s = resolve_scenario(overrides={"net": net})
+    rng = np.random.default_rng(7)
+    kw = {"time_limit_s": 2.0, "search_s": 0.2} if name in ("static", "optimal") else {}
+    planner = make_planner(name, s, **kw)
+    for roster in (None, (3, 7)):  # default roster, then UAVs joined/left (ids not contiguous)
+        state = sample_slot(s, rng, roster=roster)
+        plan = planner.plan(state)
+        assert plan.planner == name and plan.decision_s > 0
+        assert violations(state, plan) == [], (name, roster)
+
+
+def test_greedy_keeps_paths_static_and_optimal_is_no_worse():
+    s = resolve_scenario(overrides={"net": "alexnet", "requests": 10})
+    greedy = run_planner(make_planner("greedy", s), s)
+    best = run_planner(make_planner("optimal", s, time_limit_s=5.0), s)
+    for state, plan, _ in greedy:
+        assert plan.positions == state.positions()
+    g = np.mean([c.mean_s for _, _, c in greedy if c.feasible])
+    o = np.mean([c.mean_s for _, _, c in best if c.feasible])
+    assert o <= g + 1e-12
+
+
+def test_tiny_training_run_completes_and_its_policy_loads(tmp_path):
+    from planner.training import TrainConfig, evaluate_policy_env, train
+
+    s = resolve_scenario(overrides={"net": "lenet"})
+    cfg = TrainConfig(s, steps=1024, imitation_slots=8, bc_epochs=2, out=tmp_path)
+    run = tmp_path / "run"
+    result = train(cfg, run)
+    for f in ("policy.npz", "model.zip", "config.json", "reward_curve.csv", "reward_curve.png"):
+        assert (run / f).is_file(), f
+    ev = evaluate_policy_env(cfg, result["model"], 5, masked=True)
+    assert ev["respect_requests"] == 1.0
+    planner = make_planner("ppo", s, policy=run)
+    state = sample_slot(s, np.random.default_rng(0))
+    assert violations(state, planner.plan(state)) == []
+    with pytest.raises(UserError, match="another scenario"):
+        make_planner("ppo", replace(s, net="alexnet", slot_s=2.0), policy=run)
+
+
+def test_bundled_policies_fit_the_default_scenarios_and_refuse_others():
+    from planner.policy_io import find_bundled
+
+    for net in ("lenet", "alexnet"):
+        s = resolve_scenario(overrides={"net": net})
+        assert find_bundled("ppo", s) is not None
+        make_planner("ppo", s)
+    with pytest.raises(UserError, match="another scenario|no bundled"):
+        make_planner("ppo", resolve_scenario(overrides={"net": "lenet", "grid.rows": 6, "grid.cols": 6}))
+    with pytest.raises(UserError, match="no bundled"):
+        make_planner("ppo", resolve_scenario(overrides={"net": "lenet", "uavs": 4}))
+
+
+def test_plan_command_prints_results_and_rejects_bad_planners(capsys):
+    import json
+
+    from splitinfer.cli import main
+
+    assert main(["plan", "--net", "lenet", "--planners", "greedy,random", "--runs", "1", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [r["planner"] for r in doc["results"]] == ["greedy", "random"]
+    assert all(r["respect_requests"] == 1.0 for r in doc["results"])
+    assert main(["plan", "--net", "lenet", "--planners", "nope"]) == 2
