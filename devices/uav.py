@@ -308,6 +308,8 @@ class Uav:
         hops = [dict(h) for h in last.hops]
         if hops and hops[-1].get("k") == "tx":
             hops[-1]["bytes_received"] = asm.received
+            if not self.clock.virtual:
+                hops[-1]["arrived"] = time.time()  # real: when the last byte was here
         self.transport.send_ctl(last.sender, encode_msg("ack", run=last.run, request=last.request,
                                                         layer=last.layer, uav=self.uav_id))
         self._cpu.put(ready, Job(last, asm.buffer, last.layer + 1, ready, hops))

@@ -89,3 +89,16 @@ def _with_poisson_count(s: Scenario, rate: float) -> Scenario:
 
 def add_output_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def add_run_options(parser: argparse.ArgumentParser) -> None:
+    """Flags of a run on the real runtime: which planner decides, which images, where results go."""
+    from planner.base import PLANNERS
+
+    g = parser.add_argument_group("run")
+    g.add_argument("--planner", default="greedy", choices=list(PLANNERS),
+                   help="who decides positions and layer placement each slot (default greedy)")
+    g.add_argument("--images", metavar="DIR", help="capture these pictures (PNG/JPEG/BMP) instead of the built-in set")
+    g.add_argument("--clock", choices=("real", "virtual"),
+                   help="real: waits are slept; virtual: modeled waits are added up (the paper preset's default)")
+    g.add_argument("--out", metavar="FILE", help="write config, every request's record and the summary as JSON")

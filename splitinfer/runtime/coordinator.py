@@ -125,7 +125,9 @@ class Coordinator:
         summary["planner"] = conf.planner
         config = {"scenario": s.to_json(), "planner": conf.planner, "run_id": self.run_id,
                   "images": self.images.source, "hub": listen, "external_workers": conf.external,
-                  "hot_cells": list(self.workload.hot_cells), "clock": s.clock, "figures": clock_label}
+                  "hot_cells": list(self.workload.hot_cells), "clock": s.clock, "figures": clock_label,
+                  "workers": {str(u): {k: h.get(k) for k in ("device", "pid", "host", "memory_bytes")}
+                              for u, h in sorted(self.hello.items())}}
         return RunResult(config, records, summary)
 
     # --- start-up ------------------------------------------------------------------------------

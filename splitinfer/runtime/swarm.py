@@ -166,7 +166,15 @@ class Swarm:
 
     def close(self) -> None:
         try:
-            self.stop_processes(grace_s=0.5 if self.procs else 0)
+            if self.session is not None and any(p.poll() is None for p in self.procs.values()):
+                from splitinfer.wire import encode_msg
+
+                for uav in self._pubs:  # best effort: ask first, then signals
+                    try:
+                        self.send(uav, encode_msg("stop"))
+                    except Exception:
+                        pass
+            self.stop_processes(grace_s=3.0 if self.procs else 0)
         finally:
             if self.session is not None:
                 try:

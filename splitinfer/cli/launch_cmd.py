@@ -1,0 +1,122 @@
+"""``splitinfer launch``: start a swarm of emulated UAV workers and run a scenario on it.
+
+With no flags beyond ``--uavs`` it runs the default scenario: AlexNet on a 5x5 grid of 20 m
+cells with two hot cells and mixed Raspberry-Pi-class devices, 12 requests over 6 slots, which
+takes about a minute including start-up. Progress goes to stderr, the summary table to stdout,
+``--out FILE`` writes every request's record as JSON.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+
+#: Requests and slots per net when the user gives neither (each run: about a minute of wall time).
+LAUNCH_DEFAULTS = {"alexnet": {"requests": 12, "slots": 6}, "lenet": {"requests": 200, "slots": 20},
+                   "vgg16": {"requests": 4, "slots": 2}}
+DEFAULT_NET = "alexnet"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from splitinfer.cli.options import add_run_options, add_scenario_options
+
+    add_scenario_options(parser)
+    add_run_options(parser)
+    g = parser.add_argument_group("swarm")
+    g.add_argument("--external", action="store_true",
+                   help="do not start workers: wait for --uavs 'splitinfer worker' processes to join")
+    g.add_argument("--listen", metavar="ENDPOINT",
+                   help="the hub endpoint workers connect to (default tcp/127.0.0.1 on a free port; "
+                        "for other hosts e.g. tcp/0.0.0.0:7447)")
+    g.add_argument("--swarm", default="swarm", help="swarm name (key prefix); workers must use the same")
+    g.add_argument("--join-timeout", type=float, default=120.0, metavar="S",
+                   help="seconds to wait for every worker to join")
+    g.add_argument("--slot-timeout", type=float, metavar="S",
+                   help="seconds after a slot's last capture before its unfinished requests fail")
+
+
+def _scenario(args: argparse.Namespace):
+    import dataclasses
+
+    from splitinfer.cli.options import scenario_from_args
+    from splitinfer.config import Scenario
+
+    net = args.net or DEFAULT_NET
+    base = dataclasses.replace(Scenario(net=net), **LAUNCH_DEFAULTS.get(net, {}))
+    if args.net is None:
+        args.net = net
+    scenario = scenario_from_args(args, base)
+    if args.clock:
+        scenario = dataclasses.replace(scenario, clock=args.clock)
+    return scenario
+
+
+def run(args: argparse.Namespace) -> int:
+    from devices.zconf import check_endpoint
+    from splitinfer.errors import UserError
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
+    from splitinfer.runtime.progress import RichProgress
+
+    scenario = _scenario(args)
+    if args.listen:
+        check_endpoint(args.listen)
+    if args.join_timeout <= 0 or (args.slot_timeout is not None and args.slot_timeout <= 0):
+        raise UserError("--join-timeout and --slot-timeout must be positive")
+    conf = LaunchConfig(scenario, planner=args.planner, images_dir=args.images, external=args.external,
+                        listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
+                        slot_timeout_s=args.slot_timeout)
+    progress = RichProgress(scenario.uavs, scenario.requests, [k.name for k in scenario.device_kinds()])
+
+    def on_term(*_):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        result = run_launch(conf, progress)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        progress.close()
+    if args.out:
+        try:
+            with open(args.out, "w") as fh:
+                json.dump(result.to_json(), fh, indent=1)
+        except OSError as exc:
+            raise UserError(f"cannot write {args.out}: {exc.strerror}") from None
+    print_summary(result)
+    return 0 if result.summary["failed"] == 0 else 1
+
+
+def print_summary(result) -> None:
+    from splitinfer.report import human_bytes, print_table
+
+    s = result.summary
+    sc = result.config["scenario"]
+    label = s["clock"]
+
+    def ms(v):
+        return "-" if v is None else f"{v * 1e3:.2f} ms"
+
+    def ratio(v):
+        return "-" if v is None else f"{v:.3f}"
+
+    rows = [
+        ["requests", f"{s['completed']} completed, {s['failed']} failed of {s['requests']}"],
+        [f"latency p50 ({label})", ms(s["measured_p50_s"])],
+        ["latency p50 (predicted)", ms(s["predicted_p50_s"])],
+        [f"latency p95 ({label})", ms(s["measured_p95_s"])],
+        ["latency p95 (predicted)", ms(s["predicted_p95_s"])],
+        [f"{label}/predicted: p50 ratio", ratio(s["ratio_p50"])],
+        [f"{label}/predicted: median per request", ratio(s["median_ratio"])],
+        ["shared bytes sent / received", f"{human_bytes(s['shared_bytes_sent'])} / {human_bytes(s['shared_bytes_received'])}"],
+        ["shared bytes (predicted)", human_bytes(s["shared_bytes_predicted"])],
+        ["logits equal to the unsplit model", f"{s['matches_reference']}/{s['completed']}"],
+        ["accuracy (labelled images)", "-" if s["accuracy"] is None else f"{s['accuracy']:.1%}"],
+        ["compute overruns (host slower than device)", f"{s['overruns']} layers, {s['overrun_s'] * 1e3:.1f} ms in all"],
+        ["late jobs / late transfers", f"{s['late_layers']} / {s['late_transfers']}"],
+        ["wall time (start-up)", f"{s['wall_s']:.1f} s ({s['startup_s']:.1f} s)"],
+    ]
+    for reason, n in s["failure_reasons"].items():
+        rows.append([f"failed x{n}", reason])
+    title = (f"splitinfer launch: {sc['net']}, {sc['uavs']} UAVs, {sc['grid']['rows']}x{sc['grid']['cols']} grid, "
+             f"planner {s['planner']}, preset {sc['preset']}, clock {sc['clock']} (figures {label}); {s['images']}")
+    print_table(title, ["", "value"], rows)

@@ -1,0 +1,41 @@
+"""Shared fixtures: real swarms of worker processes, started once per test module and always stopped."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def alive(pid: int) -> bool:
+    """True if ``pid`` is still a running (non-zombie) process."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split(") ", 1)[1][0] != "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
+def cli(*args: str, timeout: float = 120.0, **kw) -> subprocess.CompletedProcess:
+    """Run ``python -m splitinfer ARGS`` from the source tree and capture its output."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "COLUMNS": "160"}
+    return subprocess.run([sys.executable, "-m", "splitinfer", *args], capture_output=True, text=True,
+                          timeout=timeout, env=env, cwd=ROOT, **kw)
+
+
+@pytest.fixture(scope="module")
+def lenet_swarm_run():
+    """A 3-UAV LeNet swarm (worker subprocesses over Zenoh) running 2 slots; the run's result.
+
+    The random planner spreads layers over UAVs, so requests cross the radio several times.
+    """
+    from splitinfer.config import resolve_scenario
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
+
+    scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 3, "requests": 12, "slots": 2,
+                                                      "slot_s": 0.02, "seed": 3})
+    return run_launch(LaunchConfig(scenario, planner="random", join_timeout_s=90.0))
