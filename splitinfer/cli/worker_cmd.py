@@ -51,4 +51,9 @@ def run(args: argparse.Namespace) -> int:
     conf = WorkerConfig(args.uav_id, args.device, connect, listen, args.swarm,
                         None if args.memory_mib is None else int(args.memory_mib * (1 << 20)),
                         args.join_timeout, args.verbose)
-    return main(conf)
+    rc = main(conf)  # the Zenoh session is closed by now
+    if started_as_command:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)  # skip tearing down torch's modules: seconds, for nothing left to clean
+    return rc

@@ -87,13 +87,9 @@ class Coordinator:
 
         s, conf = self.s, self.conf
         t0 = time.monotonic()
-        self.hooks.phase("preparing the net, images and workload")
-        self.profile = net_profile(s.net)
-        self.images = image_set(s.net, s.seed, conf.images_dir)
-        self.workload = make_workload(s, len(self.images))
-        self.planner = make_planner(conf.planner, s)
         self.kinds = s.device_kinds()
-        specs = unit_specs(s.net)
+        self.planner = make_planner(conf.planner, s)  # an unknown planner fails before anything starts
+        self._weights_msg()  # so does a missing weights file
         listen = conf.listen or f"tcp/127.0.0.1:{free_tcp_port()}"
         hub = _local_endpoint(listen)
         with Swarm(conf.swarm, listen, s.uavs) as swarm:
@@ -102,6 +98,12 @@ class Coordinator:
                 for uav, kind in enumerate(self.kinds):
                     swarm.spawn(uav, kind.name, hub, conf.worker_args.get(uav, ()))
                     self.hooks.worker(uav, "starting", kind.name)
+            # while the workers import torch: the net, its costs, the images and the workload
+            self.hooks.phase("preparing the net, images and workload")
+            self.profile = net_profile(s.net)
+            self.images = image_set(s.net, s.seed, conf.images_dir)
+            self.workload = make_workload(s, len(self.images))
+            specs = unit_specs(s.net)
             self.hooks.phase(f"waiting for {s.uavs} UAV workers on {listen}"
                              + (" (start them with splitinfer worker)" if conf.external else ""))
             self._wait_hellos(t0 + conf.join_timeout_s)
