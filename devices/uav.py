@@ -214,6 +214,10 @@ class Uav:
         self._cpu_free = self._tx_free = 0.0
         torch.set_grad_enabled(False)
         self._prime()
+        import gc
+
+        gc.collect()
+        gc.freeze()  # start-up objects never need scanning again: fewer, shorter GC pauses mid-job
 
     def _prime(self) -> None:
         """Pay torch's one-time set-up (meta build, first conv / linear) before the first slot."""
