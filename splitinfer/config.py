@@ -43,10 +43,11 @@ DEVICE_KINDS = {
 }
 DEFAULT_DEVICE_MIX = ("rpi-560", "rpi-512", "rpi-256")
 
-#: Default slot length per net: long enough that the 5-UAV default swarm can take several
-#: requests per slot (capacity = sum e_i * slot / sum c_j: LeNet 37, AlexNet 6.7, VGG16 4.6), short
-#: enough that the compute cap (8b) binds and placement matters.
-NET_SLOT_S = {"lenet": 0.01, "alexnet": 2.0, "vgg16": 30.0}
+#: Default slot length per net. The default workload (20 requests over 5 slots, about 4 a slot)
+#: must fit the 5-UAV default swarm, whose capacity per slot is sum e_i * slot / sum c_j:
+#: LeNet 37, AlexNet 13.4, VGG16 9.3 requests; a single UAV's cap (8b) still binds (an rpi-560
+#: takes 3.1 AlexNet or 2.2 VGG16 requests a slot), so placement matters.
+NET_SLOT_S = {"lenet": 0.01, "alexnet": 4.0, "vgg16": 60.0}
 
 
 @dataclass(frozen=True)

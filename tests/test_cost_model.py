@@ -150,6 +150,6 @@ def test_scenario_presets_and_overrides():
     paper = resolve_scenario("paper")
     assert paper.channel.bandwidth_hz == 1e3 and paper.clock == "virtual"
     s = resolve_scenario(overrides={"net": "vgg16", "channel.bandwidth_hz": "5e6", "devices": "rpi-256,rpi-560"})
-    assert s.channel.bandwidth_hz == 5e6 and s.slot_s == 30.0
+    assert s.channel.bandwidth_hz == 5e6 and s.slot_s == 60.0
     assert [k.name for k in s.device_kinds()] == ["rpi-256", "rpi-560"] * 2 + ["rpi-256"]
-    assert Scenario(net="alexnet").slot_s == 2.0
+    assert Scenario(net="alexnet").slot_s == 4.0

@@ -1,7 +1,7 @@
 """``splitinfer launch``: start a swarm of emulated UAV workers and run a scenario on it.
 
 With no flags beyond ``--uavs`` it runs the default scenario: AlexNet on a 5x5 grid of 20 m
-cells with two hot cells and mixed Raspberry-Pi-class devices, 24 requests over 12 slots, which
+cells with two hot cells and mixed Raspberry-Pi-class devices, 24 requests over 6 slots of 4 s, which
 takes about a minute including start-up. Progress goes to stderr, the summary table to stdout,
 ``--out FILE`` writes every request's record as JSON.
 """
@@ -12,8 +12,8 @@ import json
 import signal
 
 #: Requests and slots per net when the user gives neither (each run: about a minute of wall time).
-LAUNCH_DEFAULTS = {"alexnet": {"requests": 24, "slots": 12}, "lenet": {"requests": 200, "slots": 20},
-                   "vgg16": {"requests": 4, "slots": 2}}
+LAUNCH_DEFAULTS = {"alexnet": {"requests": 24, "slots": 6}, "lenet": {"requests": 200, "slots": 20},
+                   "vgg16": {"requests": 3, "slots": 1}}
 DEFAULT_NET = "alexnet"
 
 
