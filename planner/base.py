@@ -25,6 +25,8 @@ PLANNERS = {
     "optimal": "planner.optimal:OptimalPlanner",
     "ppo": "planner.learned:PPOPlanner",
     "a2c": "planner.learned:A2CPlanner",
+    "ppo-raw": "planner.learned:PPORawPlanner",  # the policy's plan without the queue-aware polish
+    "a2c-raw": "planner.learned:A2CRawPlanner",
 }
 
 
@@ -70,3 +72,10 @@ def make_planner(name: str, scenario: Scenario, **kwargs) -> Planner:
             raise UserError(f"planner {name!r} is not available in this build") from None
         raise
     return getattr(module, cls_name)(scenario, **kwargs)
+
+
+def default_planner(scenario: Scenario) -> str:
+    """``"ppo"`` when a bundled PPO policy fits ``scenario`` (same signature), else ``"greedy"``."""
+    from planner.policy_io import find_bundled
+
+    return "ppo" if find_bundled("ppo", scenario) is not None else "greedy"

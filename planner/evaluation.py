@@ -3,7 +3,8 @@
 For each planner and seed: the scenario's workload is played slot by slot (:func:`run_planner`);
 per request the FIFO-queued latency the runtime is predicted to show (:func:`splitinfer.plan.evaluate`)
 and the paper's isolated latency; per slot constraint respect (:mod:`planner.metrics`), hot-cell
-coverage, shared bytes and decision time. The gap of each planner is its mean queued latency
+coverage, shared bytes and decision time (for the learned planners also the policy's time per
+layer decision and the polish's time per slot, reported apart). The gap of each planner is its mean queued latency
 against ``optimal``'s on the same seeds.
 """
 from __future__ import annotations
@@ -30,6 +31,7 @@ class PlannerStats:
     hot_ok: int = 0
     decision_s: list[float] = field(default_factory=list)
     per_layer_s: list[float] = field(default_factory=list)
+    polish_s: list[float] = field(default_factory=list)
     gaps_reported: list[float] = field(default_factory=list)
 
     def add(self, state, plan, cost) -> None:
@@ -44,6 +46,8 @@ class PlannerStats:
         n_layer = len(state.requests) * state.profile.n_layers
         if n_layer:
             self.per_layer_s.append(plan.info.get("per_layer_s", plan.decision_s / n_layer))
+        if "polish_s" in plan.info:
+            self.polish_s.append(plan.info["polish_s"])
         if "gap" in plan.info:
             self.gaps_reported.append(plan.info["gap"])
 
@@ -63,6 +67,7 @@ class PlannerStats:
             "shared_bytes_per_request": self.shared / max(len(self.latencies), 1),
             "decision_ms_per_slot": 1e3 * float(np.mean(self.decision_s)),
             "decision_ms_per_layer": 1e3 * float(np.mean(self.per_layer_s)) if self.per_layer_s else 0.0,
+            "polish_ms_per_slot": 1e3 * float(np.mean(self.polish_s)) if self.polish_s else None,
             "reported_gap_max": max(self.gaps_reported) if self.gaps_reported else None,
         }
 

@@ -5,6 +5,14 @@ UAV, then one UAV per layer of every request, each chosen by the trained actor (
 of the 2x64 MLP, argmax over the actions the masks allow; :mod:`planner.policy_io`). The policy
 comes from ``policy=PATH`` (a run folder or ``.npz``) or from the bundled policies; one trained
 for another scenario is refused with a one-line error saying what differs.
+
+With ``polish=True`` (the default, ``ppo``/``a2c``) the policy's finished plan is then polished by
+the queue-aware local search that ``static`` and ``optimal`` also use (:func:`planner.search.polish`):
+positions kept, layers moved only where that lowers the slot's FIFO-queued total and keeps every
+cap, within ``polish_s`` (default :func:`default_polish_s`: a fifth of the slot, at most 0.5 s; the
+search usually converges well before it).
+``ppo-raw``/``a2c-raw`` serve the policy's own plan. ``info``: ``per_layer_s`` (the policy's time
+per decision, polish excluded), ``polish_s`` and ``polish_gain``.
 """
 from __future__ import annotations
 
@@ -16,15 +24,31 @@ from splitinfer.plan import SlotPlan, SwarmState
 
 from planner import policy_io
 from planner.base import Planner
+from planner.search import polish as polish_plan
 from planner.session import SlotSession
+
+POLISH_SHARE = 0.2  # of the slot length: the policy's own steps and the rest of the runtime keep the rest
+POLISH_MAX_S = 0.5
+
+
+def default_polish_s(slot_s: float) -> float:
+    """The polish deadline for a slot: a share of it, so planning never eats the slot."""
+    return min(POLISH_MAX_S, POLISH_SHARE * slot_s)
 
 
 class LearnedPlanner(Planner):
     algo = "ppo"
+    polish = True
 
-    def __init__(self, scenario, seed=None, policy: str | Path | None = None, masked: bool = True) -> None:
+    def __init__(self, scenario, seed=None, policy: str | Path | None = None, masked: bool = True,
+                 polish: bool | None = None, polish_s: float | None = None) -> None:
         super().__init__(scenario, seed)
         self.masked = masked
+        if polish is not None:
+            self.polish = polish
+        if polish_s is not None and not polish_s >= 0:
+            raise UserError(f"polish time must be >= 0 s, got {polish_s}")
+        self.polish_s = default_polish_s(scenario.slot_s) if polish_s is None else polish_s
         wanted = policy_io.signature(scenario)
         if policy is None:
             path = policy_io.POLICY_DIR / policy_io.bundled_name(self.algo, wanted)
@@ -52,6 +76,9 @@ class LearnedPlanner(Planner):
         steps = max(session.steps, 1)
         plan.info = {"per_layer_s": (time.perf_counter() - t0) / steps, "policy": self.path.name,
                      "steps_ok": session.step_ok, "steps": session.steps}
+        if self.polish:
+            plan, extra = polish_plan(state, plan, self.polish_s)
+            plan.info.update(extra)
         return plan
 
 
@@ -63,3 +90,15 @@ class PPOPlanner(LearnedPlanner):
 class A2CPlanner(LearnedPlanner):
     name = "a2c"
     algo = "a2c"
+
+
+class PPORawPlanner(PPOPlanner):
+    """The masked PPO policy's own plan, no polish."""
+
+    name = "ppo-raw"
+    polish = False
+
+
+class A2CRawPlanner(A2CPlanner):
+    name = "a2c-raw"
+    polish = False

@@ -4,7 +4,8 @@ The MILP in :mod:`planner.exact` is exact for the paper's isolated latency; the 
 latency also queues requests that share a UAV's compute or radio (:func:`splitinfer.latency.simulate`).
 :func:`improve` is a first-improvement local search on that queued objective: move one layer,
 move a request's tail (layers j..L) to one UAV, or a whole request to one UAV, keeping 8a-8b.
-:func:`enumerate_routes` is exhaustive for instances small enough to list.
+:func:`polish` applies it to a finished plan (positions kept) within a deadline, and says what it
+gained. :func:`enumerate_routes` is exhaustive for instances small enough to list.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import time
 from typing import Mapping
 
 from splitinfer.latency import Timed, simulate
-from splitinfer.plan import SwarmState, compute_use, memory_use, rate_fn
+from splitinfer.plan import SlotPlan, SwarmState, compute_use, memory_use, rate_fn
 
 
 class QueuedScorer:
@@ -74,6 +75,25 @@ def improve(scorer: QueuedScorer, routes: Mapping[int, tuple[int, ...]], deadlin
         if not improved:
             break
     return best, best_total
+
+
+def polish(state: SwarmState, plan: SlotPlan, deadline_s: float) -> tuple[SlotPlan, dict]:
+    """``plan`` improved by :func:`improve` at its own positions within ``deadline_s``.
+
+    Never worse on the queued total, and only feasible moves from a feasible plan; a plan that
+    already breaks a cap (unmasked policy) is returned unchanged rather than traded for another
+    violation. ``info``: ``polish_s`` (time spent) and ``polish_gain`` (share of the total saved).
+    """
+    if not state.requests or deadline_s <= 0:
+        return plan, {"polish_s": 0.0, "polish_gain": 0.0}
+    t0 = time.perf_counter()
+    scorer = QueuedScorer(state, plan.positions)
+    if not scorer.feasible(plan.routes):
+        return plan, {"polish_s": time.perf_counter() - t0, "polish_gain": 0.0, "polish_skipped": "infeasible"}
+    before = scorer.total(plan.routes)
+    routes, after = improve(scorer, plan.routes, deadline_s=deadline_s)
+    out = SlotPlan(dict(plan.positions), routes, info=dict(plan.info))
+    return out, {"polish_s": time.perf_counter() - t0, "polish_gain": (before - after) / before if before > 0 else 0.0}
 
 
 def count_routes(state: SwarmState) -> int:

@@ -145,8 +145,71 @@ def test_plan_command_prints_results_and_rejects_bad_planners(capsys):
 
     from splitinfer.cli import main
 
-    assert main(["plan", "--net", "lenet", "--planners", "greedy,random", "--runs", "1", "--json"]) == 0
+    assert main(["plan", "--net", "lenet", "--planners", "ppo,ppo-raw,greedy,random", "--runs", "1", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert [r["planner"] for r in doc["results"]] == ["greedy", "random"]
+    assert [r["planner"] for r in doc["results"]] == ["ppo", "ppo-raw", "greedy", "random"]
     assert all(r["respect_requests"] == 1.0 for r in doc["results"])
+    by = {r["planner"]: r for r in doc["results"]}
+    assert by["ppo"]["polish_ms_per_slot"] > 0 and by["ppo-raw"]["polish_ms_per_slot"] is None
+    assert by["ppo"]["mean_s"] <= by["ppo-raw"]["mean_s"] * (1 + 1e-12)
     assert main(["plan", "--net", "lenet", "--planners", "nope"]) == 2
+
+
+def _total(state, plan):
+    return sum(r.predicted_s for r in evaluate(state, plan).requests.values())
+
+
+def test_polish_never_worsens_a_plan_and_never_breaks_a_cap_that_held():
+    from planner.search import polish
+
+    s = resolve_scenario(overrides={"net": "alexnet"})
+    rng = np.random.default_rng(3)
+    gains = []
+    for k in range(6):
+        state = sample_slot(s, rng)
+        plan = make_planner("random", s, seed=k).plan(state)
+        assert violations(state, plan) == []
+        out, info = polish(state, plan, deadline_s=0.05)
+        assert out.positions == plan.positions
+        assert violations(state, out) == []
+        assert _total(state, out) <= _total(state, plan) * (1 + 1e-12)
+        assert info["polish_gain"] == pytest.approx(1 - _total(state, out) / _total(state, plan), abs=1e-9)
+        gains.append(info["polish_gain"])
+    assert max(gains) > 0.05  # random placements leave plenty for the search to find
+
+
+def test_polish_leaves_a_plan_that_already_breaks_a_cap_alone():
+    from planner.search import polish
+
+    # one AlexNet slot too short for any single UAV: everything on UAV 0 breaks 8b
+    state = tiny_state("alexnet", n_uavs=3, requests=((0, 0.0), (1, 0.1)), slot_s=1.0)
+    plan = SlotPlan(state.positions(), {r.request_id: (0,) * state.profile.n_layers for r in state.requests})
+    assert violations(state, plan)
+    out, info = polish(state, plan, deadline_s=0.05)
+    assert out.routes == plan.routes and info["polish_skipped"] == "infeasible"
+
+
+def test_ppo_polish_is_an_option_and_raw_is_the_policys_own_plan():
+    s = resolve_scenario(overrides={"net": "lenet"})
+    rng = np.random.default_rng(11)
+    ppo, raw = make_planner("ppo", s), make_planner("ppo-raw", s)
+    off = make_planner("ppo", s, polish=False)
+    for _ in range(5):
+        state = sample_slot(s, rng)
+        a, b, c = ppo.plan(state), raw.plan(state), off.plan(state)
+        assert (a.planner, b.planner) == ("ppo", "ppo-raw")
+        assert b.positions == a.positions == c.positions and b.routes == c.routes  # same policy decisions
+        assert "polish_s" in a.info and "polish_s" not in b.info
+        assert 0 < b.info["per_layer_s"] < 1e-3
+        assert violations(state, a) == []
+        assert _total(state, a) <= _total(state, b) * (1 + 1e-12)
+    with pytest.raises(UserError, match="polish time"):
+        make_planner("ppo", s, polish_s=-1)
+
+
+def test_default_planner_is_ppo_only_where_a_bundled_policy_fits():
+    from planner.base import default_planner
+
+    assert default_planner(resolve_scenario(overrides={"net": "lenet"})) == "ppo"
+    assert default_planner(resolve_scenario(overrides={"net": "lenet", "uavs": 4})) == "greedy"
+    assert default_planner(resolve_scenario(overrides={"net": "lenet", "slot_s": 0.02})) == "greedy"

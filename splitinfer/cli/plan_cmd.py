@@ -6,7 +6,8 @@ import json
 
 from splitinfer.cli.options import add_scenario_options
 
-ALL = ["ppo", "a2c", "greedy", "random", "static", "optimal"]
+ALL = ["ppo", "ppo-raw", "a2c", "a2c-raw", "greedy", "random", "static", "optimal"]
+LEARNED = {"ppo": "ppo", "ppo-raw": "ppo", "a2c": "a2c", "a2c-raw": "a2c"}  # planner -> policy algo
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -17,6 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--runs", type=int, default=10, help="seeded runs (seeds SEED..SEED+RUNS-1)")
     p.add_argument("--policy", metavar="RUN_DIR|FILE.npz", help="policy for ppo (default: the bundled one)")
     p.add_argument("--a2c-policy", metavar="RUN_DIR|FILE.npz", help="policy for a2c (default: the bundled one)")
+    p.add_argument("--polish-ms", type=float, default=None,
+                   help="queue-aware polish deadline per slot for ppo/a2c (default: a fifth of the slot, at most 500 ms)")
     p.add_argument("--time-limit", type=float, default=10.0, help="MILP time limit per slot for optimal/static")
     p.add_argument("--out", metavar="FILE.json", help="also write the results here")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -40,13 +43,20 @@ def run(args: argparse.Namespace) -> int:
         if bad:
             raise UserError(f"unknown planner {bad[0]!r}; choose from {', '.join(ALL)}")
     else:
-        names = [n for n in ALL if n not in ("ppo", "a2c") or find_bundled(n, scenario)
-                 or (n == "ppo" and args.policy) or (n == "a2c" and args.a2c_policy)]
+        given = {"ppo": args.policy, "a2c": args.a2c_policy}
+        names = [n for n in ALL if n not in LEARNED or given[LEARNED[n]] or find_bundled(LEARNED[n], scenario)]
+    if args.polish_ms is not None and args.polish_ms < 0:
+        raise UserError("--polish-ms must be >= 0")
     kwargs = {"optimal": {"time_limit_s": args.time_limit}, "static": {"time_limit_s": args.time_limit}}
-    if args.policy:
-        kwargs["ppo"] = {"policy": args.policy}
-    if args.a2c_policy:
-        kwargs["a2c"] = {"policy": args.a2c_policy}
+    for name, algo in LEARNED.items():
+        kw = {}
+        if algo == "ppo" and args.policy:
+            kw["policy"] = args.policy
+        if algo == "a2c" and args.a2c_policy:
+            kw["policy"] = args.a2c_policy
+        if args.polish_ms is not None and not name.endswith("-raw"):
+            kw["polish_s"] = args.polish_ms / 1e3
+        kwargs[name] = kw
     seeds = list(range(scenario.seed, scenario.seed + args.runs))
 
     from rich.console import Console
@@ -73,8 +83,9 @@ def run(args: argparse.Namespace) -> int:
     rows = [[r["planner"], str(r["requests"]), f"{r['mean_s']:.4g}", f"{r['p95_s']:.4g}",
              f"{r['isolated_mean_s']:.4g}", pct(r["gap_to_optimal"]), pct(r["respect_steps"]),
              pct(r["respect_requests"]), pct(r["hot_coverage"]), f"{r['shared_bytes_per_request']:.0f}",
-             f"{r['decision_ms_per_slot']:.3g}", f"{r['decision_ms_per_layer']:.3g}"] for r in results]
+             f"{r['decision_ms_per_slot']:.3g}", f"{r['decision_ms_per_layer']:.3g}",
+             "-" if r["polish_ms_per_slot"] is None else f"{r['polish_ms_per_slot']:.3g}"] for r in results]
     print_table(f"{scenario.net}, {scenario.uavs} UAVs, {len(seeds)} runs x {scenario.slots} slots (queued latency, s)",
                 ["planner", "requests", "mean", "p95", "isolated", "gap to optimal", "steps ok", "requests ok",
-                 "hot covered", "shared B/req", "ms/slot", "ms/layer"], rows)
+                 "hot covered", "shared B/req", "ms/slot", "ms/layer", "polish ms/slot"], rows)
     return 0
