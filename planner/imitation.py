@@ -47,12 +47,12 @@ def replay(state: SwarmState, plan: SlotPlan):
     return out
 
 
-def collect(scenario, n_slots: int, seed: int, roster=None, progress=None):
+def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, search_s: float = 0.3):
     rng = np.random.default_rng([seed, 99])
     obs, masks, acts, rtg = [], [], [], []
     for k in range(n_slots):
         state = sample_slot(scenario, rng, roster=roster)
-        steps = replay(state, expert_plan(state))
+        steps = replay(state, expert_plan(state, search_s))
         g, ret = 0.0, []
         for *_, r in reversed(steps):
             g = r + 0.99 * g
