@@ -1,8 +1,9 @@
 """Warm start for the learned planners: behaviour cloning of a fast queue-aware expert.
 
-The expert plans a sampled slot the way ``optimal`` does minus the MILP (formation hill climb
-scored by greedy placement, then the queue-aware local search of :mod:`planner.search` from the
-greedy routes); its plan is replayed through a :class:`~planner.session.SlotSession` to record
+The expert plans a sampled slot the way ``optimal`` does, cheaper: a formation hill climb scored
+by greedy placement, then the queue-aware local search of :mod:`planner.search` from the greedy
+routes (``expert="search"``) or from both the greedy routes and the flow MILP's (``expert="milp"``,
+as ``static``/``optimal`` place, with a short MILP time limit; slower, better on VGG16); its plan is replayed through a :class:`~planner.session.SlotSession` to record
 (observation, mask, action, return-to-go) at every step. The policy's actor is fitted to the
 expert's actions (masked cross-entropy) and its critic to the returns, then PPO takes over
 from there (:func:`planner.training.train`), so the shipped policy is still an RL policy whose
@@ -21,7 +22,23 @@ from planner.search import QueuedScorer, improve
 from planner.session import SlotSession
 
 
-def expert_plan(state: SwarmState, search_s: float = 0.3) -> SlotPlan:
+class _MilpExpert(OptimalPlanner):
+    """``optimal``'s MILP + search on the best formation of a one-round hill climb."""
+
+    def _formations(self, state: SwarmState):
+        return super()._formations(state)[:1]
+
+
+EXPERTS = ("search", "milp")
+
+
+def expert_plan(state: SwarmState, search_s: float = 0.3, expert: str = "search",
+                milp_s: float = 1.0) -> SlotPlan:
+    if expert == "milp":
+        plan = _MilpExpert(state.scenario, formation_rounds=1, global_bound=False, time_limit_s=milp_s,
+                           search_s=search_s)._milp(state)
+        if plan.info.get("status") != "infeasible":
+            return plan
     finder = OptimalPlanner(state.scenario, formation_rounds=1, global_bound=False)
     _, pos = finder._formations(state)[0]
     scorer = QueuedScorer(state, pos)
@@ -47,12 +64,13 @@ def replay(state: SwarmState, plan: SlotPlan):
     return out
 
 
-def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, search_s: float = 0.3):
+def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, search_s: float = 0.3,
+            expert: str = "search"):
     rng = np.random.default_rng([seed, 99])
     obs, masks, acts, rtg = [], [], [], []
     for k in range(n_slots):
         state = sample_slot(scenario, rng, roster=roster)
-        steps = replay(state, expert_plan(state, search_s))
+        steps = replay(state, expert_plan(state, search_s, expert))
         g, ret = 0.0, []
         for *_, r in reversed(steps):
             g = r + 0.99 * g

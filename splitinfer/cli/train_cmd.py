@@ -21,6 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--lr", type=float, default=2.5e-4, help="learning rate")
     t.add_argument("--imitation-slots", type=int, default=600,
                    help="expert slots for the behaviour-cloning warm start (0 = pure RL)")
+    t.add_argument("--bc-epochs", type=int, default=30, help="behaviour-cloning epochs over the expert's steps")
+    t.add_argument("--expert", choices=["search", "milp"], default="search",
+                   help="imitation expert: greedy + queue-aware search, or also the flow MILP's placement (slower)")
     t.add_argument("--expert-search-s", type=float, default=0.3,
                    help="the imitation expert's queue-aware search per slot, seconds")
     t.add_argument("--roster", metavar="LO-HI", help="train over rosters of LO..HI UAVs (joins/leaves)")
@@ -45,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
         args.masked = False  # SB3's A2C has no masks: trained unmasked, served with masks
     if args.steps < 1:
         raise UserError("--steps must be >= 1")
+    if args.bc_epochs < 0:
+        raise UserError("--bc-epochs must be >= 0")
     if not args.expert_search_s >= 0:
         raise UserError("--expert-search-s must be >= 0")
     roster = None
@@ -62,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(scenario, algo=args.planner, masked=args.masked, env=env, steps=args.steps,
                       seed=scenario.seed, learning_rate=args.lr, imitation_slots=args.imitation_slots,
                       roster=roster, eval_episodes=args.eval_episodes, out=Path(args.out),
-                      expert_search_s=args.expert_search_s)
+                      expert_search_s=args.expert_search_s, bc_epochs=args.bc_epochs, expert=args.expert)
     tag = f"{args.planner}-{'masked' if args.masked else 'unmasked'}-{env}"
     run_dir = Path(args.out) / f"{time.strftime('%Y%m%d-%H%M%S')}-{tag}-{scenario.net}-{scenario.uavs}uav-s{scenario.seed}"
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
