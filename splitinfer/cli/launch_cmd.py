@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import signal
+import sys
 
 #: Requests and slots per net when the user gives neither (each run: about a minute of wall time).
 LAUNCH_DEFAULTS = {"alexnet": {"requests": 24, "slots": 6}, "lenet": {"requests": 200, "slots": 20},
@@ -53,6 +54,7 @@ def _scenario(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from devices.zconf import check_endpoint
+    from planner.base import default_planner
     from splitinfer.errors import UserError
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.progress import RichProgress
@@ -62,7 +64,12 @@ def run(args: argparse.Namespace) -> int:
         check_endpoint(args.listen)
     if args.join_timeout <= 0 or (args.slot_timeout is not None and args.slot_timeout <= 0):
         raise UserError("--join-timeout and --slot-timeout must be positive")
-    conf = LaunchConfig(scenario, planner=args.planner, images_dir=args.images, external=args.external,
+    planner = args.planner or default_planner(scenario)
+    if args.planner is None:
+        print(f"splitinfer launch: planner {planner} "
+              + ("(a bundled policy fits this scenario)" if planner == "ppo" else
+                 "(no bundled ppo policy fits this scenario; pass --planner to choose)"), file=sys.stderr)
+    conf = LaunchConfig(scenario, planner=planner, images_dir=args.images, external=args.external,
                         listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
                         slot_timeout_s=args.slot_timeout)
     progress = RichProgress(scenario.uavs, scenario.requests, [k.name for k in scenario.device_kinds()])

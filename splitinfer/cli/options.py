@@ -96,8 +96,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     from planner.base import PLANNERS
 
     g = parser.add_argument_group("run")
-    g.add_argument("--planner", default="greedy", choices=list(PLANNERS),
-                   help="who decides positions and layer placement each slot (default greedy)")
+    g.add_argument("--planner", choices=list(PLANNERS),
+                   help="who decides positions and layer placement each slot (default: ppo where a "
+                        "bundled policy fits the scenario, else greedy)")
     g.add_argument("--images", metavar="DIR", help="capture these pictures (PNG/JPEG/BMP) instead of the built-in set")
     g.add_argument("--clock", choices=("real", "virtual"),
                    help="real: waits are slept; virtual: modeled waits are added up (the paper preset's default)")
