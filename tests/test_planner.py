@@ -130,7 +130,7 @@ def test_tiny_training_run_completes_and_its_policy_loads(tmp_path):
 def test_bundled_policies_fit_the_default_scenarios_and_refuse_others():
     from planner.policy_io import find_bundled
 
-    for net in ("lenet", "alexnet"):
+    for net in ("lenet", "alexnet", "vgg16"):
         s = resolve_scenario(overrides={"net": net})
         assert find_bundled("ppo", s) is not None
         make_planner("ppo", s)
