@@ -51,6 +51,20 @@ class _Queued:
     item: Any = field(compare=False)
 
 
+@dataclass
+class _Task:
+    """Untimed work for the compute thread itself (warm-up), not a request's job."""
+
+    fn: Callable[[], None]
+    done: threading.Event
+
+    def run(self) -> None:
+        try:
+            self.fn()
+        finally:
+            self.done.set()
+
+
 class ReadyQueue:
     """A blocking queue served in order of readiness (ties: arrival order), like the model's FIFO."""
 
@@ -249,20 +263,34 @@ class Uav:
         for j in [j for j in self.units if j not in hold]:
             del self.units[j]
         t0 = time.perf_counter()
+        fresh = {}
         for j in hold:
             if j not in self.units:
-                unit = build_unit(self.specs[j], self.net, self.seed, self.state, getattr(self, "state_source", ""))
-                self._warm_up(unit, j)
-                self.units[j] = unit
+                fresh[j] = build_unit(self.specs[j], self.net, self.seed, self.state, getattr(self, "state_source", ""))
+        self._warm_up(fresh)
+        self.units.update(fresh)
         self._cpu_free = self._tx_free = 0.0
         self.transport.send_up(encode_msg("slot_ready", ok=True, load_s=time.perf_counter() - t0, **reply))
 
-    def _warm_up(self, unit, j: int) -> None:
-        """One untimed pass, so torch's lazy first-call set-up is not charged to a request."""
+    def _warm_up(self, units: dict[int, Any], timeout_s: float = 30.0) -> None:
+        """Untimed passes of new layers *on the compute thread*, before the slot is confirmed.
+
+        torch's lazy first-call set-up is per thread too: warmed on the control thread, a
+        layer's first real job still ran up to 50x its modeled time and delayed every request
+        queued behind it.
+        """
         import torch
 
-        with torch.inference_mode():
-            unit(torch.zeros((1, *self.in_shapes[j])))
+        def passes() -> None:
+            with torch.inference_mode():
+                for _ in range(2):
+                    for j, unit in units.items():
+                        unit(torch.zeros((1, *self.in_shapes[j])))
+
+        if units:
+            done = threading.Event()
+            self._cpu.put(float("-inf"), _Task(passes, done))
+            done.wait(timeout_s)
 
     def capture(self, msg: dict, image: bytes | None) -> None:
         """The camera: this UAV takes the image, and the request starts here."""
@@ -325,6 +353,9 @@ class Uav:
             job = self._cpu.get()
             if job is None:
                 return
+            if isinstance(job, _Task):
+                job.run()
+                continue
             try:
                 self._run_job(job)
             except Exception as exc:  # a failing layer fails its request, never the worker
