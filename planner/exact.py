@@ -40,6 +40,27 @@ class ExactResult:
         return max(0.0, (self.objective - self.bound) / self.objective)
 
 
+def new_highs():
+    """A silent HiGHS instance. Its first construction in a process prints a banner straight to
+    file descriptor 1, before any option can be set, which corrupted ``splitinfer plan --json``;
+    so fd 1 points at /dev/null while it is built."""
+    import os
+    import sys
+
+    import highspy
+
+    sys.stdout.flush()
+    saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        h = highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+    h.setOptionValue("output_flag", False)
+    return h
+
 def edge_costs(state: SwarmState, positions: Mapping[int, int],
                rate: Callable[[int, int], float] | None = None):
     """Per-UAV compute seconds per layer and per-pair transfer seconds per layer boundary."""
@@ -129,8 +150,7 @@ def solve_placement(state: SwarmState, positions: Mapping[int, int], requests: S
                 for j in range(L):
                     row(-np.inf, 0.0, [y(r, j, a), z(j, a)], [1.0, -1.0])
 
-    h = highspy.Highs()
-    h.setOptionValue("output_flag", False)
+    h = new_highs()
     h.setOptionValue("time_limit", float(time_limit_s))
     h.setOptionValue("threads", 1)
     h.setOptionValue("mip_rel_gap", 1e-6)

@@ -77,3 +77,11 @@ def test_every_command_is_documented_in_the_readme():
     for name in registered:
         assert f"splitinfer {name}" in readme, f"README does not show 'splitinfer {name}'"
     assert set(registered) <= set(COMMANDS)
+
+
+def test_plan_json_stays_parseable_when_the_milp_solver_runs():
+    """HiGHS prints a banner on fd 1 at its first construction; --json output must not carry it."""
+    out = run_cli("plan", "--net", "lenet", "--uavs", "3", "--runs", "1", "--planners", "static,greedy", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert [r["planner"] for r in data["results"]] == ["static", "greedy"]
