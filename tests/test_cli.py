@@ -2,15 +2,19 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from splitinfer.cli import COMMANDS, build_parser
 
 
+ROOT = Path(__file__).parents[1]
+
+
 def run_cli(*args, timeout=120):
     return subprocess.run([sys.executable, "-m", "splitinfer", *args], capture_output=True, text=True,
-                          timeout=timeout)
+                          timeout=timeout, cwd=ROOT)
 
 
 def test_profile_json_has_exactly_the_documented_shape():
@@ -45,6 +49,10 @@ def test_profile_table_lists_every_layer_and_totals():
     (("scenario", "--config", "/no/such.toml"), "config file not found"),
     (("scenario", "--devices", "rpi-999"), "unknown device kind 'rpi-999'"),
     (("nonsense",), "invalid choice: 'nonsense'"),
+    (("launch", "--uavs", "5", "--net", "alexnet", "--policy", "planner/policies/ppo-lenet-5uav.npz"),
+     "was trained for another scenario: net 'lenet' (scenario has 'alexnet')"),
+    (("launch", "--uavs", "3", "--net", "lenet", "--planner", "ppo"), "no bundled ppo policy for lenet with 3 UAVs"),
+    (("launch", "--uavs", "3", "--planner", "greedy", "--policy", "x.npz"), "--policy is for --planner ppo or a2c"),
 ])
 def test_bad_input_is_one_line_on_stderr_and_nonzero(args, message):
     out = run_cli(*args)

@@ -64,12 +64,14 @@ def run(args: argparse.Namespace) -> int:
         check_endpoint(args.listen)
     if args.join_timeout <= 0 or (args.slot_timeout is not None and args.slot_timeout <= 0):
         raise UserError("--join-timeout and --slot-timeout must be positive")
-    planner = args.planner or default_planner(scenario)
-    if args.planner is None:
+    planner = args.planner or ("ppo" if args.policy else default_planner(scenario))
+    if args.policy and planner not in ("ppo", "a2c"):
+        raise UserError(f"--policy is for --planner ppo or a2c, not {planner}")
+    if args.planner is None and not args.policy:
         print(f"splitinfer launch: planner {planner} "
               + ("(a bundled policy fits this scenario)" if planner == "ppo" else
                  "(no bundled ppo policy fits this scenario; pass --planner to choose)"), file=sys.stderr)
-    conf = LaunchConfig(scenario, planner=planner, images_dir=args.images, external=args.external,
+    conf = LaunchConfig(scenario, planner=planner, policy=args.policy, images_dir=args.images, external=args.external,
                         listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
                         slot_timeout_s=args.slot_timeout)
     progress = RichProgress(scenario.uavs, scenario.requests, [k.name for k in scenario.device_kinds()])

@@ -99,6 +99,8 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--planner", choices=list(PLANNERS),
                    help="who decides positions and layer placement each slot (default: ppo where a "
                         "bundled policy fits the scenario, else greedy)")
+    g.add_argument("--policy", metavar="RUN_DIR|FILE.npz",
+                   help="trained policy for --planner ppo/a2c (default: the bundled one for the scenario)")
     g.add_argument("--images", metavar="DIR", help="capture these pictures (PNG/JPEG/BMP) instead of the built-in set")
     g.add_argument("--clock", choices=("real", "virtual"),
                    help="real: waits are slept; virtual: modeled waits are added up (the paper preset's default)")

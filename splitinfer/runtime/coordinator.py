@@ -39,6 +39,7 @@ class Hooks:
 class LaunchConfig:
     scenario: Scenario
     planner: str = "greedy"
+    policy: str | None = None  # a trained policy for the learned planners (None: bundled)
     images_dir: str | None = None
     external: bool = False  # workers are started elsewhere (``splitinfer worker``) and join
     listen: str | None = None  # the hub endpoint; None: tcp/127.0.0.1 on a free port
@@ -88,7 +89,8 @@ class Coordinator:
         s, conf = self.s, self.conf
         t0 = time.monotonic()
         self.kinds = s.device_kinds()
-        self.planner = make_planner(conf.planner, s)  # an unknown planner fails before anything starts
+        # an unknown planner, or a policy that does not fit, fails before anything starts
+        self.planner = make_planner(conf.planner, s, **({"policy": conf.policy} if conf.policy else {}))
         self._weights_msg()  # so does a missing weights file
         listen = conf.listen or f"tcp/127.0.0.1:{free_tcp_port()}"
         hub = _local_endpoint(listen)
