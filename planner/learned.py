@@ -9,8 +9,9 @@ for another scenario is refused with a one-line error saying what differs.
 With ``polish=True`` (the default, ``ppo``/``a2c``) the policy's finished plan is then polished by
 the queue-aware local search that ``static`` and ``optimal`` also use (:func:`planner.search.polish`):
 positions kept, layers moved only where that lowers the slot's FIFO-queued total and keeps every
-cap, within ``polish_s`` (default :func:`default_polish_s`: a fifth of the slot, at most 0.5 s; the
-search usually converges well before it).
+cap, within ``polish_s`` (default :func:`default_polish_s`: a fifth of the slot, at most 2 s,
+the budget ``static``'s search gets; on VGG16 a 0.5 s cap bound under load and made results
+depend on the machine).
 ``ppo-raw``/``a2c-raw`` serve the policy's own plan. ``info``: ``per_layer_s`` (the policy's time
 per decision, polish excluded), ``polish_s`` and ``polish_gain``.
 """
@@ -28,7 +29,7 @@ from planner.search import polish as polish_plan
 from planner.session import SlotSession
 
 POLISH_SHARE = 0.2  # of the slot length: the policy's own steps and the rest of the runtime keep the rest
-POLISH_MAX_S = 0.5
+POLISH_MAX_S = 2.0  # the same search budget static and optimal get (OptimalPlanner.search_s)
 
 
 def default_polish_s(slot_s: float) -> float:

@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", metavar="RUN_DIR|FILE.npz", help="policy for ppo (default: the bundled one)")
     p.add_argument("--a2c-policy", metavar="RUN_DIR|FILE.npz", help="policy for a2c (default: the bundled one)")
     p.add_argument("--polish-ms", type=float, default=None,
-                   help="queue-aware polish deadline per slot for ppo/a2c (default: a fifth of the slot, at most 500 ms)")
+                   help="queue-aware polish deadline per slot for ppo/a2c (default: a fifth of the slot, at most 2000 ms)")
     p.add_argument("--time-limit", type=float, default=10.0, help="MILP time limit per slot for optimal/static")
     p.add_argument("--out", metavar="FILE.json", help="also write the results here")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")

@@ -1,0 +1,67 @@
+"""Constraint respect of planners as served, over many fresh random slots (episodes).
+
+Each episode is one random feasible slot of the scenario (hot cells, start cells, Poisson
+requests; planner.episodes.sample_slot), planned through the same interface the runtime calls,
+then checked step by step and request by request (planner.metrics.respect: one UAV per cell,
+reachable cells, hot cells covered, every layer on a UAV with memory and compute left).
+
+    python benchmarks/respect.py                          # ppo-raw on lenet, alexnet, vgg16, 1000 episodes
+    python benchmarks/respect.py --nets lenet --planners ppo-raw,greedy,random --episodes 2000
+
+``ppo-raw`` is the shipped masked policy deciding alone; the polished ``ppo`` keeps its
+positions and only takes moves that keep every cap, so it respects at least as much.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def measure(net: str, planner_name: str, episodes: int, seed: int) -> dict:
+    import numpy as np
+
+    from planner.base import make_planner
+    from planner.episodes import sample_slot
+    from planner.metrics import respect
+    from splitinfer.config import resolve_scenario
+
+    scenario = resolve_scenario(overrides={"net": net, "uavs": 5})
+    planner = make_planner(planner_name, scenario)
+    total, t0 = None, time.perf_counter()
+    for ep in range(episodes):
+        state = sample_slot(scenario, np.random.default_rng([seed, ep]))
+        r = respect(state, planner.plan(state))
+        total = r if total is None else total + r
+    return {"net": net, "planner": planner_name, "episodes": episodes, "requests": total.requests,
+            "respect_requests": total.requests_ok / max(total.requests, 1),
+            "respect_steps": total.steps_ok / max(total.steps, 1), "wall_s": time.perf_counter() - t0}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--nets", default="lenet,alexnet,vgg16")
+    p.add_argument("--planners", default="ppo-raw")
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=20_000)
+    p.add_argument("--out", metavar="FILE.json")
+    args = p.parse_args(argv)
+    rows = []
+    for net in args.nets.split(","):
+        for name in args.planners.split(","):
+            row = measure(net.strip(), name.strip(), args.episodes, args.seed)
+            rows.append(row)
+            print(f"{row['net']:8} {row['planner']:8} {row['episodes']} episodes, {row['requests']} requests: "
+                  f"respect per request {row['respect_requests']:.2%}, per step {row['respect_steps']:.2%} "
+                  f"({row['wall_s']:.0f} s)", flush=True)
+    if args.out:
+        Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
