@@ -55,11 +55,17 @@ def _scenario(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     from devices.zconf import check_endpoint
     from planner.base import default_planner
+    from splitinfer.cli.options import writable_path
     from splitinfer.errors import UserError
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.progress import RichProgress
 
     scenario = _scenario(args)
+    writable_path(args.out)
+    if scenario.weights:  # on this host; workers on other hosts check their own copy
+        from splitinfer.nets import validate_weights
+
+        validate_weights(scenario.net, scenario.weights)
     if args.listen:
         check_endpoint(args.listen)
     if args.join_timeout <= 0 or (args.slot_timeout is not None and args.slot_timeout <= 0):

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 from splitinfer.config import DEVICE_KINDS, PRESETS, Scenario, parse_set_args, resolve_scenario
@@ -80,11 +81,22 @@ def _with_poisson_count(s: Scenario, rate: float) -> Scenario:
 
     import numpy as np
 
-    if rate < 0:
-        raise UserError(f"--rate must be >= 0, got {rate}")
     mean = rate * s.uavs * s.slots * s.slot_s
+    if not (rate >= 0 and math.isfinite(mean) and mean < 1e7):
+        raise UserError(f"--rate must be >= 0 and give fewer than 10 million requests, got {rate}")
     count = int(np.random.default_rng([s.seed, 7]).poisson(mean))
     return dataclasses.replace(s, requests=count)
+
+
+def writable_path(path: str | None, flag: str = "--out") -> None:
+    """Fail before the work, not after it, when results could not be written."""
+    import os
+
+    if path is None:
+        return
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder) or not os.access(folder, os.W_OK) or os.path.isdir(path):
+        raise UserError(f"{flag}: cannot write {path}")
 
 
 def add_output_options(parser: argparse.ArgumentParser) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from splitinfer.cli.options import add_scenario_options
+from splitinfer.cli.options import add_scenario_options, writable_path
 
 ALL = ["ppo", "ppo-raw", "a2c", "a2c-raw", "greedy", "random", "static", "optimal"]
 LEARNED = {"ppo": "ppo", "ppo-raw": "ppo", "a2c": "a2c", "a2c-raw": "a2c"}  # planner -> policy algo
@@ -35,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
     from planner.policy_io import find_bundled
 
     scenario = scenario_from_args(args)
+    writable_path(args.out)
     if args.runs < 1:
         raise UserError("--runs must be >= 1")
     if args.planners:
