@@ -51,6 +51,10 @@ class _Queued:
     item: Any = field(compare=False)
 
 
+#: A transfer whose last chunk is ready to leave later than this past its modeled end is late.
+LATE_TOLERANCE_S = 0.0005
+
+
 @dataclass
 class _Task:
     """Untimed work for the compute thread itself (warm-up), not a request's job."""
@@ -460,7 +464,13 @@ class Uav:
             # byte b can have crossed the emulated radio no earlier than start + 8 b / rho
             self.clock.wait_until(start + 8.0 * b / rate)
             if n == len(bounds) - 1:
-                late = (not self.clock.virtual) and self.clock.now() > end + 0.002
+                # As compute does: a transfer whose last byte leaves after its modeled end is
+                # late, and the radio's timeline slips to the real end, so the next transfer is
+                # still paced at rho from there instead of catching up faster than the link.
+                now = self.clock.now()
+                late = (not self.clock.virtual) and now > end + LATE_TOLERANCE_S
+                if late:
+                    end = now
                 self.counters.late_transfers += late
                 hop = {"k": "tx", "from": self.uav_id, "to": dest, "layer": h.layer, "bytes_sent": sent + (b - a),
                        "rho_bps": rate, "start": start, "end": end}

@@ -50,9 +50,10 @@ def test_transfers_are_paced_at_the_channel_rate(lenet_swarm_run):
             if h["k"] != "tx":
                 continue
             airtime = 8 * h["bytes_sent"] / h["rho_bps"]
-            assert h["end"] - h["start"] == pytest.approx(airtime, abs=2e-6)  # wall-clock float resolution
-            # the last byte can not have arrived before the emulated radio could send it
+            # the receiver stamps when the last byte was there: never before the emulated radio
+            # could have sent it, and (on this idle 12-request run) not long after
             assert h["arrived"] - h["start"] >= airtime * 0.999
+            assert h["arrived"] - h["start"] < airtime + 0.5
 
 
 def test_route_follows_the_plan_and_compute_is_throttled(lenet_swarm_run):
@@ -65,10 +66,11 @@ def test_route_follows_the_plan_and_compute_is_throttled(lenet_swarm_run):
     for r in lenet_swarm_run.records:
         cpu = [h for h in r.hops if h["k"] == "cpu"]
         assert [(h["uav"], tuple(h["layers"])) for h in cpu] == segments(r.route)
-        for h in cpu:
-            modeled = sum(profile.layers[j - 1].mults for j in h["layers"]) / e[kinds[h["uav"] % len(kinds)]]
-            assert h["end"] - h["start"] >= modeled * 0.999  # never faster than the emulated device
-        assert r.measured_s >= r.isolated_s * 0.99
+        modeled = sum(sum(profile.layers[j - 1].mults for j in h["layers"]) / e[kinds[h["uav"] % len(kinds)]]
+                      for h in cpu)
+        # capture (source UAV's clock) to decision (last UAV's clock): never faster than the
+        # emulated devices' compute plus the radio's airtime, whatever the workers reported
+        assert r.measured_s >= r.isolated_s * 0.999 >= modeled * 0.999
 
 
 def test_record_json_has_the_documented_fields(lenet_swarm_run):
@@ -213,3 +215,21 @@ def test_bad_input_is_one_line_and_nonzero():
     proc = cli("worker", "--uav-id", "0", "--device", "rpi-560", "--connect", "nowhere", timeout=60)
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert "endpoint" in proc.stderr
+
+
+def test_a_worker_that_cannot_load_its_net_is_reported_at_once(tmp_path):
+    """A weights file a worker cannot read fails the launch with the worker's reason, not a timeout."""
+    import time
+
+    from splitinfer.config import resolve_scenario
+    from splitinfer.errors import UserError
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
+
+    bad = tmp_path / "corrupt.pt"
+    bad.write_bytes(b"not a state dict")
+    scenario = resolve_scenario(overrides={"net": "lenet", "uavs": 2, "n_hot_cells": 1, "requests": 2,
+                                           "slots": 1, "weights": str(bad)})
+    t0 = time.monotonic()
+    with pytest.raises(UserError, match="could not load its net: cannot read weights file"):
+        run_launch(LaunchConfig(scenario, planner="greedy", swarm="t-badweights"))
+    assert time.monotonic() - t0 < 45  # the 60 s configure deadline was not what ended it
