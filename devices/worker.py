@@ -77,11 +77,17 @@ def main(conf: WorkerConfig) -> int:
                     sample = ctl_sub.recv()
                 except zenoh.ZError:
                     return  # session closed
+                msg = None
                 try:
                     msg = decode_msg(sample.attachment.to_bytes() if sample.attachment else b"")
                     payload = sample.payload.to_bytes()
                     if msg["type"] == "configure":
-                        uav.configure(msg)
+                        try:
+                            uav.configure(msg)
+                        except Exception as exc:  # e.g. a weights file missing on this host: say so now
+                            transport.send_up(encode_msg("configured", uav=conf.uav_id, ok=False, pid=os.getpid(),
+                                                         reason=f"UAV {conf.uav_id} could not load its net: {exc}"))
+                            continue
                         missing = transport.connect_peers(msg["roster"], float(msg.get("match_timeout_s", 20)))
                         transport.send_up(encode_msg("configured", uav=conf.uav_id, ok=not missing,
                                                      unmatched=missing, pid=os.getpid()))
@@ -91,6 +97,9 @@ def main(conf: WorkerConfig) -> int:
                         uav.on_ctl(msg, payload)
                 except WireError as exc:
                     log(f"bad control message: {exc}")
+                    if msg and msg.get("type") == "capture" and "request" in msg:  # fail it now, not at timeout
+                        transport.send_up(encode_msg("failed", run=msg.get("run"), request=msg["request"],
+                                                     uav=conf.uav_id, reason=f"UAV {conf.uav_id} rejected the capture: {exc}"))
                 except Exception as exc:  # report, keep serving
                     import traceback
 

@@ -187,6 +187,9 @@ class Coordinator:
             self.swarm.send(uav, msg)
         self._pump_until(lambda: len(self.configured) >= s.uavs, deadline)
         bad = {u: c for u, c in self.configured.items() if not c.get("ok")}
+        reasons = [c["reason"] for c in bad.values() if c.get("reason")]
+        if reasons:
+            raise UserError(reasons[0])
         if len(self.configured) < s.uavs or bad:
             missing = sorted(set(range(s.uavs)) - set(self.configured))
             raise UserError(f"swarm did not form: UAVs {missing or sorted(bad)} could not reach every peer"
