@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from splitinfer.channel import transfer_s
 from splitinfer.config import Scenario, resolve_scenario
 from splitinfer.plan import SlotPlan, evaluate
 
@@ -245,9 +246,9 @@ class PaperEnv(gym.Env):
                 cons3 = self.look.ok(u)
                 self.chosen = u
                 holder = route[-1] if route else req.source
-                lat = self.state.profile.layers[j - 1].mults / self.e[u]
-                if holder != u:
-                    lat += 8.0 * self.state.profile.in_bytes(j) / self._rate(holder, u)
+                lat = self.state.profile.layers[j - 1].mults / self.e[u]  # c_j / e_i (eq. 10)
+                if holder != u:  # K_{j-1} / rho (eqs. 9, 11)
+                    lat += transfer_s(self.state.profile.in_bytes(j), self._rate(holder, u))
                 reward -= lat / self.scale
         last = i == len(self.ids) - 1
         if last and self.chosen is None:

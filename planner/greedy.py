@@ -3,8 +3,9 @@
 Paths are static (every UAV stays in its cell, so hot cells stay covered), requests are served
 one by one in arrival order, and each layer goes to the UAV that finishes it soonest among those
 with memory and compute left for it. "Soonest" counts the transfer from the UAV holding the
-activation and the time the candidate is already busy with earlier requests of the slot: the
-same FIFO model :func:`splitinfer.latency.simulate` uses, so the choice is the runtime's latency.
+activation and the time the candidate is already busy with earlier requests of the slot: a
+list-scheduling estimate of the FIFO queues (requests taken in arrival order), built from the
+same costs; the plan's predicted latency still comes from :func:`splitinfer.plan.evaluate`.
 """
 from __future__ import annotations
 

@@ -152,13 +152,16 @@ def violations(state: SwarmState, plan: SlotPlan) -> list[str]:
         for u in state.uavs:
             if grid.moves(u.cell, pos[u.uav_id]) > limit:
                 out.append(f"UAV {u.uav_id} moves more than {limit} cells")
+    bad_routes = False
     for req in state.requests:
         route = plan.routes.get(req.request_id)
         if route is None:
             out.append(f"request {req.request_id} has no route (8c)")
+            bad_routes = True
         elif len(route) != state.profile.n_layers or any(u not in ids for u in route):
             out.append(f"request {req.request_id}: route {route} is not one roster UAV per layer (8c)")
-    if out:
+            bad_routes = True
+    if bad_routes:  # resources cannot be counted on routes that do not exist
         return out
     for uav, used in memory_use(state, plan.routes).items():
         if used > state.kind(uav).memory_bytes:

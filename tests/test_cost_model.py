@@ -124,6 +124,9 @@ def test_violations_name_each_broken_constraint():
     state = SwarmState(state.scenario, state.profile, 0, (state.uavs[0], tiny, state.uavs[2]), state.hot_cells, state.requests)
     assert violations(state, SlotPlan({0: 0, 1: 1, 2: 2}, {0: (0, 0, 0, 0, 1)})) == []
     assert "(8a)" in violations(state, SlotPlan({0: 0, 1: 1, 2: 2}, {0: (0, 0, 0, 1, 1)}))[0]
+    # a misplaced formation does not hide a resource violation
+    both = violations(state, SlotPlan({0: 0, 1: 0, 2: 2}, {0: (0, 0, 0, 1, 1)}))
+    assert both[0] == "two UAVs share a cell (8g)" and "(8a)" in both[1]
 
 
 def test_memory_modes_resident_versus_per_request():
