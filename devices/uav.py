@@ -464,16 +464,15 @@ class Uav:
             # byte b can have crossed the emulated radio no earlier than start + 8 b / rho
             self.clock.wait_until(start + 8.0 * b / rate)
             if n == len(bounds) - 1:
-                # As compute does: a transfer whose last byte leaves after its modeled end is
-                # late, and the radio's timeline slips to the real end, so the next transfer is
-                # still paced at rho from there instead of catching up faster than the link.
-                now = self.clock.now()
-                late = (not self.clock.virtual) and now > end + LATE_TOLERANCE_S
-                if late:
-                    end = now
+                # The emulated radio's timeline is the reference: bytes are released on it, and a
+                # radio that fell behind it (the host did not schedule this thread in time) catches
+                # up and is counted late, so host jitter is not added to the link. The record says
+                # when the last byte really left, so a catch-up is visible, never hidden.
+                left = self.clock.now()
+                late = (not self.clock.virtual) and left > end + LATE_TOLERANCE_S
                 self.counters.late_transfers += late
                 hop = {"k": "tx", "from": self.uav_id, "to": dest, "layer": h.layer, "bytes_sent": sent + (b - a),
-                       "rho_bps": rate, "start": start, "end": end}
+                       "rho_bps": rate, "start": start, "end": end, "left": left, "late": bool(late)}
                 att = h.chunk(a, ready_t=end, sent_bytes=sent + (b - a), hops=tuple(tr.hops + [hop]))
             else:
                 att = h.chunk(a)

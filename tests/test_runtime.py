@@ -52,6 +52,8 @@ def test_transfers_are_paced_at_the_channel_rate(lenet_swarm_run):
             airtime = 8 * h["bytes_sent"] / h["rho_bps"]
             # the receiver stamps when the last byte was there: never before the emulated radio
             # could have sent it, and (on this idle 12-request run) not long after
+            assert h["end"] - h["start"] == pytest.approx(airtime, abs=2e-6)
+            assert h["left"] >= h["end"] - 1e-3 and h["late"] == (h["left"] > h["end"] + 5e-4)
             assert h["arrived"] - h["start"] >= airtime * 0.999
             assert h["arrived"] - h["start"] < airtime + 0.5
 
