@@ -9,7 +9,7 @@ same costs; the plan's predicted latency still comes from :func:`splitinfer.plan
 """
 from __future__ import annotations
 
-from splitinfer.channel import transfer_s
+from splitinfer.latency import QueueTracker
 from splitinfer.plan import SlotPlan, SwarmState, rate_fn
 
 from planner.base import Planner
@@ -28,30 +28,16 @@ def greedy_routes(state: SwarmState, positions: dict[int, int]) -> dict[int, tup
     """Earliest-finish list scheduling of every request, layer by layer, within resource caps."""
     rates = rate_fn(state, positions)
     e = state.mults_per_s()
-    profile = state.profile
     ledger = Ledger(state)
-    cpu_free = {u: 0.0 for u in state.uav_ids}
-    tx_free = {u: 0.0 for u in state.uav_ids}
+    queues = QueueTracker(state.profile, state.uav_ids)
     routes: dict[int, tuple[int, ...]] = {}
     for req in sorted(state.requests, key=lambda r: (r.offset_s, r.request_id)):
         holder, ready, route = req.source, req.offset_s, []
-        for j, layer in enumerate(profile.layers, start=1):
-            best = None
-            for u in ledger.candidates(j, profile.n_layers - j):
-                if u == holder:
-                    arrive, tx_end = ready, None
-                else:
-                    tx_start = max(ready, tx_free[holder])
-                    arrive = tx_end = tx_start + transfer_s(profile.in_bytes(j), rates(holder, u))
-                finish = max(arrive, cpu_free[u]) + layer.mults / e[u]
-                if best is None or finish < best[0]:
-                    best = (finish, u, tx_end)
-            finish, u, tx_end = best
-            if tx_end is not None:
-                tx_free[holder] = tx_end
-            cpu_free[u] = finish
+        for j in range(1, state.profile.n_layers + 1):
+            u = min(ledger.candidates(j), key=lambda v: queues.finish(holder, ready, v, j, rates, e[v]))
+            ready = queues.place(holder, ready, u, j, rates, e[u])
             ledger.take(u, j)
             route.append(u)
-            holder, ready = u, finish
+            holder = u
         routes[req.request_id] = tuple(route)
     return routes

@@ -36,7 +36,7 @@ class Ledger:
         return (self.mem_cost(uav, j) <= self.mem_left[uav]
                 and self.profile.layers[j - 1].mults <= self.cpu_left[uav] * _EPS)
 
-    def candidates(self, j: int, remaining_after: int = 0) -> list[int]:
+    def candidates(self, j: int) -> list[int]:
         """UAVs that can take layer j; all UAVs if none can (the plan will then show a violation)."""
         ok = [u for u in self.state.uav_ids if self.fits(u, j)]
         return ok or list(self.state.uav_ids)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from splitinfer.channel import transfer_s
+from splitinfer.latency import QueueTracker
 from splitinfer.plan import SlotPlan, SwarmState, evaluate, rate_fn
 
 from planner.formation import allowed_cells
@@ -60,8 +61,7 @@ class SlotSession:
         self.placed: dict[int, int] = {}
         self.routes: dict[int, list[int]] = {r.request_id: [] for r in self.reqs}
         self.look = Lookahead(state, len(self.reqs))
-        self.cpu_free = {u: 0.0 for u in self.ids}
-        self.tx_free = {u: 0.0 for u in self.ids}
+        self.queues = QueueTracker(self.profile, self.ids)
         self.approx_total = 0.0
         self.violations = 0
         self.steps = 0
@@ -174,15 +174,11 @@ class SlotSession:
             f[4] = look.mem_left[u] / self.state.kind(u).memory_bytes
             f[5] = j in look.resident[u]
             f[6] = mask[k]
-            if u == holder:
-                arrive, link = ready, 0.0
-            else:
-                link = transfer_s(n_in, self.rates(holder, u))
-                arrive = max(ready, self.tx_free[holder]) + link
-            start = max(arrive, self.cpu_free[u])
+            link = 0.0 if u == holder else transfer_s(n_in, self.rates(holder, u))
+            start = max(self.queues.arrival(holder, ready, u, j, self.rates), self.queues.cpu_free[u])
             f[7] = min((start + c_j / self.e[u] - ready) / self.scale, 10.0)
             f[8] = min((start + self._tail[j - 1] / self.e[u] - ready) / self.scale, 10.0)
-            f[9] = min(max(0.0, self.cpu_free[u] - ready) / self.scale, 10.0)
+            f[9] = min(max(0.0, self.queues.cpu_free[u] - ready) / self.scale, 10.0)
             f[10] = min(link / self.scale, 10.0)
         return obs
 
@@ -209,14 +205,7 @@ class SlotSession:
         if not ok and (self.masked or u is None):
             u = self.look.allowed()[0] if u is None or self.masked else u
         self.step_ok += ok
-        if u != holder:
-            tx_start = max(ready, self.tx_free[holder])
-            arrive = tx_start + transfer_s(self.profile.in_bytes(j), self.rates(holder, u))
-            self.tx_free[holder] = arrive
-        else:
-            arrive = ready
-        finish = max(arrive, self.cpu_free[u]) + self.profile.layers[j - 1].mults / self.e[u]
-        self.cpu_free[u] = finish
+        finish = self.queues.place(holder, ready, u, j, self.rates, self.e[u])
         self.look.take_next(u)
         self.routes[req.request_id].append(u)
         self._ready = finish

@@ -104,3 +104,36 @@ def simulate(profile: NetProfile, requests: Sequence[Timed], mults_per_s: Mappin
         free_at[stage.resource] = start + stage.duration_s
         heapq.heappush(heap, (start + stage.duration_s, order, rid, k + 1))
     return done
+
+
+class QueueTracker:
+    """The FIFO queues as a planner fills a slot one layer at a time.
+
+    A list-scheduling estimate of :func:`simulate` (requests are served in the order they are
+    placed), for planners that need the queues while they decide; a finished plan is still
+    scored by :func:`simulate` through :func:`splitinfer.plan.evaluate`.
+    """
+
+    def __init__(self, profile: NetProfile, uavs: Sequence[int]) -> None:
+        self.profile = profile
+        self.cpu_free = {u: 0.0 for u in uavs}
+        self.tx_free = {u: 0.0 for u in uavs}
+
+    def arrival(self, holder: int, ready: float, u: int, j: int, rate_bps: RateFn) -> float:
+        """When layer j's input, ready on ``holder`` at ``ready``, is on UAV ``u`` (eqs. 9, 11)."""
+        if u == holder:
+            return ready
+        return max(ready, self.tx_free[holder]) + transfer_s(self.profile.in_bytes(j), rate_bps(holder, u))
+
+    def finish(self, holder: int, ready: float, u: int, j: int, rate_bps: RateFn, mults_per_s: float) -> float:
+        """When UAV ``u`` would finish layer j, behind what it already has queued (eq. 10)."""
+        start = max(self.arrival(holder, ready, u, j, rate_bps), self.cpu_free[u])
+        return start + self.profile.layers[j - 1].mults / mults_per_s
+
+    def place(self, holder: int, ready: float, u: int, j: int, rate_bps: RateFn, mults_per_s: float) -> float:
+        """Put layer j on ``u``: the radio and the compute queue it uses are busy until then."""
+        arrive = self.arrival(holder, ready, u, j, rate_bps)
+        if u != holder:
+            self.tx_free[holder] = arrive
+        self.cpu_free[u] = max(arrive, self.cpu_free[u]) + self.profile.layers[j - 1].mults / mults_per_s
+        return self.cpu_free[u]

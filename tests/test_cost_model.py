@@ -156,3 +156,22 @@ def test_scenario_presets_and_overrides():
     assert s.channel.bandwidth_hz == 5e6 and s.slot_s == 60.0
     assert [k.name for k in s.device_kinds()] == ["rpi-256", "rpi-560"] * 2 + ["rpi-256"]
     assert Scenario(net="alexnet").slot_s == 4.0
+
+
+def test_queue_tracker_counts_each_transfer_once_and_queues_fifo():
+    from splitinfer.latency import QueueTracker
+
+    profile = net_profile("lenet")
+    q = QueueTracker(profile, [0, 1])
+    rate = lambda i, k: 1e8  # noqa: E731
+    tx = 8 * 12288 / 1e8  # K_0 over 100 Mbit/s
+    c1 = profile.layers[0].mults / 512e6
+    # layer 1 of a request captured on UAV 0 at t=0, placed on UAV 1: one transfer, then compute
+    assert q.finish(0, 0.0, 1, 1, rate, 512e6) == pytest.approx(tx + c1)
+    assert q.place(0, 0.0, 1, 1, rate, 512e6) == pytest.approx(tx + c1)
+    assert q.tx_free[0] == pytest.approx(tx) and q.cpu_free[1] == pytest.approx(tx + c1)
+    # a second request from UAV 0 at t=0 waits for the radio, then for UAV 1's compute
+    assert q.arrival(0, 0.0, 1, 1, rate) == pytest.approx(2 * tx)
+    assert q.place(0, 0.0, 1, 1, rate, 512e6) == pytest.approx(max(2 * tx, tx + c1) + c1)
+    # staying on the holder costs no transfer
+    assert q.arrival(1, 0.5, 1, 2, rate) == 0.5
