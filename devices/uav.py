@@ -182,18 +182,14 @@ class Uav:
     # --- control -------------------------------------------------------------------------------
 
     def on_ctl(self, msg: dict, payload: bytes | None) -> None:
-        kind = msg["type"]
-        if kind == "configure":
-            self.configure(msg)
-        elif kind == "slot":
+        kind = msg["type"]  # configure and stop are handled by the worker's control loop
+        if kind == "slot":
             self.enter_slot(msg)
         elif kind == "capture":
             self.capture(msg, payload)
         elif kind == "ack":
             with self._held_lock:
                 self.held.pop((msg["request"], msg["layer"]), None)
-        elif kind == "stop":
-            self.stop()
         else:
             raise WireError(f"unknown control message {kind!r}")
 
@@ -227,8 +223,7 @@ class Uav:
             self.state = read_state_dict(weights["path"])
             self.state_source = weights["path"]
         self.units = {}
-        self._param_bytes = {j: 4 * sum(p.numel() for p in s.build("meta").parameters())
-                             for j, s in self.specs.items()}
+        self._param_bytes = {int(j): int(b) for j, b in msg["weight_bytes"].items()}  # m_j, from the cost model
         self._cpu_free = self._tx_free = 0.0
         torch.set_grad_enabled(False)
         self._prime()

@@ -178,6 +178,7 @@ class Coordinator:
         msg = encode_msg(
             "configure", run=self.run_id, net=s.net, seed=s.seed, weights=self._weights_msg(), clock=s.clock,
             specs=[sp.to_json() for sp in specs], mults={str(l.index): l.mults for l in self.profile.layers},
+            weight_bytes={str(l.index): l.weight_bytes for l in self.profile.layers},
             in_shapes={str(l.index): list(self.profile.input_shape if l.index == 1 else
                                           self.profile.layers[l.index - 2].out_shape) for l in self.profile.layers},
             channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=list(range(s.uavs)),
