@@ -9,7 +9,6 @@ model the runtime's predictions use.
 from __future__ import annotations
 
 import importlib
-import importlib.util
 import time
 from abc import ABC, abstractmethod
 
@@ -49,15 +48,6 @@ class Planner(ABC):
     @abstractmethod
     def decide(self, state: SwarmState) -> SlotPlan:
         """Positions for this slot and a route (UAV per layer) for each of its requests."""
-
-
-def available_planners() -> list[str]:
-    out = []
-    for name, target in PLANNERS.items():
-        module_name = target.partition(":")[0]
-        if importlib.util.find_spec(module_name) is not None:
-            out.append(name)
-    return out
 
 
 def make_planner(name: str, scenario: Scenario, **kwargs) -> Planner:

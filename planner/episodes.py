@@ -7,7 +7,6 @@ optionally, a changed roster) for the gym environment and for evaluation over ma
 """
 from __future__ import annotations
 
-from dataclasses import replace
 
 import numpy as np
 
@@ -67,7 +66,3 @@ def sample_slot(scenario: Scenario, rng: np.random.Generator, max_requests: int 
         if not feasible or k == 1 or packable(state):
             return state
         k -= 1
-
-
-def with_roster(scenario: Scenario, uavs: int) -> Scenario:
-    return replace(scenario, uavs=uavs)

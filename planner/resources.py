@@ -119,10 +119,6 @@ class Lookahead(Ledger):
     def done(self) -> bool:
         return self.pos >= len(self.items)
 
-    @property
-    def next_layer(self) -> int:
-        return self.items[self.pos]
-
     def _fast_ok(self, u: int) -> bool:
         """Swap the next item onto ``u`` in the current witness and keep everything else."""
         j = self.items[self.pos]
