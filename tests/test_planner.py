@@ -11,7 +11,6 @@ from splitinfer.config import resolve_scenario
 from splitinfer.costs import net_profile
 from splitinfer.errors import UserError
 from splitinfer.plan import Request, SlotPlan, SwarmState, UavState, evaluate, violations
-from splitinfer.config import DEVICE_KINDS
 
 from planner.base import make_planner
 from planner.episodes import run_planner, sample_slot
