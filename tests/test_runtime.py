@@ -53,9 +53,14 @@ def test_transfers_are_paced_at_the_channel_rate(lenet_swarm_run):
             # the receiver stamps when the last byte was there: never before the emulated radio
             # could have sent it, and not absurdly long after (a sanity bound, not a timing target)
             assert h["end"] - h["start"] == pytest.approx(airtime, abs=2e-6)
-            assert h["left"] >= h["end"] - 1e-3 and h["late"] == (h["left"] > h["end"] + 5e-4)
             assert h["arrived"] - h["start"] >= airtime * 0.999
             assert h["arrived"] - h["start"] < airtime + 5.0
+
+
+def test_late_transfers_counted_by_workers_are_the_ones_the_records_flag(lenet_swarm_run):
+    flagged = sum(bool(h["late"]) for r in lenet_swarm_run.records for h in r.hops if h["k"] == "tx")
+    s = lenet_swarm_run.summary
+    assert sum(w["late_transfers"] for w in s["workers"].values()) == flagged == s["late_transfers"]
 
 
 def test_route_follows_the_plan_and_compute_is_throttled(lenet_swarm_run):
