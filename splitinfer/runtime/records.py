@@ -1,7 +1,6 @@
 """What a run measured: one record per request (completed or failed, never absent) and a summary."""
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 from typing import Iterable, Sequence
 
@@ -36,13 +35,10 @@ class RequestRecord:
 
 
 def percentile(values: Sequence[float], q: float) -> float | None:
-    """Linear-interpolated percentile (q in 0..100); None for no values."""
-    xs = sorted(values)
-    if not xs:
-        return None
-    pos = (len(xs) - 1) * q / 100.0
-    lo, hi = math.floor(pos), math.ceil(pos)
-    return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
+    """Linear-interpolated percentile (q in 0..100, numpy's definition); None for no values."""
+    import numpy as np
+
+    return float(np.percentile(values, q)) if len(values) else None
 
 
 def summarize(records: Iterable[RequestRecord], clock_label: str, worker_stats: dict[int, dict],
