@@ -77,34 +77,36 @@ class Swarm:
             self._threads.append(t)
         return self
 
-    def _up_loop(self) -> None:
+    def _drain(self, subscriber, to_event) -> None:
+        """Turn every sample of ``subscriber`` into an event until the session closes; samples
+        that are not ours (``to_event`` raises WireError) are dropped, never trusted."""
         import zenoh
 
         while True:
             try:
-                sample = self._up.recv()
+                sample = subscriber.recv()
             except zenoh.ZError:
                 return
             try:
-                msg = decode_msg(sample.attachment.to_bytes() if sample.attachment else b"")
+                self.events.put(to_event(sample))
             except WireError:
-                continue  # not ours: counted nowhere, never trusted
-            self.events.put(Event("up", int(msg.get("uav", -1)), msg, sample.payload.to_bytes()))
+                continue
+
+    def _up_loop(self) -> None:
+        def to_event(sample) -> Event:
+            msg = decode_msg(sample.attachment.to_bytes() if sample.attachment else b"")
+            return Event("up", int(msg.get("uav", -1)), msg, sample.payload.to_bytes())
+
+        self._drain(self._up, to_event)
 
     def _alive_loop(self) -> None:
         import zenoh
 
-        while True:
-            try:
-                sample = self._alive.recv()
-            except zenoh.ZError:
-                return
-            try:
-                uav = uav_from_key(str(sample.key_expr))
-            except WireError:
-                continue
+        def to_event(sample) -> Event:
             kind = "alive" if sample.kind == zenoh.SampleKind.PUT else "gone"
-            self.events.put(Event(kind, uav, {}))
+            return Event(kind, uav_from_key(str(sample.key_expr)), {})
+
+        self._drain(self._alive, to_event)
 
     def send(self, uav: int, message: bytes, payload: bytes = b"") -> None:
         with self._pub_lock:
