@@ -24,14 +24,17 @@ import numpy as np
 from splitinfer.channel import transfer_s
 from splitinfer.plan import Request, SwarmState, rate_fn
 
+from planner.budgets import MILP_NODES
+
 
 @dataclass
 class ExactResult:
     routes: dict[int, tuple[int, ...]] | None  # None: no feasible placement found
     objective: float  # sum of isolated latencies of ``routes`` (inf when none)
     bound: float  # proven lower bound on that sum
-    status: str  # "optimal", "time_limit", "infeasible"
+    status: str  # "optimal", "time_limit" (a node or time limit stopped it), "infeasible"
     seconds: float
+    nodes: int = 0
 
     @property
     def gap(self) -> float:
@@ -81,8 +84,14 @@ def edge_costs(state: SwarmState, positions: Mapping[int, int],
 
 def solve_placement(state: SwarmState, positions: Mapping[int, int], requests: Sequence[Request] | None = None,
                     time_limit_s: float = 10.0, rate: Callable[[int, int], float] | None = None,
-                    warm: Mapping[int, Sequence[int]] | None = None, relax: bool = False) -> ExactResult:
-    """Minimum total isolated latency over placements that respect 8a-8c at ``positions``."""
+                    warm: Mapping[int, Sequence[int]] | None = None, relax: bool = False,
+                    node_limit: int | None = MILP_NODES) -> ExactResult:
+    """Minimum total isolated latency over placements that respect 8a-8c at ``positions``.
+
+    ``node_limit`` (branch-and-bound nodes) is the budget that makes a seeded result the same on
+    every machine: HiGHS runs single-threaded, so it is deterministic up to the node limit;
+    ``time_limit_s`` is only a safety net that a default scenario should never reach.
+    """
     import highspy
 
     t0 = time.perf_counter()
@@ -154,6 +163,8 @@ def solve_placement(state: SwarmState, positions: Mapping[int, int], requests: S
     h.setOptionValue("time_limit", float(time_limit_s))
     h.setOptionValue("threads", 1)
     h.setOptionValue("mip_rel_gap", 1e-6)
+    if node_limit is not None:
+        h.setOptionValue("mip_max_nodes", int(node_limit))
     lp = highspy.HighsLp()
     lp.num_col_ = ncol
     lp.num_row_ = len(rows_lo)
@@ -207,7 +218,8 @@ def solve_placement(state: SwarmState, positions: Mapping[int, int], requests: S
         routes[req.request_id] = tuple(ids[int(np.argmax([col[y(r, j, a)] for a in range(n)]))] for j in range(L))
     obj = info.objective_function_value
     bound = info.mip_dual_bound if status != M.kOptimal else min(obj, info.mip_dual_bound)
-    return ExactResult(routes, obj, max(0.0, bound), "optimal" if status == M.kOptimal else "time_limit", seconds)
+    return ExactResult(routes, obj, max(0.0, bound), "optimal" if status == M.kOptimal else "time_limit", seconds,
+                       int(info.mip_node_count))
 
 
 def best_rate_fn(state: SwarmState) -> Callable[[int, int], float]:

@@ -3,7 +3,7 @@
 The expert plans a sampled slot the way ``optimal`` does, cheaper: a formation hill climb scored
 by greedy placement, then the queue-aware local search of :mod:`planner.search` from the greedy
 routes (``expert="search"``) or from both the greedy routes and the flow MILP's (``expert="milp"``,
-as ``static``/``optimal`` place, with a short MILP time limit; slower, better on VGG16); its plan is replayed through a :class:`~planner.session.SlotSession` to record
+as ``static``/``optimal`` place, with a small MILP node limit; slower, better on VGG16); its plan is replayed through a :class:`~planner.session.SlotSession` to record
 (observation, mask, action, return-to-go) at every step. The policy's actor is fitted to the
 expert's actions (masked cross-entropy) and its critic to the returns, then PPO takes over
 from there (:func:`planner.training.train`), so the shipped policy is still an RL policy whose
@@ -18,7 +18,7 @@ from splitinfer.plan import SlotPlan, SwarmState
 from planner.episodes import sample_slot
 from planner.greedy import greedy_routes
 from planner.optimal import OptimalPlanner
-from planner.search import QueuedScorer, improve
+from planner.search import SEARCH_MOVES, QueuedScorer, improve
 from planner.session import SlotSession
 
 
@@ -32,17 +32,17 @@ class _MilpExpert(OptimalPlanner):
 EXPERTS = ("search", "milp")
 
 
-def expert_plan(state: SwarmState, search_s: float = 0.3, expert: str = "search",
-                milp_s: float = 1.0) -> SlotPlan:
+def expert_plan(state: SwarmState, search_moves: int = SEARCH_MOVES, expert: str = "search",
+                milp_nodes: int = 50) -> SlotPlan:
     if expert == "milp":
-        plan = _MilpExpert(state.scenario, formation_rounds=1, global_bound=False, time_limit_s=milp_s,
-                           search_s=search_s)._milp(state)
+        plan = _MilpExpert(state.scenario, formation_rounds=1, global_bound=False, node_limit=milp_nodes,
+                           search_moves=search_moves)._milp(state)
         if plan.info.get("status") != "infeasible":
             return plan
     finder = OptimalPlanner(state.scenario, formation_rounds=1, global_bound=False)
     _, pos = finder._formations(state)[0]
     scorer = QueuedScorer(state, pos)
-    routes, _ = improve(scorer, greedy_routes(state, pos), deadline_s=search_s)
+    routes, _ = improve(scorer, greedy_routes(state, pos), moves=search_moves)
     if not scorer.feasible(routes):
         routes = greedy_routes(state, pos)
     return SlotPlan(pos, routes)
@@ -64,13 +64,13 @@ def replay(state: SwarmState, plan: SlotPlan):
     return out
 
 
-def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, search_s: float = 0.3,
+def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, search_moves: int = SEARCH_MOVES,
             expert: str = "search"):
     rng = np.random.default_rng([seed, 99])
     obs, masks, acts, rtg = [], [], [], []
     for k in range(n_slots):
         state = sample_slot(scenario, rng, roster=roster)
-        steps = replay(state, expert_plan(state, search_s, expert))
+        steps = replay(state, expert_plan(state, search_moves, expert))
         g, ret = 0.0, []
         for *_, r in reversed(steps):
             g = r + 0.99 * g

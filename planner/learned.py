@@ -9,9 +9,9 @@ for another scenario is refused with a one-line error saying what differs.
 With ``polish=True`` (the default, ``ppo``/``a2c``) the policy's finished plan is then polished by
 the queue-aware local search that ``static`` and ``optimal`` also use (:func:`planner.search.polish`):
 positions kept, layers moved only where that lowers the slot's FIFO-queued total and keeps every
-cap, within ``polish_s`` (default :func:`default_polish_s`: a fifth of the slot, at most 2 s,
-the budget ``static``'s search gets; on VGG16 a 0.5 s cap bound under load and made results
-depend on the machine).
+cap, within ``polish_moves`` evaluated moves (default :data:`planner.search.SEARCH_MOVES`, the
+budget every planner's search gets; a count, not seconds, so seeded results do not depend on
+the machine's load).
 ``ppo-raw``/``a2c-raw`` serve the policy's own plan. ``info``: ``per_layer_s`` (the policy's time
 per decision, polish excluded), ``polish_s`` and ``polish_gain``.
 """
@@ -25,31 +25,22 @@ from splitinfer.plan import SlotPlan, SwarmState
 
 from planner import policy_io
 from planner.base import Planner
-from planner.search import polish as polish_plan
+from planner.search import SEARCH_MOVES, polish as polish_plan
 from planner.session import SlotSession
-
-POLISH_SHARE = 0.2  # of the slot length: the policy's own steps and the rest of the runtime keep the rest
-POLISH_MAX_S = 2.0  # the same search budget static and optimal get (OptimalPlanner.search_s)
-
-
-def default_polish_s(slot_s: float) -> float:
-    """The polish deadline for a slot: a share of it, so planning never eats the slot."""
-    return min(POLISH_MAX_S, POLISH_SHARE * slot_s)
-
 
 class LearnedPlanner(Planner):
     algo = "ppo"
     polish = True
 
     def __init__(self, scenario, seed=None, policy: str | Path | None = None, masked: bool = True,
-                 polish: bool | None = None, polish_s: float | None = None) -> None:
+                 polish: bool | None = None, polish_moves: int = SEARCH_MOVES) -> None:
         super().__init__(scenario, seed)
         self.masked = masked
         if polish is not None:
             self.polish = polish
-        if polish_s is not None and not polish_s >= 0:
-            raise UserError(f"polish time must be >= 0 s, got {polish_s}")
-        self.polish_s = default_polish_s(scenario.slot_s) if polish_s is None else polish_s
+        if not (isinstance(polish_moves, int) and polish_moves >= 0):
+            raise UserError(f"the polish budget must be a whole number of moves >= 0, got {polish_moves}")
+        self.polish_moves = polish_moves
         wanted = policy_io.signature(scenario)
         if policy is None:
             path = policy_io.POLICY_DIR / policy_io.bundled_name(self.algo, wanted)
@@ -78,7 +69,7 @@ class LearnedPlanner(Planner):
         plan.info = {"per_layer_s": (time.perf_counter() - t0) / steps, "policy": self.path.name,
                      "steps_ok": session.step_ok, "steps": session.steps}
         if self.polish:
-            plan, extra = polish_plan(state, plan, self.polish_s)
+            plan, extra = polish_plan(state, plan, self.polish_moves)
             plan.info.update(extra)
         return plan
 

@@ -22,22 +22,24 @@ import math
 from splitinfer.plan import SlotPlan, SwarmState
 
 from planner.base import Planner
-from planner.exact import best_rate_fn, solve_placement
+from planner.exact import MILP_NODES, best_rate_fn, solve_placement
 from planner.formation import all_formations, compact_formation, legal, neighbours
 from planner.greedy import greedy_routes
-from planner.search import QueuedScorer, count_routes, enumerate_routes, improve
+from planner.search import SEARCH_MOVES, QueuedScorer, count_routes, enumerate_routes, improve
 
 
 class OptimalPlanner(Planner):
     name = "optimal"
 
-    def __init__(self, scenario, seed=None, time_limit_s: float = 10.0, enumerate_limit: int = 50_000,
-                 formation_rounds: int = 3, search_s: float = 2.0, global_bound: bool = True) -> None:
+    def __init__(self, scenario, seed=None, time_limit_s: float = 60.0, enumerate_limit: int = 50_000,
+                 formation_rounds: int = 3, search_moves: int = SEARCH_MOVES, global_bound: bool = True,
+                 node_limit: int = MILP_NODES) -> None:
         super().__init__(scenario, seed)
         self.time_limit_s = time_limit_s
+        self.node_limit = node_limit
         self.enumerate_limit = enumerate_limit
         self.formation_rounds = formation_rounds
-        self.search_s = search_s
+        self.search_moves = search_moves
         self.global_bound = global_bound
 
     def decide(self, state: SwarmState) -> SlotPlan:
@@ -103,12 +105,12 @@ class OptimalPlanner(Planner):
         for _, pos in self._formations(state):
             scorer = QueuedScorer(state, pos)
             warm = greedy_routes(state, pos)
-            exact = solve_placement(state, pos, time_limit_s=self.time_limit_s,
+            exact = solve_placement(state, pos, time_limit_s=self.time_limit_s, node_limit=self.node_limit,
                                     warm=warm if scorer.feasible(warm) else None)
             starts = [r for r in (exact.routes, warm) if r is not None]
             cand = []
             for routes in starts:
-                cand.append(improve(scorer, routes, deadline_s=self.search_s))
+                cand.append(improve(scorer, routes, moves=self.search_moves))
             routes, total = min(cand, key=lambda t: (not scorer.feasible(t[0]), t[1]))
             entry = (not scorer.feasible(routes), total, pos, routes, exact)
             if best is None or entry[:2] < best[:2]:
@@ -121,6 +123,7 @@ class OptimalPlanner(Planner):
                 "mean_s": mean, "bound_s": bound, "gap": (mean - bound) / mean if mean > 0 else 0.0,
                 "isolated_opt_s": exact.objective / n, "milp_gap": exact.gap, "milp_s": exact.seconds}
         if self.global_bound:
-            g = solve_placement(state, pos, time_limit_s=self.time_limit_s, rate=best_rate_fn(state))
+            g = solve_placement(state, pos, time_limit_s=self.time_limit_s, node_limit=self.node_limit,
+                                rate=best_rate_fn(state))
             info["global_bound_s"] = g.bound / n
         return SlotPlan(pos, routes, info=info)

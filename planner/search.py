@@ -4,8 +4,12 @@ The MILP in :mod:`planner.exact` is exact for the paper's isolated latency; the 
 latency also queues requests that share a UAV's compute or radio (:func:`splitinfer.latency.simulate`).
 :func:`improve` is a first-improvement local search on that queued objective: move any contiguous
 block of a request's layers (one layer, a tail, the whole request) to one UAV, keeping 8a-8b.
-:func:`polish` applies it to a finished plan (positions kept) within a deadline, and says what it
-gained. :func:`enumerate_routes` is exhaustive for instances small enough to list.
+:func:`polish` applies it to a finished plan (positions kept) and says what it gained.
+:func:`enumerate_routes` is exhaustive for instances small enough to list.
+
+The search's budget is a count of *evaluated moves* (candidates scored on the queued objective),
+never seconds, so a seeded plan is the same on any machine and under any load.
+:data:`SEARCH_MOVES` is the one budget every planner that searches gets per search.
 """
 from __future__ import annotations
 
@@ -15,6 +19,8 @@ from typing import Mapping
 
 from splitinfer.latency import Timed, simulate
 from splitinfer.plan import SlotPlan, SwarmState, compute_use, memory_use, rate_fn
+
+from planner.budgets import SEARCH_MOVES
 
 
 class QueuedScorer:
@@ -54,46 +60,51 @@ def _moves(routes: dict[int, tuple[int, ...]], ids: list[int], L: int):
                         yield rid, route[:i] + (u,) * (k - i + 1) + route[k + 1:]
 
 
-def improve(scorer: QueuedScorer, routes: Mapping[int, tuple[int, ...]], deadline_s: float = 2.0,
+def improve(scorer: QueuedScorer, routes: Mapping[int, tuple[int, ...]], moves: int = SEARCH_MOVES,
             max_passes: int = 20) -> tuple[dict[int, tuple[int, ...]], float]:
-    """First-improvement local search on the queued total; keeps feasibility if it starts feasible."""
+    """First-improvement local search on the queued total, at most ``moves`` evaluated moves.
+
+    A move is evaluated when it is scored (moves that would break a cap of a feasible start are
+    skipped unscored). Keeps feasibility if it starts feasible. Deterministic: no clock involved.
+    """
     best = dict(routes)
     best_total = scorer.total(best)
     keep_feasible = scorer.feasible(best)
     ids = list(scorer.state.uav_ids)
     L = scorer.state.profile.n_layers
-    end = time.perf_counter() + deadline_s
+    left = moves
     for _ in range(max_passes):
         improved = False
         for rid, route in _moves(best, ids, L):
+            if left <= 0:
+                return best, best_total
             cand = {**best, rid: route}
             if keep_feasible and not scorer.feasible(cand):
                 continue
             total = scorer.total(cand)
+            left -= 1
             if total < best_total - 1e-12:
                 best, best_total, improved = cand, total, True
-            if time.perf_counter() > end:
-                return best, best_total
         if not improved:
             break
     return best, best_total
 
 
-def polish(state: SwarmState, plan: SlotPlan, deadline_s: float) -> tuple[SlotPlan, dict]:
-    """``plan`` improved by :func:`improve` at its own positions within ``deadline_s``.
+def polish(state: SwarmState, plan: SlotPlan, moves: int = SEARCH_MOVES) -> tuple[SlotPlan, dict]:
+    """``plan`` improved by :func:`improve` at its own positions within ``moves`` evaluated moves.
 
     Never worse on the queued total, and only feasible moves from a feasible plan; a plan that
     already breaks a cap (unmasked policy) is returned unchanged rather than traded for another
     violation. ``info``: ``polish_s`` (time spent) and ``polish_gain`` (share of the total saved).
     """
-    if not state.requests or deadline_s <= 0:
+    if not state.requests or moves <= 0:
         return plan, {"polish_s": 0.0, "polish_gain": 0.0}
     t0 = time.perf_counter()
     scorer = QueuedScorer(state, plan.positions)
     if not scorer.feasible(plan.routes):
         return plan, {"polish_s": time.perf_counter() - t0, "polish_gain": 0.0, "polish_skipped": "infeasible"}
     before = scorer.total(plan.routes)
-    routes, after = improve(scorer, plan.routes, deadline_s=deadline_s)
+    routes, after = improve(scorer, plan.routes, moves=moves)
     out = SlotPlan(dict(plan.positions), routes, info=dict(plan.info))
     return out, {"polish_s": time.perf_counter() - t0, "polish_gain": (before - after) / before if before > 0 else 0.0}
 

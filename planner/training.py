@@ -21,6 +21,8 @@ import numpy as np
 
 from splitinfer.config import Scenario
 
+from planner.budgets import SEARCH_MOVES
+
 
 @dataclass
 class TrainConfig:
@@ -42,7 +44,7 @@ class TrainConfig:
     roster: tuple[int, int] | None = None  # train over rosters of lo..hi UAVs (joins/leaves)
     imitation_slots: int = 600  # expert slots for the behaviour-cloning warm start (0 = pure RL)
     bc_epochs: int = 30
-    expert_search_s: float = 0.3  # the expert's queue-aware search per slot (longer: better, slower)
+    expert_search_moves: int = SEARCH_MOVES  # the expert's queue-aware search per slot, evaluated moves (planner.search)
     expert: str = "search"  # "search" (greedy + search) or "milp" (also the flow MILP; planner.imitation)
     eval_episodes: int = 200
     out: Path = field(default_factory=lambda: Path("runs"))
@@ -121,7 +123,7 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
 
         data = collect(cfg.scenario, cfg.imitation_slots, cfg.seed, cfg.roster,
                        progress=(lambda k, n: progress(0, cfg.steps, f"expert slots {k}/{n}")) if progress else None,
-                       search_s=cfg.expert_search_s, expert=cfg.expert)
+                       search_moves=cfg.expert_search_moves, expert=cfg.expert)
         bc_accuracy = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed)
     bc_s = time.perf_counter() - t0
     model.learn(total_timesteps=cfg.steps, callback=_callback(curve, cfg.steps, progress))

@@ -75,7 +75,7 @@ def test_milp_equals_brute_force_on_the_papers_objective_with_binding_caps():
 def test_optimal_reports_bound_and_gap_when_time_limit_stops_it():
     s = resolve_scenario(overrides={"net": "vgg16"})
     state = sample_slot(s, np.random.default_rng(1), max_requests=4)
-    plan = make_planner("optimal", s, time_limit_s=0.05, formation_rounds=0, search_s=0.05).plan(state)
+    plan = make_planner("optimal", s, node_limit=1, formation_rounds=0, search_moves=50).plan(state)
     info = plan.info
     assert info["status"] in ("time_limit", "milp_optimal")
     assert 0.0 <= info["bound_s"] <= evaluate(state, plan).mean_s + 1e-9
@@ -88,7 +88,7 @@ def test_optimal_reports_bound_and_gap_when_time_limit_stops_it():
 def test_every_planner_gives_legal_plans_for_any_roster(name, net):
     s = resolve_scenario(overrides={"net": net})
     rng = np.random.default_rng(7)
-    kw = {"time_limit_s": 2.0, "search_s": 0.2} if name in ("static", "optimal") else {}
+    kw = {"node_limit": 50, "search_moves": 300} if name in ("static", "optimal") else {}
     planner = make_planner(name, s, **kw)
     for roster in (None, (3, 7)):  # default roster, then UAVs joined/left (ids not contiguous)
         state = sample_slot(s, rng, roster=roster)
@@ -168,7 +168,7 @@ def test_polish_never_worsens_a_plan_and_never_breaks_a_cap_that_held():
         state = sample_slot(s, rng)
         plan = make_planner("random", s, seed=k).plan(state)
         assert violations(state, plan) == []
-        out, info = polish(state, plan, deadline_s=0.05)
+        out, info = polish(state, plan, moves=300)
         assert out.positions == plan.positions
         assert violations(state, out) == []
         assert _total(state, out) <= _total(state, plan) * (1 + 1e-12)
@@ -184,7 +184,7 @@ def test_polish_leaves_a_plan_that_already_breaks_a_cap_alone():
     state = tiny_state("alexnet", n_uavs=3, requests=((0, 0.0), (1, 0.1)), slot_s=1.0)
     plan = SlotPlan(state.positions(), {r.request_id: (0,) * state.profile.n_layers for r in state.requests})
     assert violations(state, plan)
-    out, info = polish(state, plan, deadline_s=0.05)
+    out, info = polish(state, plan, moves=300)
     assert out.routes == plan.routes and info["polish_skipped"] == "infeasible"
 
 
@@ -202,8 +202,8 @@ def test_ppo_polish_is_an_option_and_raw_is_the_policys_own_plan():
         assert 0 < b.info["per_layer_s"] < 1e-3
         assert violations(state, a) == []
         assert _total(state, a) <= _total(state, b) * (1 + 1e-12)
-    with pytest.raises(UserError, match="polish time"):
-        make_planner("ppo", s, polish_s=-1)
+    with pytest.raises(UserError, match="polish budget"):
+        make_planner("ppo", s, polish_moves=-1)
 
 
 def test_default_planner_is_ppo_only_where_a_bundled_policy_fits():
@@ -212,3 +212,27 @@ def test_default_planner_is_ppo_only_where_a_bundled_policy_fits():
     assert default_planner(resolve_scenario(overrides={"net": "lenet"})) == "ppo"
     assert default_planner(resolve_scenario(overrides={"net": "lenet", "uavs": 4})) == "greedy"
     assert default_planner(resolve_scenario(overrides={"net": "lenet", "slot_s": 0.02})) == "greedy"
+
+
+TIMING_KEYS = {"decision_ms_per_slot", "decision_ms_per_layer", "polish_ms_per_slot"}
+
+
+def test_plan_command_gives_the_same_numbers_on_a_slow_machine(capsys, monkeypatch):
+    """Search budgets are counts: a clock running 1000x fast (a loaded machine) changes nothing
+    but the timing columns."""
+    import json
+    import time
+
+    from splitinfer.cli import main
+
+    argv = ["plan", "--net", "lenet", "--planners", "ppo,greedy,static,optimal", "--runs", "2", "--json"]
+
+    def numbers():
+        assert main(argv) == 0
+        doc = json.loads(capsys.readouterr().out)
+        return [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in doc["results"]]
+
+    first = numbers()
+    real = time.perf_counter
+    monkeypatch.setattr(time, "perf_counter", lambda: 1000.0 * real())
+    assert numbers() == first

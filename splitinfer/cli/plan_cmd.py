@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from planner.budgets import MILP_NODES, SEARCH_MOVES
 from splitinfer.cli.options import add_scenario_options, writable_path
 
 ALL = ["ppo", "ppo-raw", "a2c", "a2c-raw", "greedy", "random", "static", "optimal"]
@@ -18,9 +19,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--runs", type=int, default=10, help="seeded runs (seeds SEED..SEED+RUNS-1)")
     p.add_argument("--policy", metavar="RUN_DIR|FILE.npz", help="policy for ppo (default: the bundled one)")
     p.add_argument("--a2c-policy", metavar="RUN_DIR|FILE.npz", help="policy for a2c (default: the bundled one)")
-    p.add_argument("--polish-ms", type=float, default=None,
-                   help="queue-aware polish deadline per slot for ppo/a2c (default: a fifth of the slot, at most 2000 ms)")
-    p.add_argument("--time-limit", type=float, default=10.0, help="MILP time limit per slot for optimal/static")
+    p.add_argument("--search-moves", type=int, default=SEARCH_MOVES,
+                   help="queue-aware local search budget per search, in evaluated moves, for every planner that searches")
+    p.add_argument("--milp-nodes", type=int, default=MILP_NODES,
+                   help="branch-and-bound nodes per MILP solve for optimal/static")
+    p.add_argument("--time-limit", type=float, default=60.0,
+                   help="safety time limit per MILP solve, seconds (a result that hits it depends on the machine)")
     p.add_argument("--out", metavar="FILE.json", help="also write the results here")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
@@ -46,17 +50,18 @@ def run(args: argparse.Namespace) -> int:
     else:
         given = {"ppo": args.policy, "a2c": args.a2c_policy}
         names = [n for n in ALL if n not in LEARNED or given[LEARNED[n]] or find_bundled(LEARNED[n], scenario)]
-    if args.polish_ms is not None and args.polish_ms < 0:
-        raise UserError("--polish-ms must be >= 0")
-    kwargs = {"optimal": {"time_limit_s": args.time_limit}, "static": {"time_limit_s": args.time_limit}}
+    if args.search_moves < 0 or args.milp_nodes < 1:
+        raise UserError("--search-moves must be >= 0 and --milp-nodes >= 1")
+    exact_kw = {"time_limit_s": args.time_limit, "node_limit": args.milp_nodes, "search_moves": args.search_moves}
+    kwargs = {"optimal": dict(exact_kw), "static": dict(exact_kw)}
     for name, algo in LEARNED.items():
         kw = {}
         if algo == "ppo" and args.policy:
             kw["policy"] = args.policy
         if algo == "a2c" and args.a2c_policy:
             kw["policy"] = args.a2c_policy
-        if args.polish_ms is not None and not name.endswith("-raw"):
-            kw["polish_s"] = args.polish_ms / 1e3
+        if not name.endswith("-raw"):
+            kw["polish_moves"] = args.search_moves
         kwargs[name] = kw
     seeds = list(range(scenario.seed, scenario.seed + args.runs))
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from planner.budgets import SEARCH_MOVES
 from splitinfer.cli.options import add_scenario_options
 
 
@@ -24,8 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--bc-epochs", type=int, default=30, help="behaviour-cloning epochs over the expert's steps")
     t.add_argument("--expert", choices=["search", "milp"], default="search",
                    help="imitation expert: greedy + queue-aware search, or also the flow MILP's placement (slower)")
-    t.add_argument("--expert-search-s", type=float, default=0.3,
-                   help="the imitation expert's queue-aware search per slot, seconds")
+    t.add_argument("--expert-moves", type=int, default=SEARCH_MOVES,
+                   help="the imitation expert's queue-aware search per slot, in evaluated moves")
     t.add_argument("--roster", metavar="LO-HI", help="train over rosters of LO..HI UAVs (joins/leaves)")
     t.add_argument("--eval-episodes", type=int, default=1000, help="episodes for the constraint-respect check")
     t.add_argument("--out", default="runs", help="parent folder of the run folder")
@@ -50,8 +51,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--steps must be >= 1")
     if args.bc_epochs < 0:
         raise UserError("--bc-epochs must be >= 0")
-    if not args.expert_search_s >= 0:
-        raise UserError("--expert-search-s must be >= 0")
+    if not args.expert_moves >= 0:
+        raise UserError("--expert-moves must be >= 0")
     roster = None
     if args.roster:
         lo, _, hi = args.roster.partition("-")
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(scenario, algo=args.planner, masked=args.masked, env=env, steps=args.steps,
                       seed=scenario.seed, learning_rate=args.lr, imitation_slots=args.imitation_slots,
                       roster=roster, eval_episodes=args.eval_episodes, out=Path(args.out),
-                      expert_search_s=args.expert_search_s, bc_epochs=args.bc_epochs, expert=args.expert)
+                      expert_search_moves=args.expert_moves, bc_epochs=args.bc_epochs, expert=args.expert)
     tag = f"{args.planner}-{'masked' if args.masked else 'unmasked'}-{env}"
     run_dir = Path(args.out) / f"{time.strftime('%Y%m%d-%H%M%S')}-{tag}-{scenario.net}-{scenario.uavs}uav-s{scenario.seed}"
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
