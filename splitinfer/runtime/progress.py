@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import time
 
-from splitinfer.runtime.coordinator import Hooks
+from splitinfer.runtime.hooks import Hooks
 from splitinfer.runtime.records import RequestRecord
 
 

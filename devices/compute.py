@@ -1,0 +1,130 @@
+"""A UAV's compute: real torch layers, throttled to the device's e_i multiplications per second.
+
+One compute thread serves *jobs* (a request's run of consecutive layers on this UAV) in order
+of readiness, each run to completion; every layer is computed for real with torch, then the
+thread waits until the job's modeled end, sum c_j / e_i after it started; a layer whose real
+compute took longer than c_j / e_i is an *overrun* (counted, and the timeline slips).
+
+:class:`Compute` is a part of :class:`devices.uav.Uav`: it uses the UAV's ``_cpu`` queue,
+``_cpu_free``, ``units``, ``mults``, ``in_shapes``, ``kind``, ``clock``, ``counters``,
+``transport``, ``_radio`` (where finished activations go) and ``_fail``.
+"""
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from typing import Any
+
+from devices.queues import Job, Task, Transfer
+from splitinfer.wire import FrameHeader, WireError, bytes_tensor, encode_msg, tensor_bytes
+
+
+class Compute:
+    """The compute thread's work: warm-up, jobs, and the decision at a request's last layer."""
+
+    def _prime(self) -> None:
+        """Pay torch's one-time set-up (meta build, first conv / linear) before the first slot."""
+        import torch
+        from torch import nn
+
+        for module, shape in ((nn.Conv2d(3, 4, 3, device="meta"), (1, 3, 8, 8)), (nn.Linear(8, 4, device="meta"), (1, 8))):
+            m = module.to_empty(device="cpu")
+            with torch.inference_mode():
+                nn.Sequential(m, nn.ReLU(), *( [nn.MaxPool2d(2)] if len(shape) == 4 else [])).eval()(torch.zeros(shape))
+
+    def _warm_up(self, units: dict[int, Any], timeout_s: float = 30.0) -> None:
+        """Untimed passes of new layers *on the compute thread*, before the slot is confirmed.
+
+        torch's lazy first-call set-up is per thread too: warmed on the control thread, a
+        layer's first real job still ran up to 50x its modeled time and delayed every request
+        queued behind it.
+        """
+        import torch
+
+        def passes() -> None:
+            with torch.inference_mode():
+                for _ in range(2):
+                    for j, unit in units.items():
+                        unit(torch.zeros((1, *self.in_shapes[j])))
+
+        if units:
+            done = threading.Event()
+            self._cpu.put(float("-inf"), Task(passes, done))
+            done.wait(timeout_s)
+
+    def _compute_loop(self) -> None:
+        while True:
+            job = self._cpu.get()
+            if job is None:
+                return
+            if isinstance(job, Task):
+                job.run()
+                continue
+            try:
+                self._run_job(job)
+            except Exception as exc:  # a failing layer fails its request, never the worker
+                self.log(traceback.format_exc())
+                self._fail(job.header, f"UAV {self.uav_id} failed computing: {type(exc).__name__}: {exc}")
+
+    def _run_job(self, job: Job) -> None:
+        import torch
+
+        h = job.header
+        route = h.route
+        layers = []
+        j = job.first
+        while j <= len(route) and route[j - 1] == self.uav_id:
+            layers.append(j)
+            j += 1
+        if not layers:
+            raise WireError(f"request {h.request}: layer {job.first} is not routed to UAV {self.uav_id}")
+        missing = [j for j in layers if j not in self.units]
+        if missing:
+            self._fail(h, f"UAV {self.uav_id} does not hold layer(s) {missing}")
+            return
+        x = bytes_tensor(h.dtype, h.shape, job.data)
+        e = self.kind.mults_per_s
+        start = max(job.ready_t, self._cpu_free)
+        deadline = t = start
+        overruns, overrun_s, real_total = 0, 0.0, 0.0
+        with torch.inference_mode():
+            for j in layers:
+                modeled = self.mults[j] / e
+                r0 = time.perf_counter()
+                x = self.units[j](x)
+                real = time.perf_counter() - r0
+                real_total += real
+                if real > modeled:  # the host is slower than the emulated device on this layer
+                    overruns += 1
+                    overrun_s += real - modeled
+                deadline += modeled
+        # The job (this UAV's run of consecutive layers) is due sum c_j / e after it started, as
+        # in the model; nothing observes the boundaries inside it, so it waits once, at its end.
+        t, late = self.clock.finish(deadline)
+        self.counters.late_layers += late
+        self._cpu_free = t
+        c = self.counters
+        c.jobs += 1
+        c.layers += len(layers)
+        c.overruns += overruns
+        c.overrun_s += overrun_s
+        hops = job.hops + [{"k": "cpu", "uav": self.uav_id, "layers": layers, "start": start, "end": t,
+                            "real_s": real_total, "overruns": overruns}]
+        last = layers[-1]
+        if last == len(route):
+            self._decide(h, x, t, hops)
+            return
+        dtype, shape, data = tensor_bytes(x)
+        out = FrameHeader(run=h.run, request=h.request, source=h.source, route=route, layer=last,
+                          dtype=dtype, shape=shape, length=len(data), sender=self.uav_id,
+                          dest=route[last], capture_t=h.capture_t)
+        self._radio.put(t, Transfer(out, data, t, hops))
+
+    def _decide(self, h: FrameHeader, logits, end_t: float, hops: list) -> None:
+        decision_t = self.clock.now() if not self.clock.virtual else end_t
+        dtype, shape, data = tensor_bytes(logits)
+        self.transport.send_up(encode_msg(
+            "result", run=h.run, request=h.request, uav=self.uav_id, capture_t=h.capture_t,
+            decision_t=decision_t, decided=int(logits.argmax()), dtype=dtype, shape=list(shape), hops=hops,
+        ), data)

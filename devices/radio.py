@@ -1,0 +1,116 @@
+"""A UAV's radio: transfers paced at the channel's rate, and frames reassembled on arrival.
+
+One radio thread serves transfers in order of readiness; a transfer of K bytes takes 8 K / rho
+seconds, rho from :func:`splitinfer.channel.rate_table_bps` for the current cells; the bytes
+really flow at that rate: the frame goes out in chunks, each released when the emulated radio
+has had time to send it. Arriving chunks are reassembled per (request, layer, sender) and the
+whole activation is queued for the compute thread at its modeled arrival.
+
+:class:`Radio` is a part of :class:`devices.uav.Uav`: it uses the UAV's ``_radio`` and ``_cpu``
+queues, ``_tx_free``, ``rates``, ``held``, ``_inflight``, ``run``, ``clock``, ``counters``,
+``transport`` and ``_fail``.
+"""
+from __future__ import annotations
+
+import time
+import traceback
+
+from devices.queues import Job, Transfer
+from splitinfer.channel import transfer_s
+from splitinfer.wire import FrameHeader, Reassembly, WireError, chunk_bounds, encode_msg
+
+#: A frame goes out in chunks that each take about this long on the emulated radio ...
+CHUNK_AIRTIME_S = 0.004
+#: ... but no smaller or larger than these (per-put overhead vs. pacing granularity).
+MIN_CHUNK, MAX_CHUNK = 2048, 65536
+#: A transfer whose last chunk is ready to leave later than this past its modeled end is late.
+LATE_TOLERANCE_S = 0.0005
+
+
+class Radio:
+    """The radio thread's work (paced sending) and the receiving side (reassembly)."""
+
+    def on_chunk(self, attachment: bytes, payload: bytes) -> None:
+        try:
+            header = FrameHeader.from_bytes(attachment)
+        except WireError as exc:
+            self.counters.rejected_frames += 1
+            self.log(f"rejected frame: {exc}")
+            return
+        if header.run != self.run or header.dest != self.uav_id:
+            self.counters.stale_frames += 1
+            return
+        key = (header.request, header.layer, header.sender)
+        self.counters.bytes_received += len(payload)
+        try:
+            asm = self._inflight.get(key)
+            if asm is None:
+                asm = self._inflight[key] = Reassembly(header)
+            done = asm.add(header, payload)
+        except WireError as exc:
+            self._inflight.pop(key, None)
+            self.counters.rejected_frames += 1
+            self._fail(header, f"UAV {self.uav_id} rejected a frame: {exc}")
+            return
+        if not done:
+            return
+        del self._inflight[key]
+        self.counters.frames_received += 1
+        last = asm.header
+        ready = self.clock.arrival(last.ready_t)
+        hops = [dict(h) for h in last.hops]
+        if hops and hops[-1].get("k") == "tx":
+            hops[-1]["bytes_received"] = asm.received
+            if not self.clock.virtual:
+                hops[-1]["arrived"] = time.time()  # real: when the last byte was here
+        self.transport.send_ctl(last.sender, encode_msg("ack", run=last.run, request=last.request,
+                                                        layer=last.layer, uav=self.uav_id))
+        self._cpu.put(ready, Job(last, asm.buffer, last.layer + 1, ready, hops))
+
+    def _radio_loop(self) -> None:
+        while True:
+            tr = self._radio.get()
+            if tr is None:
+                return
+            try:
+                self._send(tr)
+            except Exception as exc:
+                self.log(traceback.format_exc())
+                self._fail(tr.header, f"UAV {self.uav_id} failed sending: {type(exc).__name__}: {exc}")
+
+    def _send(self, tr: Transfer) -> None:
+        h = tr.header
+        dest = h.dest
+        if dest not in self.rates:
+            raise WireError(f"no link from UAV {self.uav_id} to UAV {dest} this slot")
+        rate = self.rates[dest]
+        total = len(tr.data)
+        start = max(tr.ready_t, self._tx_free)
+        end = start + transfer_s(total, rate)
+        chunk = int(min(MAX_CHUNK, max(MIN_CHUNK, rate / 8 * CHUNK_AIRTIME_S)))
+        bounds = chunk_bounds(total, chunk)
+        with self._held_lock:
+            self.held[(h.request, h.layer)] = tr.data  # kept until the next hop acknowledges it
+        view = memoryview(tr.data)
+        sent = 0
+        for n, (a, b) in enumerate(bounds):
+            # byte b can have crossed the emulated radio no earlier than start + 8 b / rho
+            self.clock.wait_until(start + 8.0 * b / rate)
+            if n == len(bounds) - 1:
+                # The emulated radio's timeline is the reference: bytes are released on it, and a
+                # radio that fell behind it (the host did not schedule this thread in time) catches
+                # up and is counted late, so host jitter is not added to the link. The record says
+                # when the last byte really left, so a catch-up is visible, never hidden.
+                left = self.clock.now()
+                late = (not self.clock.virtual) and left > end + LATE_TOLERANCE_S
+                self.counters.late_transfers += late
+                hop = {"k": "tx", "from": self.uav_id, "to": dest, "layer": h.layer, "bytes_sent": sent + (b - a),
+                       "rho_bps": rate, "start": start, "end": end, "left": left, "late": bool(late)}
+                att = h.chunk(a, ready_t=end, sent_bytes=sent + (b - a), hops=tuple(tr.hops + [hop]))
+            else:
+                att = h.chunk(a)
+            self.transport.send_chunk(dest, att.to_bytes(), view[a:b])
+            sent += b - a
+        self._tx_free = end
+        self.counters.bytes_sent += sent
+        self.counters.frames_sent += 1

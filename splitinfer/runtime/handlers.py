@@ -1,0 +1,103 @@
+"""The coordinator's message handlers: the event pump and what each worker message does.
+
+Events come from :class:`splitinfer.runtime.swarm.Swarm` (worker messages, liveliness, exited
+processes); results complete their request, ``failed`` messages and lost workers fail theirs
+with a reason, so every accepted request ends completed or failed.
+
+:class:`Handlers` is a part of :class:`splitinfer.runtime.coordinator.Coordinator`.
+"""
+from __future__ import annotations
+
+import queue
+import time
+
+from splitinfer.errors import UserError
+from splitinfer.runtime.records import RequestRecord
+
+
+class Handlers:
+    """Pump events from the swarm and apply them to the run's state."""
+
+    def _pump_until(self, cond, deadline: float, startup: bool = False) -> None:
+        while not cond():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            self._pump(min(left, 0.1), startup)
+
+    def _pump(self, timeout: float, startup: bool = False) -> None:
+        try:
+            ev = self.swarm.events.get(timeout=max(timeout, 0.0))
+        except queue.Empty:
+            ev = None
+        if ev is not None:
+            self._handle(ev)
+        for uav, rc in self.swarm.exited().items():
+            if uav not in self.lost and not self.stopping:
+                self.lost.add(uav)
+                tail = self.swarm.log_tail(uav)
+                if startup or uav not in self.configured:
+                    raise UserError(f"UAV worker {uav} exited with status {rc} during start-up"
+                                    + (f": {tail}" if tail else ""))
+                self._worker_lost(uav, f"UAV {uav} worker exited with status {rc}")
+
+    def _handle(self, ev) -> None:
+        if ev.kind == "alive":
+            self.hooks.worker(ev.uav, "alive")
+            return
+        if ev.kind == "gone":
+            if not self.stopping and ev.uav in self.hello:
+                self.lost.add(ev.uav)
+                self._worker_lost(ev.uav, f"UAV {ev.uav} left the swarm (liveliness lost)")
+            return
+        msg = ev.msg
+        kind = msg["type"]
+        if "run" in msg and msg["run"] != self.run_id:
+            return  # a stale message from an earlier run
+        if kind == "hello":
+            self.hello[ev.uav] = msg
+            self.hooks.worker(ev.uav, "alive", f"pid {msg.get('pid')} on {msg.get('host')}")
+        elif kind == "configured":
+            self.configured[ev.uav] = msg
+        elif kind == "slot_ready":
+            self.slot_ready[ev.uav] = msg
+        elif kind == "result":
+            self._result(msg, ev.payload)
+        elif kind == "failed":
+            rec = self.records.get(msg["request"])
+            if rec is not None and rec.status == "pending":
+                self._fail(rec, msg.get("reason", "failed"))
+        elif kind == "bye":
+            self.stats[ev.uav] = msg.get("stats", {})
+            self.hooks.worker(ev.uav, "stopped")
+        elif kind == "error":
+            self.hooks.phase(f"UAV {ev.uav}: {msg.get('reason')}")
+
+    def _result(self, msg: dict, payload: bytes) -> None:
+        from splitinfer.wire import bytes_tensor
+
+        rec = self.records.get(msg["request"])
+        if rec is None or rec.status != "pending":
+            return
+        rec.status = "completed"
+        rec.measured_s = float(msg["decision_t"]) - float(msg["capture_t"])
+        sent_at = self.injected_at.get(rec.id)
+        rec.e2e_s = (time.monotonic() - sent_at) if sent_at is not None and self.s.clock != "virtual" else None
+        rec.hops = list(msg.get("hops", []))
+        txs = [h for h in rec.hops if h.get("k") == "tx"]
+        rec.bytes_sent = [int(h.get("bytes_sent", 0)) for h in txs]
+        rec.bytes_received = [int(h.get("bytes_received", 0)) for h in txs]
+        rec.decided = int(msg["decided"])
+        self.logits[rec.id] = bytes_tensor(msg["dtype"], tuple(msg["shape"]), payload)
+        self.hooks.request(rec)
+
+    def _fail(self, rec: RequestRecord, reason: str) -> None:
+        rec.status = "failed"
+        rec.reason = reason
+        self.hooks.request(rec)
+
+    def _worker_lost(self, uav: int, reason: str) -> None:
+        self.hooks.worker(uav, "gone", reason)
+        for rec in self.records.values():
+            if rec.status == "pending" and (uav == rec.source or uav in rec.route):
+                self._fail(rec, reason)

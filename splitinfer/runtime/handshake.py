@@ -1,0 +1,91 @@
+"""The coordinator's start-up handshake and its shut-down: join, configure, stop the workers.
+
+Workers say hello (each as the device kind the scenario gives it), their control publishers
+match, then each gets one ``configure`` message (net, weights, costs, channel, grid) and answers
+``configured``; at the end each gets ``stop`` and answers ``bye`` with its counters.
+
+:class:`Handshake` is a part of :class:`splitinfer.runtime.coordinator.Coordinator`.
+"""
+from __future__ import annotations
+
+import time
+
+from splitinfer.errors import UserError
+from splitinfer.wire import encode_msg
+
+
+class Handshake:
+    """Bring the workers up to a configured swarm, and take them down."""
+
+    def _wait_hellos(self, deadline: float) -> None:
+        n = self.s.uavs
+        self._pump_until(lambda: len(self.hello) >= n, deadline, startup=True)
+        if len(self.hello) < n:
+            missing = sorted(set(range(n)) - set(self.hello))
+            raise UserError(f"UAV worker(s) {missing} did not join within {self.conf.join_timeout_s:.0f} s")
+        for uav, h in sorted(self.hello.items()):
+            expected = self.kinds[uav].name
+            if h.get("device") != expected:
+                raise UserError(f"UAV {uav} joined as {h.get('device')}, the scenario has it as {expected}")
+        # control publishers must match before anything is put on them
+        pending = set(range(n))
+        while pending and time.monotonic() < deadline:
+            pending = {u for u in pending if not self.swarm.matched(u)}
+            if pending:
+                self._pump(0.01)
+        if pending:
+            raise UserError(f"UAV worker(s) {sorted(pending)} never subscribed to their control key")
+
+    def _weights_msg(self) -> dict:
+        from pathlib import Path
+
+        from splitinfer.nets import default_weights
+
+        w = self.s.weights
+        if w is None:
+            path = default_weights(self.s.net)
+            return {"mode": "bundled"} if path is not None and path.is_file() else {"mode": "seed"}
+        if w == "seed":
+            return {"mode": "seed"}
+        path = Path(w).resolve()
+        if not path.is_file():
+            raise UserError(f"weights file not found: {w}")
+        return {"mode": "file", "path": str(path)}
+
+    def _configure(self, specs, deadline: float) -> None:
+        import dataclasses
+
+        s = self.s
+        msg = encode_msg(
+            "configure", run=self.run_id, net=s.net, seed=s.seed, weights=self._weights_msg(), clock=s.clock,
+            specs=[sp.to_json() for sp in specs], mults={str(l.index): l.mults for l in self.profile.layers},
+            weight_bytes={str(l.index): l.weight_bytes for l in self.profile.layers},
+            in_shapes={str(l.index): list(self.profile.input_shape if l.index == 1 else
+                                          self.profile.layers[l.index - 2].out_shape) for l in self.profile.layers},
+            channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=list(range(s.uavs)),
+            match_timeout_s=20.0,
+        )
+        for uav in range(s.uavs):
+            self.swarm.send(uav, msg)
+        self._pump_until(lambda: len(self.configured) >= s.uavs, deadline)
+        bad = {u: c for u, c in self.configured.items() if not c.get("ok")}
+        reasons = [c["reason"] for c in bad.values() if c.get("reason")]
+        if reasons:
+            raise UserError(reasons[0])
+        if len(self.configured) < s.uavs or bad:
+            missing = sorted(set(range(s.uavs)) - set(self.configured))
+            raise UserError(f"swarm did not form: UAVs {missing or sorted(bad)} could not reach every peer"
+                            + (f" ({next(iter(bad.values())).get('unmatched', [])[:2]})" if bad else ""))
+        for uav in range(s.uavs):
+            self.hooks.worker(uav, "ready")
+
+    def _stop_workers(self) -> None:
+        self.stopping = True
+        live = [u for u in range(self.s.uavs) if u not in self.lost and u in self.hello]
+        for u in live:
+            try:
+                self.swarm.send(u, encode_msg("stop", run=self.run_id))
+            except Exception:
+                pass
+        self._pump_until(lambda: all(u in self.stats for u in live), time.monotonic() + 5.0)
+        self.swarm.stop_processes()
