@@ -29,6 +29,7 @@ class WorkerConfig:
     memory_bytes: int | None = None  # below the kind's budget, e.g. a board with less free memory
     join_timeout_s: float = 60.0  # how long to wait for the coordinator
     verbose: bool = False
+    shared_memory: bool = True  # False: payloads cross the TCP link even between processes of one host
     extra: dict = field(default_factory=dict)
 
 
@@ -61,7 +62,7 @@ def main(conf: WorkerConfig) -> int:
     signal.signal(signal.SIGTERM, lambda *_: request_stop("SIGTERM"))
     signal.signal(signal.SIGINT, lambda *_: request_stop("SIGINT"))
 
-    with zenoh.open(peer_config(conf.listen, conf.connect)) as session:
+    with zenoh.open(peer_config(conf.listen, conf.connect, conf.shared_memory)) as session:
         transport = ZenohTransport(session, conf.swarm, conf.uav_id)
         uav = Uav(conf.uav_id, kind, transport, conf.memory_bytes, log)
         ctl_sub = session.declare_subscriber(key_ctl(conf.swarm, conf.uav_id), zenoh.handlers.FifoChannel(CTL_FIFO))

@@ -13,7 +13,9 @@ import socket
 from typing import Sequence
 
 
-def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = ()):
+def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_memory: bool = True):
+    """``shared_memory=False`` keeps every payload on the TCP link; otherwise Zenoh moves payloads
+    of 3 kB and more between processes of one host through /dev/shm, whatever the endpoint."""
     import zenoh
 
     conf = zenoh.Config()
@@ -21,6 +23,8 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = ()):
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "true")
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    if not shared_memory:
+        conf.insert_json5("transport/shared_memory/enabled", "false")
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     return conf

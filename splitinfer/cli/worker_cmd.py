@@ -29,6 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
                         help="seconds to wait for the coordinator")
     parser.add_argument("--verbose", action="store_true", help="say why the worker stops")
+    parser.add_argument("--no-shared-memory", action="store_true",
+                        help="keep every payload on the TCP link (Zenoh otherwise uses /dev/shm on one host)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     listen = tuple(check_endpoint(e) for e in (args.listen or ["tcp/127.0.0.1:0"]))
     conf = WorkerConfig(args.uav_id, args.device, connect, listen, args.swarm,
                         None if args.memory_mib is None else int(args.memory_mib * (1 << 20)),
-                        args.join_timeout, args.verbose)
+                        args.join_timeout, args.verbose, shared_memory=not args.no_shared_memory)
     rc = main(conf)  # the Zenoh session is closed by now
     if started_as_command:
         sys.stdout.flush()

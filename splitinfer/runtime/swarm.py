@@ -37,8 +37,9 @@ class Event:
 class Swarm:
     """Session, worker processes and events; use as a context manager so everything is stopped."""
 
-    def __init__(self, swarm: str, listen: str, n_uavs: int) -> None:
+    def __init__(self, swarm: str, listen: str, n_uavs: int, shared_memory: bool = True) -> None:
         self.swarm = swarm
+        self.shared_memory = shared_memory
         self.listen = listen
         self.n_uavs = n_uavs
         self.events: queue.Queue[Event] = queue.Queue()
@@ -59,7 +60,7 @@ class Swarm:
 
         zenoh.init_log_from_env_or("warn")
         try:
-            self.session = zenoh.open(peer_config([self.listen]))
+            self.session = zenoh.open(peer_config([self.listen], shared_memory=self.shared_memory))
         except zenoh.ZError as exc:
             raise UserError(f"cannot listen on {self.listen}: {exc}") from None
         s = self.session
@@ -117,12 +118,16 @@ class Swarm:
 
     # --- processes -----------------------------------------------------------------------------
 
-    def spawn(self, uav: int, device: str, hub: str, extra: Sequence[str] = ()) -> None:
-        """Start one UAV as ``python -m splitinfer worker`` (a fresh interpreter, no fork)."""
+    def spawn(self, uav: int, device: str, hub: str, extra: Sequence[str] = (), prefix: Sequence[str] = ()) -> None:
+        """Start one UAV as ``python -m splitinfer worker`` (a fresh interpreter, no fork).
+
+        ``prefix`` is a command the worker runs under, e.g. ``ip netns exec NS`` to put it in a
+        network namespace: such a worker must be a fresh interpreter started by that command (a
+        process forked from this one stays in this one's namespace)."""
         root = Path(__file__).resolve().parents[2]
         env = {**os.environ, **WORKER_ENV,
                "PYTHONPATH": os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])])}
-        cmd = [sys.executable, "-m", "splitinfer", "worker", "--uav-id", str(uav), "--device", device,
+        cmd = [*prefix, sys.executable, "-m", "splitinfer", "worker", "--uav-id", str(uav), "--device", device,
                "--connect", hub, "--swarm", self.swarm, *extra]
         log = Path(self._logdir.name) / f"uav{uav}.log"
         self._logs[uav] = log
