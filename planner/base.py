@@ -8,26 +8,13 @@ model the runtime's predictions use.
 """
 from __future__ import annotations
 
-import importlib
 import time
 from abc import ABC, abstractmethod
 
 from splitinfer.config import Scenario
-from splitinfer.errors import UserError
 from splitinfer.plan import SlotPlan, SwarmState
 
-#: planner name -> "module:Class"; modules load on first use.
-PLANNERS = {
-    "greedy": "planner.greedy:GreedyPlanner",
-    "random": "planner.random_planner:RandomPlanner",
-    "static": "planner.static:StaticPlanner",
-    "optimal": "planner.optimal:OptimalPlanner",
-    "ppo": "planner.learned:PPOPlanner",
-    "a2c": "planner.learned:A2CPlanner",
-    "ppo-raw": "planner.learned:PPORawPlanner",  # the policy's plan without the queue-aware polish
-    "a2c-raw": "planner.learned:A2CRawPlanner",
-}
-
+from planner.registry import PLANNERS, default_planner, make_planner, validate  # noqa: F401  (their old home)
 
 class Planner(ABC):
     """Base class: subclasses implement :meth:`decide`; :meth:`plan` times and labels it."""
@@ -48,24 +35,3 @@ class Planner(ABC):
     @abstractmethod
     def decide(self, state: SwarmState) -> SlotPlan:
         """Positions for this slot and a route (UAV per layer) for each of its requests."""
-
-
-def make_planner(name: str, scenario: Scenario, **kwargs) -> Planner:
-    """A planner by name, as ``--planner`` gives it."""
-    if name not in PLANNERS:
-        raise UserError(f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}")
-    module_name, _, cls_name = PLANNERS[name].partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        if exc.name == module_name:
-            raise UserError(f"planner {name!r} is not available in this build") from None
-        raise
-    return getattr(module, cls_name)(scenario, **kwargs)
-
-
-def default_planner(scenario: Scenario) -> str:
-    """``"ppo"`` when a bundled PPO policy fits ``scenario`` (same signature), else ``"greedy"``."""
-    from planner.policy_io import find_bundled
-
-    return "ppo" if find_bundled("ppo", scenario) is not None else "greedy"

@@ -4,8 +4,13 @@ For each planner and seed: the scenario's workload is played slot by slot (:func
 per request the FIFO-queued latency the runtime is predicted to show (:func:`splitinfer.plan.evaluate`)
 and the paper's isolated latency; per slot constraint respect (:mod:`planner.metrics`), hot-cell
 coverage, shared bytes and decision time (for the learned planners also the policy's time per
-layer decision and the polish's time per slot, reported apart). The gap of each planner is its mean queued latency
-against ``optimal``'s on the same seeds.
+layer decision and the search's time per slot, reported apart).
+
+Two gaps per planner, both on the mean queued latency over the same seeded slots:
+``gap_to_best`` against the best planner in the list, and ``gap_to_bound`` against ``exact``'s
+per-slot reference (when ``exact`` is in the list): its position-free lower bound, which holds
+for every planner's plan of the same slot (:mod:`planner.exact_planner`). ``reference`` says
+``"exact"`` when every slot was solved exactly (then the gap is to the optimum), else ``"bound"``.
 """
 from __future__ import annotations
 
@@ -32,7 +37,8 @@ class PlannerStats:
     decision_s: list[float] = field(default_factory=list)
     per_layer_s: list[float] = field(default_factory=list)
     polish_s: list[float] = field(default_factory=list)
-    gaps_reported: list[float] = field(default_factory=list)
+    slot_totals: list[float] = field(default_factory=list)
+    slot_info: list[dict] = field(default_factory=list)
 
     def add(self, state, plan, cost) -> None:
         self.latencies += [r.predicted_s for r in cost.requests.values()]
@@ -48,10 +54,14 @@ class PlannerStats:
             self.per_layer_s.append(plan.info.get("per_layer_s", plan.decision_s / n_layer))
         if "polish_s" in plan.info:
             self.polish_s.append(plan.info["polish_s"])
-        if "gap" in plan.info:
-            self.gaps_reported.append(plan.info["gap"])
+        self.slot_totals.append(sum(r.predicted_s for r in cost.requests.values()))
+        if "bound_s" in plan.info:
+            n = len(state.requests)
+            self.slot_info.append({"slot": state.slot, "requests": n, "status": plan.info["status"],
+                                   "mean_s": plan.info["mean_s"], "bound_s": plan.info["bound_s"],
+                                   "free_bound_s": plan.info["free_bound_s"], "gap": plan.info["gap"]})
 
-    def summary(self, reference_mean: float | None) -> dict:
+    def summary(self, best_mean: float | None = None, bound_mean: float | None = None) -> dict:
         lat = np.array(self.latencies) if self.latencies else np.array([np.nan])
         mean = float(lat.mean())
         return {
@@ -60,7 +70,8 @@ class PlannerStats:
             "mean_s": mean,
             "p95_s": float(np.percentile(lat, 95)),
             "isolated_mean_s": float(np.mean(self.isolated)) if self.isolated else float("nan"),
-            "gap_to_optimal": (mean / reference_mean - 1.0) if reference_mean else None,
+            "gap_to_best": (mean / best_mean - 1.0) if best_mean else None,
+            "gap_to_bound": (mean / bound_mean - 1.0) if bound_mean else None,
             "respect_steps": self.respect.steps_ok / max(self.respect.steps, 1),
             "respect_requests": self.respect.requests_ok / max(self.respect.requests, 1),
             "hot_coverage": self.hot_ok / max(self.slots, 1),
@@ -68,12 +79,13 @@ class PlannerStats:
             "decision_ms_per_slot": 1e3 * float(np.mean(self.decision_s)),
             "decision_ms_per_layer": 1e3 * float(np.mean(self.per_layer_s)) if self.per_layer_s else 0.0,
             "polish_ms_per_slot": 1e3 * float(np.mean(self.polish_s)) if self.polish_s else None,
-            "reported_gap_max": max(self.gaps_reported) if self.gaps_reported else None,
+            **({"slots": self.slot_info} if self.slot_info else {}),
         }
 
 
 def evaluate_planners(scenario: Scenario, planners: list[str], seeds: list[int], progress=None,
-                      planner_kwargs: dict | None = None) -> list[dict]:
+                      planner_kwargs: dict | None = None) -> tuple[list[dict], str | None]:
+    """Summaries per planner, and what ``gap_to_bound`` measures against (``"exact"``, ``"bound"``, None)."""
     stats = {name: PlannerStats(name) for name in planners}
     for name in planners:
         for seed in seeds:
@@ -83,5 +95,13 @@ def evaluate_planners(scenario: Scenario, planners: list[str], seeds: list[int],
                 stats[name].add(state, plan, cost)
             if progress:
                 progress(name, seed)
-    ref = stats["optimal"].summary(None)["mean_s"] if "optimal" in stats else None
-    return [stats[name].summary(ref) for name in planners]
+    means = [stats[n].summary()["mean_s"] for n in planners if stats[n].latencies]
+    best = min(means) if means else None
+    bound, reference = None, None
+    if "exact" in stats and stats["exact"].slot_info:
+        slots = stats["exact"].slot_info
+        n = sum(s["requests"] for s in slots)
+        bound = sum(s["free_bound_s"] * s["requests"] for s in slots) / n if n else None
+        exact = all(s["status"] == "exact" for s in slots) and not scenario.mobility_cells
+        reference = "exact" if exact else "bound"
+    return [stats[name].summary(best, bound) for name in planners], reference

@@ -14,6 +14,7 @@ from splitinfer.plan import SlotPlan, SwarmState, rate_fn
 
 from planner.base import Planner
 from planner.resources import Ledger
+from planner.search import Searched
 
 
 class GreedyPlanner(Planner):
@@ -41,3 +42,9 @@ def greedy_routes(state: SwarmState, positions: dict[int, int]) -> dict[int, tup
             holder = u
         routes[req.request_id] = tuple(route)
     return routes
+
+
+class GreedySearchPlanner(Searched, GreedyPlanner):
+    """``greedy+search``: greedy's plan polished by the shared queue-aware search (same move budget)."""
+
+    name = "greedy+search"

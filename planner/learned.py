@@ -28,6 +28,7 @@ from planner.base import Planner
 from planner.search import SEARCH_MOVES, polish as polish_plan
 from planner.session import SlotSession
 
+
 class LearnedPlanner(Planner):
     algo = "ppo"
     polish = True
@@ -41,22 +42,7 @@ class LearnedPlanner(Planner):
         if not (isinstance(polish_moves, int) and polish_moves >= 0):
             raise UserError(f"the polish budget must be a whole number of moves >= 0, got {polish_moves}")
         self.polish_moves = polish_moves
-        wanted = policy_io.signature(scenario)
-        if policy is None:
-            path = policy_io.POLICY_DIR / policy_io.bundled_name(self.algo, wanted)
-            if not path.is_file():
-                raise UserError(f"no bundled {self.algo} policy for {scenario.net} with {scenario.uavs} UAVs; "
-                                f"train one: splitinfer train --net {scenario.net} --uavs {scenario.uavs} "
-                                f"--planner {self.algo}, then pass --policy RUN_DIR")
-        else:
-            path = Path(policy)
-            if path.is_dir():
-                path = path / "policy.npz"
-        self.policy = policy_io.load(path)
-        diff = policy_io.mismatch(self.policy.signature, wanted)
-        if diff:
-            raise UserError(f"policy {path.name} was trained for another scenario: " + "; ".join(diff))
-        self.path = path
+        self.path, self.policy = policy_io.resolve(self.algo, scenario, policy)
 
     def decide(self, state: SwarmState) -> SlotPlan:
         session = SlotSession(state, masked=self.masked)

@@ -103,3 +103,24 @@ def find_bundled(algo: str, scenario: Scenario) -> Path | None:
     if not path.is_file():
         return None
     return path if not mismatch(load(path).signature, signature(scenario)) else None
+
+
+def resolve(algo: str, scenario: Scenario, policy: str | Path | None = None) -> tuple[Path, NumpyPolicy]:
+    """The policy file ``algo`` serves ``scenario`` with (``policy`` given, or the bundled one), loaded
+    and checked against the scenario; a one-line UserError saying what is missing or differs."""
+    wanted = signature(scenario)
+    if policy is None:
+        path = POLICY_DIR / bundled_name(algo, wanted)
+        if not path.is_file():
+            raise UserError(f"no bundled {algo} policy for {scenario.net} with {scenario.uavs} UAVs; "
+                            f"train one: splitinfer train --net {scenario.net} --uavs {scenario.uavs} "
+                            f"--planner {algo}, then pass --policy RUN_DIR")
+    else:
+        path = Path(policy)
+        if path.is_dir():
+            path = path / "policy.npz"
+    loaded = load(path)
+    diff = mismatch(loaded.signature, wanted)
+    if diff:
+        raise UserError(f"policy {path.name} was trained for another scenario: " + "; ".join(diff))
+    return path, loaded

@@ -13,6 +13,7 @@ from splitinfer.plan import SlotPlan, SwarmState
 from planner.base import Planner
 from planner.formation import random_formation
 from planner.resources import Lookahead
+from planner.search import Searched
 
 
 class RandomPlanner(Planner):
@@ -35,3 +36,9 @@ class RandomPlanner(Planner):
                 route.append(u)
             routes[req.request_id] = tuple(route)
         return SlotPlan(positions, routes)
+
+
+class RandomSearchPlanner(Searched, RandomPlanner):
+    """``random+search``: the random plan polished by the shared queue-aware search (same move budget)."""
+
+    name = "random+search"

@@ -129,3 +129,17 @@ def enumerate_routes(scorer: QueuedScorer) -> tuple[dict[int, tuple[int, ...]] |
         if total < best_total:
             best, best_total = routes, total
     return best, best_total
+
+
+class Searched:
+    """Mixin for a planner's ``+search`` twin: its plan, then :func:`polish` with ``polish_moves``."""
+
+    def __init__(self, scenario, seed=None, polish_moves: int = SEARCH_MOVES, **kwargs) -> None:
+        super().__init__(scenario, seed, **kwargs)
+        self.polish_moves = polish_moves
+
+    def decide(self, state: SwarmState) -> SlotPlan:
+        plan = super().decide(state)
+        plan, extra = polish(state, plan, self.polish_moves)
+        plan.info.update(extra)
+        return plan

@@ -1,27 +1,49 @@
-"""``static``: OULD (Jouhari et al.), paths fixed at start and the placement optimised for them.
+"""``static`` and ``static+search``: OULD (Jouhari et al.), paths fixed at start, placement optimised.
 
 The UAVs hold the cells they start the run in (which cover the hot cells), so the trajectory is
-never optimised; the placement for those positions is the best :class:`OptimalPlanner` finds
-(exact MILP on the paper's objective, queue-aware polish), bound and gap included.
+never optimised. ``static`` places each slot's layers by the flow MILP of :mod:`planner.exact`
+(exact for the paper's isolated latency, warm-started by greedy); ``static+search`` also runs
+the queue-aware local search on the MILP's and greedy's plans (:func:`planner.best_known.place_at`)
+with the same move budget every searching planner gets.
 """
 from __future__ import annotations
 
 from splitinfer.plan import SlotPlan, SwarmState
 
-from planner.optimal import OptimalPlanner
+from planner.base import Planner
+from planner.best_known import place_at
+from planner.budgets import MILP_NODES, SEARCH_MOVES
+from planner.greedy import greedy_routes
 
 
-class StaticPlanner(OptimalPlanner):
+class StaticPlanner(Planner):
     name = "static"
+    searched = False
 
-    def __init__(self, scenario, seed=None, **kwargs) -> None:
-        kwargs.setdefault("global_bound", False)
-        super().__init__(scenario, seed, formation_rounds=0, **kwargs)
-
-    def _formations(self, state: SwarmState):
-        return [(0.0, state.positions())]
+    def __init__(self, scenario, seed=None, time_limit_s: float = 60.0, node_limit: int = MILP_NODES,
+                 search_moves: int = SEARCH_MOVES) -> None:
+        super().__init__(scenario, seed)
+        self.time_limit_s = time_limit_s
+        self.node_limit = node_limit
+        self.search_moves = search_moves if self.searched else 0
 
     def decide(self, state: SwarmState) -> SlotPlan:
+        pos = state.positions()
         if not state.requests:
-            return SlotPlan(state.positions(), {})
-        return self._milp(state)
+            return SlotPlan(pos, {})
+        if not self.searched:
+            from planner.exact import solve_placement
+
+            from planner.search import QueuedScorer
+
+            warm = greedy_routes(state, pos)
+            milp = solve_placement(state, pos, time_limit_s=self.time_limit_s, node_limit=self.node_limit,
+                                   warm=warm if QueuedScorer(state, pos).feasible(warm) else None)
+            return SlotPlan(pos, milp.routes if milp.routes is not None else warm, info={"milp_status": milp.status})
+        p = place_at(state, pos, self.search_moves, self.node_limit, self.time_limit_s)
+        return SlotPlan(pos, p.routes, info={"milp_status": p.milp.status, "polish_s": p.search_s})
+
+
+class StaticSearchPlanner(StaticPlanner):
+    name = "static+search"
+    searched = True

@@ -1,4 +1,4 @@
-"""Planners: every one gives legal plans through one interface; optimal equals brute force."""
+"""Planners: every one gives legal plans through one interface; exact equals brute force."""
 from __future__ import annotations
 
 import itertools
@@ -47,9 +47,9 @@ def brute_force(state):
 
 
 @pytest.mark.parametrize("kw", [{}, {"requests": ((1, 0.0), (1, 0.0001))}, {"net": "lenet", "slot_s": 0.0015}])
-def test_optimal_equals_brute_force_on_tiny_instances(kw):
+def test_exact_equals_brute_force_on_tiny_instances(kw):
     state = tiny_state(**kw)
-    plan = make_planner("optimal", state.scenario).plan(state)
+    plan = make_planner("exact", state.scenario).plan(state)
     assert plan.info["status"] == "exact"
     assert violations(state, plan) == []
     assert evaluate(state, plan).mean_s == pytest.approx(brute_force(state), rel=1e-12)
@@ -72,23 +72,46 @@ def test_milp_equals_brute_force_on_the_papers_objective_with_binding_caps():
     assert len(set(res.routes[0])) > 1  # the caps forced a split
 
 
-def test_optimal_reports_bound_and_gap_when_time_limit_stops_it():
+def test_exact_reports_a_bound_and_gap_where_it_cannot_enumerate():
     s = resolve_scenario(overrides={"net": "vgg16"})
     state = sample_slot(s, np.random.default_rng(1), max_requests=4)
-    plan = make_planner("optimal", s, node_limit=1, formation_rounds=0, search_moves=50).plan(state)
+    plan = make_planner("exact", s, node_limit=1, search_moves=50).plan(state)
     info = plan.info
-    assert info["status"] in ("time_limit", "milp_optimal")
-    assert 0.0 <= info["bound_s"] <= evaluate(state, plan).mean_s + 1e-9
+    assert info["status"] == "bounded"
+    assert 0.0 < info["bound_s"] <= evaluate(state, plan).mean_s
     assert info["gap"] == pytest.approx((info["mean_s"] - info["bound_s"]) / info["mean_s"])
-    assert info["global_bound_s"] <= info["bound_s"] + 1e-9
+    assert info["mean_s"] == pytest.approx(evaluate(state, plan).mean_s, rel=1e-9)
 
 
-@pytest.mark.parametrize("name", ["greedy", "random", "static", "optimal", "ppo"])
+@pytest.mark.parametrize("net", ["lenet", "alexnet"])
+def test_exact_bound_is_below_every_planners_queued_total_on_every_slot(net):
+    """The bound holds for any formation, so for every planner's plan of the same seeded slot."""
+    s = resolve_scenario(overrides={"net": net, "requests": 12, "slots": 3})
+    names = ["greedy", "random", "random+search", "static", "ppo-raw", "ppo", "search"]
+    for seed in (3, 4):
+        ss = replace(s, seed=seed)
+        bounds = [p.info["free_bound_s"] * len(st.requests)
+                  for st, p, _ in run_planner(make_planner("exact", ss, search_moves=300), ss)]
+        assert sum(bounds) > 0
+        for name in names:
+            for (state, plan, cost), bound in zip(run_planner(make_planner(name, ss), ss), bounds):
+                total = sum(r.predicted_s for r in cost.requests.values())
+                assert bound <= total * (1 + 1e-9), (name, seed, state.slot)
+
+
+def test_optimal_is_refused_with_a_pointer_to_its_new_names():
+    s = resolve_scenario(overrides={"net": "lenet"})
+    with pytest.raises(UserError, match="now called 'search'.*'exact'"):
+        make_planner("optimal", s)
+
+
+@pytest.mark.parametrize("name", ["greedy", "greedy+search", "random", "random+search", "static",
+                                  "static+search", "search", "exact", "ppo"])
 @pytest.mark.parametrize("net", ["lenet", "alexnet"])
 def test_every_planner_gives_legal_plans_for_any_roster(name, net):
     s = resolve_scenario(overrides={"net": net})
     rng = np.random.default_rng(7)
-    kw = {"node_limit": 50, "search_moves": 300} if name in ("static", "optimal") else {}
+    kw = {"node_limit": 50} if name.startswith("static") or name in ("search", "exact") else {}
     planner = make_planner(name, s, **kw)
     for roster in (None, (3, 7)):  # default roster, then UAVs joined/left (ids not contiguous)
         state = sample_slot(s, rng, roster=roster)
@@ -97,10 +120,10 @@ def test_every_planner_gives_legal_plans_for_any_roster(name, net):
         assert violations(state, plan) == [], (name, roster)
 
 
-def test_greedy_keeps_paths_static_and_optimal_is_no_worse():
+def test_greedy_keeps_paths_static_and_search_is_no_worse():
     s = resolve_scenario(overrides={"net": "alexnet", "requests": 10})
     greedy = run_planner(make_planner("greedy", s), s)
-    best = run_planner(make_planner("optimal", s, time_limit_s=5.0), s)
+    best = run_planner(make_planner("search", s), s)
     for state, plan, _ in greedy:
         assert plan.positions == state.positions()
     g = np.mean([c.mean_s for _, _, c in greedy if c.feasible])
@@ -225,7 +248,8 @@ def test_plan_command_gives_the_same_numbers_on_a_slow_machine(capsys, monkeypat
 
     from splitinfer.cli import main
 
-    argv = ["plan", "--net", "lenet", "--planners", "ppo,greedy,static,optimal", "--runs", "2", "--json"]
+    argv = ["plan", "--net", "lenet", "--planners", "ppo,greedy+search,static+search,search,exact", "--runs", "2",
+            "--json"]
 
     def numbers():
         assert main(argv) == 0

@@ -54,7 +54,7 @@ def _scenario(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from devices.zconf import check_endpoint
-    from planner.base import default_planner
+    from planner.registry import default_planner, validate
     from splitinfer.cli.options import writable_path
     from splitinfer.errors import UserError
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
@@ -73,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
     planner = args.planner or ("ppo" if args.policy else default_planner(scenario))
     if args.policy and planner not in ("ppo", "a2c"):
         raise UserError(f"--policy is for --planner ppo or a2c, not {planner}")
+    validate([planner], scenario, {planner: args.policy})  # before any worker starts
     if args.planner is None and not args.policy:
         print(f"splitinfer launch: planner {planner} "
               + ("(a bundled policy fits this scenario)" if planner == "ppo" else

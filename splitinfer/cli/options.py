@@ -108,9 +108,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     from planner.base import PLANNERS
 
     g = parser.add_argument_group("run")
-    g.add_argument("--planner", choices=list(PLANNERS),
-                   help="who decides positions and layer placement each slot (default: ppo where a "
-                        "bundled policy fits the scenario, else greedy)")
+    g.add_argument("--planner", metavar="NAME",
+                   help=f"who decides positions and layer placement each slot: {', '.join(PLANNERS)} "
+                        "(default: ppo where a bundled policy fits the scenario, else greedy)")
     g.add_argument("--policy", metavar="RUN_DIR|FILE.npz",
                    help="trained policy for --planner ppo/a2c (default: the bundled one for the scenario)")
     g.add_argument("--images", metavar="DIR", help="capture these pictures (PNG/JPEG/BMP) instead of the built-in set")

@@ -3,30 +3,57 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 
 from planner.budgets import MILP_NODES, SEARCH_MOVES
 from splitinfer.cli.options import add_scenario_options, writable_path
 
-ALL = ["ppo", "ppo-raw", "a2c", "a2c-raw", "greedy", "random", "static", "optimal"]
-LEARNED = {"ppo": "ppo", "ppo-raw": "ppo", "a2c": "a2c", "a2c-raw": "a2c"}  # planner -> policy algo
+#: table order: each planner beside its +search twin, the references last
+ORDER = ["greedy", "greedy+search", "random", "random+search", "static", "static+search",
+         "ppo-raw", "ppo", "a2c-raw", "a2c", "search", "exact"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_options(parser, net_default="lenet")
     p = parser.add_argument_group("evaluation")
     p.add_argument("--planners", default=None,
-                   help=f"comma-separated subset of {','.join(ALL)} (default: all that are available)")
+                   help=f"comma-separated subset of {','.join(ORDER)} (default: all that can plan the scenario)")
     p.add_argument("--runs", type=int, default=10, help="seeded runs (seeds SEED..SEED+RUNS-1)")
     p.add_argument("--policy", metavar="RUN_DIR|FILE.npz", help="policy for ppo (default: the bundled one)")
     p.add_argument("--a2c-policy", metavar="RUN_DIR|FILE.npz", help="policy for a2c (default: the bundled one)")
     p.add_argument("--search-moves", type=int, default=SEARCH_MOVES,
                    help="queue-aware local search budget per search, in evaluated moves, for every planner that searches")
     p.add_argument("--milp-nodes", type=int, default=MILP_NODES,
-                   help="branch-and-bound nodes per MILP solve for optimal/static")
+                   help="branch-and-bound nodes per MILP solve (static, search, exact)")
     p.add_argument("--time-limit", type=float, default=60.0,
                    help="safety time limit per MILP solve, seconds (a result that hits it depends on the machine)")
     p.add_argument("--out", metavar="FILE.json", help="also write the results here")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def planner_kwargs(args: argparse.Namespace) -> dict[str, dict]:
+    """Constructor arguments per planner: one search budget for all, the policies given."""
+    milp = {"time_limit_s": args.time_limit, "node_limit": args.milp_nodes}
+    kw: dict[str, dict] = {"static": dict(milp), "static+search": {**milp, "search_moves": args.search_moves},
+                           "search": {**milp, "search_moves": args.search_moves},
+                           "exact": {**milp, "search_moves": args.search_moves},
+                           "greedy+search": {"polish_moves": args.search_moves},
+                           "random+search": {"polish_moves": args.search_moves}}
+    for name, policy in (("ppo", args.policy), ("a2c", args.a2c_policy)):
+        extra = {"policy": policy} if policy else {}
+        kw[name] = {**extra, "polish_moves": args.search_moves}
+        kw[f"{name}-raw"] = dict(extra)
+    return kw
+
+
+def fixed(x: float, digits: int = 4) -> str:
+    """``x`` with about ``digits`` significant digits, never in scientific notation."""
+    if x is None or not math.isfinite(x):
+        return "-"
+    if x == 0:
+        return "0"
+    decimals = max(0, digits - 1 - int(math.floor(math.log10(abs(x)))))
+    return f"{x:.{decimals}f}"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -36,33 +63,20 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer.errors import UserError
 
     from planner.evaluation import evaluate_planners
-    from planner.policy_io import find_bundled
+    from planner.registry import available, validate
 
     scenario = scenario_from_args(args)
     writable_path(args.out)
     if args.runs < 1:
         raise UserError("--runs must be >= 1")
-    if args.planners:
-        names = [n.strip() for n in args.planners.split(",") if n.strip()]
-        bad = [n for n in names if n not in ALL]
-        if bad:
-            raise UserError(f"unknown planner {bad[0]!r}; choose from {', '.join(ALL)}")
-    else:
-        given = {"ppo": args.policy, "a2c": args.a2c_policy}
-        names = [n for n in ALL if n not in LEARNED or given[LEARNED[n]] or find_bundled(LEARNED[n], scenario)]
     if args.search_moves < 0 or args.milp_nodes < 1:
         raise UserError("--search-moves must be >= 0 and --milp-nodes >= 1")
-    exact_kw = {"time_limit_s": args.time_limit, "node_limit": args.milp_nodes, "search_moves": args.search_moves}
-    kwargs = {"optimal": dict(exact_kw), "static": dict(exact_kw)}
-    for name, algo in LEARNED.items():
-        kw = {}
-        if algo == "ppo" and args.policy:
-            kw["policy"] = args.policy
-        if algo == "a2c" and args.a2c_policy:
-            kw["policy"] = args.a2c_policy
-        if not name.endswith("-raw"):
-            kw["polish_moves"] = args.search_moves
-        kwargs[name] = kw
+    policies = {"ppo": args.policy, "a2c": args.a2c_policy}
+    if args.planners:
+        names = [n.strip() for n in args.planners.split(",") if n.strip()]
+        validate(names, scenario, policies)  # before any solving
+    else:
+        names = [n for n in ORDER if n in available(scenario, policies)]
     seeds = list(range(scenario.seed, scenario.seed + args.runs))
 
     from rich.console import Console
@@ -70,9 +84,10 @@ def run(args: argparse.Namespace) -> int:
 
     with Progress(console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task("planning", total=len(names) * len(seeds))
-        results = evaluate_planners(scenario, names, seeds, progress=lambda n, s: bar.advance(task),
-                                    planner_kwargs=kwargs)
-    doc = {"scenario": scenario.to_json(), "seeds": seeds, "results": results,
+        results, reference = evaluate_planners(scenario, names, seeds, progress=lambda n, s: bar.advance(task),
+                                               planner_kwargs=planner_kwargs(args))
+    doc = {"scenario": scenario.to_json(), "seeds": seeds, "search_moves": args.search_moves,
+           "milp_nodes": args.milp_nodes, "reference": reference, "results": results,
            "command": "splitinfer " + " ".join(sys.argv[1:])}
     if args.out:
         from pathlib import Path
@@ -81,17 +96,33 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0
-    from splitinfer.report import print_table
+    print_results(scenario, seeds, results, reference, args.search_moves)
+    return 0
+
+
+def print_results(scenario, seeds, results, reference, moves) -> None:
+    """A table that fits 80 columns (rich wraps it narrower), one latency unit per net; p95 and
+    constraint respect per step are in ``--json``."""
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    scale, unit = (1e3, "ms") if scenario.net == "lenet" else (1.0, "s")
 
     def pct(x):
-        return "-" if x is None else f"{100 * x:.1f} %"
+        return "-" if x is None else f"{100 * x:.1f}%"
 
-    rows = [[r["planner"], str(r["requests"]), f"{r['mean_s']:.4g}", f"{r['p95_s']:.4g}",
-             f"{r['isolated_mean_s']:.4g}", pct(r["gap_to_optimal"]), pct(r["respect_steps"]),
-             pct(r["respect_requests"]), pct(r["hot_coverage"]), f"{r['shared_bytes_per_request']:.0f}",
-             f"{r['decision_ms_per_slot']:.3g}", f"{r['decision_ms_per_layer']:.3g}",
-             "-" if r["polish_ms_per_slot"] is None else f"{r['polish_ms_per_slot']:.3g}"] for r in results]
-    print_table(f"{scenario.net}, {scenario.uavs} UAVs, {len(seeds)} runs x {scenario.slots} slots (queued latency, s)",
-                ["planner", "requests", "mean", "p95", "isolated", "gap to optimal", "steps ok", "requests ok",
-                 "hot covered", "shared B/req", "ms/slot", "ms/layer", "polish ms/slot"], rows)
-    return 0
+    gap_head = "gap exact" if reference == "exact" else "gap bound"
+    table = Table(title=f"{scenario.net}, {scenario.uavs} UAVs, {len(seeds)} runs x {scenario.slots} slots: "
+                        f"mean queued latency ({unit})",
+                  caption=f"search budget {moves} moves; ok: requests within every cap; "
+                          f"{gap_head}: to exact's " + ("optimum" if reference == "exact" else "lower bound"),
+                  box=box.SIMPLE_HEAD, pad_edge=False)
+    for i, h in enumerate(["planner", f"mean {unit}", "gap best", gap_head, "ok", "ms/slot", "search ms"]):
+        table.add_column(h, justify="left" if i == 0 else "right")
+    for r in results:
+        table.add_row(r["planner"], fixed(scale * r["mean_s"]), pct(r["gap_to_best"]),
+                      pct(r["gap_to_bound"]), f"{100 * r['respect_requests']:.0f}%",
+                      fixed(r["decision_ms_per_slot"], 3),
+                      "-" if r["polish_ms_per_slot"] is None else fixed(r["polish_ms_per_slot"], 3))
+    Console().print(table)

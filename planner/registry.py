@@ -1,0 +1,96 @@
+"""Planners by name, and the check that a list of them can plan a scenario before any work starts.
+
+``PLANNERS`` maps each ``--planner`` name to its class (modules load on first use). A planner
+that uses the shared queue-aware search has a twin without it, with the same move budget
+(:data:`planner.budgets.SEARCH_MOVES`): ``greedy`` / ``greedy+search``, ``random`` /
+``random+search``, ``static`` / ``static+search``, ``ppo`` / ``ppo-raw``, ``a2c`` / ``a2c-raw``.
+``search`` is the best plan the searches find (a heuristic); ``exact`` is the reference
+(exact where small, else the best known plan with a proven lower bound).
+
+:func:`validate` is what ``plan``, ``launch`` and ``bench`` call first: every name known, every
+learned planner's policy present and trained for this scenario, a one-line
+:class:`~splitinfer.errors.UserError` otherwise.
+"""
+from __future__ import annotations
+
+import importlib
+from typing import Iterable, Mapping
+
+from splitinfer.errors import UserError
+
+#: planner name -> "module:Class"
+PLANNERS = {
+    "greedy": "planner.greedy:GreedyPlanner",
+    "greedy+search": "planner.greedy:GreedySearchPlanner",
+    "random": "planner.random_planner:RandomPlanner",
+    "random+search": "planner.random_planner:RandomSearchPlanner",
+    "static": "planner.static:StaticPlanner",
+    "static+search": "planner.static:StaticSearchPlanner",
+    "ppo": "planner.learned:PPOPlanner",  # the policy's plan, then the shared search
+    "ppo-raw": "planner.learned:PPORawPlanner",  # the policy's own plan
+    "a2c": "planner.learned:A2CPlanner",
+    "a2c-raw": "planner.learned:A2CRawPlanner",
+    "search": "planner.best_known:SearchPlanner",
+    "exact": "planner.exact_planner:ExactPlanner",
+}
+
+#: learned planner -> the policy algorithm it serves
+LEARNED = {"ppo": "ppo", "ppo-raw": "ppo", "a2c": "a2c", "a2c-raw": "a2c"}
+
+RENAMED = {"optimal": "planner 'optimal' was a heuristic and is now called 'search'; "
+                      "'exact' is the reference (exact where small, else bounded)"}
+
+
+def check_name(name: str) -> None:
+    if name in RENAMED:
+        raise UserError(RENAMED[name])
+    if name not in PLANNERS:
+        raise UserError(f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}")
+
+
+def make_planner(name: str, scenario, **kwargs):
+    """A planner by name, as ``--planner`` gives it."""
+    check_name(name)
+    module_name, _, cls_name = PLANNERS[name].partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name == module_name:
+            raise UserError(f"planner {name!r} is not available in this build") from None
+        raise
+    return getattr(module, cls_name)(scenario, **kwargs)
+
+
+def validate(names: Iterable[str], scenario, policies: Mapping[str, str | None] | None = None) -> None:
+    """Raise a one-line UserError unless every planner in ``names`` can plan ``scenario``.
+
+    ``policies`` maps a policy algorithm (``"ppo"``, ``"a2c"``) to a policy path given by the
+    user; without one the bundled policy for the scenario must exist and fit. Cheap: reads
+    policy headers, solves nothing.
+    """
+    from planner import policy_io
+
+    policies = policies or {}
+    for name in names:
+        check_name(name)
+        if name in LEARNED:
+            policy_io.resolve(LEARNED[name], scenario, policies.get(LEARNED[name]))
+
+
+def available(scenario, policies: Mapping[str, str | None] | None = None) -> list[str]:
+    """Every planner that can plan ``scenario`` (learned ones only where a policy fits)."""
+    out = []
+    for name in PLANNERS:
+        try:
+            validate([name], scenario, policies)
+        except UserError:
+            continue
+        out.append(name)
+    return out
+
+
+def default_planner(scenario) -> str:
+    """``"ppo"`` when a bundled PPO policy fits ``scenario`` (same signature), else ``"greedy"``."""
+    from planner.policy_io import find_bundled
+
+    return "ppo" if find_bundled("ppo", scenario) is not None else "greedy"
