@@ -1,9 +1,9 @@
 """Warm start for the learned planners: behaviour cloning of a fast queue-aware expert.
 
-The expert plans a sampled slot the way ``optimal`` does, cheaper: a formation hill climb scored
+The expert plans a sampled slot the way ``search`` does, cheaper: a formation hill climb scored
 by greedy placement, then the queue-aware local search of :mod:`planner.search` from the greedy
 routes (``expert="search"``) or from both the greedy routes and the flow MILP's (``expert="milp"``,
-as ``static``/``optimal`` place, with a small MILP node limit; slower, better on VGG16); its plan is replayed through a :class:`~planner.session.SlotSession` to record
+as ``static+search``/``search`` place, with a small MILP node limit; slower, better on VGG16); its plan is replayed through a :class:`~planner.session.SlotSession` to record
 (observation, mask, action, return-to-go) at every step. The policy's actor is fitted to the
 expert's actions (masked cross-entropy) and its critic to the returns, then PPO takes over
 from there (:func:`planner.training.train`), so the shipped policy is still an RL policy whose
@@ -15,32 +15,23 @@ import numpy as np
 
 from splitinfer.plan import SlotPlan, SwarmState
 
+from planner.best_known import climb_formations, place_at
 from planner.episodes import sample_slot
 from planner.greedy import greedy_routes
-from planner.optimal import OptimalPlanner
 from planner.search import SEARCH_MOVES, QueuedScorer, improve
 from planner.session import SlotSession
-
-
-class _MilpExpert(OptimalPlanner):
-    """``optimal``'s MILP + search on the best formation of a one-round hill climb."""
-
-    def _formations(self, state: SwarmState):
-        return super()._formations(state)[:1]
-
 
 EXPERTS = ("search", "milp")
 
 
 def expert_plan(state: SwarmState, search_moves: int = SEARCH_MOVES, expert: str = "search",
                 milp_nodes: int = 50) -> SlotPlan:
+    """The expert's plan: the best formation of a one-round hill climb, then its placement."""
+    _, pos = climb_formations(state, rounds=1, keep=1)[0]
     if expert == "milp":
-        plan = _MilpExpert(state.scenario, formation_rounds=1, global_bound=False, node_limit=milp_nodes,
-                           search_moves=search_moves)._milp(state)
-        if plan.info.get("status") != "infeasible":
-            return plan
-    finder = OptimalPlanner(state.scenario, formation_rounds=1, global_bound=False)
-    _, pos = finder._formations(state)[0]
+        p = place_at(state, pos, search_moves, node_limit=milp_nodes)
+        if p.feasible:
+            return SlotPlan(pos, p.routes)
     scorer = QueuedScorer(state, pos)
     routes, _ = improve(scorer, greedy_routes(state, pos), moves=search_moves)
     if not scorer.feasible(routes):

@@ -7,7 +7,7 @@ comes from ``policy=PATH`` (a run folder or ``.npz``) or from the bundled polici
 for another scenario is refused with a one-line error saying what differs.
 
 With ``polish=True`` (the default, ``ppo``/``a2c``) the policy's finished plan is then polished by
-the queue-aware local search that ``static`` and ``optimal`` also use (:func:`planner.search.polish`):
+the queue-aware local search every ``+search`` planner and ``search`` also use (:func:`planner.search.polish`):
 positions kept, layers moved only where that lowers the slot's FIFO-queued total and keeps every
 cap, within ``polish_moves`` evaluated moves (default :data:`planner.search.SEARCH_MOVES`, the
 budget every planner's search gets; a count, not seconds, so seeded results do not depend on
