@@ -260,3 +260,46 @@ def test_plan_command_gives_the_same_numbers_on_a_slow_machine(capsys, monkeypat
     real = time.perf_counter
     monkeypatch.setattr(time, "perf_counter", lambda: 1000.0 * real())
     assert numbers() == first
+
+
+class _FirstAllowed:
+    """Dummy policy: always the first action the masks allow."""
+
+    def act(self, obs, mask):
+        return int(np.flatnonzero(mask)[0])
+
+
+class _MaskedRandom:
+    """Dummy policy: a uniformly random allowed action."""
+
+    def __init__(self, seed=5):
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs, mask):
+        return int(self.rng.choice(np.flatnonzero(mask)))
+
+
+UNSEEN_SEEDS = (1000, 1001, 1002)  # workloads no policy was trained or tuned on
+DUMMY_MARGIN = 0.20  # the trained policy's mean queued latency is at least 20 % below each dummy's
+
+
+def _served_mean(s, policy=None, name="ppo-raw"):
+    lat = []
+    for seed in UNSEEN_SEEDS:
+        ss = replace(s, seed=seed)
+        planner = make_planner(name, ss)
+        if policy is not None:
+            planner.policy = policy
+        for _, _, cost in run_planner(planner, ss):
+            lat += [r.predicted_s for r in cost.requests.values()]
+    return float(np.mean(lat))
+
+
+@pytest.mark.parametrize("net", ["lenet", "alexnet", "vgg16"])
+def test_trained_policy_beats_dummy_policies_without_any_search(net):
+    """ppo-raw (no search) against the same planner with its policy replaced by a dummy: measured
+    margins 72-224 %; a policy that learned nothing useful cannot pass."""
+    s = resolve_scenario(overrides={"net": net})
+    trained = _served_mean(s)
+    for dummy in (_FirstAllowed(), _MaskedRandom()):
+        assert trained * (1 + DUMMY_MARGIN) < _served_mean(s, dummy), type(dummy).__name__
