@@ -5,15 +5,34 @@ each worker connects to the hub and listens itself (peers do not relay, so a wor
 not listen cannot be reached by the others); gossip then builds the full mesh. No router and
 no config file are needed. ``ZENOH_CONFIG`` style overrides are not read on purpose: the runtime
 depends on these settings (see DESIGN.md §4).
+
+With a swarm secret every session authenticates its links with Zenoh's user/password scheme
+(user ``splitinfer``, a password derived from the secret): a session that lacks it cannot open a
+link to the hub or to any worker, so it can neither publish nor subscribe. The link lease is
+short (``lease_s``) so a frozen peer is dropped, and its liveliness token with it, within it.
 """
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import socket
+import tempfile
 from typing import Sequence
 
+ZENOH_USER = "splitinfer"
+#: Default link lease: a frozen peer is noticed within about this long.
+LEASE_S = 2.0
 
-def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_memory: bool = True):
+
+def zenoh_password(secret: bytes) -> str:
+    from splitinfer.auth import derive
+
+    return derive(secret, "zenoh").hex()
+
+
+def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_memory: bool = True,
+                dictionary_file: str | None = None, password: str | None = None, lease_s: float | None = None):
     """``shared_memory=False`` keeps every payload on the TCP link; otherwise Zenoh moves payloads
     of 3 kB and more between processes of one host through /dev/shm, whatever the endpoint."""
     import zenoh
@@ -27,7 +46,35 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_
         conf.insert_json5("transport/shared_memory/enabled", "false")
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if password is not None:
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(ZENOH_USER))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+    if dictionary_file is not None:  # links that do not present these credentials are refused
+        conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(dictionary_file))
+    if lease_s is not None:
+        conf.insert_json5("transport/link/tx/lease", str(max(100, int(lease_s * 1000))))
+        conf.insert_json5("transport/link/tx/keep_alive", "4")
     return conf
+
+
+def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (), secret: bytes | None = None,
+                 lease_s: float | None = LEASE_S, shared_memory: bool = True):
+    """A peer session; with ``secret``, every link in and out is password-authenticated.
+
+    Zenoh reads the accepted credentials from a file: it exists, readable by this user only,
+    for the duration of ``zenoh.open`` and is removed right after.
+    """
+    import zenoh
+
+    if secret is None:
+        return zenoh.open(peer_config(listen, connect, shared_memory, lease_s=lease_s))
+    password = zenoh_password(secret)
+    with tempfile.TemporaryDirectory(prefix="splitinfer-auth-") as tmp:
+        path = os.path.join(tmp, "users")
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with contextlib.closing(os.fdopen(fd, "w")) as fh:
+            fh.write(f"{ZENOH_USER}:{password}\n")
+        return zenoh.open(peer_config(listen, connect, shared_memory, path, password, lease_s))
 
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:

@@ -19,8 +19,10 @@ payload (an image, logits) described by its JSON part.
 from __future__ import annotations
 
 import json
+import math
+import time
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -87,6 +89,24 @@ def bytes_tensor(dtype: str, shape: tuple[int, ...], data: bytes | bytearray | m
 
 # --- frames ------------------------------------------------------------------------------------
 
+#: No net here has more paper layers than this; a longer route is not ours.
+MAX_LAYERS = 64
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _tuple(v):
+    if not isinstance(v, list):
+        raise TypeError(f"expected a list, got {type(v).__name__}")
+    return tuple(v)
+
+
 @dataclass(frozen=True)
 class FrameHeader:
     """One activation in flight: which request, which layer produced it, how to read its bytes.
@@ -97,7 +117,8 @@ class FrameHeader:
     under the virtual clock): ``capture_t`` when the source UAV took the image, ``ready_t`` when
     the sender's radio finished the transfer. ``hops`` accumulates what each UAV did so far
     (compute segments and transfers), so the decision arrives with the request's whole story.
-    ``auth`` is reserved for a message authentication code (not checked yet).
+    Authentication is not the header's business: the whole attachment is sealed around it
+    (:mod:`splitinfer.auth`).
     """
 
     run: str
@@ -116,7 +137,6 @@ class FrameHeader:
     sent_bytes: int = 0  # bytes the sender counted, filled in on the last chunk
     hops: tuple = ()
     v: int = WIRE_VERSION
-    auth: str | None = None
 
     def to_bytes(self) -> bytes:
         d = asdict(self)
@@ -133,23 +153,37 @@ class FrameHeader:
         if d.get("v") != WIRE_VERSION:
             raise WireError(f"frame version {d.get('v')!r}, this build speaks {WIRE_VERSION}")
         try:
-            h = cls(**{**d, "route": tuple(d["route"]), "shape": tuple(d["shape"]),
-                       "hops": tuple(d.get("hops", ()))})
+            h = cls(**{**d, "route": _tuple(d["route"]), "shape": _tuple(d["shape"]),
+                       "hops": _tuple(d.get("hops", ()))})
         except (KeyError, TypeError) as exc:
             raise WireError(f"frame header fields: {exc}") from None
         h.check()
         return h
 
     def check(self) -> None:
-        if not isinstance(self.run, str) or not isinstance(self.request, int):
-            raise WireError("frame header: run must be text and request an integer")
-        if not self.route or any(not isinstance(u, int) for u in self.route):
+        """Types and ranges of every field (a header comes from the wire: trust nothing)."""
+        if not isinstance(self.run, str) or not _is_int(self.request) or self.request < 0:
+            raise WireError("frame header: run must be text and request an integer >= 0")
+        if (not isinstance(self.route, tuple) or not 0 < len(self.route) <= MAX_LAYERS
+                or any(not _is_int(u) or u < 0 for u in self.route)):
             raise WireError("frame header: route must be a non-empty list of UAV ids")
+        for name in ("source", "sender", "dest", "layer", "length", "offset", "sent_bytes"):
+            if not _is_int(getattr(self, name)) or getattr(self, name) < 0:
+                raise WireError(f"frame header: {name} must be an integer >= 0")
+        for name in ("capture_t", "ready_t"):
+            if not _is_num(getattr(self, name)):
+                raise WireError(f"frame header: {name} must be a finite number")
         if not 0 <= self.layer < len(self.route):
             raise WireError(f"frame header: layer {self.layer} outside route of {len(self.route)} layers")
         if self.dtype not in _DTYPES:
             raise WireError(f"frame header: unsupported dtype {self.dtype!r}")
-        expected = int(np.prod(self.shape, dtype=np.int64)) * np.dtype(_DTYPES[self.dtype]).itemsize
+        if (not isinstance(self.shape, tuple) or not 0 < len(self.shape) <= 8
+                or any(not _is_int(d) or not 0 < d <= 1 << 31 for d in self.shape)):
+            raise WireError(f"frame header: shape {self.shape!r} is not a list of positive sizes")
+        if (not isinstance(self.hops, tuple) or len(self.hops) > 4 * MAX_LAYERS
+                or any(not isinstance(h, dict) for h in self.hops)):
+            raise WireError("frame header: hops must be a short list of objects")
+        expected = math.prod(self.shape) * np.dtype(_DTYPES[self.dtype]).itemsize
         if self.length != expected or self.length <= 0:
             raise WireError(f"frame header: length {self.length} does not match {self.dtype}{list(self.shape)}")
         if not 0 <= self.offset < self.length:
@@ -185,6 +219,77 @@ class Reassembly:
         return False
 
 
+class Inbox:
+    """Frames being reassembled, bounded: what a stream of chunks can make a process allocate.
+
+    A frame's shape must be what the net's layer ``layer`` produces (``expected_shape(layer)``,
+    None: no such layer), so its declared length is bounded by the net's largest activation; at most ``max_frames`` frames and
+    ``max_bytes`` bytes are open at once, and a frame whose next chunk has not come within
+    ``timeout_s`` is dropped (the oldest go first when a new frame needs room).
+    """
+
+    def __init__(self, expected_shape: Callable[[int], tuple[int, ...] | None], max_frames: int = 64,
+                 max_bytes: int = 64 << 20, timeout_s: float = 10.0) -> None:
+        self.expected_shape = expected_shape
+        self.max_frames = max_frames
+        self.max_bytes = max_bytes
+        self.timeout_s = timeout_s
+        self._open: dict[tuple, tuple[Reassembly, float]] = {}
+        self.expired = 0
+
+    @property
+    def open_bytes(self) -> int:
+        return sum(a.header.length for a, _t in self._open.values())
+
+    def __len__(self) -> int:
+        return len(self._open)
+
+    def add(self, header: FrameHeader, payload: bytes) -> Reassembly | None:
+        """The whole frame once its last chunk is in, else None; WireError for a bad chunk."""
+        key = (header.request, header.layer, header.sender)
+        now = time.monotonic()
+        entry = self._open.get(key)
+        if entry is None:
+            want = self.expected_shape(header.layer)
+            if want is None or tuple(header.shape) != tuple(want):
+                raise WireError(f"request {header.request}: a frame of shape {list(header.shape)} for layer "
+                                f"{header.layer}, the net's layer makes {None if want is None else list(want)}")
+            if header.offset != 0:
+                raise WireError(f"request {header.request} layer {header.layer}: chunk at "
+                                f"{header.offset} with no frame open")
+            self._make_room(header.length, now)
+            entry = (Reassembly(header), now)
+        asm = entry[0]
+        if header.length != asm.header.length or header.route != asm.header.route:
+            self._open.pop(key, None)
+            raise WireError(f"request {header.request}: chunk disagrees with its frame's header")
+        try:
+            done = asm.add(header, payload)
+        except WireError:
+            self._open.pop(key, None)
+            raise
+        if done:
+            self._open.pop(key, None)
+            return asm
+        self._open[key] = (asm, now)
+        return None
+
+    def _make_room(self, length: int, now: float) -> None:
+        for k in [k for k, (_a, t) in self._open.items() if now - t > self.timeout_s]:
+            del self._open[k]
+            self.expired += 1
+        while self._open and (len(self._open) >= self.max_frames or self.open_bytes + length > self.max_bytes):
+            oldest = min(self._open, key=lambda k: self._open[k][1])
+            del self._open[oldest]
+            self.expired += 1
+        if length > self.max_bytes:
+            raise WireError(f"a {length}-byte frame exceeds the reassembly budget of {self.max_bytes} bytes")
+
+    def drop(self, request: int) -> None:
+        for k in [k for k in self._open if k[0] == request]:
+            del self._open[k]
+
+
 def chunk_bounds(length: int, chunk: int) -> list[tuple[int, int]]:
     """[(start, end), ...] covering ``length`` bytes in pieces of at most ``chunk``."""
     if chunk <= 0:
@@ -208,3 +313,75 @@ def decode_msg(raw: bytes) -> dict:
     if d.get("v") != WIRE_VERSION:
         raise WireError(f"message version {d.get('v')!r}, this build speaks {WIRE_VERSION}")
     return d
+
+
+# --- message schemas ---------------------------------------------------------------------------
+
+def _int(lo: int = 0, hi: int = 1 << 62):
+    return lambda v: _is_int(v) and lo <= v <= hi
+
+
+def _str(n: int = 4096):
+    return lambda v: isinstance(v, str) and len(v) <= n
+
+
+def _opt(check):
+    return lambda v: v is None or check(v)
+
+
+def _list(check, n: int = 4096):
+    return lambda v: isinstance(v, list) and len(v) <= n and all(check(x) for x in v)
+
+
+def _obj(v) -> bool:
+    return isinstance(v, dict)
+
+
+def _bool(v) -> bool:
+    return isinstance(v, bool)
+
+
+_ID, _NUM, _REQ = _int(0, 1 << 20), _is_num, _int()
+_ROUTE = _list(_ID, MAX_LAYERS)
+_SHAPE = _list(_int(1, 1 << 31), 8)
+
+#: type -> {field: check}; every listed field is required, others are ignored. Semantic checks
+#: (is that UAV in the roster, is that request pending) are the receiver's.
+SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
+    # coordinator -> worker
+    "configure": {"run": _str(16), "net": _str(64), "seed": _int(), "weights": _obj, "clock": _str(16),
+                  "specs": _list(_obj, MAX_LAYERS), "mults": _obj, "weight_bytes": _obj, "in_shapes": _obj,
+                  "channel": _obj, "grid": _obj, "roster": _obj},
+    "slot": {"slot": _int(), "positions": _obj, "hold": _list(_int(1, MAX_LAYERS), MAX_LAYERS), "roster": _obj},
+    "capture": {"run": _str(16), "request": _REQ, "route": _ROUTE, "dtype": _str(16), "shape": _SHAPE,
+                "capture_t": _opt(_NUM)},
+    "reroute": {"request": _REQ, "route": _ROUTE},
+    "cancel": {"request": _REQ},
+    "stop": {},
+    # worker -> worker
+    "ack": {"request": _REQ, "layer": _int(0, MAX_LAYERS), "uav": _ID},
+    # worker -> coordinator
+    "hello": {"uav": _ID, "device": _str(64), "pid": _int(), "memory_bytes": _int(), "mults_per_s": _NUM},
+    "configured": {"uav": _ID, "ok": _bool},
+    "slot_ready": {"slot": _int(), "uav": _ID, "hold": _list(_int(1, MAX_LAYERS), MAX_LAYERS), "ok": _bool},
+    "rerouted": {"request": _REQ, "uav": _ID, "has": _opt(_int(0, MAX_LAYERS))},
+    "result": {"request": _REQ, "uav": _ID, "capture_t": _NUM, "decision_t": _NUM, "decided": _int(0, 1 << 20),
+               "dtype": _str(16), "shape": _SHAPE, "hops": _list(_obj, 4 * MAX_LAYERS)},
+    "failed": {"request": _REQ, "uav": _ID, "reason": _str()},
+    "bye": {"uav": _ID},
+    "error": {"uav": _ID, "reason": _str()},
+}
+
+
+def check_msg(msg: dict, allowed: tuple[str, ...] | None = None) -> dict:
+    """``msg`` if its type is known (and ``allowed``) and its fields have the listed types."""
+    kind = msg.get("type")
+    schema = SCHEMAS.get(kind)
+    if schema is None or (allowed is not None and kind not in allowed):
+        raise WireError(f"unexpected message type {kind!r}")
+    for name, ok in schema.items():
+        if name not in msg:
+            raise WireError(f"{kind} message without {name!r}")
+        if not ok(msg[name]):
+            raise WireError(f"{kind} message: bad {name!r} ({str(msg[name])[:40]})")
+    return msg

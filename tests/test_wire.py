@@ -85,4 +85,4 @@ def test_header_is_frozen_and_versioned():
     h = header()
     with pytest.raises(dataclasses.FrozenInstanceError):
         h.layer = 2  # type: ignore[misc]
-    assert "auth" in json.loads(h.to_bytes())  # room for authentication
+    assert "auth" not in json.loads(h.to_bytes())  # the seal is around the header (splitinfer.auth)
