@@ -3,12 +3,13 @@
 One radio thread serves transfers in order of readiness; a transfer of K bytes takes 8 K / rho
 seconds, rho from :func:`splitinfer.channel.rate_table_bps` for the current cells; the bytes
 really flow at that rate: the frame goes out in chunks, each released when the emulated radio
-has had time to send it. Arriving chunks are reassembled per (request, layer, sender) and the
-whole activation is queued for the compute thread at its modeled arrival.
+has had time to send it. Arriving chunks are reassembled per (request, layer, sender) in a
+bounded :class:`~splitinfer.wire.Inbox` (shapes the net really produces, a few frames, a
+timeout) and the whole activation is queued for the compute thread at its modeled arrival.
 
 :class:`Radio` is a part of :class:`devices.uav.Uav`: it uses the UAV's ``_radio`` and ``_cpu``
-queues, ``_tx_free``, ``rates``, ``held``, ``_inflight``, ``run``, ``clock``, ``counters``,
-``transport`` and ``_fail``.
+queues, ``_tx_free``, ``rates``, ``held``, ``inbox``, ``run``, ``clock``, ``counters``,
+``rejections``, ``transport`` and ``_fail``.
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import traceback
 
 from devices.queues import Job, Transfer
 from splitinfer.channel import transfer_s
-from splitinfer.wire import FrameHeader, Reassembly, WireError, chunk_bounds, encode_msg
+from splitinfer.wire import FrameHeader, WireError, chunk_bounds, encode_msg
 
 #: A frame goes out in chunks that each take about this long on the emulated radio ...
 CHUNK_AIRTIME_S = 0.004
@@ -30,31 +31,31 @@ LATE_TOLERANCE_S = 0.0005
 class Radio:
     """The radio thread's work (paced sending) and the receiving side (reassembly)."""
 
-    def on_chunk(self, attachment: bytes, payload: bytes) -> None:
+    def on_chunk(self, attachment: bytes, payload: bytes, sender: int | None = None) -> None:
+        """One chunk (already unsealed: ``sender`` is who sealed it); nothing it holds can do
+        more than fail its request."""
         try:
             header = FrameHeader.from_bytes(attachment)
         except WireError as exc:
-            self.counters.rejected_frames += 1
-            self.log(f"rejected frame: {exc}")
+            self._reject("frame-header", f"rejected frame: {exc}")
             return
-        if header.run != self.run or header.dest != self.uav_id:
+        if header.run != self.run or header.dest != self.uav_id or self.inbox is None:
             self.counters.stale_frames += 1
+            self._reject("frame-stale")
             return
-        key = (header.request, header.layer, header.sender)
+        if sender is not None and header.sender != sender:
+            self._reject("frame-sender", f"frame claims sender {header.sender}, sealed by {sender}")
+            return
         self.counters.bytes_received += len(payload)
         try:
-            asm = self._inflight.get(key)
-            if asm is None:
-                asm = self._inflight[key] = Reassembly(header)
-            done = asm.add(header, payload)
+            asm = self.inbox.add(header, payload)
         except WireError as exc:
-            self._inflight.pop(key, None)
-            self.counters.rejected_frames += 1
+            self._reject("frame-bounds", f"rejected frame: {exc}")
             self._fail(header, f"UAV {self.uav_id} rejected a frame: {exc}")
             return
+        done = asm is not None
         if not done:
             return
-        del self._inflight[key]
         self.counters.frames_received += 1
         last = asm.header
         ready = self.clock.arrival(last.ready_t)
@@ -66,6 +67,13 @@ class Radio:
         self.transport.send_ctl(last.sender, encode_msg("ack", run=last.run, request=last.request,
                                                         layer=last.layer, uav=self.uav_id))
         self._cpu.put(ready, Job(last, asm.buffer, last.layer + 1, ready, hops))
+
+    def _reject(self, reason: str, detail: str = "") -> None:
+        self.counters.rejected_frames += 1
+        if self.rejections is not None:
+            self.rejections.count(reason)
+        if detail:
+            self.log(detail)
 
     def _radio_loop(self) -> None:
         while True:

@@ -3,7 +3,8 @@
 Data and control use ``CongestionControl.BLOCK`` and reliable delivery, so a slow receiver
 slows its sender instead of losing messages; subscribers use small explicit FIFO channels.
 Every publisher waits (bounded) for a matching subscriber before anything is put on it: a put
-made before the receiver is known is lost.
+made before the receiver is known is lost. Everything put is sealed by the UAV's
+:class:`~splitinfer.auth.Signer` (HMAC over attachment and payload, session, sequence, run).
 """
 from __future__ import annotations
 
@@ -52,29 +53,36 @@ def wait_matching(pubs: Iterable[_Pub], timeout_s: float) -> list[str]:
 class ZenohTransport:
     """What :class:`devices.uav.Uav` sends through, for one UAV in one session."""
 
-    def __init__(self, session, swarm: str, uav_id: int) -> None:
+    def __init__(self, session, swarm: str, uav_id: int, signer) -> None:
         self.session = session
         self.swarm = swarm
         self.uav_id = uav_id
+        self.signer = signer
         self.up = _Pub(session, key_up(swarm), express=True)
         self.data: dict[int, _Pub] = {}
         self.ctl: dict[int, _Pub] = {}
 
-    def connect_peers(self, peers: Iterable[int], timeout_s: float) -> list[str]:
-        """Publishers to every other UAV's data and control keys, matched (bounded)."""
+    def connect_peers(self, peers: Iterable[int], timeout_s: float, wait_for: Iterable[int] | None = None) -> list[str]:
+        """Publishers to every other UAV's data and control keys; those of ``wait_for`` (default
+        all) matched, bounded."""
+        peers = list(peers)
         for k in peers:
             if k == self.uav_id:
                 continue
             if k not in self.data:
                 self.data[k] = _Pub(self.session, key_data(self.swarm, k), express=True)
                 self.ctl[k] = _Pub(self.session, key_ctl(self.swarm, k), express=True)
-        return wait_matching(list(self.data.values()) + list(self.ctl.values()), timeout_s)
+        wait = set(peers if wait_for is None else wait_for) - {self.uav_id}
+        return wait_matching([p for k, p in (*self.data.items(), *self.ctl.items()) if k in wait], timeout_s)
 
     def send_chunk(self, dest: int, header: bytes, payload) -> None:
-        self.data[dest].put(bytes(payload), header)
+        payload = bytes(payload)
+        self.data[dest].put(payload, self.signer.seal(header, payload))
 
     def send_ctl(self, dest: int, message: bytes, payload: bytes | None = None) -> None:
-        self.ctl[dest].put(payload if payload is not None else b"", message)
+        payload = payload if payload is not None else b""
+        self.ctl[dest].put(payload, self.signer.seal(message, payload))
 
     def send_up(self, message: bytes, payload: bytes | None = None) -> None:
-        self.up.put(payload if payload is not None else b"", message)
+        payload = payload if payload is not None else b""
+        self.up.put(payload, self.signer.seal(message, payload))

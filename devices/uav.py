@@ -16,6 +16,7 @@ throttled, paced and failing on its own.
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -26,7 +27,10 @@ from devices.queues import Job, ReadyQueue, Transfer
 from devices.radio import Radio
 from splitinfer.channel import Channel, Grid, rate_table_bps
 from splitinfer.config import DeviceKind
-from splitinfer.wire import FrameHeader, Reassembly, WireError, encode_msg
+from splitinfer.wire import FrameHeader, Inbox, WireError, encode_msg
+
+#: Frames open at once on one UAV, and their bytes in multiples of the net's largest activation.
+INBOX_FRAMES, INBOX_ACTIVATIONS = 32, 8
 
 
 class Transport(Protocol):
@@ -71,7 +75,8 @@ class Uav(Compute, Radio):
         self.cells: dict[int, int] = {}
         self.held: dict[tuple[int, int], bytes] = {}  # (request, layer) -> bytes until acked
         self._held_lock = threading.Lock()
-        self._inflight: dict[tuple[int, int, int], Reassembly] = {}
+        self.inbox: Inbox | None = None  # made at configure, when the net's shapes are known
+        self.rejections = None  # the process's splitinfer.auth.Rejections, set by the worker
         self._cpu = ReadyQueue()
         self._radio = ReadyQueue()
         self._cpu_free = 0.0
@@ -122,8 +127,12 @@ class Uav(Compute, Radio):
         self.seed = int(msg["seed"])
         self.specs = {s["index"]: UnitSpec.from_json(s) for s in msg["specs"]}
         self.mults = {int(j): float(c) for j, c in msg["mults"].items()}
-        self.in_shapes = {int(j): tuple(v) for j, v in msg["in_shapes"].items()}
+        self.in_shapes = {int(j): tuple(int(d) for d in v) for j, v in msg["in_shapes"].items()}
         self.n_layers = len(self.specs)
+        # frame for layer L (L's output; 0: the image) has the next layer's input shape, batch 1
+        shapes = {j - 1: (1, *shape) for j, shape in self.in_shapes.items()}
+        largest = max(4 * math.prod(sh) for sh in shapes.values())
+        self.inbox = Inbox(shapes.get, INBOX_FRAMES, INBOX_ACTIVATIONS * largest)
         self.clock_name = msg["clock"]
         from devices.clock import make_clock
 
@@ -185,6 +194,10 @@ class Uav(Compute, Radio):
             raise WireError("capture without an image")
         capture_t = float(msg["capture_t"]) if self.clock.virtual else self.clock.now()
         route = tuple(int(u) for u in msg["route"])
+        want = (1, *self.in_shapes[1])
+        if tuple(msg["shape"]) != want or len(route) != self.n_layers:
+            raise WireError(f"capture of shape {msg['shape']} with {len(route)} layers; the net takes "
+                            f"{list(want)} through {self.n_layers}")
         header = FrameHeader(run=msg["run"], request=int(msg["request"]), source=self.uav_id, route=route,
                              layer=0, dtype=msg["dtype"], shape=tuple(msg["shape"]), length=len(image),
                              sender=self.uav_id, dest=route[0], capture_t=capture_t, ready_t=capture_t)

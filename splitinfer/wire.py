@@ -4,7 +4,8 @@ Pure data, no Zenoh import, so both sides (and tests) share one definition.
 
 Keys (``P`` = ``splitinfer/<swarm>``):
 
-- ``P/alive/<uav>``: a worker's liveliness token; ``P/coord``: the coordinator's.
+- ``P/alive/<uav>``: a worker's liveliness token; ``P/coord/<run>``: the coordinator's, which
+  names the run every sealed sample must carry.
 - ``P/ctl/<uav>``: control messages to one worker (configure, slot, capture, stop) and the
   acknowledgements other workers send it for frames they received.
 - ``P/data/<uav>``: activation chunks for one worker (paced by the sender's radio).
@@ -43,8 +44,15 @@ def key_alive(swarm: str, uav: int | str = "*") -> str:
     return f"{prefix(swarm)}/alive/{uav}"
 
 
-def key_coord(swarm: str) -> str:
-    return f"{prefix(swarm)}/coord"
+def key_coord(swarm: str, run: str = "*") -> str:
+    return f"{prefix(swarm)}/coord/{run}"
+
+
+def run_from_key(key: str) -> str:
+    tail = str(key).rsplit("/", 1)[-1]
+    if not tail or len(tail) > 16 or not all(c in "0123456789abcdef" for c in tail):
+        raise WireError(f"no run id at the end of key {key!r}")
+    return tail
 
 
 def key_ctl(swarm: str, uav: int) -> str:

@@ -106,7 +106,7 @@ def external_workers():
 
     port = free_tcp_port()
     hub = f"tcp/127.0.0.1:{port}"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "SPLITINFER_SECRET": EXTERNAL_SECRET}
     procs = []
     try:
         for uav, extra in ((0, []), (1, ["--memory-mib", "0.05"])):
@@ -127,6 +127,9 @@ def external_workers():
                 p.wait()
 
 
+EXTERNAL_SECRET = "external-workers-test-secret"
+
+
 def test_external_workers_join_and_over_budget_layers_are_refused(external_workers):
     from splitinfer.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
@@ -134,7 +137,8 @@ def test_external_workers_join_and_over_budget_layers_are_refused(external_worke
     hub, procs = external_workers
     scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 2, "requests": 10, "slots": 2,
                                                       "devices": "rpi-560", "n_hot_cells": 1, "seed": 1})
-    result = run_launch(LaunchConfig(scenario, external=True, listen=hub, swarm="t-ext", join_timeout_s=90.0))
+    result = run_launch(LaunchConfig(scenario, external=True, listen=hub, swarm="t-ext", join_timeout_s=90.0,
+                                     secret=EXTERNAL_SECRET.encode()))
     recs = result.records
     assert len(recs) == 10 and all(r.status in ("completed", "failed") for r in recs)
     through_1 = [r for r in recs if 1 in r.route]

@@ -34,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="seconds to wait for every worker to join")
     g.add_argument("--slot-timeout", type=float, metavar="S",
                    help="seconds after a slot's last capture before its unfinished requests fail")
+    g.add_argument("--secret-file", metavar="FILE",
+                   help="the swarm secret (default: $SPLITINFER_SECRET; without --external, a fresh one)")
+    g.add_argument("--lease", type=float, default=2.0, metavar="S",
+                   help="a worker frozen this long leaves the roster (Zenoh link lease)")
 
 
 def _scenario(args: argparse.Namespace):
@@ -70,6 +74,11 @@ def run(args: argparse.Namespace) -> int:
         check_endpoint(args.listen)
     if args.join_timeout <= 0 or (args.slot_timeout is not None and args.slot_timeout <= 0):
         raise UserError("--join-timeout and --slot-timeout must be positive")
+    if not 0.1 <= args.lease <= 60:
+        raise UserError(f"--lease must be between 0.1 and 60 s, got {args.lease}")
+    from splitinfer import secret
+
+    key = secret.resolve(args.secret_file, generate=not args.external)
     planner = args.planner or ("ppo" if args.policy else default_planner(scenario))
     if args.policy and planner not in ("ppo", "a2c"):
         raise UserError(f"--policy is for --planner ppo or a2c, not {planner}")
@@ -80,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
                  "(no bundled ppo policy fits this scenario; pass --planner to choose)"), file=sys.stderr)
     conf = LaunchConfig(scenario, planner=planner, policy=args.policy, images_dir=args.images, external=args.external,
                         listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
-                        slot_timeout_s=args.slot_timeout)
+                        slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease)
     progress = RichProgress(scenario.uavs, scenario.requests, [k.name for k in scenario.device_kinds()])
 
     def on_term(*_):

@@ -11,6 +11,8 @@ import sys
 
 #: glibc malloc settings that keep 1-4 MB activations off the mmap/trim churn (DESIGN.md §4).
 MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": "67108864", "MALLOC_TRIM_THRESHOLD_": "268435456"}
+#: set by ``launch`` for the workers it starts: they exit as soon as that process is gone
+PARENT_ENV = "SPLITINFER_PARENT"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,6 +33,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--verbose", action="store_true", help="say why the worker stops")
     parser.add_argument("--no-shared-memory", action="store_true",
                         help="keep every payload on the TCP link (Zenoh otherwise uses /dev/shm on one host)")
+    parser.add_argument("--secret-file", metavar="FILE",
+                        help="the swarm secret (default: $SPLITINFER_SECRET); the coordinator's, never on a command line")
+    parser.add_argument("--lease", type=float, default=2.0, metavar="S",
+                        help="link lease: a frozen peer is dropped within about this long")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,16 +49,23 @@ def run(args: argparse.Namespace) -> int:
         os.execve(sys.executable, [sys.executable, "-m", "splitinfer", *sys.argv[1:]], env)
     from devices.worker import WorkerConfig, main
     from devices.zconf import check_endpoint
+    from splitinfer import secret
 
     if args.uav_id < 0:
         raise UserError(f"--uav-id must be >= 0, got {args.uav_id}")
     if args.memory_mib is not None and args.memory_mib < 0:
         raise UserError("--memory-mib must be >= 0")
+    if not 0.1 <= args.lease <= 60:
+        raise UserError(f"--lease must be between 0.1 and 60 s, got {args.lease}")
     connect = tuple(check_endpoint(e) for e in args.connect)
     listen = tuple(check_endpoint(e) for e in (args.listen or ["tcp/127.0.0.1:0"]))
+    key = secret.resolve(args.secret_file, generate=False)
+    parent = os.environ.get(PARENT_ENV)
     conf = WorkerConfig(args.uav_id, args.device, connect, listen, args.swarm,
                         None if args.memory_mib is None else int(args.memory_mib * (1 << 20)),
-                        args.join_timeout, args.verbose, shared_memory=not args.no_shared_memory)
+                        args.join_timeout, args.verbose, shared_memory=not args.no_shared_memory,
+                        secret=key, lease_s=args.lease, grace_s=max(5.0, 3 * args.lease),
+                        parent_pid=int(parent) if parent and parent.isdigit() else None)
     rc = main(conf)  # the Zenoh session is closed by now
     if started_as_command:
         sys.stdout.flush()

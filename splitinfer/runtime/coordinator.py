@@ -31,6 +31,7 @@ from splitinfer.runtime.injectors import Injectors
 from splitinfer.runtime.records import RequestRecord, summarize
 from splitinfer.runtime.reference import check_reference
 from splitinfer.runtime.slots import SlotLoop
+from splitinfer.secret import resolve as resolve_secret
 
 __all__ = ["Coordinator", "Hooks", "LaunchConfig", "RunResult", "run_launch"]
 
@@ -47,6 +48,8 @@ class LaunchConfig:
     join_timeout_s: float = 120.0
     slot_timeout_s: float | None = None  # None: derived from the slot's predictions
     worker_args: dict[int, tuple[str, ...]] = field(default_factory=dict)  # extra flags per UAV
+    secret: bytes | None = field(default=None, repr=False)  # None: $SPLITINFER_SECRET, or made up here
+    lease_s: float = 2.0  # a worker frozen this long is dropped from the roster
 
 
 @dataclass
@@ -96,7 +99,8 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers):
         self._weights_msg()  # so does a missing weights file
         listen = conf.listen or f"tcp/127.0.0.1:{free_tcp_port()}"
         hub = _local_endpoint(listen)
-        with Swarm(conf.swarm, listen, s.uavs) as swarm:
+        key = conf.secret if conf.secret is not None else resolve_secret(None, generate=not conf.external)
+        with Swarm(conf.swarm, listen, s.uavs, key, self.run_id, conf.lease_s) as swarm:
             self.swarm = swarm
             if not conf.external:
                 for uav, kind in enumerate(self.kinds):
@@ -129,6 +133,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers):
         summary["run_s"] = run_s
         summary["images"] = self.images.source
         summary["planner"] = conf.planner
+        summary["rejected"] = self._rejections()
         config = {"scenario": s.to_json(), "planner": conf.planner, "run_id": self.run_id,
                   "images": self.images.source, "hub": listen, "external_workers": conf.external,
                   "hot_cells": list(self.workload.hot_cells), "clock": s.clock, "figures": clock_label,

@@ -1,8 +1,10 @@
 """The coordinator's message handlers: the event pump and what each worker message does.
 
-Events come from :class:`splitinfer.runtime.swarm.Swarm` (worker messages, liveliness, exited
-processes); results complete their request, ``failed`` messages and lost workers fail theirs
-with a reason, so every accepted request ends completed or failed.
+Events come from :class:`splitinfer.runtime.swarm.Swarm` (worker messages, already unsealed and
+schema-checked; liveliness; exited processes); results complete their request, ``failed``
+messages and lost workers fail theirs with a reason, so every accepted request ends completed or
+failed. A hello admits its session to the roster unless that UAV is already in it; a result
+counts only from the UAV that runs the request's last layer and only with the net's output shape.
 
 :class:`Handlers` is a part of :class:`splitinfer.runtime.coordinator.Coordinator`.
 """
@@ -52,11 +54,10 @@ class Handlers:
             return
         msg = ev.msg
         kind = msg["type"]
-        if "run" in msg and msg["run"] != self.run_id:
+        if msg.get("run") not in (None, self.run_id):
             return  # a stale message from an earlier run
         if kind == "hello":
-            self.hello[ev.uav] = msg
-            self.hooks.worker(ev.uav, "alive", f"pid {msg.get('pid')} on {msg.get('host')}")
+            self._admit(ev)
         elif kind == "configured":
             self.configured[ev.uav] = msg
         elif kind == "slot_ready":
@@ -65,19 +66,46 @@ class Handlers:
             self._result(msg, ev.payload)
         elif kind == "failed":
             rec = self.records.get(msg["request"])
-            if rec is not None and rec.status == "pending":
-                self._fail(rec, msg.get("reason", "failed"))
+            if rec is not None and rec.status == "pending" and ev.uav in (rec.source, *rec.route):
+                self._fail(rec, msg["reason"][:500])
         elif kind == "bye":
             self.stats[ev.uav] = msg.get("stats", {})
             self.hooks.worker(ev.uav, "stopped")
         elif kind == "error":
             self.hooks.phase(f"UAV {ev.uav}: {msg.get('reason')}")
 
+    def _admit(self, ev) -> None:
+        """A hello: the UAV's session joins the roster, unless another session of it is live."""
+        uav, msg = ev.uav, ev.msg
+        roster = self.swarm.verifier.roster
+        if uav in roster and roster[uav] != ev.sid and uav not in self.lost:
+            self.swarm.verifier.reject("duplicate-uav")
+            self.hooks.phase(f"UAV {uav}: a second worker (pid {msg['pid']}) said hello; ignored")
+            return
+        roster[uav] = ev.sid
+        self.hello[uav] = msg
+        self.hooks.worker(uav, "alive", f"pid {msg['pid']} on {msg.get('host')}")
+        self._on_hello(uav)
+
+    def _on_hello(self, uav: int) -> None:
+        """A UAV (re)joined; the failure handling decides when it is used (next slot)."""
+
     def _result(self, msg: dict, payload: bytes) -> None:
-        from splitinfer.wire import bytes_tensor
+        from splitinfer.wire import WireError, bytes_tensor
 
         rec = self.records.get(msg["request"])
         if rec is None or rec.status != "pending":
+            return
+        if msg["uav"] != rec.route[-1]:
+            self.swarm.verifier.reject("result-sender")
+            return
+        try:
+            logits = bytes_tensor(msg["dtype"], tuple(msg["shape"]), payload)
+            if tuple(logits.shape) != (1, *self.profile.layers[-1].out_shape):
+                raise WireError(f"logits of shape {list(logits.shape)}")
+        except WireError as exc:
+            self.swarm.verifier.reject("result-shape")
+            self._fail(rec, f"UAV {msg['uav']} sent an unreadable result: {exc}")
             return
         rec.status = "completed"
         rec.measured_s = float(msg["decision_t"]) - float(msg["capture_t"])
@@ -88,7 +116,7 @@ class Handlers:
         rec.bytes_sent = [int(h.get("bytes_sent", 0)) for h in txs]
         rec.bytes_received = [int(h.get("bytes_received", 0)) for h in txs]
         rec.decided = int(msg["decided"])
-        self.logits[rec.id] = bytes_tensor(msg["dtype"], tuple(msg["shape"]), payload)
+        self.logits[rec.id] = logits
         self.hooks.request(rec)
 
     def _fail(self, rec: RequestRecord, reason: str) -> None:

@@ -62,8 +62,8 @@ class Handshake:
             weight_bytes={str(l.index): l.weight_bytes for l in self.profile.layers},
             in_shapes={str(l.index): list(self.profile.input_shape if l.index == 1 else
                                           self.profile.layers[l.index - 2].out_shape) for l in self.profile.layers},
-            channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=list(range(s.uavs)),
-            match_timeout_s=20.0,
+            channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=self._roster(),
+            peers=list(range(s.uavs)), match_timeout_s=20.0,
         )
         for uav in range(s.uavs):
             self.swarm.send(uav, msg)
@@ -78,6 +78,20 @@ class Handshake:
                             + (f" ({next(iter(bad.values())).get('unmatched', [])[:2]})" if bad else ""))
         for uav in range(s.uavs):
             self.hooks.worker(uav, "ready")
+
+    def _roster(self) -> dict[str, str]:
+        """UAV -> its live session id, for every UAV in the swarm now (workers accept only these)."""
+        sids = self.swarm.verifier.roster
+        return {str(u): sids[u] for u in sorted(sids) if u >= 0 and u not in self.lost}
+
+    def _rejections(self) -> dict[str, int]:
+        """Samples rejected by reason, the coordinator's and every worker's that said bye."""
+        from collections import Counter
+
+        total = Counter(self.swarm.rejections.to_json())
+        for st in self.stats.values():
+            total.update({k: int(v) for k, v in (st.get("rejected") or {}).items() if isinstance(v, int)})
+        return dict(sorted(total.items()))
 
     def _stop_workers(self) -> None:
         self.stopping = True

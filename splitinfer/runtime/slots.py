@@ -71,7 +71,7 @@ class SlotLoop:
         live = [u for u in range(self.s.uavs) if u not in self.lost]
         for u in live:
             self.swarm.send(u, encode_msg("slot", slot=t, positions={str(k): v for k, v in plan.positions.items()},
-                                          hold=sorted(hold[u])))
+                                          hold=sorted(hold[u]), roster=self._roster()))
         self._pump_until(lambda: all(u in self.slot_ready for u in live if u not in self.lost),
                          time.monotonic() + 120.0)
         refused = {}

@@ -2,9 +2,12 @@
 started, and the stream of events coming back from the workers.
 
 Workers are separate OS processes started as ``python -m splitinfer worker ...`` (never forked
-after ``zenoh.open``). The session listens on the hub endpoint, declares the coordinator's
-liveliness token (workers exit when it disappears), one control publisher per UAV (BLOCK,
-matched before use) and one subscriber for everything the workers report.
+after ``zenoh.open``). The session listens on the hub endpoint (password-authenticated with
+the swarm secret), declares the coordinator's liveliness token ``P/coord/<run>`` (workers learn
+the run from it and exit when it stays away), one control publisher per UAV (BLOCK, matched
+before use) and one subscriber for everything the workers report. What it sends is sealed;
+what it receives is opened, schema-checked and dropped (counted) unless it comes from the UAV
+it names, in the session the roster admitted (:attr:`Swarm.verifier`).
 """
 from __future__ import annotations
 
@@ -20,10 +23,26 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
+from splitinfer.auth import COORD, Rejected, Signer, Verifier
 from splitinfer.errors import UserError
-from splitinfer.wire import WireError, decode_msg, key_alive, key_coord, key_ctl, key_up, uav_from_key
+from splitinfer.wire import WireError, check_msg, decode_msg, key_alive, key_coord, key_ctl, key_up, uav_from_key
+
+#: what workers may report to the coordinator
+FROM_WORKER = ("hello", "configured", "slot_ready", "rerouted", "result", "failed", "bye", "error")
 
 WORKER_ENV = {"MALLOC_MMAP_THRESHOLD_": "67108864", "MALLOC_TRIM_THRESHOLD_": "268435456"}
+#: the workers' log folder: a worker whose parent died removes it (nobody else is left to)
+LOGDIR_ENV = "SPLITINFER_LOGDIR"
+
+
+def _first_line(exc: BaseException) -> str:
+    """Zenoh's message without the Rust source paths it appends."""
+    import re
+
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    if "Address already in use" in text:
+        return "the address is already in use (another process listens there; pick another port)"
+    return re.sub(r"\s*at \S+\.rs:\d+\.?", "", text)
 
 
 @dataclass
@@ -32,16 +51,24 @@ class Event:
     uav: int
     msg: dict
     payload: bytes = b""
+    sid: str = ""  # the sender's session (a hello's is admitted to the roster by the coordinator)
 
 
 class Swarm:
     """Session, worker processes and events; use as a context manager so everything is stopped."""
 
-    def __init__(self, swarm: str, listen: str, n_uavs: int, shared_memory: bool = True) -> None:
+    def __init__(self, swarm: str, listen: str, n_uavs: int, secret: bytes, run: str,
+                 lease_s: float = 2.0, shared_memory: bool = True) -> None:
         self.swarm = swarm
         self.shared_memory = shared_memory
         self.listen = listen
         self.n_uavs = n_uavs
+        self.secret = secret
+        self.run = run
+        self.lease_s = lease_s
+        self.signer = Signer(secret, COORD, run)
+        self.verifier = Verifier(secret, run=run)
+        self.rejections = self.verifier.rejections
         self.events: queue.Queue[Event] = queue.Queue()
         self.procs: dict[int, subprocess.Popen] = {}
         self._logs: dict[int, Path] = {}
@@ -56,15 +83,16 @@ class Swarm:
     def open(self) -> "Swarm":
         import zenoh
 
-        from devices.zconf import peer_config
+        from devices.zconf import open_session
 
         zenoh.init_log_from_env_or("warn")
         try:
-            self.session = zenoh.open(peer_config([self.listen], shared_memory=self.shared_memory))
+            self.session = open_session([self.listen], secret=self.secret, lease_s=self.lease_s,
+                                        shared_memory=self.shared_memory)
         except zenoh.ZError as exc:
-            raise UserError(f"cannot listen on {self.listen}: {exc}") from None
+            raise UserError(f"cannot listen on {self.listen}: {_first_line(exc)}") from None
         s = self.session
-        self._token = s.liveliness().declare_token(key_coord(self.swarm))
+        self._token = s.liveliness().declare_token(key_coord(self.swarm, self.run))
         self._up = s.declare_subscriber(key_up(self.swarm), zenoh.handlers.FifoChannel(1024))
         self._alive = s.liveliness().declare_subscriber(key_alive(self.swarm), zenoh.handlers.FifoChannel(256),
                                                         history=True)
@@ -90,13 +118,26 @@ class Swarm:
                 return
             try:
                 self.events.put(to_event(sample))
-            except WireError:
+            except (WireError, Rejected):
                 continue
+            except Exception:  # nothing from the wire ends this loop
+                self.verifier.reject("malformed")
 
     def _up_loop(self) -> None:
         def to_event(sample) -> Event:
-            msg = decode_msg(sample.attachment.to_bytes() if sample.attachment else b"")
-            return Event("up", int(msg.get("uav", -1)), msg, sample.payload.to_bytes())
+            payload = sample.payload.to_bytes()
+            sealed = self.verifier.open(sample.attachment.to_bytes() if sample.attachment else b"", payload)
+            try:
+                msg = check_msg(decode_msg(sealed.body), FROM_WORKER)
+            except WireError:
+                self.verifier.reject("schema")
+                raise
+            if msg["uav"] != sealed.sender or not 0 <= sealed.sender < self.n_uavs:
+                self.verifier.reject("unknown-sender")
+                raise WireError(f"sender {sealed.sender} is not UAV {msg['uav']} of the roster")
+            if msg["type"] != "hello" and not self.verifier.known(sealed):
+                raise WireError(f"UAV {sealed.sender}: not the session the roster admitted")
+            return Event("up", sealed.sender, msg, payload, sealed.sid)
 
         self._drain(self._up, to_event)
 
@@ -105,13 +146,16 @@ class Swarm:
 
         def to_event(sample) -> Event:
             kind = "alive" if sample.kind == zenoh.SampleKind.PUT else "gone"
-            return Event(kind, uav_from_key(str(sample.key_expr)), {})
+            uav = uav_from_key(str(sample.key_expr))
+            if uav >= self.n_uavs:
+                raise WireError(f"UAV {uav} is not in the roster")
+            return Event(kind, uav, {})
 
         self._drain(self._alive, to_event)
 
     def send(self, uav: int, message: bytes, payload: bytes = b"") -> None:
         with self._pub_lock:
-            self._pubs[uav].put(payload, attachment=message)
+            self._pubs[uav].put(payload, attachment=self.signer.seal(message, payload))
 
     def matched(self, uav: int) -> bool:
         return bool(self._pubs[uav].matching_status.matching)
@@ -124,11 +168,15 @@ class Swarm:
         ``prefix`` is a command the worker runs under, e.g. ``ip netns exec NS`` to put it in a
         network namespace: such a worker must be a fresh interpreter started by that command (a
         process forked from this one stays in this one's namespace)."""
+        from splitinfer.cli.worker_cmd import PARENT_ENV
+        from splitinfer.secret import child_env
+
         root = Path(__file__).resolve().parents[2]
-        env = {**os.environ, **WORKER_ENV,
+        env = {**os.environ, **WORKER_ENV, **child_env(self.secret), PARENT_ENV: str(os.getpid()),
+               LOGDIR_ENV: self._logdir.name,
                "PYTHONPATH": os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])])}
         cmd = [*prefix, sys.executable, "-m", "splitinfer", "worker", "--uav-id", str(uav), "--device", device,
-               "--connect", hub, "--swarm", self.swarm, *extra]
+               "--connect", hub, "--swarm", self.swarm, "--lease", str(self.lease_s), *extra]
         log = Path(self._logdir.name) / f"uav{uav}.log"
         self._logs[uav] = log
         with open(log, "wb") as fh:
@@ -178,7 +226,7 @@ class Swarm:
 
                 for uav in self._pubs:  # best effort: ask first, then signals
                     try:
-                        self.send(uav, encode_msg("stop"))
+                        self.send(uav, encode_msg("stop", run=self.run))
                     except Exception:
                         pass
             self.stop_processes(grace_s=3.0 if self.procs else 0)
