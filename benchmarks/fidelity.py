@@ -5,8 +5,8 @@ preset with 5 UAVs for LeNet and AlexNet, and reports per net the ladder of meas
 latency ratios (per request, prediction from splitinfer.plan.evaluate with FIFO queueing), the
 overruns, and a verdict against the target band 1.00-1.10 for the median.
 
-    python benchmarks/fidelity.py                      # both nets, launch's default workloads
-    python benchmarks/fidelity.py --nets lenet --requests 400 --out fidelity.json
+    python benchmarks/fidelity.py                      # both nets, the default workloads (splitinfer.defaults)
+    python benchmarks/fidelity.py --nets lenet --requests 400 --out runs/fidelity.json
 
 Not a test: timings depend on the host (2 cores here, 5 workers + coordinator).
 """
@@ -21,20 +21,16 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 TARGET = (1.00, 1.10)
-WORKLOADS = {"lenet": {"requests": 200, "slots": 20}, "alexnet": {"requests": 12, "slots": 6}}
 
 
 def run_net(net: str, uavs: int, seed: int, requests: int | None, slots: int | None, planner: str) -> dict:
-    from splitinfer.config import resolve_scenario
+    from splitinfer.defaults import resolve
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.records import percentile
 
-    w = dict(WORKLOADS[net])
-    if requests:
-        w["requests"] = requests
-    if slots:
-        w["slots"] = slots
-    scenario = resolve_scenario("default", overrides={"net": net, "uavs": uavs, "seed": seed, **w})
+    given = {k: v for k, v in (("requests", requests), ("slots", slots)) if v}
+    scenario = resolve("default", overrides={"net": net, "uavs": uavs, "seed": seed, **given})
+    w = {"requests": scenario.requests, "slots": scenario.slots}
     t0 = time.monotonic()
     result = run_launch(LaunchConfig(scenario, planner=planner))
     wall = time.monotonic() - t0
@@ -69,14 +65,17 @@ def verdict(row: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--nets", default="lenet,alexnet")
-    p.add_argument("--uavs", type=int, default=5)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--requests", type=int)
-    p.add_argument("--slots", type=int)
-    p.add_argument("--planner", default="greedy")
-    p.add_argument("--out", help="write the rows as JSON")
+    from splitinfer.cli import DefaultsFormatter
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                formatter_class=DefaultsFormatter)
+    p.add_argument("--nets", default="lenet,alexnet", help="comma-separated nets to run, one swarm each")
+    p.add_argument("--uavs", type=int, default=5, help="UAVs (worker processes) per swarm")
+    p.add_argument("--seed", type=int, default=0, help="seed for weights, workload and planner")
+    p.add_argument("--requests", type=int, help="requests per run (default: 4 a slot, splitinfer.defaults)")
+    p.add_argument("--slots", type=int, help="slots per run (default: the net's, splitinfer.defaults)")
+    p.add_argument("--planner", default="greedy", help="planner deciding every slot")
+    p.add_argument("--out", metavar="FILE.json", help="also write the rows as JSON (default: print only)")
     args = p.parse_args(argv)
     rows = []
     for net in args.nets.split(","):

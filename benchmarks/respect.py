@@ -28,9 +28,9 @@ def measure(net: str, planner_name: str, episodes: int, seed: int) -> dict:
     from planner.base import make_planner
     from planner.episodes import sample_slot
     from planner.metrics import respect
-    from splitinfer.config import resolve_scenario
+    from splitinfer.defaults import resolve
 
-    scenario = resolve_scenario(overrides={"net": net, "uavs": 5})
+    scenario = resolve(overrides={"net": net, "uavs": 5})
     planner = make_planner(planner_name, scenario)
     total, t0 = None, time.perf_counter()
     for ep in range(episodes):
@@ -43,12 +43,15 @@ def measure(net: str, planner_name: str, episodes: int, seed: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--nets", default="lenet,alexnet,vgg16")
-    p.add_argument("--planners", default="ppo-raw")
-    p.add_argument("--episodes", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=20_000)
-    p.add_argument("--out", metavar="FILE.json")
+    from splitinfer.cli import DefaultsFormatter
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                formatter_class=DefaultsFormatter)
+    p.add_argument("--nets", default="lenet,alexnet,vgg16", help="comma-separated nets (5-UAV default scenarios)")
+    p.add_argument("--planners", default="ppo-raw", help="comma-separated planners, as --planner names them")
+    p.add_argument("--episodes", type=int, default=1000, help="fresh random slots per net and planner")
+    p.add_argument("--seed", type=int, default=20_000, help="first seed of the episodes' random slots")
+    p.add_argument("--out", metavar="FILE.json", help="also write the rows as JSON (default: print only)")
     args = p.parse_args(argv)
     rows = []
     for net in args.nets.split(","):

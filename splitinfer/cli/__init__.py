@@ -1,8 +1,9 @@
 """The ``splitinfer`` command: a thin layer of subcommands over the library.
 
 Each subcommand lives in its own module with ``add_arguments(parser)`` and ``run(args) -> int``;
-modules are imported lazily so ``splitinfer --help`` and ``profile`` stay quick. Results go to
-stdout, progress to stderr; bad input is one line on stderr and exit status 2.
+only the module of the command being run is imported (``splitinfer --help`` and ``--version``
+import none, so they answer without loading torch). Every option's help shows its default.
+Results go to stdout, progress to stderr; bad input is one line on stderr and exit status 2.
 """
 from __future__ import annotations
 
@@ -23,20 +24,43 @@ COMMANDS = {
 }
 
 
+class DefaultsFormatter(argparse.HelpFormatter):
+    """Appends ``(default: X)`` to an option's help unless the default is None, False or empty,
+    or the help already says what happens by default."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if ("default" in text or d is None or d is False or d == [] or d is argparse.SUPPRESS
+                or not action.option_strings):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse, but a usage error is one line on stderr (no usage block), exit status 2."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", DefaultsFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D102 - argparse hook
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser(commands: dict | None = None) -> argparse.ArgumentParser:
-    parser = OneLineParser(prog="splitinfer", description=__doc__.splitlines()[0])
+def build_parser(commands: dict | None = None, load: set[str] | None = None) -> argparse.ArgumentParser:
+    """The parser with every subcommand; only those in ``load`` (default: all) get their options,
+    which imports their modules."""
+    parser = OneLineParser(prog="splitinfer", description="Split inference of real CNNs across a swarm of "
+                           "emulated UAVs. 'splitinfer COMMAND --help' lists a command's options and defaults.")
     from splitinfer import __version__
 
     parser.add_argument("--version", action="version", version=f"splitinfer {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     for name, (module_name, help_text) in (commands or COMMANDS).items():
+        if load is not None and name not in load:
+            sub.add_parser(name, help=help_text, description=help_text)
+            continue
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
@@ -49,8 +73,17 @@ def build_parser(commands: dict | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _command_in(argv: list[str]) -> set[str]:
+    """The subcommand named on the command line (the first word that is not an option)."""
+    for word in argv:
+        if not word.startswith("-"):
+            return {word}
+    return set()
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(load=_command_in(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
         parser.print_help(sys.stderr)

@@ -1,9 +1,11 @@
 """``splitinfer launch``: start a swarm of emulated UAV workers and run a scenario on it.
 
-With no flags beyond ``--uavs`` it runs the default scenario: AlexNet on a 5x5 grid of 20 m
-cells with two hot cells and mixed Raspberry-Pi-class devices, 24 requests over 6 slots of 4 s, which
-takes about a minute including start-up. Progress goes to stderr, the summary table to stdout,
-``--out FILE`` writes every request's record as JSON.
+With no flags it runs the default scenario (``splitinfer scenario`` shows it; the per-net
+workloads are :mod:`splitinfer.defaults`): AlexNet on a 5x5 grid of 20 m cells with two hot cells
+and mixed Raspberry-Pi-class devices, 24 requests over 6 slots of 4 s, about a minute including
+start-up. Progress goes to stderr, the summary to stdout (a table, or JSON with ``--json``);
+``--out FILE`` writes the config (the scenario and its derived values, as ``scenario --json``
+prints them), every request's record and the summary as JSON.
 """
 from __future__ import annotations
 
@@ -11,11 +13,6 @@ import argparse
 import json
 import signal
 import sys
-
-#: Requests and slots per net when the user gives neither (each run: about a minute of wall time).
-LAUNCH_DEFAULTS = {"alexnet": {"requests": 24, "slots": 6}, "lenet": {"requests": 200, "slots": 20},
-                   "vgg16": {"requests": 3, "slots": 1}}
-DEFAULT_NET = "alexnet"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,6 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="the hub endpoint workers connect to (default tcp/127.0.0.1 on a free port; "
                         "for other hosts e.g. tcp/0.0.0.0:7447)")
     g.add_argument("--swarm", default="swarm", help="swarm name (key prefix); workers must use the same")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout instead of a table")
     g.add_argument("--join-timeout", type=float, default=120.0, metavar="S",
                    help="seconds to wait for every worker to join")
     g.add_argument("--slot-timeout", type=float, metavar="S",
@@ -40,32 +38,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="a worker frozen this long leaves the roster (Zenoh link lease)")
 
 
-def _scenario(args: argparse.Namespace):
-    import dataclasses
-
-    from splitinfer.cli.options import scenario_from_args
-    from splitinfer.config import Scenario
-
-    net = args.net or DEFAULT_NET
-    base = dataclasses.replace(Scenario(net=net), **LAUNCH_DEFAULTS.get(net, {}))
-    if args.net is None:
-        args.net = net
-    scenario = scenario_from_args(args, base)
-    if args.clock:
-        scenario = dataclasses.replace(scenario, clock=args.clock)
-    return scenario
-
-
 def run(args: argparse.Namespace) -> int:
     from devices.zconf import check_endpoint
     from planner.registry import default_planner, validate
-    from splitinfer.cli.options import writable_path
+    from splitinfer.cli.options import scenario_from_args, writable_path
+    from splitinfer.cli.scenario_cmd import derived
     from splitinfer.errors import UserError
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.progress import RichProgress
 
-    scenario = _scenario(args)
-    writable_path(args.out)
+    scenario = scenario_from_args(args)
+    writable_path(args.out, make_parents=True)
     if scenario.weights:  # on this host; workers on other hosts check their own copy
         from splitinfer.nets import validate_weights
 
@@ -102,12 +85,17 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, previous)
         progress.close()
     if args.out:
+        doc = result.to_json()
+        doc["config"]["derived"] = derived(scenario)
         try:
             with open(args.out, "w") as fh:
-                json.dump(result.to_json(), fh, indent=1)
+                json.dump(doc, fh, indent=1)
         except OSError as exc:
             raise UserError(f"cannot write {args.out}: {exc.strerror}") from None
-    print_summary(result)
+    if args.json:
+        print(json.dumps(result.summary, indent=1))
+    else:
+        print_summary(result)
     return 0 if result.summary["failed"] == 0 else 1
 
 

@@ -5,38 +5,48 @@ import argparse
 import math
 from typing import Any
 
-from splitinfer.config import DEVICE_KINDS, PRESETS, Scenario, parse_set_args, resolve_scenario
+from splitinfer.defaults import DEFAULT_NET, NET_DEFAULTS, REQUESTS_PER_SLOT, describe_defaults
 from splitinfer.errors import UserError
-from splitinfer.nets import NET_NAMES
 
 
-def add_net_option(parser: argparse.ArgumentParser, default: str | None = None) -> None:
-    parser.add_argument("--net", choices=NET_NAMES, default=default, help="CNN to split")
+def add_scenario_options(parser: argparse.ArgumentParser) -> None:
+    """Flags for what users vary in a scenario; ``--config``/``--set`` reach every other setting.
 
+    Defaults: :mod:`splitinfer.defaults` (per net) under the library's :class:`Scenario`."""
+    from splitinfer.config import DEFAULT_DEVICE_MIX, DEVICE_KINDS, PRESETS, ChannelConfig, GridConfig, Scenario
 
-def add_scenario_options(parser: argparse.ArgumentParser, net_default: str | None = None) -> None:
-    """Flags for what users vary in a scenario; ``--config``/``--set`` reach every other setting."""
-    g = parser.add_argument_group("scenario")
-    add_net_option(g, net_default)
-    g.add_argument("--uavs", type=int, help="number of UAVs in the swarm")
-    g.add_argument("--grid", metavar="ROWSxCOLS", help="grid of cells, e.g. 5x5")
-    g.add_argument("--cell-m", type=float, help="cell side in metres")
+    s, grid = Scenario(), GridConfig()
+    g = parser.add_argument_group("scenario (defaults per net: " + describe_defaults() + ")")
+    g.add_argument("--net", choices=list(NET_DEFAULTS), help=f"CNN to split (default: {DEFAULT_NET})")
+    g.add_argument("--uavs", type=int, help=f"number of UAVs in the swarm (default: {s.uavs})")
+    g.add_argument("--grid", metavar="ROWSxCOLS", help=f"grid of cells (default: {grid.rows}x{grid.cols})")
+    g.add_argument("--cell-m", type=float, help=f"cell side in metres (default: {grid.cell_m:g})")
     g.add_argument("--hot-cells", metavar="N|C1,C2,..",
-                   help="number of hot cells (placed from the seed) or a list of cell indices")
+                   help="number of hot cells (placed from the seed) or a list of cell indices "
+                        f"(default: {s.n_hot_cells})")
     g.add_argument("--devices", metavar="KIND,..",
-                   help=f"device kinds cycled over the UAVs ({', '.join(DEVICE_KINDS)})")
-    g.add_argument("--requests", type=int, help="total requests over the run")
+                   help=f"device kinds cycled over the UAVs, of {', '.join(DEVICE_KINDS)} "
+                        f"(default: {','.join(DEFAULT_DEVICE_MIX)})")
+    g.add_argument("--requests", type=int, help="total requests over the run (default: 4 a slot)")
     g.add_argument("--rate", type=float, metavar="PER_UAV_PER_S",
-                   help="Poisson request rate per UAV per second (instead of --requests)")
-    g.add_argument("--slots", type=int, help="number of time slots")
-    g.add_argument("--slot-s", type=float, help="slot length in seconds (compute cap e_i * slot)")
+                   help="Poisson request rate per UAV per second, instead of --requests")
+    g.add_argument("--slots", type=int, help="number of time slots (default: the net's, above)")
+    g.add_argument("--slot-s", type=float,
+                   help="slot length in seconds; compute cap per slot is e_i * slot (default: the net's, above)")
     g.add_argument("--preset", choices=list(PRESETS), default="default",
                    help="default: 20 MHz, real clock; paper: Table 2 as written (1 kHz), virtual clock")
+    g.add_argument("--clock", choices=("real", "virtual"),
+                   help="real: waits are slept; virtual: modeled waits are added up "
+                        "(default: the preset's, real for default, virtual for paper)")
     g.add_argument("--interference", type=float, metavar="ACTIVITY",
-                   help="add an SINR term: each other UAV transmits this fraction of the time")
-    g.add_argument("--mobility", type=int, metavar="CELLS", help="most cells a UAV moves per slot (0 = any)")
-    g.add_argument("--weights", metavar="FILE", help="state dict in torchvision's format")
-    g.add_argument("--seed", type=int, help="seed for weights, workload and planners")
+                   help="add an SINR term: each other UAV transmits this fraction of the time "
+                        f"(default: {ChannelConfig().interference_activity:g}, plain SNR)")
+    g.add_argument("--mobility", type=int, metavar="CELLS",
+                   help=f"most cells a UAV moves per slot, 0 = any (default: {s.mobility_cells})")
+    g.add_argument("--weights", metavar="FILE",
+                   help="state dict in torchvision's format (default: LeNet's bundled weights, "
+                        "seeded ones for AlexNet and VGG16)")
+    g.add_argument("--seed", type=int, help=f"seed for weights, workload and planners (default: {s.seed})")
     g.add_argument("--config", metavar="FILE.toml", help="scenario settings from a TOML file")
     g.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any setting, e.g. --set channel.bandwidth_hz=5e6 (repeatable)")
@@ -49,12 +59,16 @@ def _grid_overrides(text: str) -> dict[str, Any]:
     return {"grid.rows": int(rows), "grid.cols": int(cols)}
 
 
-def scenario_from_args(args: argparse.Namespace, base: Scenario | None = None) -> Scenario:
-    """Preset, then --config, then the flags, then --set: later wins."""
+def scenario_from_args(args: argparse.Namespace):
+    """The net's defaults, then preset, then --config, then the flags, then --set: later wins."""
+    from splitinfer.config import parse_set_args
+    from splitinfer.defaults import resolve
+
     o: dict[str, Any] = {}
     simple = {"net": "net", "uavs": "uavs", "cell_m": "grid.cell_m", "requests": "requests",
               "slots": "slots", "slot_s": "slot_s", "interference": "channel.interference_activity",
-              "mobility": "mobility_cells", "weights": "weights", "seed": "seed", "devices": "devices"}
+              "mobility": "mobility_cells", "weights": "weights", "seed": "seed", "devices": "devices",
+              "clock": "clock"}
     for attr, key in simple.items():
         if getattr(args, attr, None) is not None:
             o[key] = getattr(args, attr)
@@ -68,15 +82,14 @@ def scenario_from_args(args: argparse.Namespace, base: Scenario | None = None) -
         else:
             o["hot_cells"] = hot
     o.update(parse_set_args(getattr(args, "set", []) or []))
-    scenario = resolve_scenario(getattr(args, "preset", "default") or "default",
-                                getattr(args, "config", None), o, base)
+    scenario = resolve(getattr(args, "preset", "default") or "default", getattr(args, "config", None), o)
     rate = getattr(args, "rate", None)
     if rate is not None:
         scenario = _with_poisson_count(scenario, rate)
     return scenario
 
 
-def _with_poisson_count(s: Scenario, rate: float) -> Scenario:
+def _with_poisson_count(s, rate: float):
     import dataclasses
 
     import numpy as np
@@ -88,13 +101,18 @@ def _with_poisson_count(s: Scenario, rate: float) -> Scenario:
     return dataclasses.replace(s, requests=count)
 
 
-def writable_path(path: str | None, flag: str = "--out") -> None:
-    """Fail before the work, not after it, when results could not be written."""
+def writable_path(path: str | None, flag: str = "--out", make_parents: bool = False) -> None:
+    """Fail before the work, not after it, when results could not be written.
+
+    With ``make_parents`` a missing folder under the working directory (``runs/x.json``) is made."""
     import os
 
     if path is None:
         return
     folder = os.path.dirname(os.path.abspath(path))
+    inside = os.path.abspath(folder).startswith(os.getcwd() + os.sep)
+    if make_parents and inside and not os.path.exists(folder):
+        os.makedirs(folder, exist_ok=True)
     if not os.path.isdir(folder) or not os.access(folder, os.W_OK) or os.path.isdir(path):
         raise UserError(f"{flag}: cannot write {path}")
 
@@ -105,7 +123,7 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
 
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     """Flags of a run on the real runtime: which planner decides, which images, where results go."""
-    from planner.base import PLANNERS
+    from planner.registry import PLANNERS
 
     g = parser.add_argument_group("run")
     g.add_argument("--planner", metavar="NAME",
@@ -114,6 +132,4 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--policy", metavar="RUN_DIR|FILE.npz",
                    help="trained policy for --planner ppo/a2c (default: the bundled one for the scenario)")
     g.add_argument("--images", metavar="DIR", help="capture these pictures (PNG/JPEG/BMP) instead of the built-in set")
-    g.add_argument("--clock", choices=("real", "virtual"),
-                   help="real: waits are slept; virtual: modeled waits are added up (the paper preset's default)")
     g.add_argument("--out", metavar="FILE", help="write config, every request's record and the summary as JSON")

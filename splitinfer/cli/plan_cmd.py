@@ -14,7 +14,7 @@ ORDER = ["greedy", "greedy+search", "random", "random+search", "static", "static
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_scenario_options(parser, net_default="lenet")
+    add_scenario_options(parser)
     p = parser.add_argument_group("evaluation")
     p.add_argument("--planners", default=None,
                    help=f"comma-separated subset of {','.join(ORDER)} (default: all that can plan the scenario)")

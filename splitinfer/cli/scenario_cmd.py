@@ -1,4 +1,10 @@
-"""``splitinfer scenario``: the resolved scenario (preset, then --config, then flags, then --set)."""
+"""``splitinfer scenario``: the scenario ``launch`` would run with the same flags, and what it implies.
+
+Resolution: the net's row of :mod:`splitinfer.defaults`, then preset, ``--config``, the flags,
+``--set`` (later wins). ``--json`` prints the settings with a ``derived`` block (per-UAV devices,
+hot cells, link rates, capacity, the planner ``launch`` picks when given none); ``launch --out``
+writes the same two blocks in its ``config``.
+"""
 from __future__ import annotations
 
 import argparse
@@ -9,41 +15,67 @@ from splitinfer.cli.options import add_scenario_options
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_options(parser)
-    parser.add_argument("--json", action="store_true", help="print the resolved settings as JSON")
+    parser.add_argument("--json", action="store_true", help="print the resolved settings and derived values as JSON")
+
+
+def derived(s) -> dict:
+    """What a scenario adds up to: the values ``launch`` works out from its settings."""
+    from planner.registry import default_planner
+    from splitinfer.channel import link_rate_bps
+    from splitinfer.costs import net_profile
+    from splitinfer.workload import make_workload
+
+    profile = net_profile(s.net)
+    grid, channel = s.grid.grid(), s.channel.channel()
+    kinds = s.device_kinds()
+    capacity = sum(k.mults_per_s for k in kinds) * s.slot_s / profile.total_mults
+    return {
+        "layers": profile.n_layers, "total_mults": profile.total_mults,
+        "weight_bytes": profile.total_weight_bytes,
+        "uav_devices": [k.name for k in kinds],
+        "hot_cells": list(make_workload(s, 1).hot_cells),
+        "link_rate_adjacent_bps": link_rate_bps(channel, grid, 0, 1) if grid.n_cells > 1 else None,
+        "link_rate_across_bps": link_rate_bps(channel, grid, 0, grid.n_cells - 1) if grid.n_cells > 1 else None,
+        "capacity_requests_per_slot": capacity,
+        "requests_per_slot": s.requests / s.slots,
+        "run_s": s.slots * s.slot_s,
+        "planner": default_planner(s),
+    }
 
 
 def run(args: argparse.Namespace) -> int:
-    from splitinfer.channel import link_rate_bps
     from splitinfer.cli.options import scenario_from_args
-    from splitinfer.costs import net_profile
     from splitinfer.nets import validate_weights
     from splitinfer.report import human_bytes, print_table
 
     s = scenario_from_args(args)
     if s.weights:
         validate_weights(s.net, s.weights)
+    d = derived(s)
     if args.json:
-        print(json.dumps(s.to_json(), indent=2))
+        print(json.dumps({**s.to_json(), "derived": d}, indent=2))
         return 0
-    profile = net_profile(s.net)
-    grid, channel = s.grid.grid(), s.channel.channel()
-    near = link_rate_bps(channel, grid, 0, 1)
-    far = link_rate_bps(channel, grid, 0, grid.n_cells - 1)
-    capacity = sum(k.mults_per_s for k in s.device_kinds()) * s.slot_s / profile.total_mults
+
+    def rate(bps):
+        return "-" if bps is None else f"{bps / 1e6:.3f} Mbit/s"
+
+    hot = f"{d['hot_cells']}" + ("" if s.hot_cells else f" (from seed {s.seed})")
     rows = [
-        ["net", f"{s.net} ({profile.n_layers} layers, {profile.total_mults:,} mults, "
-                f"{human_bytes(profile.total_weight_bytes)} weights)"],
-        ["swarm", f"{s.uavs} UAVs: {', '.join(k.name for k in s.device_kinds())}"],
-        ["grid", f"{s.grid.rows}x{s.grid.cols} cells of {s.grid.cell_m:g} m; "
-                 f"hot cells {list(s.hot_cells) or f'{s.n_hot_cells} from seed {s.seed}'}"],
+        ["net", f"{s.net} ({d['layers']} layers, {d['total_mults']:,} mults, "
+                f"{human_bytes(d['weight_bytes'])} weights)"],
+        ["swarm", f"{s.uavs} UAVs: {', '.join(d['uav_devices'])}"],
+        ["grid", f"{s.grid.rows}x{s.grid.cols} cells of {s.grid.cell_m:g} m; hot cells {hot}"],
         ["channel", f"B={s.channel.bandwidth_hz:g} Hz, P={s.channel.tx_power_w:g} W, "
                     f"sigma2={s.channel.noise_w:g} W, h0={s.channel.h0:g}, "
                     f"interference activity {s.channel.interference_activity:g}"],
-        ["link rate", f"{near / 1e6:.3f} Mbit/s adjacent, {far / 1e6:.3f} Mbit/s across the grid"],
+        ["link rate", f"{rate(d['link_rate_adjacent_bps'])} adjacent, {rate(d['link_rate_across_bps'])} across the grid"],
         ["workload", f"{s.requests} requests over {s.slots} slots of {s.slot_s:g} s "
-                     f"(swarm compute fits {capacity:.1f} requests per slot)"],
+                     f"({d['requests_per_slot']:.1f} a slot; swarm compute fits "
+                     f"{d['capacity_requests_per_slot']:.1f} a slot)"],
         ["clock", s.clock + (" (modeled waits, not slept)" if s.clock == "virtual" else "")],
         ["memory", f"{s.memory_mode}; mobility {s.mobility_cells or 'unlimited'} cells per slot"],
+        ["planner", f"{d['planner']} (what launch uses when given no --planner)"],
+        ["seed", str(s.seed)],
     ]
     print_table(f"scenario (preset {s.preset})", ["setting", "value"], rows)
     return 0
