@@ -30,7 +30,7 @@ class TrainConfig:
     algo: str = "ppo"  # ppo | a2c
     masked: bool = True
     env: str = "layer"  # layer | paper (paper only unmasked/masked PPO comparison)
-    steps: int = 200_000
+    steps: int = 100_000  # a default run takes about 3 minutes on 2 cores (README)
     seed: int = 0
     n_envs: int = 4
     n_steps: int = 128
@@ -42,7 +42,7 @@ class TrainConfig:
     batch_size: int = 128
     ent_coef: float = 0.01
     roster: tuple[int, int] | None = None  # train over rosters of lo..hi UAVs (joins/leaves)
-    imitation_slots: int = 600  # expert slots for the behaviour-cloning warm start (0 = pure RL)
+    imitation_slots: int = 200  # expert slots for the behaviour-cloning warm start (0 = pure RL)
     bc_epochs: int = 30
     expert_search_moves: int = SEARCH_MOVES  # the expert's queue-aware search per slot, evaluated moves (planner.search)
     expert: str = "search"  # "search" (greedy + search) or "milp" (also the flow MILP; planner.imitation)
@@ -97,13 +97,15 @@ def _callback(curve: list, total: int, progress):
                 if done and ep:
                     curve.append((self.num_timesteps, float(ep["r"]), int(ep["l"])))
             if progress:
-                progress(self.num_timesteps, total, "training")
+                progress("ppo", self.num_timesteps, max(total, self.num_timesteps))
             return True
 
     return Curve()
 
 
 def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
+    """Imitation warm start, then PPO/A2C; ``progress(phase, done, total)`` hears each phase
+    ("imitation" slots, "cloning" with total None, "ppo" steps, "baselines" slots)."""
     import torch
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -122,8 +124,10 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
         from planner.imitation import clone, collect
 
         data = collect(cfg.scenario, cfg.imitation_slots, cfg.seed, cfg.roster,
-                       progress=(lambda k, n: progress(0, cfg.steps, f"expert slots {k}/{n}")) if progress else None,
+                       progress=(lambda k, n: progress("imitation", k, n)) if progress else None,
                        search_moves=cfg.expert_search_moves, expert=cfg.expert)
+        if progress:
+            progress("cloning", 0, None)
         bc_accuracy = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed)
     bc_s = time.perf_counter() - t0
     model.learn(total_timesteps=cfg.steps, callback=_callback(curve, cfg.steps, progress))
@@ -134,7 +138,7 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
     if cfg.env == "layer":
         policy_io.save(policy_io.from_sb3(model, policy_io.signature(cfg.scenario), meta), run_dir / "policy.npz")
     (run_dir / "config.json").write_text(json.dumps(cfg.to_json(), indent=2))
-    write_curve(curve, run_dir)
+    write_curve(curve, run_dir, cfg, meta, progress)
     return {"train_s": wall, "episodes": len(curve), "final_return": _tail_mean(curve), "meta": meta,
             "model": model}
 
@@ -159,32 +163,25 @@ def plateau_step(curve: list[tuple[int, float, int]], window: int = 200, tol: fl
     return None
 
 
-def write_curve(curve, run_dir: Path) -> None:
+def write_curve(curve, run_dir: Path, cfg: TrainConfig, meta: dict, progress=None) -> None:
+    """``reward_curve.csv`` and its figure (:mod:`planner.training_figure`)."""
+    from planner.training_figure import baseline_returns, write_figure
+
     with open(run_dir / "reward_curve.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["timestep", "episode_return", "episode_length"])
         w.writerows(curve)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    if curve:
-        t = np.array([c[0] for c in curve])
-        r = np.array([c[1] for c in curve])
-        ax.plot(t, r, ".", ms=1, alpha=0.3, label="episode return")
-        k = max(1, len(r) // 50)
-        ax.plot(t[k - 1:], np.convolve(r, np.ones(k) / k, mode="valid"), label=f"mean of {k}")
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("episode return")
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    fig.savefig(run_dir / "reward_curve.png", dpi=120)
-    plt.close(fig)
+    s = cfg.scenario
+    warm = (f"PPO starts from the imitation warm start: {cfg.imitation_slots} expert slots, "
+            f"{100 * meta['bc_accuracy']:.1f} % of the expert's actions copied") if meta.get("bc_accuracy") is not None else None
+    title = (f"{cfg.algo} {'masked' if cfg.masked else 'unmasked'} on {s.net}, {s.uavs} UAVs, {cfg.env} env: "
+             f"{cfg.steps:,} steps in {meta['train_s']:.0f} s")
+    baselines = baseline_returns(s, progress=progress) if cfg.env == "layer" and not cfg.roster else None
+    write_figure(curve, run_dir / "reward_curve.png", title, baselines, plateau_step(curve), warm)
 
 
-def evaluate_policy_env(cfg: TrainConfig, model, episodes: int, masked: bool, seed: int = 10_000) -> dict:
+def evaluate_policy_env(cfg: TrainConfig, model, episodes: int, masked: bool, seed: int = 10_000,
+                        progress=None) -> dict:
     """Constraint respect per step and per request of a trained SB3 model over fresh episodes."""
     from planner.metrics import respect
 
@@ -210,6 +207,8 @@ def evaluate_policy_env(cfg: TrainConfig, model, episodes: int, masked: bool, se
         state = env.state if cfg.env == "paper" else env.session.state
         rs = respect(state, env.plan())
         total = rs if total is None else total + rs
+        if progress:
+            progress("evaluation", ep + 1, episodes)
     return {"episodes": episodes, "masked_inference": masked,
             "respect_requests": total.requests_ok / max(total.requests, 1),
             "respect_steps": total.steps_ok / max(total.steps, 1), "requests": total.requests,

@@ -1,37 +1,68 @@
-"""``splitinfer train``: train a PPO/A2C planner and save a run folder (policy, config, curve, eval)."""
+"""``splitinfer train``: train a PPO/A2C planner and save a run folder (policy, config, curve, eval).
+
+Every training default is written once, in :class:`planner.training.TrainConfig`; the flags
+below read theirs from it. Progress: one bar per phase (imitation, cloning, PPO, evaluation) on
+stderr. Ctrl-C removes the unfinished run folder.
+"""
 from __future__ import annotations
 
 import argparse
 import json
 
-from planner.budgets import SEARCH_MOVES
 from splitinfer.cli.options import add_scenario_options
+
+#: TrainConfig field -> (flag, help); each flag's default is the field's.
+FLAGS = {
+    "steps": ("--steps", "environment steps of the PPO/A2C phase"),
+    "learning_rate": ("--lr", "learning rate"),
+    "imitation_slots": ("--imitation-slots", "expert slots for the behaviour-cloning warm start (0 = pure RL)"),
+    "bc_epochs": ("--bc-epochs", "behaviour-cloning epochs over the expert's steps"),
+    "expert_search_moves": ("--expert-moves", "the imitation expert's queue-aware search per slot, in evaluated moves"),
+    "eval_episodes": ("--eval-episodes", "fresh episodes for the constraint-respect check after training"),
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_scenario_options(parser, net_default="lenet")
-    t = parser.add_argument_group("training (defaults: the paper's Table 2)")
-    t.add_argument("--planner", choices=["ppo", "a2c"], default="ppo", help="algorithm")
+    from dataclasses import fields
+
+    from planner.training import TrainConfig
+
+    default = {f.name: f.default for f in fields(TrainConfig)}
+    add_scenario_options(parser)
+    t = parser.add_argument_group("training (defaults: the paper's Table 2, sized to about 3 minutes)")
+    t.add_argument("--planner", choices=["ppo", "a2c"], default=default["algo"], help="algorithm")
     m = t.add_mutually_exclusive_group()
-    m.add_argument("--masked", dest="masked", action="store_true", default=True,
-                   help="MaskablePPO with action masks (default)")
+    m.add_argument("--masked", dest="masked", action="store_true", default=default["masked"],
+                   help="MaskablePPO with action masks (the default)")
     m.add_argument("--unmasked", dest="masked", action="store_false", help="no masks, as in the paper")
     t.add_argument("--env", choices=["layer", "paper"], default=None,
-                   help="MDP: per-layer (default) or the paper's per-(layer, UAV) one (default when --unmasked)")
-    t.add_argument("--steps", type=int, default=200_000, help="environment steps")
-    t.add_argument("--lr", type=float, default=2.5e-4, help="learning rate")
-    t.add_argument("--imitation-slots", type=int, default=600,
-                   help="expert slots for the behaviour-cloning warm start (0 = pure RL)")
-    t.add_argument("--bc-epochs", type=int, default=30, help="behaviour-cloning epochs over the expert's steps")
-    t.add_argument("--expert", choices=["search", "milp"], default="search",
+                   help="MDP: per-layer, or the paper's per-(layer, UAV) one (default: layer; paper with --unmasked)")
+    for name, (flag, help_text) in FLAGS.items():
+        t.add_argument(flag, dest=name, type=type(default[name]), default=default[name], help=help_text)
+    t.add_argument("--expert", choices=["search", "milp"], default=default["expert"],
                    help="imitation expert: greedy + queue-aware search, or also the flow MILP's placement (slower)")
-    t.add_argument("--expert-moves", type=int, default=SEARCH_MOVES,
-                   help="the imitation expert's queue-aware search per slot, in evaluated moves")
     t.add_argument("--roster", metavar="LO-HI", help="train over rosters of LO..HI UAVs (joins/leaves)")
-    t.add_argument("--eval-episodes", type=int, default=1000, help="episodes for the constraint-respect check")
-    t.add_argument("--out", default="runs", help="parent folder of the run folder")
+    t.add_argument("--out", default=str(TrainConfig.__dataclass_fields__["out"].default_factory()),
+                   help="parent folder of the run folder")
     t.add_argument("--bundle", action="store_true", help="also install the policy among the bundled ones")
     parser.add_argument("--json", action="store_true", help="print the evaluation as JSON")
+
+
+def _check(args: argparse.Namespace):
+    from splitinfer.errors import UserError
+
+    if args.steps < 1:
+        raise UserError("--steps must be >= 1")
+    if args.bc_epochs < 0 or args.imitation_slots < 0 or args.eval_episodes < 1:
+        raise UserError("--bc-epochs and --imitation-slots must be >= 0, --eval-episodes >= 1")
+    if args.expert_search_moves < 0:
+        raise UserError("--expert-moves must be >= 0")
+    if not args.roster:
+        return None
+    lo, _, hi = args.roster.partition("-")
+    if not (lo.isdigit() and hi.isdigit()) or int(lo) > int(hi):
+        raise UserError(f"--roster takes LO-HI, e.g. 3-6, got {args.roster!r}")
+    return int(lo), int(hi)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,62 +72,52 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from splitinfer.cli.options import scenario_from_args
+    from splitinfer.cli.train_progress import PhaseBars
     from splitinfer.errors import UserError
 
     scenario = scenario_from_args(args)
     env = args.env or ("layer" if args.masked or args.planner == "a2c" else "paper")
     if args.planner == "a2c" and args.masked:
         args.masked = False  # SB3's A2C has no masks: trained unmasked, served with masks
-    if args.steps < 1:
-        raise UserError("--steps must be >= 1")
-    if args.bc_epochs < 0:
-        raise UserError("--bc-epochs must be >= 0")
-    if not args.expert_moves >= 0:
-        raise UserError("--expert-moves must be >= 0")
-    roster = None
-    if args.roster:
-        lo, _, hi = args.roster.partition("-")
-        if not (lo.isdigit() and hi.isdigit()) or int(lo) > int(hi):
-            raise UserError(f"--roster takes LO-HI, e.g. 3-6, got {args.roster!r}")
-        roster = (int(lo), int(hi))
-
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    roster = _check(args)
+    if args.bundle and env != "layer":
+        raise UserError("only per-layer policies are served by the planners; --bundle needs --env layer")
 
     from planner import policy_io
     from planner.training import TrainConfig, evaluate_policy_env, plateau_step, train
 
     cfg = TrainConfig(scenario, algo=args.planner, masked=args.masked, env=env, steps=args.steps,
-                      seed=scenario.seed, learning_rate=args.lr, imitation_slots=args.imitation_slots,
+                      seed=scenario.seed, learning_rate=args.learning_rate, imitation_slots=args.imitation_slots,
                       roster=roster, eval_episodes=args.eval_episodes, out=Path(args.out),
-                      expert_search_moves=args.expert_moves, bc_epochs=args.bc_epochs, expert=args.expert)
+                      expert_search_moves=args.expert_search_moves, bc_epochs=args.bc_epochs, expert=args.expert)
     tag = f"{args.planner}-{'masked' if args.masked else 'unmasked'}-{env}"
     run_dir = Path(args.out) / f"{time.strftime('%Y%m%d-%H%M%S')}-{tag}-{scenario.net}-{scenario.uavs}uav-s{scenario.seed}"
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                  TimeElapsedColumn(), transient=True, console=_stderr()) as bar:
-        task = bar.add_task("training", total=args.steps)
-
-        def progress(done, total, what="training"):
-            bar.update(task, completed=done, description=what)
-
-        result = train(cfg, run_dir, progress)
-    (run_dir / "args.json").write_text(json.dumps({k: v for k, v in vars(args).items() if not k.startswith("_")},
-                                                  indent=2, default=str))
-    print(f"evaluating over {args.eval_episodes} episodes ...", file=sys.stderr)
-    model = result["model"]
-    evals = {"policy": evaluate_policy_env(cfg, model, args.eval_episodes, masked=cfg.masked)}
-    if not cfg.masked and env == "layer":
-        evals["served_with_masks"] = evaluate_policy_env(cfg, model, args.eval_episodes, masked=True)
+    try:
+        with PhaseBars() as bars:
+            result = train(cfg, run_dir, bars.update)
+            (run_dir / "args.json").write_text(json.dumps({k: v for k, v in vars(args).items()
+                                                           if not k.startswith("_")}, indent=2, default=str))
+            model = result["model"]
+            evals = {"policy": evaluate_policy_env(cfg, model, cfg.eval_episodes, masked=cfg.masked,
+                                                   progress=bars.update)}
+            if not cfg.masked and env == "layer":
+                bars.next_pass("evaluation served with masks")
+                evals["served_with_masks"] = evaluate_policy_env(cfg, model, cfg.eval_episodes, masked=True,
+                                                                 progress=bars.update)
+    except KeyboardInterrupt:
+        if run_dir.exists():
+            shutil.rmtree(run_dir, ignore_errors=True)
+            print(f"splitinfer train: removed the unfinished run folder {run_dir}", file=sys.stderr)
+        raise
     import csv
 
     with open(run_dir / "reward_curve.csv") as f:
         curve = [(int(r["timestep"]), float(r["episode_return"]), int(r["episode_length"])) for r in csv.DictReader(f)]
-    out = {"run_dir": str(run_dir), "train_s": result["train_s"], "episodes": result["episodes"],
-           "plateau_step": plateau_step(curve), "final_return": result["final_return"],
-           "bc_accuracy": result["meta"].get("bc_accuracy"), **evals}
+    out = {"run_dir": str(run_dir), "train_s": result["train_s"], "imitation_s": result["meta"]["imitation_s"],
+           "episodes": result["episodes"], "plateau_step": plateau_step(curve),
+           "final_return": result["final_return"], "bc_accuracy": result["meta"].get("bc_accuracy"), **evals}
     (run_dir / "eval.json").write_text(json.dumps(out, indent=2))
     if args.bundle:
-        if env != "layer":
-            raise UserError("only per-layer policies are served by the planners; --bundle needs --env layer")
         dest = policy_io.POLICY_DIR / policy_io.bundled_name(args.planner, policy_io.signature(scenario))
         dest.parent.mkdir(exist_ok=True)
         shutil.copy(run_dir / "policy.npz", dest)
@@ -104,18 +125,27 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
+    print_result(out, evals, f"train {tag} on {scenario.net}, {scenario.uavs} UAVs", cfg)
+    return 0
+
+
+def print_result(out: dict, evals: dict, title: str, cfg) -> None:
     from splitinfer.report import print_table
 
-    rows = [[k, f"{v:.4f}" if isinstance(v, float) else str(v)] for k, v in out.items() if not isinstance(v, dict)]
+    rows = [["run folder", out["run_dir"]],
+            ["wall time", f"{out['train_s']:.0f} s ({out['imitation_s']:.0f} s imitation warm start)"],
+            ["training episodes", f"{out['episodes']:,} over {cfg.steps:,} steps"]]
+    if out["bc_accuracy"] is not None:
+        rows.append(["expert's actions copied (imitation)", f"{100 * out['bc_accuracy']:.1f} %"])
+    rows.append(["plateau", "not reached (fewer than 400 episodes, or still rising)" if out["plateau_step"] is None
+                 else f"at step {out['plateau_step']:,}"])
+    if out["final_return"] is not None:
+        rows.append(["mean return, last 10 % of episodes", f"{out['final_return']:.3f}"])
     for name, ev in evals.items():
         rows.append([f"{name}: requests respecting constraints",
                      f"{100 * ev['respect_requests']:.2f} % of {ev['requests']} ({ev['episodes']} episodes)"])
         rows.append([f"{name}: steps respecting constraints", f"{100 * ev['respect_steps']:.2f} %"])
-    print_table(f"train {tag} on {scenario.net}, {scenario.uavs} UAVs", ["what", "value"], rows)
-    return 0
-
-
-def _stderr():
-    from rich.console import Console
-
-    return Console(stderr=True)
+        rows.append([f"{name}: mean return (deterministic)", f"{ev['mean_return']:.3f}"])
+    if "bundled" in out:
+        rows.append(["installed as bundled policy", out["bundled"]])
+    print_table(title, ["", "value"], rows)
