@@ -58,3 +58,18 @@ def test_every_command_defaults_to_the_same_net():
 
         args = build_parser(load={command}).parse_args([command])
         assert args.net is None  # resolved by splitinfer.defaults, one DEFAULT_NET for all
+
+
+def test_the_defaults_table_has_a_row_for_every_net_and_no_other():
+    from splitinfer.defaults import DEFAULT_NET, NET_DEFAULTS
+    from splitinfer.nets import NET_NAMES
+
+    assert set(NET_DEFAULTS) == set(NET_NAMES) and DEFAULT_NET in NET_DEFAULTS
+
+
+def test_every_subcommand_help_is_quick_to_build():
+    """No subcommand's parser loads torch: ``splitinfer COMMAND --help`` answers at once too."""
+    code = ("import sys\nfrom splitinfer.cli import build_parser\nbuild_parser()\n"
+            "print('torch' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert out.stdout.strip() == "False", out.stderr

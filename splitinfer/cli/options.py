@@ -13,9 +13,12 @@ def add_scenario_options(parser: argparse.ArgumentParser) -> None:
     """Flags for what users vary in a scenario; ``--config``/``--set`` reach every other setting.
 
     Defaults: :mod:`splitinfer.defaults` (per net) under the library's :class:`Scenario`."""
+    from dataclasses import fields
+
     from splitinfer.config import DEFAULT_DEVICE_MIX, DEVICE_KINDS, PRESETS, ChannelConfig, GridConfig, Scenario
 
-    s, grid = Scenario(), GridConfig()
+    s = argparse.Namespace(**{f.name: f.default for f in fields(Scenario)})  # no instance: validating loads torch
+    grid = GridConfig()
     g = parser.add_argument_group("scenario (defaults per net: " + describe_defaults() + ")")
     g.add_argument("--net", choices=list(NET_DEFAULTS), help=f"CNN to split (default: {DEFAULT_NET})")
     g.add_argument("--uavs", type=int, help=f"number of UAVs in the swarm (default: {s.uavs})")

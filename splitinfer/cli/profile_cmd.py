@@ -8,9 +8,9 @@ from splitinfer.cli.options import add_output_options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from splitinfer.nets import NET_NAMES
+    from splitinfer.defaults import NET_DEFAULTS
 
-    parser.add_argument("--net", required=True, choices=NET_NAMES, help="CNN to profile")
+    parser.add_argument("--net", required=True, choices=list(NET_DEFAULTS), help="CNN to profile")
     add_output_options(parser)
 
 

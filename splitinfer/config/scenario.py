@@ -18,6 +18,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from splitinfer.channel import Channel, Grid
+from splitinfer.defaults import NET_DEFAULTS, REQUESTS_PER_SLOT
 
 MIB = 1 << 20
 
@@ -40,11 +41,9 @@ DEVICE_KINDS = {
 }
 DEFAULT_DEVICE_MIX = ("rpi-560", "rpi-512", "rpi-256")
 
-#: Default slot length per net. The default workload (20 requests over 5 slots, about 4 a slot)
-#: must fit the 5-UAV default swarm, whose capacity per slot is sum e_i * slot / sum c_j:
-#: LeNet 37, AlexNet 13.4, VGG16 9.3 requests; a single UAV's cap (8b) still binds (an rpi-560
-#: takes 3.1 AlexNet or 2.2 VGG16 requests a slot), so placement matters.
-NET_SLOT_S = {"lenet": 0.01, "alexnet": 4.0, "vgg16": 60.0}
+#: Default slot length per net, from the one per-net table (:mod:`splitinfer.defaults`, which
+#: also says why these lengths and 4 requests a slot).
+NET_SLOT_S = {net: d.slot_s for net, d in NET_DEFAULTS.items()}
 
 
 @dataclass(frozen=True)
@@ -81,8 +80,8 @@ class Scenario:
     n_hot_cells: int = 2
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     slot_s: float | None = None  # slot length; cap per slot is e_i * slot_s (8b); None: the net's default
-    slots: int = 5
-    requests: int = 20  # total over the run (Poisson arrivals, conditioned on the count)
+    slots: int = 5  # the commands start from the net's row of splitinfer.defaults instead
+    requests: int = REQUESTS_PER_SLOT * 5  # total over the run (Poisson arrivals, conditioned on the count)
     seed: int = 0
     clock: str = "real"  # "real" or "virtual" (modeled waits, not slept)
     memory_mode: str = "resident"  # "resident": distinct layers per UAV; "per_request": eq. 8a literally

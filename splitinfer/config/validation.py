@@ -9,11 +9,12 @@ import math
 
 from splitinfer.config.scenario import DEVICE_KINDS, Scenario
 from splitinfer.errors import UserError
-from splitinfer.nets import NET_NAMES
 
 
 def validate(s: Scenario) -> Scenario:
     """One-line errors for settings that cannot run."""
+    from splitinfer.nets import NET_NAMES  # here, not at import: the CLI's parsers need config, not torch
+
     if s.net not in NET_NAMES:
         raise UserError(f"unknown net {s.net!r}; choose one of {', '.join(NET_NAMES)}")
     if s.uavs < 1:
