@@ -63,7 +63,7 @@ def main(conf: WorkerConfig) -> int:
     from devices.zconf import open_session
 
     torch.set_num_threads(1)
-    zenoh.init_log_from_env_or("warn")
+    zenoh.init_log_from_env_or("error")  # Zenoh's own warnings only with RUST_LOG=warn; ours are one line each
     log = _log(conf)
     kind = DEVICE_KINDS[conf.device]
     stop = threading.Event()
@@ -80,6 +80,8 @@ def main(conf: WorkerConfig) -> int:
     signer = Signer(conf.secret, conf.uav_id)
     verifier = Verifier(conf.secret, rejections)
     joined = threading.Event()  # the coordinator's token (and so the run id) is known
+    joined_at: list[float] = [time.monotonic()]
+    first_slot: list[float] = []
 
     with open_session(conf.listen, conf.connect, conf.secret, conf.lease_s, conf.shared_memory) as session:
         transport = ZenohTransport(session, conf.swarm, conf.uav_id, signer)
@@ -137,6 +139,11 @@ def main(conf: WorkerConfig) -> int:
                     request_stop("stop message")
                 else:
                     if msg["type"] == "slot":
+                        if not first_slot:
+                            first_slot.append(time.monotonic())
+                            log(f"first slot (slot {msg.get('slot')}) {first_slot[0] - joined_at[0]:.1f} s after "
+                                f"joining, cell {msg.get('positions', {}).get(str(conf.uav_id), '?')}, "
+                                f"layers {sorted(msg.get('hold', []))}")
                         roster = {int(u): str(sid) for u, sid in msg["roster"].items()}
                         verifier.roster = {COORD: verifier.roster.get(COORD), **roster}
                         transport.connect_peers(list(roster), 2.0)
@@ -225,6 +232,9 @@ def main(conf: WorkerConfig) -> int:
                     return 3
                 return 0
             hello()
+            joined_at[0] = time.monotonic()
+            log(f"joined swarm {conf.swarm!r}: coordinator at {', '.join(conf.connect)}, run {verifier.run}, "
+                f"as UAV {conf.uav_id} ({kind.name}), listening on {', '.join(conf.listen)}")
             while not stop.wait(0.1):
                 if conf.parent_pid is not None and os.getppid() != conf.parent_pid:
                     request_stop("parent process ended")

@@ -152,6 +152,9 @@ def test_external_workers_join_and_over_budget_layers_are_refused(external_worke
     assert result.config["external_workers"] is True
     for p in procs:  # the coordinator told the external workers to stop
         assert p.wait(timeout=15) == 0
+    for p in procs:  # and each said whom it joined and when its first slot came
+        err = p.stderr.read().decode()
+        assert f"joined swarm 't-ext': coordinator at {hub}" in err and "first slot (slot 0)" in err, err
 
 
 def test_launch_cli_runs_writes_json_and_leaves_nothing_running(tmp_path):

@@ -34,11 +34,13 @@ class RichProgress(Hooks):
         from splitinfer.report import human_bytes
 
         table = Table(title=f"[{time.monotonic() - self.t0:5.1f} s] {self.text}", title_justify="left")
-        for h in ("UAV", "device", "state", "jobs", "layers", "sent", "received", ""):
+        details = any(d["detail"] for d in self.uavs.values())  # no empty column
+        for h in ("UAV", "device", "state", "jobs", "layers", "sent", "received") + (("detail",) if details else ()):
             table.add_column(h, justify="right" if h in ("jobs", "layers", "sent", "received") else "left")
         for u, d in self.uavs.items():
-            table.add_row(str(u), d["device"], d["state"], str(d["jobs"]), str(d["layers"]), human_bytes(d["sent"]),
-                          human_bytes(d["recv"]), d["detail"][:60])
+            row = [str(u), d["device"], d["state"], str(d["jobs"]), str(d["layers"]), human_bytes(d["sent"]),
+                   human_bytes(d["recv"])]
+            table.add_row(*row, *([d["detail"][:60]] if details else []))
         table.caption = (f"slot {self.slot_text}   requests {self.done + self.failed}/{self.n_requests} done"
                          f" ({self.failed} failed)")
         return table
@@ -59,8 +61,11 @@ class RichProgress(Hooks):
             return
         d["state"] = state
         d["detail"] = detail
-        quiet = state in ("ready", "stopped")
-        self._update(None if quiet else f"[{time.monotonic() - self.t0:5.1f} s] UAV {uav}: {state} {detail}")
+        # one line per UAV event: its liveliness token ("alive", no detail) is followed by its
+        # hello ("alive", pid and host), so only the hello gets a line
+        quiet = state in ("ready", "stopped") or (state == "alive" and not detail)
+        line = f"[{time.monotonic() - self.t0:5.1f} s] UAV {uav}: {state}" + (f" {detail}" if detail else "")
+        self._update(None if quiet else line)
 
     def slot(self, slot: int, n_slots: int, n_requests: int) -> None:
         self.slot_text = f"{slot + 1}/{n_slots}"

@@ -85,7 +85,7 @@ class Swarm:
 
         from devices.zconf import open_session
 
-        zenoh.init_log_from_env_or("warn")
+        zenoh.init_log_from_env_or("error")  # Zenoh's own warnings only with RUST_LOG=warn
         try:
             self.session = open_session([self.listen], secret=self.secret, lease_s=self.lease_s,
                                         shared_memory=self.shared_memory)
