@@ -1,6 +1,10 @@
 """Train the bundled LeNet-5 on scikit-learn's handwritten digits (reproducible).
 
-    python -m splitinfer.lenet_training [--epochs 40] [--seed 0] [--out splitinfer/data]
+    python -m splitinfer.lenet_training                  # writes a new folder runs/lenet-digits-DATE-TIME/
+    python -m splitinfer.lenet_training --out DIR        # or into DIR
+    python -m splitinfer.lenet_training --install        # replace the packaged weights (splitinfer/data)
+
+Needs scikit-learn (``pip install -e '.[train]'``).
 
 The 1,797 8x8 digits are split 80/20, stratified, with a fixed seed; the held-out 20 % is
 saved (``digits_heldout.npz``) for the runtime's capturing UAVs and never trained on. Weights are
@@ -11,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -66,18 +71,32 @@ def train(epochs: int = 40, seed: int = 0, batch: int = 64, lr: float = 1e-3) ->
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--epochs", type=int, default=40)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=DATA_DIR)
+    from splitinfer.cli import DefaultsFormatter
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=DefaultsFormatter)
+    p.add_argument("--epochs", type=int, default=40, help="passes over the 1,437 training images")
+    p.add_argument("--seed", type=int, default=0, help="seed of the split, the initial weights and the batches")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--out", type=Path, metavar="DIR",
+                       help="folder to write into (default: a new folder runs/lenet-digits-DATE-TIME)")
+    where.add_argument("--install", action="store_true",
+                       help=f"write into the package ({DATA_DIR}), replacing the bundled weights")
     args = p.parse_args(argv)
-    model, result = train(args.epochs, args.seed)
-    args.out.mkdir(parents=True, exist_ok=True)
-    torch.save(model.state_dict(), args.out / "lenet_digits.pt")
+    out = DATA_DIR if args.install else args.out or Path("runs") / time.strftime("lenet-digits-%Y%m%d-%H%M%S")
+    try:
+        model, result = train(args.epochs, args.seed)
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith("sklearn"):
+            raise SystemExit("splitinfer.lenet_training needs scikit-learn: pip install -e '.[train]'") from None
+        raise
+    out.mkdir(parents=True, exist_ok=True)
+    torch.save(model.state_dict(), out / "lenet_digits.pt")
     x_te, y_te = result["heldout"]
-    np.savez_compressed(args.out / "digits_heldout.npz", pixels=x_te, labels=y_te.astype(np.int64))
-    (args.out / "lenet_digits.json").write_text(json.dumps(result["stats"], indent=2) + "\n")
+    np.savez_compressed(out / "digits_heldout.npz", pixels=x_te, labels=y_te.astype(np.int64))
+    (out / "lenet_digits.json").write_text(json.dumps(result["stats"], indent=2) + "\n")
     print(json.dumps(result["stats"]))
+    print(f"wrote {out}/lenet_digits.pt, digits_heldout.npz, lenet_digits.json"
+          + ("" if args.install else "; --install puts them in the package"), file=sys.stderr)
     return 0
 
 
