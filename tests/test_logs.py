@@ -11,7 +11,7 @@ def test_a_worker_that_finds_no_coordinator_says_so_in_one_plain_line():
     from devices.zconf import free_tcp_port
 
     hub = f"tcp/127.0.0.1:{free_tcp_port()}"  # nobody listens here
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "SPLITINFER_SECRET": "a-test-secret-of-enough-length"}
     env.pop("RUST_LOG", None)
     out = subprocess.run([sys.executable, "-m", "splitinfer", "worker", "--uav-id", "0", "--device", "rpi-560",
                           "--connect", hub, "--join-timeout", "1"], capture_output=True, text=True, timeout=120,
