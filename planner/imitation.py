@@ -19,15 +19,15 @@ from planner.best_known import climb_formations, place_at
 from planner.episodes import sample_slot
 from planner.greedy import greedy_routes
 from planner.search import SEARCH_MOVES, QueuedScorer, improve
-from planner.session import SlotSession
+from planner.session import SessionView
 
 EXPERTS = ("search", "milp")
 
 
 def expert_plan(state: SwarmState, search_moves: int = SEARCH_MOVES, expert: str = "search",
-                milp_nodes: int = 50) -> SlotPlan:
-    """The expert's plan: the best formation of a one-round hill climb, then its placement."""
-    _, pos = climb_formations(state, rounds=1, keep=1)[0]
+                milp_nodes: int = 50, formation_rounds: int = 1) -> SlotPlan:
+    """The expert's plan: the best formation of a ``formation_rounds`` hill climb, then its placement."""
+    _, pos = climb_formations(state, rounds=formation_rounds, keep=1)[0]
     if expert == "milp":
         p = place_at(state, pos, search_moves, node_limit=milp_nodes)
         if p.feasible:
@@ -39,29 +39,33 @@ def expert_plan(state: SwarmState, search_moves: int = SEARCH_MOVES, expert: str
     return SlotPlan(pos, routes)
 
 
-def replay(state: SwarmState, plan: SlotPlan):
+def replay(state: SwarmState, plan: SlotPlan, view=SessionView):
     """(obs, mask, action, reward) for every step of ``plan`` in the per-layer formulation."""
-    s = SlotSession(state, masked=True)
+    s = view.new_session(state)
     out = []
     order = sorted(state.requests, key=lambda r: (r.offset_s, r.request_id))
     actions = [plan.positions[u] for u in s.ids]
     actions += [s.slot_of[u] for r in order for u in plan.routes[r.request_id]]
     for a in actions:
-        mask = s.mask()
+        mask = view.mask(s)
         if not mask[a]:  # expert step the masks forbid (look-ahead is stricter): take the policy-safe one
             a = int(np.flatnonzero(mask)[0])
-        obs = s.observation(mask)
+        obs = view.observe(s, mask)
         out.append((obs, mask, a, s.step(a)))
     return out
 
 
 def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, search_moves: int = SEARCH_MOVES,
-            expert: str = "search"):
+            expert: str = "search", sample=None, view=SessionView, formation_rounds=lambda state: 1):
+    """Expert steps over ``n_slots`` random slots (``sample(rng)`` draws one; default
+    :func:`~planner.episodes.sample_slot` of ``scenario``)."""
     rng = np.random.default_rng([seed, 99])
+    sample = sample or (lambda g: sample_slot(scenario, g, roster=roster))
     obs, masks, acts, rtg = [], [], [], []
     for k in range(n_slots):
-        state = sample_slot(scenario, rng, roster=roster)
-        steps = replay(state, expert_plan(state, search_moves, expert))
+        state = sample(rng)
+        plan = expert_plan(state, search_moves, expert, formation_rounds=formation_rounds(state))
+        steps = replay(state, plan, view)
         g, ret = 0.0, []
         for *_, r in reversed(steps):
             g = r + 0.99 * g

@@ -26,7 +26,6 @@ from splitinfer.plan import SlotPlan, SwarmState
 from planner import policy_io
 from planner.base import Planner
 from planner.search import SEARCH_MOVES, polish as polish_plan
-from planner.session import SlotSession
 
 
 class LearnedPlanner(Planner):
@@ -45,11 +44,12 @@ class LearnedPlanner(Planner):
         self.path, self.policy = policy_io.resolve(self.algo, scenario, policy)
 
     def decide(self, state: SwarmState) -> SlotPlan:
-        session = SlotSession(state, masked=self.masked)
+        view = self.policy.view
+        session = view.new_session(state, masked=self.masked)
         t0 = time.perf_counter()
         while not session.done:
-            mask = session.mask()
-            session.step(self.policy.act(session.observation(mask), mask))
+            mask = view.mask(session)
+            session.step(self.policy.act(view.observe(session, mask), mask))
         plan = session.plan()
         steps = max(session.steps, 1)
         plan.info = {"per_layer_s": (time.perf_counter() - t0) / steps, "policy": self.path.name,

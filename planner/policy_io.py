@@ -45,6 +45,12 @@ class NumpyPolicy:
             x = np.tanh(w @ x + b)
         return self.head[0] @ x + self.head[1]
 
+    @property
+    def view(self):
+        from planner.session import SessionView
+
+        return SessionView
+
     def act(self, obs: np.ndarray, mask: np.ndarray) -> int:
         z = self.logits(obs)
         z = np.where(mask, z, -np.inf)
@@ -98,29 +104,47 @@ def bundled_name(algo: str, sig: dict) -> str:
 
 
 def find_bundled(algo: str, scenario: Scenario) -> Path | None:
-    """The bundled policy for this scenario, if one was shipped and its signature matches."""
-    path = POLICY_DIR / bundled_name(algo, signature(scenario))
-    if not path.is_file():
+    """The bundled policy that serves this scenario (:func:`resolve`), if any."""
+    try:
+        return resolve(algo, scenario)[0]
+    except UserError:
         return None
-    return path if not mismatch(load(path).signature, signature(scenario)) else None
 
 
-def resolve(algo: str, scenario: Scenario, policy: str | Path | None = None) -> tuple[Path, NumpyPolicy]:
-    """The policy file ``algo`` serves ``scenario`` with (``policy`` given, or the bundled one), loaded
-    and checked against the scenario; a one-line UserError saying what is missing or differs."""
-    wanted = signature(scenario)
-    if policy is None:
-        path = POLICY_DIR / bundled_name(algo, wanted)
-        if not path.is_file():
-            raise UserError(f"no bundled {algo} policy for {scenario.net} with {scenario.uavs} UAVs; "
-                            f"train one: splitinfer train --net {scenario.net} --uavs {scenario.uavs} "
-                            f"--planner {algo}, then pass --policy RUN_DIR")
-    else:
+def resolve(algo: str, scenario: Scenario, policy: str | Path | None = None):
+    """The policy ``algo`` serves ``scenario`` with, loaded and checked: the one given, else the
+    bundled policy trained for exactly this scenario, else the bundled any-swarm policy of the net
+    (:mod:`planner.agnostic`) where its range covers the scenario. ``(path, policy)``, or a
+    one-line UserError saying what is missing or differs."""
+    from planner import agnostic
+
+    if policy is not None:
         path = Path(policy)
         if path.is_dir():
             path = path / "policy.npz"
-    loaded = load(path)
-    diff = mismatch(loaded.signature, wanted)
-    if diff:
-        raise UserError(f"policy {path.name} was trained for another scenario: " + "; ".join(diff))
-    return path, loaded
+        if path.is_file() and agnostic.is_agnostic(path):
+            loaded = agnostic.load(path)
+            diff = agnostic.uncovered(loaded.header, scenario)
+        else:
+            loaded = load(path)
+            diff = mismatch(loaded.signature, signature(scenario))
+        if diff:
+            raise UserError(f"policy {path.name} was trained for another scenario: " + "; ".join(diff))
+        return path, loaded
+    path = POLICY_DIR / bundled_name(algo, signature(scenario))
+    if path.is_file():
+        loaded = load(path)
+        if not mismatch(loaded.signature, signature(scenario)):
+            return path, loaded
+    any_path = agnostic.bundled_path(algo, scenario.net)
+    if any_path.is_file():
+        loaded = agnostic.load(any_path)
+        diff = agnostic.uncovered(loaded.header, scenario)
+        if not diff:
+            return any_path, loaded
+        raise UserError(f"no bundled {algo} policy fits this scenario ({any_path.name}: " + "; ".join(diff)
+                        + f"); train one: splitinfer train --net {scenario.net} --uavs {scenario.uavs} "
+                          f"--planner {algo}, then pass --policy RUN_DIR")
+    raise UserError(f"no bundled {algo} policy for {scenario.net} with {scenario.uavs} UAVs; "
+                    f"train one: splitinfer train --net {scenario.net} --uavs {scenario.uavs} "
+                    f"--planner {algo}, then pass --policy RUN_DIR")

@@ -42,11 +42,11 @@ def n_actions(n_cells: int) -> int:
 
 
 class SlotSession:
-    def __init__(self, state: SwarmState, masked: bool = True) -> None:
+    def __init__(self, state: SwarmState, masked: bool = True, max_uavs: int = MAX_UAVS) -> None:
         from splitinfer.errors import UserError
 
-        if len(state.uavs) > MAX_UAVS:
-            raise UserError(f"the learned planners handle at most {MAX_UAVS} UAVs, the roster has {len(state.uavs)}")
+        if len(state.uavs) > max_uavs:
+            raise UserError(f"the learned planners handle at most {max_uavs} UAVs, the roster has {len(state.uavs)}")
         self.state = state
         self.masked = masked
         self.profile = state.profile
@@ -102,8 +102,9 @@ class SlotSession:
     def cell_options(self) -> list[int]:
         return allowed_cells(self.state, self.placed, self.ids[len(self.placed)])
 
-    def mask(self) -> np.ndarray:
-        m = np.zeros(n_actions(self.n_cells), dtype=bool)
+    def mask(self, size: int | None = None) -> np.ndarray:
+        """Allowed actions, ``size`` long (default :func:`n_actions`): cells while positioning, UAV slots after."""
+        m = np.zeros(n_actions(self.n_cells) if size is None else size, dtype=bool)
         if self.done:
             m[0] = True
             return m
@@ -146,14 +147,7 @@ class SlotSession:
             g[0] = 1.0
             uav = self.ids[len(self.placed)]
             per_uav[self.slot_of[uav], 2] = 1.0
-            for u, c in self.placed.items():
-                per_cell[c, 1] = 1.0
-            per_cell[:, 0] = self._hot
-            per_cell[:, 2] = mask[: self.n_cells]
-            per_cell[:, 3] = self._dist_hot
-            if self.placed:
-                pc = self._centers[list(self.placed.values())].mean(axis=0)
-                per_cell[:, 4] = np.hypot(*(self._centers - pc).T) / self._diag
+            per_cell[:] = self.cell_features(mask)
             g[2] = self.e[uav] / REF_MULTS_PER_S
             g[3] = len(self.placed) / len(self.ids)
             g[4] = self._sources[uav]
@@ -164,23 +158,46 @@ class SlotSession:
         g[3] = self.profile.layers[j - 1].mults / self.profile.total_mults
         g[4] = (self.look.pos // self.L) / max(len(self.reqs), 1)
         g[5] = req.offset_s / self.state.scenario.slot_s
+        per_uav[: len(self.ids), 2:] = self.uav_features(mask)
+        return obs
+
+    def cell_features(self, mask: np.ndarray) -> np.ndarray:
+        """Per cell while positioning: hot, taken, allowed, distance to the hot cells' centroid and
+        to the placed UAVs' centroid (distances over the grid's diagonal)."""
+        f = np.zeros((self.n_cells, N_PER_CELL), dtype=np.float32)
+        for c in self.placed.values():
+            f[c, 1] = 1.0
+        f[:, 0] = self._hot
+        f[:, 2] = mask[: self.n_cells]
+        f[:, 3] = self._dist_hot
+        if self.placed:
+            pc = self._centers[list(self.placed.values())].mean(axis=0)
+            f[:, 4] = np.hypot(*(self._centers - pc).T) / self._diag
+        return f
+
+    def uav_features(self, mask: np.ndarray) -> np.ndarray:
+        """Per roster UAV (by id) for the next layer: holder, compute left / cap, memory left / budget,
+        layer resident, allowed, and in units of ``scale``: finish of the layer there, finish of the
+        request's rest there, queue ahead, transfer time from the holder (times clipped at 10)."""
+        req, j, holder, ready = self._holder_ready()
         n_in = self.profile.in_bytes(j)
         c_j = self.profile.layers[j - 1].mults
         look = self.look
+        out = np.zeros((len(self.ids), N_PER_UAV - 2), dtype=np.float32)
         for k, u in enumerate(self.ids):
-            f = per_uav[k]
-            f[2] = u == holder
-            f[3] = look.cpu_left[u] / self.state.compute_cap(u)
-            f[4] = look.mem_left[u] / self.state.kind(u).memory_bytes
-            f[5] = j in look.resident[u]
-            f[6] = mask[k]
+            f = out[k]
+            f[0] = u == holder
+            f[1] = look.cpu_left[u] / self.state.compute_cap(u)
+            f[2] = look.mem_left[u] / self.state.kind(u).memory_bytes
+            f[3] = j in look.resident[u]
+            f[4] = mask[k]
             link = 0.0 if u == holder else transfer_s(n_in, self.rates(holder, u))
             start = max(self.queues.arrival(holder, ready, u, j, self.rates), self.queues.cpu_free[u])
-            f[7] = min((start + c_j / self.e[u] - ready) / self.scale, 10.0)
-            f[8] = min((start + self._tail[j - 1] / self.e[u] - ready) / self.scale, 10.0)
-            f[9] = min(max(0.0, self.queues.cpu_free[u] - ready) / self.scale, 10.0)
-            f[10] = min(link / self.scale, 10.0)
-        return obs
+            f[5] = min((start + c_j / self.e[u] - ready) / self.scale, 10.0)
+            f[6] = min((start + self._tail[j - 1] / self.e[u] - ready) / self.scale, 10.0)
+            f[7] = min(max(0.0, self.queues.cpu_free[u] - ready) / self.scale, 10.0)
+            f[8] = min(link / self.scale, 10.0)
+        return out
 
     # -- transitions -----------------------------------------------------------------------
     def step(self, action: int) -> float:
@@ -220,3 +237,20 @@ class SlotSession:
     def plan(self) -> SlotPlan:
         positions = {u: self.placed.get(u, self.state.positions()[u]) for u in self.ids}
         return SlotPlan(positions, {rid: tuple(r) for rid, r in self.routes.items()})
+
+
+class SessionView:
+    """How a policy sees a session: this module's fixed-size observation and mask (at most
+    :data:`MAX_UAVS` UAVs); :mod:`planner.agnostic` offers the same three functions for any swarm."""
+
+    @staticmethod
+    def new_session(state: SwarmState, masked: bool = True) -> SlotSession:
+        return SlotSession(state, masked=masked)
+
+    @staticmethod
+    def mask(session: SlotSession) -> np.ndarray:
+        return session.mask()
+
+    @staticmethod
+    def observe(session: SlotSession, mask: np.ndarray) -> np.ndarray:
+        return session.observation(mask)

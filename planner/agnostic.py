@@ -1,0 +1,245 @@
+"""One policy for any swarm: a shared per-candidate scorer, whatever the UAV or cell count.
+
+Every decision of a :class:`~planner.session.SlotSession` picks one *candidate*: a cell while
+the UAVs take their positions, a UAV while layers are placed. The observation is a global
+vector (what is being decided) and one feature row per candidate, padded to :data:`MAX_CAND`
+rows with absent rows zero; the action is a row index. The network scores each row with the
+same small MLP over ``[global, row]`` (so its weights do not depend on how many rows there
+are) and the masks keep only allowed rows. Trained once per net over a range of swarms
+(:data:`COVER`), it serves 3 to 20 UAVs on grids from 4x4 to 10x10 with any mix of the known
+device kinds, without retraining; a scenario outside that range is refused before any work.
+
+Candidate rows (:data:`N_CAND` values):
+
+| while | columns |
+|---|---|
+| placing layer j (row = UAV, by id) | present, allowed, e_i/560e6, holder, compute left / cap, memory left / budget, j resident, finish of j there, finish of the rest there, queue ahead, transfer from the holder (times in one request's compute on the fastest UAV), finish of j and of the rest minus the best allowed, rank of finish of j among allowed |
+| positioning (row = cell) | present, allowed, then columns 14-21: hot, taken, distance to the hot cells' centroid and to the placed UAVs' centroid, distance from this UAV's cell, nearest placed UAV in cells (/10), mean link rate to the placed UAVs / the adjacent-cell rate |
+
+Global (:data:`N_GLOBAL`): positioning, placing, j/L, c_j share, request progress, offset/slot,
+requests per UAV, UAVs/20, cells/100, the positioned UAV's speed and share of sources, share
+placed, slot load (the slot's compute over the swarm's cap).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from splitinfer.config import DEVICE_KINDS, Scenario
+from splitinfer.errors import UserError
+
+from planner.session import REF_MULTS_PER_S, SlotSession
+
+MAX_UAVS = 20
+MAX_CELLS = 100
+MAX_CAND = max(MAX_UAVS, MAX_CELLS)
+N_GLOBAL = 13
+N_CAND = 22
+FORMAT = "splitinfer-agnostic-policy-1"
+
+#: the range one policy is trained over and serves
+COVER = {"uavs": (3, MAX_UAVS), "rows": (4, 10), "cols": (4, 10), "hot": (1, 3)}
+
+
+def obs_size() -> int:
+    return N_GLOBAL + MAX_CAND * N_CAND
+
+
+def new_session(state, masked: bool = True) -> SlotSession:  # noqa: D103 (the view interface)
+    return SlotSession(state, masked=masked, max_uavs=MAX_UAVS)
+
+
+def mask(session: SlotSession) -> np.ndarray:
+    return session.mask(MAX_CAND)
+
+
+def observe(session: SlotSession, m: np.ndarray | None = None) -> np.ndarray:
+    """The padded observation: global vector, then MAX_CAND candidate rows (see module docstring)."""
+    obs = np.zeros(obs_size(), dtype=np.float32)
+    if session.done:
+        return obs
+    m = mask(session) if m is None else m
+    g = obs[:N_GLOBAL]
+    rows = obs[N_GLOBAL:].reshape(MAX_CAND, N_CAND)
+    s, ids = session, session.ids
+    st = s.state
+    g[6] = len(s.reqs) / len(ids)
+    g[7] = len(ids) / MAX_UAVS
+    g[8] = s.n_cells / MAX_CELLS
+    g[12] = len(s.reqs) * s.profile.total_mults / sum(st.compute_cap(u) for u in ids)
+    if s.positioning:
+        uav = ids[len(s.placed)]
+        g[0] = 1.0
+        g[9] = s.e[uav] / REF_MULTS_PER_S
+        g[10] = s._sources[uav]
+        g[11] = len(s.placed) / len(ids)
+        n = s.n_cells
+        rows[:n, 0] = 1.0
+        rows[:n, 1] = m[:n]
+        rows[:n, 14:19] = s.cell_features(m)
+        here = s._centers[st.positions()[uav]]
+        rows[:n, 19] = np.hypot(*(s._centers - here).T) / s._diag
+        if s.placed:
+            dist, rate = _cell_tables(st)
+            cols = list(s.placed.values())
+            rows[:n, 20] = np.minimum(dist[:, cols].min(axis=1), 10.0) / 10.0
+            rows[:n, 21] = rate[:, cols].mean(axis=1)
+        return obs
+    req, j, _, _ = s._holder_ready()
+    g[1] = 1.0
+    g[2] = j / s.L
+    g[3] = s.profile.layers[j - 1].mults / s.profile.total_mults
+    g[4] = (s.look.pos // s.L) / max(len(s.reqs), 1)
+    g[5] = req.offset_s / st.scenario.slot_s
+    n = len(ids)
+    f = s.uav_features(m)
+    rows[:n, 0] = 1.0
+    rows[:n, 1] = m[:n]
+    rows[:n, 2] = [s.e[u] / REF_MULTS_PER_S for u in ids]
+    rows[:n, 3:11] = f[:, [0, 1, 2, 3, 5, 6, 7, 8]]
+    ok = m[:n].astype(bool)
+    if ok.any():
+        for col, src in ((11, 5), (12, 6)):
+            rows[:n, col] = np.minimum(f[:, src] - f[ok, src].min(), 10.0)
+        order = np.argsort(np.argsort(np.where(ok, f[:, 5], np.inf), kind="stable"), kind="stable")
+        rows[:n, 13] = np.where(ok, order / max(ok.sum(), 1), 1.0)
+    return obs
+
+
+_TABLES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _cell_tables(state) -> tuple[np.ndarray, np.ndarray]:
+    """Cell-to-cell distance in cells and link rate over the adjacent-cell rate (cached per grid)."""
+    g, ch = state.grid, state.scenario.channel
+    key = (g.rows, g.cols, g.cell_m, ch)
+    if key not in _TABLES:
+        channel = ch.channel()
+        n = g.n_cells
+        dist = np.array([[g.distance_m(a, b) for b in range(n)] for a in range(n)]) / g.cell_m
+        ref = channel.rate_bps(g.cell_m)
+        rate = np.array([[channel.rate_bps(max(d, 1.0) * g.cell_m) for d in row] for row in dist]) / ref
+        _TABLES[key] = (dist, rate)
+    return _TABLES[key]
+
+
+# -- coverage ----------------------------------------------------------------------------------
+
+def signature(s: Scenario) -> dict:
+    """What an agnostic policy depends on: the net and everything but the swarm's size and mix."""
+    ch = s.channel
+    return {"net": s.net, "cell_m": s.grid.cell_m, "slot_s": s.slot_s, "memory_mode": s.memory_mode,
+            "channel": [ch.bandwidth_hz, ch.tx_power_w, ch.noise_w, ch.h0, ch.interference_activity]}
+
+
+def uncovered(trained: dict, s: Scenario) -> list[str]:
+    """Why a policy trained with signature ``trained`` and range ``cover`` does not fit ``s`` (empty: it fits)."""
+    want = signature(s)
+    out = [f"{k} {trained['signature'].get(k)!r} (scenario has {want[k]!r})"
+           for k in want if trained["signature"].get(k) != want[k]]
+    cover = trained["cover"]
+    hot = len(s.hot_cells) or s.n_hot_cells
+    for name, value in (("uavs", s.uavs), ("rows", s.grid.rows), ("cols", s.grid.cols), ("hot", hot)):
+        lo, hi = cover[name]
+        if not lo <= value <= hi:
+            out.append(f"{name} {value} outside the trained {lo}-{hi}")
+    unknown = sorted(set(s.devices) - set(trained["devices"]))
+    if unknown:
+        out.append(f"device kinds {unknown} not trained on")
+    return out
+
+
+def sample_scenario(base: Scenario, rng: np.random.Generator) -> Scenario:
+    """A random swarm within :data:`COVER` for ``base``'s net: UAV count, grid, device mix, hot
+    cells, and requests per slot proportional to the swarm (0.3-1.0 per UAV)."""
+    import dataclasses
+
+    from splitinfer.config import GridConfig
+
+    while True:
+        rows = int(rng.integers(COVER["rows"][0], COVER["rows"][1] + 1))
+        cols = int(rng.integers(COVER["cols"][0], COVER["cols"][1] + 1))
+        uavs = int(rng.integers(COVER["uavs"][0], min(COVER["uavs"][1], rows * cols - 1) + 1))
+        if uavs <= rows * cols:
+            break
+    kinds = list(DEVICE_KINDS)
+    mix = tuple(str(k) for k in rng.choice(kinds, size=int(rng.integers(1, len(kinds) + 1)), replace=False))
+    hot = int(rng.integers(COVER["hot"][0], min(COVER["hot"][1], uavs) + 1))
+    per_uav = float(rng.uniform(0.3, 1.0))
+    return dataclasses.replace(base, uavs=uavs, grid=GridConfig(rows, cols, base.grid.cell_m), devices=mix,
+                               hot_cells=(), n_hot_cells=hot,
+                               requests=max(1, int(round(per_uav * uavs * base.slots))))
+
+
+# -- serving -----------------------------------------------------------------------------------
+
+@dataclass
+class AgnosticPolicy:
+    """The per-candidate scorer as numpy: tanh hidden layers, then one logit per candidate row."""
+
+    layers: list[tuple[np.ndarray, np.ndarray]]  # (W, b), the last one maps to a single logit
+    header: dict
+
+    @property
+    def view(self):
+        import sys
+
+        return sys.modules[__name__]  # new_session, mask, observe
+
+    @property
+    def signature(self) -> dict:
+        return self.header["signature"]
+
+    def logits(self, obs: np.ndarray, n_rows: int) -> np.ndarray:
+        g = obs[:N_GLOBAL]
+        rows = obs[N_GLOBAL:].reshape(MAX_CAND, N_CAND)[:n_rows]
+        x = np.concatenate([np.broadcast_to(g, (n_rows, N_GLOBAL)), rows], axis=1)
+        for w, b in self.layers[:-1]:
+            x = np.tanh(x @ w.T + b)
+        w, b = self.layers[-1]
+        return (x @ w.T + b)[:, 0]
+
+    def act(self, obs: np.ndarray, m: np.ndarray) -> int:
+        n = int(np.flatnonzero(m).max()) + 1
+        z = np.where(m[:n], self.logits(obs, n), -np.inf)
+        return int(np.argmax(z))
+
+
+def save(policy: AgnosticPolicy, path: str | Path) -> Path:
+    path = Path(path)
+    arrays = {f"w{k}": w.astype(np.float32) for k, (w, _) in enumerate(policy.layers)}
+    arrays.update({f"b{k}": b.astype(np.float32) for k, (_, b) in enumerate(policy.layers)})
+    header = {**policy.header, "format": FORMAT, "n_layers": len(policy.layers)}
+    np.savez_compressed(path, header=np.array(json.dumps(header)), **arrays)
+    return path
+
+
+def load(path: str | Path) -> AgnosticPolicy:
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(str(z["header"]))
+            if header.get("format") != FORMAT:
+                raise ValueError
+            layers = [(z[f"w{k}"].astype(np.float64), z[f"b{k}"].astype(np.float64))
+                      for k in range(header["n_layers"])]
+    except (ValueError, KeyError, OSError):
+        raise UserError(f"{path} is not a splitinfer any-swarm policy file") from None
+    return AgnosticPolicy(layers, header)
+
+
+def bundled_path(algo: str, net: str) -> Path:
+    from planner.policy_io import POLICY_DIR
+
+    return POLICY_DIR / f"{algo}-{net}-any.npz"
+
+
+def is_agnostic(path: str | Path) -> bool:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return json.loads(str(z["header"])).get("format") == FORMAT
+    except (ValueError, KeyError, OSError):
+        return False

@@ -1,0 +1,226 @@
+"""Training the any-swarm policy of :mod:`planner.agnostic`: imitation of the search expert, then MaskablePPO.
+
+The network is a custom SB3 policy (:class:`AgnosticActorCritic`): the actor is one MLP applied
+to every candidate row ``[global, row]`` giving that row's logit (SB3's ``action_net`` is the
+identity), the critic mean-pools a per-row embedding over the present rows; neither depends
+on the number of rows. Episodes (:class:`AgnosticEnv`) draw a new swarm each time
+(:func:`planner.agnostic.sample_scenario`: 3-20 UAVs, grids 4x4-10x10, device mixes, 1-3 hot
+cells), so one policy learns every size. :func:`train` warm-starts by behaviour cloning of the
+expert (:mod:`planner.imitation`), then runs PPO, keeping whichever of the two checkpoints
+plans better on held-out slots (:func:`validate`), and writes the numpy policy.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from splitinfer.config import Scenario
+
+from planner import agnostic
+from planner.episodes import sample_slot
+
+HIDDEN = 64
+
+
+class AgnosticEnv(gym.Env):
+    """One slot of a freshly drawn swarm per episode; actions are candidate rows (see :mod:`planner.agnostic`)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, base: Scenario) -> None:
+        self.base = base
+        self.observation_space = spaces.Box(-10.0, 10.0, shape=(agnostic.obs_size(),), dtype=np.float32)
+        self.action_space = spaces.Discrete(agnostic.MAX_CAND)
+        self.session = None
+
+    def _obs(self):
+        return np.clip(agnostic.observe(self.session), -10.0, 10.0)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        state = sample_slot(agnostic.sample_scenario(self.base, self.np_random), self.np_random)
+        self.session = agnostic.new_session(state)
+        return self._obs(), {}
+
+    def step(self, action):
+        reward = self.session.step(int(action))
+        return self._obs(), float(reward), bool(self.session.done), False, {}
+
+    def action_masks(self) -> np.ndarray:
+        return agnostic.mask(self.session)
+
+
+def _policy_class():
+    import torch
+    from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
+    from torch import nn
+
+    width = agnostic.N_GLOBAL + agnostic.N_CAND
+
+    class Scorer(nn.Module):
+        latent_dim_pi = agnostic.MAX_CAND
+        latent_dim_vf = HIDDEN
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.pi = nn.Sequential(nn.Linear(width, HIDDEN), nn.Tanh(), nn.Linear(HIDDEN, HIDDEN), nn.Tanh(),
+                                    nn.Linear(HIDDEN, 1))
+            self.vf_embed = nn.Sequential(nn.Linear(width, HIDDEN), nn.Tanh())
+            self.vf_head = nn.Sequential(nn.Linear(HIDDEN, HIDDEN), nn.Tanh())
+
+        @staticmethod
+        def rows(obs):
+            g = obs[:, :agnostic.N_GLOBAL]
+            rows = obs[:, agnostic.N_GLOBAL:].reshape(-1, agnostic.MAX_CAND, agnostic.N_CAND)
+            return torch.cat([g.unsqueeze(1).expand(-1, agnostic.MAX_CAND, -1), rows], dim=-1), rows[..., :1]
+
+        def forward_actor(self, obs):
+            x, _ = self.rows(obs)
+            return self.pi(x).squeeze(-1)
+
+        def forward_critic(self, obs):
+            x, present = self.rows(obs)
+            e = self.vf_embed(x) * present
+            return self.vf_head(e.sum(1) / present.sum(1).clamp(min=1.0))
+
+        def forward(self, obs):
+            return self.forward_actor(obs), self.forward_critic(obs)
+
+    class AgnosticActorCritic(MaskableActorCriticPolicy):
+        def _build_mlp_extractor(self) -> None:
+            self.mlp_extractor = Scorer()
+
+        def _build(self, lr_schedule) -> None:
+            super()._build(lr_schedule)
+            self.action_net = nn.Identity()  # the scorer already gives one logit per row
+            self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    return AgnosticActorCritic
+
+
+def to_numpy(model, header: dict) -> agnostic.AgnosticPolicy:
+    import torch
+
+    layers = [(m.weight.detach().cpu().numpy().astype(np.float64), m.bias.detach().cpu().numpy().astype(np.float64))
+              for m in model.policy.mlp_extractor.pi if isinstance(m, torch.nn.Linear)]
+    return agnostic.AgnosticPolicy(layers, header)
+
+
+def validation_slots(base: Scenario, n: int, seed: int = 777):
+    rng = np.random.default_rng([seed, 31])
+    return [sample_slot(agnostic.sample_scenario(base, rng), rng) for _ in range(n)]
+
+
+def serve(policy, state) -> float:
+    """Total queued latency of the policy's own plan of ``state`` (no search)."""
+    from planner.search import QueuedScorer
+
+    s = agnostic.new_session(state)
+    while not s.done:
+        m = agnostic.mask(s)
+        s.step(policy.act(agnostic.observe(s, m), m))
+    plan = s.plan()
+    return QueuedScorer(state, plan.positions).total(plan.routes)
+
+
+def validate(policy, slots, reference: list[float]) -> float:
+    """Mean of (policy total / reference total) over ``slots``."""
+    return float(np.mean([serve(policy, st) / ref for st, ref in zip(slots, reference)]))
+
+
+@dataclass
+class AgnosticConfig:
+    base: Scenario
+    imitation_slots: int = 400
+    expert_moves: int = 2000
+    bc_epochs: int = 30
+    steps: int = 0  # PPO steps after imitation
+    learning_rate: float = 1e-4
+    n_envs: int = 4
+    seed: int = 0
+    val_slots: int = 40
+
+
+def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
+    import torch
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from planner.greedy import GreedySearchPlanner
+    from planner.imitation import clone, collect
+    from planner.search import QueuedScorer
+
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    venv = DummyVecEnv([lambda: AgnosticEnv(cfg.base) for _ in range(cfg.n_envs)])
+    venv.seed(cfg.seed)
+    model = MaskablePPO(_policy_class(), venv, learning_rate=cfg.learning_rate, n_steps=128, batch_size=128,
+                        n_epochs=4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=cfg.seed,
+                        policy_kwargs={"ortho_init": False}, device="cpu", verbose=0)
+    rng_sample = lambda g: sample_slot(agnostic.sample_scenario(cfg.base, g), g)  # noqa: E731
+    data = collect(cfg.base, cfg.imitation_slots, cfg.seed, sample=rng_sample, view=agnostic,
+                   search_moves=cfg.expert_moves, formation_rounds=lambda st: 1 if len(st.uavs) <= 8 else 0,
+                   progress=lambda k, n: log(f"expert slot {k}/{n}") if k % 50 == 0 else None)
+    expert_s = time.perf_counter() - t0
+    acc = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed)
+    bc_s = time.perf_counter() - t0 - expert_s
+    log(f"imitation: {len(data[2])} steps, accuracy {acc:.3f}, expert {expert_s:.0f} s, cloning {bc_s:.0f} s")
+    slots = validation_slots(cfg.base, cfg.val_slots)
+    gs = GreedySearchPlanner(cfg.base)
+    reference = []
+    for st in slots:
+        p = gs.decide(st)
+        reference.append(QueuedScorer(st, p.positions).total(p.routes))
+    header = {"signature": agnostic.signature(cfg.base), "cover": agnostic.COVER,
+              "devices": sorted(agnostic.DEVICE_KINDS), "algo": "ppo"}
+    best = to_numpy(model, header)
+    best_score = validate(best, slots, reference)
+    log(f"after imitation: {best_score:.4f} x greedy+search on {len(slots)} held-out slots")
+    chosen = "imitation"
+    if cfg.steps:
+        model.learn(total_timesteps=cfg.steps)
+        tuned = to_numpy(model, header)
+        score = validate(tuned, slots, reference)
+        log(f"after {cfg.steps} PPO steps: {score:.4f} x greedy+search")
+        if score < best_score:
+            best, best_score, chosen = tuned, score, "ppo"
+    wall = time.perf_counter() - t0
+    best.header["meta"] = {"imitation_slots": cfg.imitation_slots, "expert_moves": cfg.expert_moves,
+                           "bc_accuracy": acc, "ppo_steps": cfg.steps, "kept": chosen, "train_s": wall,
+                           "val_vs_greedy_search": best_score, "seed": cfg.seed}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    agnostic.save(best, out)
+    log(f"saved {out} ({chosen}), {wall:.0f} s")
+    return best.header["meta"]
+
+
+def main(argv=None) -> int:
+    """``python -m planner.agnostic_training --net NET``: train and write the bundled any-swarm policy."""
+    import argparse
+
+    from splitinfer.config import resolve_scenario
+
+    p = argparse.ArgumentParser(description=main.__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--net", default="lenet")
+    p.add_argument("--imitation-slots", type=int, default=400, help="expert slots for behaviour cloning")
+    p.add_argument("--expert-moves", type=int, default=2000, help="the expert's search budget, evaluated moves")
+    p.add_argument("--bc-epochs", type=int, default=30)
+    p.add_argument("--steps", type=int, default=0, help="MaskablePPO steps after imitation")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=None, help="default: planner/policies/ppo-NET-any.npz")
+    a = p.parse_args(argv)
+    base = resolve_scenario(overrides={"net": a.net})
+    out = a.out or agnostic.bundled_path("ppo", a.net)
+    cfg = AgnosticConfig(base, imitation_slots=a.imitation_slots, expert_moves=a.expert_moves,
+                         bc_epochs=a.bc_epochs, steps=a.steps, seed=a.seed)
+    train(cfg, out, log=lambda msg: print(msg, flush=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

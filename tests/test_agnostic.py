@@ -1,0 +1,93 @@
+"""The any-swarm policy: one network for every swarm size, trained through SB3, served in numpy."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from splitinfer.config import resolve_scenario
+from splitinfer.errors import UserError
+from splitinfer.plan import violations
+
+from planner import agnostic
+from planner.episodes import sample_slot
+from planner.registry import make_planner, validate
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    from planner.agnostic_training import AgnosticConfig, train
+
+    out = tmp_path_factory.mktemp("agn") / "policy.npz"
+    base = resolve_scenario(overrides={"net": "lenet"})
+    cfg = AgnosticConfig(base, imitation_slots=4, expert_moves=200, bc_epochs=2, steps=256, val_slots=3, n_envs=2)
+    train(cfg, out, log=lambda msg: None)
+    return base, out
+
+
+def test_numpy_forward_equals_the_trained_torch_scorer(tiny_run):
+    """The served numpy scorer is a second implementation of the SB3 policy's logits."""
+    import torch
+
+    from planner.agnostic_training import AgnosticEnv, _policy_class
+    from sb3_contrib import MaskablePPO
+
+    base, _ = tiny_run
+    env = AgnosticEnv(base)
+    model = MaskablePPO(_policy_class(), env, policy_kwargs={"ortho_init": False}, seed=3, device="cpu", n_steps=64)
+    from planner.agnostic_training import to_numpy
+
+    policy = to_numpy(model, {})
+    obs, _ = env.reset(seed=4)
+    for _ in range(15):
+        m = env.action_masks()
+        with torch.no_grad():
+            dist = model.policy.get_distribution(torch.as_tensor(obs[None]), action_masks=m[None])
+            want = dist.distribution.logits.numpy()[0]
+        n = int(np.flatnonzero(m).max()) + 1
+        got = policy.logits(obs, n)
+        z_t = want[:n][m[:n]] - want[:n][m[:n]].max()  # log-softmax over the allowed rows
+        z_n = got[m[:n]] - np.log(np.exp(got[m[:n]] - got[m[:n]].max()).sum()) - got[m[:n]].max()
+        z_t = z_t - np.log(np.exp(z_t).sum())
+        assert np.allclose(z_n, z_t, atol=1e-5)
+        obs, _, done, _, _ = env.step(policy.act(obs, m))
+        if done:
+            obs, _ = env.reset()
+
+
+@pytest.mark.parametrize("uavs,grid,devices", [(3, (4, 4), ("rpi-256",)), (20, (10, 10), ("rpi-560", "rpi-256")),
+                                               (9, (4, 9), ("rpi-512", "rpi-560", "rpi-256"))])
+def test_one_policy_plans_any_swarm_in_its_range_within_every_cap(tiny_run, uavs, grid, devices):
+    base, path = tiny_run
+    s = resolve_scenario(overrides={"net": "lenet", "uavs": uavs, "grid.rows": grid[0], "grid.cols": grid[1],
+                                    "devices": ",".join(devices)})
+    validate(["ppo-raw", "ppo"], s, {"ppo": str(path)})
+    planner = make_planner("ppo-raw", s, policy=path)
+    state = sample_slot(s, np.random.default_rng(uavs))
+    plan = planner.plan(state)
+    assert len(plan.positions) == uavs
+    assert violations(state, plan) == []
+
+
+@pytest.mark.parametrize("over,why", [({"uavs": 21, "grid.rows": 6, "grid.cols": 6}, "uavs 21 outside the trained 3-20"),
+                                      ({"grid.rows": 3, "grid.cols": 3}, "rows 3 outside"),
+                                      ({"slot_s": 0.5}, "slot_s"),
+                                      ({"net": "alexnet"}, "net 'lenet'")])
+def test_a_scenario_outside_the_trained_range_is_refused_before_any_work(tiny_run, over, why):
+    base, path = tiny_run
+    s = resolve_scenario(overrides={"net": "lenet", **over})
+    with pytest.raises(UserError, match=why):
+        validate(["ppo-raw"], s, {"ppo": str(path)})
+
+
+def test_sampled_training_swarms_span_the_covered_range():
+    base = resolve_scenario(overrides={"net": "lenet"})
+    rng = np.random.default_rng(0)
+    drawn = [agnostic.sample_scenario(base, rng) for _ in range(300)]
+    uavs = [s.uavs for s in drawn]
+    assert min(uavs) == agnostic.COVER["uavs"][0] and max(uavs) == agnostic.COVER["uavs"][1]
+    assert {s.grid.rows for s in drawn} == set(range(4, 11)) and {s.grid.cols for s in drawn} == set(range(4, 11))
+    assert len({s.devices for s in drawn}) > 5
+    assert all(replace(s, uavs=base.uavs, grid=base.grid, devices=base.devices, n_hot_cells=base.n_hot_cells,
+                       requests=base.requests) == base for s in drawn)
