@@ -288,7 +288,8 @@ def _served_mean(s, policy=None, name="ppo-raw"):
     for seed in UNSEEN_SEEDS:
         ss = replace(s, seed=seed)
         planner = make_planner(name, ss)
-        if policy is not None:
+        if policy is not None:  # same observation and masks, another choice
+            policy.view = planner.policy.view
             planner.policy = policy
         for _, _, cost in run_planner(planner, ss):
             lat += [r.predicted_s for r in cost.requests.values()]
