@@ -88,12 +88,7 @@ def observe(session: SlotSession, m: np.ndarray | None = None) -> np.ndarray:
             rows[:n, 20] = np.minimum(dist[:, cols].min(axis=1), 10.0) / 10.0
             rows[:n, 21] = rate[:, cols].mean(axis=1)
         return obs
-    req, j, _, _ = s._holder_ready()
-    g[1] = 1.0
-    g[2] = j / s.L
-    g[3] = s.profile.layers[j - 1].mults / s.profile.total_mults
-    g[4] = (s.look.pos // s.L) / max(len(s.reqs), 1)
-    g[5] = req.offset_s / st.scenario.slot_s
+    s.layer_globals(g)
     n = len(ids)
     f = s.uav_features(m)
     rows[:n, 0] = 1.0

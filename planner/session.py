@@ -152,14 +152,18 @@ class SlotSession:
             g[3] = len(self.placed) / len(self.ids)
             g[4] = self._sources[uav]
             return obs
-        req, j, holder, ready = self._holder_ready()
+        self.layer_globals(g)
+        per_uav[: len(self.ids), 2:] = self.uav_features(mask)
+        return obs
+
+    def layer_globals(self, g: np.ndarray) -> None:
+        """g[1:6] while placing: placing flag, j/L, c_j share, request progress, offset / slot."""
+        req, j, _, _ = self._holder_ready()
         g[1] = 1.0
         g[2] = j / self.L
         g[3] = self.profile.layers[j - 1].mults / self.profile.total_mults
         g[4] = (self.look.pos // self.L) / max(len(self.reqs), 1)
         g[5] = req.offset_s / self.state.scenario.slot_s
-        per_uav[: len(self.ids), 2:] = self.uav_features(mask)
-        return obs
 
     def cell_features(self, mask: np.ndarray) -> np.ndarray:
         """Per cell while positioning: hot, taken, allowed, distance to the hot cells' centroid and
