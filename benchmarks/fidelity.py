@@ -89,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)
         print(f"         {row['verdict']}\n         {row['command']}", flush=True)
     if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # e.g. runs/, which .gitignore covers
         Path(args.out).write_text(json.dumps(rows, indent=1))
     return 0 if all(r["verdict"].startswith("PASS") for r in rows) else 1
 

@@ -62,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"respect per request {row['respect_requests']:.2%}, per step {row['respect_steps']:.2%} "
                   f"({row['wall_s']:.0f} s)", flush=True)
     if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # e.g. runs/, which .gitignore covers
         Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
     return 0
 
