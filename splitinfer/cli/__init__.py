@@ -32,7 +32,7 @@ class DefaultsFormatter(argparse.HelpFormatter):
         text = action.help or ""
         d = action.default
         if ("default" in text or d is None or d is False or d == [] or d is argparse.SUPPRESS
-                or not action.option_strings):
+                or not action.option_strings or action.nargs == 0):  # a switch: its help says what it does
             return text
         return f"{text} (default: %(default)s)"
 

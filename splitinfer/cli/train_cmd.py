@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     default = {f.name: f.default for f in fields(TrainConfig)}
     add_scenario_options(parser)
-    t = parser.add_argument_group("training (defaults: the paper's Table 2, sized to about 3 minutes)")
+    t = parser.add_argument_group("training (defaults: the paper's Table 2; a default LeNet run is about 2 minutes of CPU)")
     t.add_argument("--planner", choices=["ppo", "a2c"], default=default["algo"], help="algorithm")
     m = t.add_mutually_exclusive_group()
     m.add_argument("--masked", dest="masked", action="store_true", default=default["masked"],
@@ -38,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--env", choices=["layer", "paper"], default=None,
                    help="MDP: per-layer, or the paper's per-(layer, UAV) one (default: layer; paper with --unmasked)")
     for name, (flag, help_text) in FLAGS.items():
-        t.add_argument(flag, dest=name, type=type(default[name]), default=default[name], help=help_text)
+        t.add_argument(flag, dest=name, type=type(default[name]), default=default[name], help=help_text,
+                       metavar=flag.lstrip("-").upper().replace("-", "_"))
     t.add_argument("--expert", choices=["search", "milp"], default=default["expert"],
                    help="imitation expert: greedy + queue-aware search, or also the flow MILP's placement (slower)")
     t.add_argument("--roster", metavar="LO-HI", help="train over rosters of LO..HI UAVs (joins/leaves)")
