@@ -1,0 +1,133 @@
+"""``splitinfer bench``: planners head to head on the real runtime (one swarm, started once), in
+LoadGen's scenarios, with a run folder; or ``--suite paper``, the paper's evaluation redone."""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+
+#: requests and slots per net when neither is given (launch's defaults: about a minute a planner)
+BENCH_DEFAULTS = {"alexnet": {"requests": 24, "slots": 6}, "lenet": {"requests": 200, "slots": 20},
+                  "vgg16": {"requests": 3, "slots": 1}}
+DEFAULT_NET = "alexnet"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from splitinfer.bench.scenarios import SCENARIOS
+    from splitinfer.cli.options import add_scenario_options
+
+    add_scenario_options(parser)
+    g = parser.add_argument_group("bench")
+    g.add_argument("--planners", metavar="P1,P2,..",
+                   help="planners to compare (default: ppo,ppo-raw,greedy,random,static and the reference "
+                        "where affordable; learned ones only where a policy fits)")
+    g.add_argument("--scenario", choices=SCENARIOS, default="server",
+                   help="LoadGen scenario: one request at a time, Poisson arrivals (--rate), or all at once")
+    g.add_argument("--find-peak", action="store_true",
+                   help="server: search each planner's highest sustained rate (p99 within --latency-bound)")
+    g.add_argument("--latency-bound", type=float, metavar="S",
+                   help="server: the p99 latency a sustained rate keeps (default: one slot)")
+    g.add_argument("--repeats", type=int, default=1, help="run the identical workload N times per planner")
+    g.add_argument("--policy", metavar="RUN_DIR|FILE.npz", help="trained policy for ppo and ppo-raw")
+    g.add_argument("--images", metavar="DIR", help="capture these pictures instead of the built-in set")
+    g.add_argument("--clock", choices=("real", "virtual"), help="override the preset's clock")
+    g.add_argument("--out", metavar="DIR", default="bench-runs",
+                   help="parent folder of the run folder <time>-<net>/ (default: ./bench-runs)")
+    g.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    g.add_argument("--suite", choices=("paper",), help="regenerate the paper's evaluation (Figures 4-19)")
+    g.add_argument("--quick", action="store_true", help="with --suite: a small version in a few minutes")
+    g.add_argument("--figures", metavar="FN,..", help="with --suite: only these (e.g. fig11,fig12)")
+
+
+def _scenario(args: argparse.Namespace):
+    import dataclasses
+
+    from splitinfer.cli.options import scenario_from_args
+    from splitinfer.config import Scenario
+
+    net = args.net or DEFAULT_NET
+    args.net = net
+    base = dataclasses.replace(Scenario(net=net), **BENCH_DEFAULTS.get(net, {}))
+    scenario = scenario_from_args(args, base)
+    if args.clock:
+        scenario = dataclasses.replace(scenario, clock=args.clock)
+    return scenario
+
+
+def run(args: argparse.Namespace) -> int:
+    from splitinfer.errors import UserError
+
+    if args.suite:
+        from splitinfer.bench.suite import run_suite
+
+        return run_suite(args)
+    if args.quick or args.figures:
+        raise UserError("--quick and --figures are for --suite paper")
+    from splitinfer.bench.runner import BenchConfig, default_planners
+
+    scenario = _scenario(args)
+    if args.repeats < 1:
+        raise UserError("--repeats must be >= 1")
+    if args.find_peak and args.scenario != "server":
+        raise UserError("--find-peak searches a server rate: use it with --scenario server")
+    if args.latency_bound is not None and not args.latency_bound > 0:
+        raise UserError("--latency-bound must be positive")
+    if args.rate is not None and args.scenario != "server":
+        raise UserError(f"--rate sets the server scenario's arrivals, not {args.scenario}'s")
+    names = tuple(n.strip() for n in args.planners.split(",") if n.strip()) if args.planners else \
+        default_planners(scenario)
+    conf = BenchConfig(scenario, names, schedule=args.scenario,
+                       rate=None if args.rate is None else args.rate * scenario.uavs, find_peak=args.find_peak,
+                       latency_bound_s=args.latency_bound, repeats=args.repeats, policy=args.policy,
+                       images_dir=args.images)
+    return run_bench(conf, args.out, args.json)
+
+
+def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = None) -> int:
+    from splitinfer.bench.figures import run_figures
+    from splitinfer.bench.metrics import planner_row, verdict
+    from splitinfer.bench.progress import BenchProgress
+    from splitinfer.bench.report import command_line, make_run_dir, table_text, write_run
+    from splitinfer.bench.runner import run_head_to_head, validate_planners
+
+    validate_planners(conf)  # every planner and policy, before the run folder or the swarm
+    run_dir = make_run_dir(out_parent, conf.scenario.net)
+    s = conf.scenario
+    progress = BenchProgress(len(conf.planners) * conf.repeats * max(s.requests, 1))
+
+    def on_term(*_):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        sessions, facts = run_head_to_head(conf, progress)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        progress.close()
+    bound = conf.bound_s() if conf.schedule == "server" else None
+    rows = [planner_row(n, [x for x in sessions if x.planner == n], s.slot_s, bound) for n in conf.planners]
+    for name, peak in facts.get("peaks", {}).items():
+        next(r for r in rows if r["planner"] == name)["peak_rate_per_s"] = peak["peak_rate"]
+    label = "modeled" if s.clock == "virtual" else "measured"
+    config = {"scenario": s.to_json(), "planners": list(conf.planners), "schedule": facts["schedule"],
+              "scenario_kind": conf.schedule, "rate_per_s": conf.rate, "repeats": conf.repeats,
+              "latency_bound_s": bound, "find_peak": conf.find_peak, "policy": conf.policy,
+              "figures": label, **facts}
+    text = verdict(rows)
+    command = command_line(argv)
+    note = "virtual clock: modeled times" if s.clock == "virtual" else ""
+    figures = run_figures(run_dir, sessions, rows, label, note)
+    doc = write_run(run_dir, config, command, sessions, rows, text,
+                    {"startups": facts["startups"], "startup_s": facts["startup_s"], "figures": figures,
+                     "schedule": facts["schedule"], "peaks": facts.get("peaks")})
+    if as_json:
+        print(json.dumps(doc, indent=1))
+    else:
+        sys.stdout.write(table_text(rows, config, text))
+        for name, peak in facts.get("peaks", {}).items():
+            print(f"peak sustained rate, {name}: {peak['peak_rate']:.3g} requests/s "
+                  f"(p99 within {peak['latency_bound_s']:.3g} s; first failing {peak['first_failing_rate']})")
+        print(f"swarm started {facts['startups']} time(s) ({facts['startup_s']:.1f} s) for "
+              f"{len(conf.planners)} planner(s) x {conf.repeats} repeat(s); run folder: {run_dir}")
+    return 0 if all(r["failed"] == 0 for r in rows) else 1

@@ -1,0 +1,97 @@
+"""splitinfer bench: LoadGen schedules, the per-planner metrics, one swarm serving every planner,
+and the paper suite's figures coming from runs."""
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from conftest import cli
+
+
+def _scenario(**over):
+    from splitinfer.config import resolve_scenario
+
+    return resolve_scenario("default", overrides={"net": "lenet", "uavs": 3, **over})
+
+
+def test_schedules_are_seeded_and_independent_of_the_planner():
+    from splitinfer.bench.scenarios import make_schedule
+
+    s = _scenario(requests=12, slots=3, seed=4)
+    a = make_schedule(s, "server", 50, rate=400.0)
+    assert a == make_schedule(s, "server", 50, rate=400.0)  # a pure function of the scenario and seed
+    assert a.requests != make_schedule(_scenario(requests=12, slots=3, seed=5), "server", 50, rate=400.0).requests
+    assert a.issue == "at_offset" and all(0 <= r.offset_s < s.slot_s for r in a.requests)
+    offline = make_schedule(s, "offline", 50)
+    assert len(offline.requests) == 12 and {r.offset_s for r in offline.requests} == {0.0}
+    assert [sum(r.slot == k for r in offline.requests) for k in range(3)] == [4, 4, 4]
+    single = make_schedule(s, "single-stream", 50)
+    assert single.issue == "on_completion" and len(single.requests) == 12
+
+
+def test_server_arrivals_are_poisson_at_the_rate():
+    import numpy as np
+
+    from splitinfer.bench.scenarios import make_schedule
+
+    s = _scenario(slots=50, slot_s=1.0, seed=1)
+    reqs = make_schedule(s, "server", 10, rate=20.0).requests
+    t = np.array([r.slot + r.offset_s for r in reqs])
+    assert 900 < len(t) < 1100  # 20/s over 50 s
+    gaps = np.diff(t)
+    assert abs(gaps.mean() - 0.05) < 0.005 and abs(gaps.std() / gaps.mean() - 1) < 0.1  # exponential: cv = 1
+
+
+def test_bad_bench_input_is_one_line_and_exit_2(tmp_path):
+    for args in (["--planners", "greedy,nosuch"], ["--scenario", "offline", "--rate", "3"],
+                 ["--find-peak", "--scenario", "offline"], ["--repeats", "0"], ["--quick"],
+                 ["--suite", "paper", "--figures", "fig99"]):
+        r = cli("bench", "--net", "lenet", "--out", str(tmp_path), *args, timeout=60)
+        assert r.returncode == 2, (args, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not any(tmp_path.iterdir())  # refused before a run folder or a swarm
+
+
+def test_confidence_interval_and_verdict():
+    from splitinfer.bench.metrics import mean_ci, verdict
+
+    m, h = mean_ci([1.0, 1.2, 0.8])
+    assert m == pytest.approx(1.0) and h == pytest.approx(4.303 * 0.2 / 3 ** 0.5, rel=1e-3)
+    assert mean_ci([2.0]) == (2.0, None)
+    rows = [{"planner": "a", "completed": 3, "failed": 0, "measured_mean_s": 1.0, "mean_ci95_s": 0.01,
+             "decision_ms_max": 1.0, "fits_slot": True, "respect_requests": 1.0},
+            {"planner": "b", "completed": 3, "failed": 0, "measured_mean_s": 1.5, "mean_ci95_s": 0.01,
+             "decision_ms_max": 1.0, "fits_slot": True, "respect_requests": 1.0}]
+    text = verdict(rows)
+    assert "a is best" in text and "33.3 % below b" in text and "beyond run-to-run noise" in text
+    rows[1]["mean_ci95_s"] = 0.6
+    assert "within run-to-run noise" in verdict(rows)
+
+
+def test_two_planners_share_one_swarm_and_the_json_parses(tmp_path):
+    r = cli("bench", "--net", "lenet", "--uavs", "3", "--planners", "greedy,random", "--requests", "6",
+            "--slots", "2", "--slot-s", "0.02", "--seed", "2", "--json", "--out", str(tmp_path), timeout=240)
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads(r.stdout)
+    assert doc["startups"] == 1
+    rows = {p["planner"]: p for p in doc["planners"]}
+    assert set(rows) == {"greedy", "random"}
+    assert all(p["completed"] == 6 and p["failed"] == 0 for p in rows.values())
+    run_dir = tmp_path / next(p.name for p in tmp_path.iterdir())
+    sessions = [json.loads(line) for line in (run_dir / "sessions.jsonl").read_text().splitlines()]
+    assert [s["planner"] for s in sessions] == ["greedy", "random"]
+    # the same worker processes served both planners ...
+    assert sessions[0]["worker_pids"] == sessions[1]["worker_pids"] and len(set(sessions[0]["worker_pids"])) == 3
+    assert sessions[0]["run_id"] != sessions[1]["run_id"]
+    # ... and were reset between them: in the second session's first slot every held layer was loaded afresh
+    first = sessions[1]["slot_ready"][0]
+    assert first and all(sorted(v["fresh"]) == sorted(v["hold"]) for v in first.values())
+    lines = (run_dir / "requests.jsonl").read_text().splitlines()
+    assert len(lines) == 12 and {json.loads(x)["planner"] for x in lines} == {"greedy", "random"}
+    with open(run_dir / "summary.csv") as fh:
+        assert [row["planner"] for row in csv.DictReader(fh)] == ["greedy", "random"]
+    for name in ("command.txt", "config.json", "latency_cdf.png", "shared_bytes.png", "grid.png", "table.txt"):
+        assert (run_dir / name).stat().st_size > 0, name
+    assert "bench" in (run_dir / "command.txt").read_text()
