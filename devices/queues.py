@@ -59,6 +59,13 @@ class ReadyQueue:
                 return None
             return heapq.heappop(self._heap).item
 
+    def clear(self) -> int:
+        """Drop everything waiting (a reset between sessions); returns how many items were dropped."""
+        with self._cond:
+            n = len(self._heap)
+            self._heap.clear()
+            return n
+
     def close(self) -> None:
         with self._cond:
             self._closed = True

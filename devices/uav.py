@@ -122,7 +122,13 @@ class Uav(Compute, Radio):
         from splitinfer.config import ChannelConfig, GridConfig
         from splitinfer.nets import UnitSpec, default_weights, read_state_dict
 
+        # a configure is also the reset between sessions: nothing of an earlier run survives it
         self.run = msg["run"]
+        self._cpu.clear()
+        self._radio.clear()
+        with self._held_lock:
+            self.held.clear()
+        self._inflight.clear()
         self.net = msg["net"]
         self.seed = int(msg["seed"])
         self.specs = {s["index"]: UnitSpec.from_json(s) for s in msg["specs"]}
@@ -186,7 +192,8 @@ class Uav(Compute, Radio):
         self._warm_up(fresh)
         self.units.update(fresh)
         self._cpu_free = self._tx_free = 0.0
-        self.transport.send_up(encode_msg("slot_ready", ok=True, load_s=time.perf_counter() - t0, **reply))
+        self.transport.send_up(encode_msg("slot_ready", ok=True, load_s=time.perf_counter() - t0, fresh=sorted(fresh),
+                                          **reply))
 
     def capture(self, msg: dict, image: bytes | None) -> None:
         """The camera: this UAV takes the image, and the request starts here."""

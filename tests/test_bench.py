@@ -44,13 +44,19 @@ def test_server_arrivals_are_poisson_at_the_rate():
     assert abs(gaps.mean() - 0.05) < 0.005 and abs(gaps.std() / gaps.mean() - 1) < 0.1  # exponential: cv = 1
 
 
-def test_bad_bench_input_is_one_line_and_exit_2(tmp_path):
+def test_bad_bench_input_is_one_line_and_exit_2(tmp_path, capsys):
+    from splitinfer.cli import main
+
     for args in (["--planners", "greedy,nosuch"], ["--scenario", "offline", "--rate", "3"],
                  ["--find-peak", "--scenario", "offline"], ["--repeats", "0"], ["--quick"],
-                 ["--suite", "paper", "--figures", "fig99"]):
-        r = cli("bench", "--net", "lenet", "--out", str(tmp_path), *args, timeout=60)
-        assert r.returncode == 2, (args, r.stderr)
-        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+                 ["--suite", "paper", "--figures", "fig99"], ["--planners", "ppo", "--uavs", "4"]):
+        try:
+            code = main(["bench", "--net", "lenet", "--out", str(tmp_path), *args])
+        except SystemExit as exc:  # argparse's own refusals
+            code = exc.code
+        assert code == 2, args
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, (args, err)
     assert not any(tmp_path.iterdir())  # refused before a run folder or a swarm
 
 
@@ -72,7 +78,8 @@ def test_confidence_interval_and_verdict():
 
 def test_two_planners_share_one_swarm_and_the_json_parses(tmp_path):
     r = cli("bench", "--net", "lenet", "--uavs", "3", "--planners", "greedy,random", "--requests", "6",
-            "--slots", "2", "--slot-s", "0.02", "--seed", "2", "--json", "--out", str(tmp_path), timeout=240)
+            "--slots", "2", "--slot-s", "0.02", "--seed", "2", "--scenario", "offline", "--json", "--out", str(tmp_path),
+            timeout=240)
     assert r.returncode == 0, r.stderr[-2000:]
     doc = json.loads(r.stdout)
     assert doc["startups"] == 1
@@ -95,3 +102,29 @@ def test_two_planners_share_one_swarm_and_the_json_parses(tmp_path):
     for name in ("command.txt", "config.json", "latency_cdf.png", "shared_bytes.png", "grid.png", "table.txt"):
         assert (run_dir / name).stat().st_size > 0, name
     assert "bench" in (run_dir / "command.txt").read_text()
+
+
+def test_paper_suite_quick_makes_every_figure_from_runs(tmp_path):
+    r = cli("bench", "--suite", "paper", "--quick", "--json", "--out", str(tmp_path), timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    doc = json.loads(r.stdout)
+    run_dir = next(tmp_path.iterdir())
+    figs = {f["key"]: f for f in doc["figures"]}
+    assert {"fig04-06", "fig07", "fig08", "fig09", "fig10", "fig11", "fig12", "fig13", "fig14", "fig16", "fig17",
+            "fig18", "fig19"} <= set(figs)
+    for f in figs.values():
+        assert f["files"] and all((run_dir / x).stat().st_size > 0 for x in f["files"]), f["key"]
+        assert any(x.endswith(".png") for x in f["files"]) and any(x.endswith(".csv") for x in f["files"])
+    report = (run_dir / "REPORT.md").read_text()
+    assert all(f"## {k}:" in report for k in figs) and "## Not done" in report
+    assert doc["swarm_startups"] == 1  # the runtime figures shared one swarm
+    # numbers come from runs: latency grows with requests, unmasked agents respect fewer than masked
+    d9 = figs["fig09"]["data"]
+    assert d9["counts"] == [1, 4, 8] and d9["ppo_pred"][0] < d9["ppo_pred"][-1] and d9["ppo_meas"][0] < d9["ppo_meas"][-1]
+    for net, v in figs["fig08"]["data"].items():
+        assert v["masked"]["respect_requests"] == 1.0 > v["unmasked"]["respect_requests"], net
+        assert v["unmasked"]["respect_steps"] < 1.0
+    d11 = figs["fig11"]["data"]["total"]
+    assert d11["rpi-256/20/greedy"] > d11["rpi-560/20/greedy"] > d11["rpi-560/10/greedy"]
+    with open(run_dir / "fig09_10_requests.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 6  # 3 request counts x 2 planners, each a session on the swarm

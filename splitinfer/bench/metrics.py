@@ -150,7 +150,7 @@ def verdict(rows: list[dict]) -> str:
     why = [f"{best['planner']} is best: mean {_fmt_s(best['measured_mean_s'])} measured"]
     if len(ranked) > 1:
         second = ranked[1]
-        gain = second["measured_mean_s"] / best["measured_mean_s"] - 1.0
+        gain = 1.0 - best["measured_mean_s"] / second["measured_mean_s"]
         why.append(f"{100 * gain:.1f} % below {second['planner']} ({_fmt_s(second['measured_mean_s'])})")
         if best["mean_ci95_s"] is None or second["mean_ci95_s"] is None:
             why.append("one repeat: run-to-run noise not measured (use --repeats N)")

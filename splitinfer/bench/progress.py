@@ -25,6 +25,9 @@ class BenchProgress(Hooks):
         self.planner = f"{planner} (repeat {repeat + 1})" if repeat else planner
         self.bar.update(self.task, description=self.planner)
 
+    def total(self, n: int) -> None:
+        self.bar.update(self.task, total=n)
+
     def grow(self, n: int) -> None:
         """More requests to come than announced (find-peak's probes)."""
         self.bar.update(self.task, total=(self.bar.tasks[0].total or 0) + n)

@@ -56,6 +56,9 @@ def write_run(run_dir: Path, config: dict, command: str, sessions: list, rows: l
                                      "positions": {str(k): v for k, v in plan.positions.items()},
                                      "routes": {str(k): list(v) for k, v in plan.routes.items()},
                                      "decision_s": plan.decision_s, "hot_cells": list(state.hot_cells)}) + "\n")
+    with open(run_dir / "sessions.jsonl", "w") as fh:
+        for s in sessions:
+            fh.write(json.dumps({"planner": s.planner, "repeat": s.repeat, **s.extra}) + "\n")
     write_csv(run_dir / "summary.csv", rows)
     doc = {"command": command, "run_dir": str(run_dir), "verdict": verdict, "planners": rows, **(extra or {})}
     (run_dir / "summary.json").write_text(json.dumps(doc, indent=1) + "\n")

@@ -122,8 +122,11 @@ class SwarmBench:
         if extra_requests and hasattr(self.hooks, "grow"):
             self.hooks.grow(len(schedule.requests))
         res = self.coordinator.session(planner, schedule.workload, issue=schedule.issue, scenario=scenario)
+        workers = res.config["workers"]
         return Session(name, repeat, res.records, res.slots, res.summary, schedule.issue,
-                       {"config": res.config})
+                       {"run_id": res.config["run_id"], "slot_ready": res.slot_ready,
+                        "worker_pids": [workers[u]["pid"] for u in sorted(workers, key=int)],
+                        "run_s": res.summary["run_s"]})
 
 
 def run_head_to_head(conf: BenchConfig, hooks=None, on_session=None) -> tuple[list[Session], dict]:
@@ -135,6 +138,8 @@ def run_head_to_head(conf: BenchConfig, hooks=None, on_session=None) -> tuple[li
     peaks: dict[str, dict] = {}
     with SwarmBench(conf, hooks) as bench:
         schedule = schedule_for(conf, bench.n_images)
+        if hasattr(hooks, "total"):
+            hooks.total(len(schedule.requests) * len(planners) * conf.repeats)
         for rep in range(conf.repeats):
             for name, planner in planners.items():
                 s = bench.session(name, _fresh(planner, conf, name), schedule, rep)

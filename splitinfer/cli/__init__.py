@@ -21,6 +21,7 @@ COMMANDS = {
     "worker": ("splitinfer.cli.worker_cmd", "run one emulated UAV that joins a swarm over Zenoh"),
     "plan": ("splitinfer.cli.plan_cmd", "evaluate planners on the cost model over seeded scenarios"),
     "train": ("splitinfer.cli.train_cmd", "train a PPO/A2C planner and save a run folder"),
+    "bench": ("splitinfer.cli.bench_cmd", "planners head to head on the real runtime; --suite paper"),
 }
 
 

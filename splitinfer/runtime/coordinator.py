@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from splitinfer.config import Scenario
+from splitinfer.errors import UserError
 from splitinfer.runtime.handlers import Handlers
 from splitinfer.runtime.handshake import Handshake
 from splitinfer.runtime.hooks import Hooks
@@ -57,89 +58,187 @@ class RunResult:
     config: dict
     records: list[RequestRecord]
     summary: dict
+    slots: list = field(default_factory=list)  # (SwarmState, SlotPlan) per slot, as planned
+    slot_ready: list = field(default_factory=list)  # per slot: each UAV's held and freshly loaded layers
 
     def to_json(self) -> dict:
         return {"config": self.config, "requests": [r.to_json() for r in self.records], "summary": self.summary}
 
 
 class Coordinator(Handshake, SlotLoop, Injectors, Handlers):
-    """One launch: the glue of the handshake, slot loop, injectors and handlers."""
+    """The glue of the handshake, slot loop, injectors and handlers.
+
+    A launch is :meth:`run`: :meth:`open` the swarm, one :meth:`session`, :meth:`close`. A
+    benchmark opens the swarm once and runs a session per planner on it: every session after
+    the first reconfigures the workers under a fresh run id, which resets them (no loaded
+    layers, no queued jobs or transfers, a fresh clock; frames of an earlier session are
+    dropped as stale), so no session inherits another's state. The swarm's own run id
+    (``swarm_run``: the coordinator's liveliness token and every seal) stays for its lifetime;
+    the first session runs under it.
+    """
 
     def __init__(self, conf: LaunchConfig, hooks: Hooks | None = None) -> None:
         self.conf = conf
         self.s = conf.scenario
         self.hooks = hooks or Hooks()
-        self.run_id = secrets.token_hex(6)
-        self.records: dict[int, RequestRecord] = {}
-        self.logits: dict[int, Any] = {}
-        self.injected_at: dict[int, float] = {}
         self.hello: dict[int, dict] = {}
-        self.configured: dict[int, dict] = {}
-        self.slot_ready: dict[int, dict] = {}
         self.stats: dict[int, dict] = {}
         self.lost: set[int] = set()
         self.stopping = False
+        self.swarm = None
+        self.startups = 0  # times workers were started and configured from scratch
+        self.startup_s: float | None = None
+        self._used = False  # the workers have served a session since they were configured
+        self.swarm_run = secrets.token_hex(6)
+        self.run_id = self.swarm_run
+        self._new_session()
 
-    # --- the run -------------------------------------------------------------------------------
+    def _new_session(self) -> None:
+        if self.swarm is not None:
+            self.run_id = secrets.token_hex(6)
+        self.records: dict[int, RequestRecord] = {}
+        self.logits: dict[int, Any] = {}
+        self.injected_at: dict[int, float] = {}
+        self.configured: dict[int, dict] = {}
+        self.slot_ready: dict[int, dict] = {}
+        self.slot_log: list[tuple] = []  # per slot: (SwarmState, SlotPlan, {uav: slot_ready reply})
 
-    def run(self) -> RunResult:
+    # --- the swarm -----------------------------------------------------------------------------
+
+    def open(self) -> "Coordinator":
+        """Start (or wait for) the workers and configure them: the one start-up of a swarm."""
         from devices.zconf import free_tcp_port
-        from planner.base import make_planner
-        from splitinfer.costs import net_profile
-        from splitinfer.images import image_set
-        from splitinfer.nets import unit_specs
         from splitinfer.runtime.swarm import Swarm
-        from splitinfer.workload import make_workload
 
         s, conf = self.s, self.conf
         t0 = time.monotonic()
         self.kinds = s.device_kinds()
-        # an unknown planner, or a policy that does not fit, fails before anything starts
-        self.planner = make_planner(conf.planner, s, **({"policy": conf.policy} if conf.policy else {}))
-        self._weights_msg()  # so does a missing weights file
-        listen = conf.listen or f"tcp/127.0.0.1:{free_tcp_port()}"
-        hub = _local_endpoint(listen)
+        self._weights_msg()  # a missing weights file fails before anything starts
+        self.listen = conf.listen or f"tcp/127.0.0.1:{free_tcp_port()}"
+        hub = _local_endpoint(self.listen)
         key = conf.secret if conf.secret is not None else resolve_secret(None, generate=not conf.external)
-        with Swarm(conf.swarm, listen, s.uavs, key, self.run_id, conf.lease_s) as swarm:
-            self.swarm = swarm
+        self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.swarm_run, conf.lease_s).open()
+        try:
             if not conf.external:
                 for uav, kind in enumerate(self.kinds):
-                    swarm.spawn(uav, kind.name, hub, conf.worker_args.get(uav, ()))
+                    self.swarm.spawn(uav, kind.name, hub, conf.worker_args.get(uav, ()))
                     self.hooks.worker(uav, "starting", kind.name)
-            # while the workers import torch: the net, its costs, the images and the workload
-            self.hooks.phase("preparing the net, images and workload")
-            self.profile = net_profile(s.net)
-            self.images = image_set(s.net, s.seed, conf.images_dir)
-            self.workload = make_workload(s, len(self.images))
-            specs = unit_specs(s.net)
-            self.hooks.phase(f"waiting for {s.uavs} UAV workers on {listen}"
+            # while the workers import torch: the net, its costs and the images
+            self.hooks.phase("preparing the net and images")
+            self._prepare_net()
+            self.hooks.phase(f"waiting for {s.uavs} UAV workers on {self.listen}"
                              + (" (start them with splitinfer worker)" if conf.external else ""))
             self._wait_hellos(t0 + conf.join_timeout_s)
-            self._configure(specs, time.monotonic() + 60.0)
-            startup_s = time.monotonic() - t0
-            self.hooks.phase(f"swarm ready in {startup_s:.1f} s; running {s.slots} slots")
-            run_start = time.monotonic()
-            self._run_slots()
-            run_s = time.monotonic() - run_start
-            self.hooks.phase("stopping workers")
-            self._stop_workers()
+            self._configure(self.specs, time.monotonic() + 60.0)
+        except BaseException:
+            self.close()
+            raise
+        self.startups += 1
+        self._used = False
+        self.startup_s = time.monotonic() - t0
+        return self
+
+    def _prepare_net(self) -> None:
+        from splitinfer.costs import net_profile
+        from splitinfer.images import image_set
+        from splitinfer.nets import unit_specs
+
+        self.profile = net_profile(self.s.net)
+        self.images = image_set(self.s.net, self.s.seed, self.conf.images_dir)
+        self.specs = unit_specs(self.s.net)
+        self._net_key = (self.s.net, self.s.seed, self.s.weights)
+
+    def close(self) -> None:
+        """Stop every worker (collecting their counters) and close the session; idempotent."""
+        if self.swarm is None:
+            return
+        try:
+            if not self.stopping:
+                self.hooks.phase("stopping workers")
+                self._stop_workers()
+        finally:
+            self._rejected = self._rejections()
+            self.swarm.close()
+            self.swarm = None
+
+    def worker_facts(self) -> dict:
+        return {str(u): {k: h.get(k) for k in ("device", "pid", "host", "memory_bytes")}
+                for u, h in sorted(self.hello.items())}
+
+    # --- sessions ------------------------------------------------------------------------------
+
+    def session(self, planner, workload, issue: str = "at_offset", scenario: Scenario | None = None) -> RunResult:
+        """Run ``workload``'s slots with ``planner`` on the open swarm; workers reset first.
+
+        ``issue``: ``"at_offset"`` (each request at its arrival offset) or ``"on_completion"``
+        (one at a time: the next when the previous has ended). ``scenario`` may change anything
+        but the roster (UAV count and device kinds), e.g. the slots and requests of a sweep.
+        """
+        if self.swarm is None:
+            raise RuntimeError("session() needs an open swarm")
+        if scenario is not None:
+            if scenario.uavs != self.s.uavs or [k.name for k in scenario.device_kinds()] != [k.name for k in self.kinds]:
+                raise UserError("a session cannot change the swarm's UAVs or their device kinds")
+            self.s = scenario
+        if self._used or self._net_key != (self.s.net, self.s.seed, self.s.weights):
+            self._new_session()
+            if self._net_key != (self.s.net, self.s.seed, self.s.weights):
+                self._prepare_net()
+            self.hooks.phase("resetting the workers")
+            self._configure(self.specs, time.monotonic() + 60.0)
+        self._used = True
+        self.planner, self.workload, self.issue = planner, workload, issue
+        self.hooks.phase(f"running {self.s.slots} slots with {planner.name}")
+        t0 = time.monotonic()
+        self._run_slots()
+        return self._run_result(planner.name, time.monotonic() - t0, time.monotonic() - t0, {})
+
+    def _run_result(self, planner_name: str, run_s: float, wall_s: float, worker_stats: dict) -> RunResult:
+        s = self.s
         self.hooks.phase("checking decisions against the unsplit model")
-        check_reference(self.s, self.records.values(), self.images.images, self.logits)
+        check_reference(s, self.records.values(), self.images.images, self.logits)
         records = [self.records[k] for k in sorted(self.records)]
         for r in records:
             r.overruns = sum(h.get("overruns", 0) for h in r.hops if h.get("k") == "cpu")
         clock_label = "modeled" if s.clock == "virtual" else "measured"
-        summary = summarize(records, clock_label, self.stats, time.monotonic() - t0, startup_s)
+        summary = summarize(records, clock_label, worker_stats, wall_s, self.startup_s or 0.0)
         summary["run_s"] = run_s
         summary["images"] = self.images.source
-        summary["planner"] = conf.planner
-        summary["rejected"] = self._rejections()
-        config = {"scenario": s.to_json(), "planner": conf.planner, "run_id": self.run_id,
-                  "images": self.images.source, "hub": listen, "external_workers": conf.external,
+        summary["planner"] = planner_name
+        summary["rejected"] = self._rejections() if self.swarm is not None else self._rejected
+        config = {"scenario": s.to_json(), "planner": planner_name, "run_id": self.run_id,
+                  "images": self.images.source, "hub": self.listen, "external_workers": self.conf.external,
                   "hot_cells": list(self.workload.hot_cells), "clock": s.clock, "figures": clock_label,
-                  "workers": {str(u): {k: h.get(k) for k in ("device", "pid", "host", "memory_bytes")}
-                              for u, h in sorted(self.hello.items())}}
-        return RunResult(config, records, summary)
+                  "workers": self.worker_facts()}
+        slots = [(state, plan) for state, plan, _ in self.slot_log]
+        ready = [{str(u): {k: m.get(k) for k in ("hold", "fresh", "ok")} for u, m in sorted(r.items())}
+                 for _, _, r in self.slot_log]
+        return RunResult(config, records, summary, slots, ready)
+
+    # --- a launch ------------------------------------------------------------------------------
+
+    def run(self) -> RunResult:
+        """One launch: the swarm, one session of the scenario's workload with ``conf.planner``."""
+        from planner.base import make_planner
+        from splitinfer.workload import make_workload
+
+        conf = self.conf
+        t0 = time.monotonic()
+        # an unknown planner, or a policy that does not fit, fails before anything starts
+        planner = make_planner(conf.planner, self.s, **({"policy": conf.policy} if conf.policy else {}))
+        self.open()
+        try:
+            self.hooks.phase(f"swarm ready in {self.startup_s:.1f} s; running {self.s.slots} slots")
+            self._used = True
+            self.planner, self.workload, self.issue = planner, make_workload(self.s, len(self.images)), "at_offset"
+            run_start = time.monotonic()
+            self._run_slots()
+            run_s = time.monotonic() - run_start
+        finally:
+            self.close()
+        result = self._run_result(conf.planner, run_s, 0.0, self.stats)
+        result.summary["wall_s"] = time.monotonic() - t0
+        return result
 
 
 def _local_endpoint(listen: str) -> str:

@@ -54,8 +54,8 @@ class Handlers:
             return
         msg = ev.msg
         kind = msg["type"]
-        if msg.get("run") not in (None, self.run_id):
-            return  # a stale message from an earlier run
+        if msg.get("run") not in (None, self.run_id, getattr(self, "swarm_run", None)):
+            return  # a stale message from an earlier run or session
         if kind == "hello":
             self._admit(ev)
         elif kind == "configured":

@@ -19,6 +19,7 @@ class RequestRecord:
     status: str = "pending"  # "completed" | "failed"
     reason: str = ""
     measured_s: float | None = None  # capture to decision (wall clock, or modeled under the virtual clock)
+    issued_s: float | None = None  # when its capture was sent, seconds after its slot started
     e2e_s: float | None = None  # coordinator's view: capture command sent -> decision received (real)
     bytes_sent: list[int] = field(default_factory=list)  # per hop, counted by the sender
     bytes_received: list[int] = field(default_factory=list)  # per hop, counted by the receiver

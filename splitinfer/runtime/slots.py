@@ -35,7 +35,7 @@ class SlotLoop:
             plan = self.planner.plan(state)
             cost = evaluate(state, plan)
             if set(cost.requests) != {r.request_id for r in reqs}:
-                raise UserError(f"planner {self.conf.planner} gave an unusable plan for slot {t}: "
+                raise UserError(f"planner {self.planner.name} gave an unusable plan for slot {t}: "
                                 f"{'; '.join(cost.violations[:2])}")
             labels = self.images.labels
             for r in reqs:
@@ -46,6 +46,7 @@ class SlotLoop:
                     predicted_s=c.predicted_s, isolated_s=c.isolated_s, predicted_bytes=c.shared_bytes,
                     label=labels[r.image] if labels else None)
             refused = self._enter_slot(t, plan, reqs)
+            self.slot_log.append((state, plan, dict(self.slot_ready)))
             runnable = []
             for r in reqs:
                 rec = self.records[r.request_id]
@@ -55,11 +56,12 @@ class SlotLoop:
                     self._fail(rec, refused.get(u, f"UAV {u} left the swarm"))
                 else:
                     runnable.append(r)
+            one_at_a_time = getattr(self, "issue", "at_offset") == "on_completion"
             if s.clock == "virtual":
-                virtual_t = self._inject_virtual(runnable, virtual_t)
+                virtual_t = self._inject_virtual(runnable, virtual_t, one_at_a_time)
                 virtual_t = max(virtual_t, 0.0)
             else:
-                self._inject_real(runnable, t)
+                self._inject_real(runnable, t, one_at_a_time)
             positions = dict(plan.positions)
 
     def _enter_slot(self, t: int, plan, reqs) -> dict[int, str]:
