@@ -128,7 +128,6 @@ class Uav(Compute, Radio):
         self._radio.clear()
         with self._held_lock:
             self.held.clear()
-        self._inflight.clear()
         self.net = msg["net"]
         self.seed = int(msg["seed"])
         self.specs = {s["index"]: UnitSpec.from_json(s) for s in msg["specs"]}

@@ -17,8 +17,8 @@ from splitinfer.bench.scenarios import Schedule, make_schedule
 
 #: the head-to-head's planners when none are named; the reference joins where affordable
 DEFAULT_PLANNERS = ("ppo", "ppo-raw", "greedy", "random", "static")
-#: names the reference (best plan found, with a bound) has had; the first one this build has wins
-REFERENCE_NAMES = ("exact+search", "optimal+search", "optimal", "exact")
+#: the reference planner (exact where small, else the best plan found with a proven bound)
+REFERENCE_NAMES = ("exact",)
 #: the reference is affordable while a slot holds at most this many requests on average
 REFERENCE_MAX_PER_SLOT = 12
 
@@ -44,16 +44,17 @@ class BenchConfig:
 
 
 def reference_planner() -> str | None:
-    from planner.base import PLANNERS
+    from planner.registry import PLANNERS
 
     return next((n for n in REFERENCE_NAMES if n in PLANNERS), None)
 
 
 def default_planners(scenario: Scenario) -> tuple[str, ...]:
     """The default line-up: learned planners only where a policy fits, the reference where affordable."""
-    from planner.policy_io import find_bundled
+    from planner.registry import available
 
-    names = [n for n in DEFAULT_PLANNERS if not n.startswith("ppo") or find_bundled("ppo", scenario) is not None]
+    ok = set(available(scenario))
+    names = [n for n in DEFAULT_PLANNERS if n in ok]
     ref = reference_planner()
     if ref and scenario.requests / max(scenario.slots, 1) <= REFERENCE_MAX_PER_SLOT:
         names.append(ref)
@@ -62,16 +63,14 @@ def default_planners(scenario: Scenario) -> tuple[str, ...]:
 
 def validate_planners(conf: BenchConfig) -> dict:
     """Every planner (and policy) against the scenario, before anything starts; name -> planner."""
-    from planner.base import PLANNERS, make_planner
+    from planner.registry import make_planner, validate
 
     if not conf.planners:
         raise UserError("--planners names no planner")
     dup = [n for n in conf.planners if conf.planners.count(n) > 1]
     if dup:
         raise UserError(f"planner {dup[0]!r} is named twice")
-    unknown = [n for n in conf.planners if n not in PLANNERS]
-    if unknown:
-        raise UserError(f"unknown planner {unknown[0]!r}; choose from {', '.join(PLANNERS)}")
+    validate(conf.planners, conf.scenario, {"ppo": conf.policy})  # names and policies, cheaply
     out = {}
     for name in conf.planners:
         kw = dict(conf.planner_kwargs.get(name, {}))

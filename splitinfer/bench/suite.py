@@ -39,6 +39,7 @@ class Figure:
     files: list[str] = field(default_factory=list)
     notes: str = ""
     data: dict = field(default_factory=dict)  # numbers for tests and the JSON summary
+    seconds: float = 0.0  # wall time of the runs behind it
 
 
 @dataclass
@@ -86,6 +87,8 @@ def _lenet_swarm(ctx: Ctx):
         s = _scenario(net="lenet", uavs=5, seed=ctx.seed)
         ctx.swarm = SwarmBench(BenchConfig(s, ()))
         ctx.swarm.__enter__()
+        # one discarded warm-up session (LoadGen's habit): first frames between fresh processes are slow
+        _session(ctx, "greedy", dataclasses.replace(s, requests=10, slots=2))
     return ctx.swarm
 
 
@@ -209,7 +212,7 @@ def fig16(ctx: Ctx) -> list[Figure]:
 
 def _plan_runs(planner_name: str, scenario: Scenario, kinds: list[DeviceKind] | None = None):
     """Slots of the seeded workload planned by ``planner_name`` and scored (custom kinds allowed)."""
-    from planner.base import make_planner
+    from planner.registry import make_planner
     from splitinfer.costs import net_profile
     from splitinfer.plan import SwarmState, UavState, evaluate
     from splitinfer.workload import make_workload
@@ -445,7 +448,7 @@ def fig08(ctx: Ctx) -> list[Figure]:
 
 
 def _respect_over_slots(name: str, scenario: Scenario, episodes: int, seed: int) -> dict:
-    from planner.base import make_planner
+    from planner.registry import make_planner
     from planner.episodes import sample_slot
     from planner.metrics import respect
 
@@ -617,7 +620,7 @@ def run_suite(args) -> int:
                 failed[fn.__name__] = str(exc)
                 continue
             for f in made:
-                f.data["seconds"] = time.monotonic() - t
+                f.seconds = time.monotonic() - t
             figures += made
     finally:
         if ctx.swarm is not None:
