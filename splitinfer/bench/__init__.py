@@ -13,3 +13,6 @@ One job per module:
 - :mod:`~splitinfer.bench.suite`: ``--suite paper``, the paper's Figures 4-19 from this
   project's runs, with a generated REPORT.md.
 """
+
+#: LoadGen's scenarios, by the names ``--scenario`` takes (here so the CLI's parser stays light)
+SCENARIOS = ("single-stream", "server", "offline")

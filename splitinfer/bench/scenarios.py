@@ -23,9 +23,8 @@ import numpy as np
 from splitinfer.config import Scenario
 from splitinfer.errors import UserError
 from splitinfer.plan import Request
+from splitinfer.bench import SCENARIOS
 from splitinfer.workload import Workload, make_workload
-
-SCENARIOS = ("single-stream", "server", "offline")
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from splitinfer.config import DEVICE_KINDS, DeviceKind, Scenario, resolve_scenario
+from splitinfer.config import DeviceKind, Scenario
 from splitinfer.errors import UserError
 
 from splitinfer.bench.figures import _plt
@@ -74,7 +74,9 @@ def _save(fig, ctx: Ctx, name: str, note: str = "") -> str:
 
 
 def _scenario(**over) -> Scenario:
-    return resolve_scenario("default", overrides=over)
+    from splitinfer.defaults import resolve
+
+    return resolve("default", overrides=over)
 
 
 # --- the real runtime: one LeNet swarm of 5 UAVs for Figs 9, 10 and 16 -----------------------

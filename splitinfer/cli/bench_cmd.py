@@ -7,14 +7,9 @@ import json
 import signal
 import sys
 
-#: requests and slots per net when neither is given (launch's defaults: about a minute a planner)
-BENCH_DEFAULTS = {"alexnet": {"requests": 24, "slots": 6}, "lenet": {"requests": 200, "slots": 20},
-                  "vgg16": {"requests": 3, "slots": 1}}
-DEFAULT_NET = "alexnet"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from splitinfer.bench.scenarios import SCENARIOS
+    from splitinfer.bench import SCENARIOS
     from splitinfer.cli.options import add_scenario_options
 
     add_scenario_options(parser)
@@ -31,28 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--repeats", type=int, default=1, help="run the identical workload N times per planner")
     g.add_argument("--policy", metavar="RUN_DIR|FILE.npz", help="trained policy for ppo and ppo-raw")
     g.add_argument("--images", metavar="DIR", help="capture these pictures instead of the built-in set")
-    g.add_argument("--clock", choices=("real", "virtual"), help="override the preset's clock")
     g.add_argument("--out", metavar="DIR", default="bench-runs",
                    help="parent folder of the run folder <time>-<net>/ (default: ./bench-runs)")
     g.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     g.add_argument("--suite", choices=("paper",), help="regenerate the paper's evaluation (Figures 4-19)")
     g.add_argument("--quick", action="store_true", help="with --suite: a small version in a few minutes")
     g.add_argument("--figures", metavar="FN,..", help="with --suite: only these (e.g. fig11,fig12)")
-
-
-def _scenario(args: argparse.Namespace):
-    import dataclasses
-
-    from splitinfer.cli.options import scenario_from_args
-    from splitinfer.config import Scenario
-
-    net = args.net or DEFAULT_NET
-    args.net = net
-    base = dataclasses.replace(Scenario(net=net), **BENCH_DEFAULTS.get(net, {}))
-    scenario = scenario_from_args(args, base)
-    if args.clock:
-        scenario = dataclasses.replace(scenario, clock=args.clock)
-    return scenario
 
 
 def run(args: argparse.Namespace) -> int:
@@ -66,7 +45,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--quick and --figures are for --suite paper")
     from splitinfer.bench.runner import BenchConfig, default_planners
 
-    scenario = _scenario(args)
+    from splitinfer.cli.options import scenario_from_args
+
+    scenario = scenario_from_args(args)
     if args.repeats < 1:
         raise UserError("--repeats must be >= 1")
     if args.find_peak and args.scenario != "server":
