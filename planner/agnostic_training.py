@@ -79,12 +79,19 @@ def _policy_class():
             rows = obs[:, agnostic.N_GLOBAL:].reshape(-1, agnostic.MAX_CAND, agnostic.N_CAND)
             return torch.cat([g.unsqueeze(1).expand(-1, agnostic.MAX_CAND, -1), rows], dim=-1), rows[..., :1]
 
+        def trimmed(self, obs):
+            """Rows up to the last one present anywhere in the batch (present rows are a prefix)."""
+            x, present = self.rows(obs)
+            n = max(int(present[..., 0].sum(-1).max()), 1)
+            return x[:, :n], present[:, :n]
+
         def forward_actor(self, obs):
-            x, _ = self.rows(obs)
-            return self.pi(x).squeeze(-1)
+            x, _ = self.trimmed(obs)
+            z = self.pi(x).squeeze(-1)
+            return torch.nn.functional.pad(z, (0, agnostic.MAX_CAND - z.shape[1]))  # absent rows: masked anyway
 
         def forward_critic(self, obs):
-            x, present = self.rows(obs)
+            x, present = self.trimmed(obs)
             e = self.vf_embed(x) * present
             return self.vf_head(e.sum(1) / present.sum(1).clamp(min=1.0))
 
@@ -144,6 +151,7 @@ class AgnosticConfig:
     n_envs: int = 4
     seed: int = 0
     val_slots: int = 40
+    expert_cache: Path | None = None  # keep the expert's steps here (and reuse them when present)
 
 
 def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
@@ -163,11 +171,20 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
                         n_epochs=4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=cfg.seed,
                         policy_kwargs={"ortho_init": False}, device="cpu", verbose=0)
     rng_sample = lambda g: sample_slot(agnostic.sample_scenario(cfg.base, g), g)  # noqa: E731
-    data = collect(cfg.base, cfg.imitation_slots, cfg.seed, sample=rng_sample, view=agnostic,
-                   search_moves=cfg.expert_moves, formation_rounds=lambda st: 1 if len(st.uavs) <= 8 else 0,
-                   progress=lambda k, n: log(f"expert slot {k}/{n}") if k % 50 == 0 else None)
+    cache = cfg.expert_cache
+    if cache is not None and Path(cache).is_file():
+        with np.load(cache) as z:
+            data = tuple(z[k] for k in ("obs", "masks", "acts", "rtg"))
+    else:
+        data = collect(cfg.base, cfg.imitation_slots, cfg.seed, sample=rng_sample, view=agnostic,
+                       search_moves=cfg.expert_moves, formation_rounds=lambda st: 1 if len(st.uavs) <= 8 else 0,
+                       progress=lambda k, n: log(f"expert slot {k}/{n}") if k % 50 == 0 else None)
+        if cache is not None:
+            np.savez(cache, obs=data[0], masks=data[1], acts=data[2], rtg=data[3])
     expert_s = time.perf_counter() - t0
-    acc = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed)
+    # batches of like-sized observations, so the scorer only runs over rows that exist
+    present = data[0][:, agnostic.N_GLOBAL::agnostic.N_CAND].sum(1)
+    acc = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed, groups=np.ceil(present / 10))
     bc_s = time.perf_counter() - t0 - expert_s
     log(f"imitation: {len(data[2])} steps, accuracy {acc:.3f}, expert {expert_s:.0f} s, cloning {bc_s:.0f} s")
     slots = validation_slots(cfg.base, cfg.val_slots)
@@ -182,6 +199,15 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
     best_score = validate(best, slots, reference)
     log(f"after imitation: {best_score:.4f} x greedy+search on {len(slots)} held-out slots")
     chosen = "imitation"
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    def save(policy, kept, score):
+        policy.header["meta"] = {"imitation_slots": cfg.imitation_slots, "expert_moves": cfg.expert_moves,
+                                 "bc_accuracy": acc, "ppo_steps": cfg.steps if kept == "ppo" else 0, "kept": kept,
+                                 "train_s": time.perf_counter() - t0, "val_vs_greedy_search": score, "seed": cfg.seed}
+        agnostic.save(policy, out)
+
+    save(best, chosen, best_score)  # usable now, even if PPO is stopped
     if cfg.steps:
         model.learn(total_timesteps=cfg.steps)
         tuned = to_numpy(model, header)
@@ -189,13 +215,8 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
         log(f"after {cfg.steps} PPO steps: {score:.4f} x greedy+search")
         if score < best_score:
             best, best_score, chosen = tuned, score, "ppo"
-    wall = time.perf_counter() - t0
-    best.header["meta"] = {"imitation_slots": cfg.imitation_slots, "expert_moves": cfg.expert_moves,
-                           "bc_accuracy": acc, "ppo_steps": cfg.steps, "kept": chosen, "train_s": wall,
-                           "val_vs_greedy_search": best_score, "seed": cfg.seed}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    agnostic.save(best, out)
-    log(f"saved {out} ({chosen}), {wall:.0f} s")
+    save(best, chosen, best_score)
+    log(f"saved {out} ({chosen}), {time.perf_counter() - t0:.0f} s")
     return best.header["meta"]
 
 
@@ -213,11 +234,12 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=0, help="MaskablePPO steps after imitation")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=None, help="default: planner/policies/ppo-NET-any.npz")
+    p.add_argument("--expert-cache", type=Path, default=None, help="keep/reuse the expert's steps in this .npz")
     a = p.parse_args(argv)
     base = resolve_scenario(overrides={"net": a.net})
     out = a.out or agnostic.bundled_path("ppo", a.net)
     cfg = AgnosticConfig(base, imitation_slots=a.imitation_slots, expert_moves=a.expert_moves,
-                         bc_epochs=a.bc_epochs, steps=a.steps, seed=a.seed)
+                         bc_epochs=a.bc_epochs, steps=a.steps, seed=a.seed, expert_cache=a.expert_cache)
     train(cfg, out, log=lambda msg: print(msg, flush=True))
     return 0
 

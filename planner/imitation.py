@@ -81,8 +81,11 @@ def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, searc
     return (np.array(obs, np.float32), np.array(masks, bool), np.array(acts, np.int64), np.array(rtg, np.float32))
 
 
-def clone(model, data, epochs: int = 30, batch: int = 256, lr: float = 1e-3, seed: int = 0) -> float:
-    """Fit the actor to the expert's actions and the critic to returns; returns the final accuracy."""
+def clone(model, data, epochs: int = 30, batch: int = 256, lr: float = 1e-3, seed: int = 0, groups=None) -> float:
+    """Fit the actor to the expert's actions and the critic to returns; returns the final accuracy.
+
+    ``groups`` (one label per step): batches are drawn within a group (e.g. observations with as
+    many candidate rows), in shuffled order."""
     import torch
 
     obs, masks, acts, rtg = (torch.as_tensor(x) for x in data)
@@ -90,10 +93,15 @@ def clone(model, data, epochs: int = 30, batch: int = 256, lr: float = 1e-3, see
     opt = torch.optim.Adam(policy.parameters(), lr=lr)
     gen = torch.Generator().manual_seed(seed)
     n = len(acts)
+    labels = np.zeros(n, dtype=np.int64) if groups is None else np.asarray(groups)
+    members = [torch.as_tensor(np.flatnonzero(labels == g)) for g in np.unique(labels)]
     for _ in range(epochs):
-        perm = torch.randperm(n, generator=gen)
-        for start in range(0, n, batch):
-            idx = perm[start:start + batch]
+        chunks = []
+        for m in members:
+            perm = m[torch.randperm(len(m), generator=gen)]
+            chunks += [perm[s:s + batch] for s in range(0, len(perm), batch)]
+        for k in torch.randperm(len(chunks), generator=gen).tolist():
+            idx = chunks[k]
             features = policy.extract_features(obs[idx])
             latent_pi, latent_vf = policy.mlp_extractor(features)
             logits = policy.action_net(latent_pi).masked_fill(~masks[idx], -1e8)
@@ -102,7 +110,12 @@ def clone(model, data, epochs: int = 30, batch: int = 256, lr: float = 1e-3, see
             opt.zero_grad()
             loss.backward()
             opt.step()
+    right = 0
     with torch.no_grad():
-        latent_pi, _ = policy.mlp_extractor(policy.extract_features(obs))
-        pred = policy.action_net(latent_pi).masked_fill(~masks, -1e8).argmax(-1)
-    return float((pred == acts).float().mean())
+        for m in members:
+            for s in range(0, len(m), 4096):
+                idx = m[s:s + 4096]
+                latent_pi, _ = policy.mlp_extractor(policy.extract_features(obs[idx]))
+                pred = policy.action_net(latent_pi).masked_fill(~masks[idx], -1e8).argmax(-1)
+                right += int((pred == acts[idx]).sum())
+    return right / max(n, 1)
