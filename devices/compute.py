@@ -71,7 +71,7 @@ class Compute:
         import torch
 
         h = job.header
-        route = h.route
+        route = self.route_of(h)
         layers = []
         j = job.first
         while j <= len(route) and route[j - 1] == self.uav_id:
@@ -114,7 +114,9 @@ class Compute:
         last = layers[-1]
         if last == len(route):
             self._decide(h, x, t, hops)
+            self._done(h.request)
             return
+        self._note(h.request, last)
         dtype, shape, data = tensor_bytes(x)
         out = FrameHeader(run=h.run, request=h.request, source=h.source, route=route, layer=last,
                           dtype=dtype, shape=shape, length=len(data), sender=self.uav_id,

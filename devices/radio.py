@@ -58,6 +58,7 @@ class Radio:
             return
         self.counters.frames_received += 1
         last = asm.header
+        self._note(last.request, last.layer)
         ready = self.clock.arrival(last.ready_t)
         hops = [dict(h) for h in last.hops]
         if hops and hops[-1].get("k") == "tx":
@@ -88,6 +89,13 @@ class Radio:
 
     def _send(self, tr: Transfer) -> None:
         h = tr.header
+        route = self.route_of(h)
+        if route != h.route:  # rerouted while it waited: the next hop may have changed
+            h = h.chunk(0, route=route, dest=route[h.layer])
+            tr = Transfer(h, tr.data, tr.ready_t, tr.hops)
+            if h.dest == self.uav_id:  # ... to this UAV itself
+                self._cpu.put(tr.ready_t, Job(h, tr.data, h.layer + 1, tr.ready_t, tr.hops))
+                return
         dest = h.dest
         if dest not in self.rates:
             raise WireError(f"no link from UAV {self.uav_id} to UAV {dest} this slot")
@@ -98,7 +106,7 @@ class Radio:
         chunk = int(min(MAX_CHUNK, max(MIN_CHUNK, rate / 8 * CHUNK_AIRTIME_S)))
         bounds = chunk_bounds(total, chunk)
         with self._held_lock:
-            self.held[(h.request, h.layer)] = tr.data  # kept until the next hop acknowledges it
+            self.held[(h.request, h.layer)] = tr  # kept until the next hop acknowledges it
         view = memoryview(tr.data)
         sent = 0
         for n, (a, b) in enumerate(bounds):

@@ -73,8 +73,12 @@ class Uav(Compute, Radio):
         self.units: dict[int, Any] = {}  # paper layer -> nn.Sequential
         self.rates: dict[int, float] = {}  # dest uav -> bits per second, this slot
         self.cells: dict[int, int] = {}
-        self.held: dict[tuple[int, int], bytes] = {}  # (request, layer) -> bytes until acked
+        self.held: dict[tuple[int, int], Transfer] = {}  # (request, layer) -> the frame, until acked
         self._held_lock = threading.Lock()
+        # request -> the latest paper layer whose output (0: the image) this UAV has, queued,
+        # computing, sending or held; what it answers when the coordinator locates a request
+        self.progress: dict[int, int] = {}
+        self.reroutes: dict[int, tuple[int, ...]] = {}  # request -> its route after a UAV was lost
         self.inbox: Inbox | None = None  # made at configure, when the net's shapes are known
         self.rejections = None  # the process's splitinfer.auth.Rejections, set by the worker
         self._cpu = ReadyQueue()
@@ -112,7 +116,15 @@ class Uav(Compute, Radio):
             self.capture(msg, payload)
         elif kind == "ack":
             with self._held_lock:
-                self.held.pop((msg["request"], msg["layer"]), None)
+                if self.held.pop((msg["request"], msg["layer"]), None) is not None:
+                    if self.progress.get(msg["request"]) == msg["layer"]:
+                        del self.progress[msg["request"]]  # the next hop has it now
+        elif kind == "locate":
+            with self._held_lock:
+                has = {str(r): self.progress[r] for r in msg["requests"] if r in self.progress}
+            self.transport.send_up(encode_msg("located", uav=self.uav_id, has=has))
+        elif kind == "reroute":
+            self.reroute(int(msg["request"]), tuple(int(u) for u in msg["route"]))
         else:
             raise WireError(f"unknown control message {kind!r}")
 
@@ -155,6 +167,10 @@ class Uav(Compute, Radio):
             self.state = read_state_dict(weights["path"])
             self.state_source = weights["path"]
         self.units = {}
+        with self._held_lock:  # a worker configured again (it rejoined) starts clean
+            self.held.clear()
+            self.progress.clear()
+        self.reroutes.clear()
         self._param_bytes = {int(j): int(b) for j, b in msg["weight_bytes"].items()}  # m_j, from the cost model
         self._cpu_free = self._tx_free = 0.0
         torch.set_grad_enabled(False)
@@ -208,10 +224,39 @@ class Uav(Compute, Radio):
                              layer=0, dtype=msg["dtype"], shape=tuple(msg["shape"]), length=len(image),
                              sender=self.uav_id, dest=route[0], capture_t=capture_t, ready_t=capture_t)
         header.check()
+        self._note(header.request, 0)
         if route[0] == self.uav_id:
             self._cpu.put(capture_t, Job(header, image, 1, capture_t, []))
         else:
             self._radio.put(capture_t, Transfer(header, image, capture_t, []))
+
+    def route_of(self, h: FrameHeader) -> tuple[int, ...]:
+        return self.reroutes.get(h.request, h.route)
+
+    def reroute(self, request: int, route: tuple[int, ...]) -> None:
+        """The request goes on along ``route``; a held frame whose next hop changed is sent again."""
+        if len(route) != self.n_layers:
+            raise WireError(f"reroute of request {request}: {len(route)} layers, the net has {self.n_layers}")
+        self.reroutes[request] = route
+        with self._held_lock:
+            again = [(layer, tr) for (r, layer), tr in self.held.items() if r == request and route[layer] != tr.header.dest]
+        for layer, tr in again:
+            header = tr.header.chunk(0, route=route, dest=route[layer])
+            if route[layer] == self.uav_id:  # the next layers are this UAV's own now
+                with self._held_lock:
+                    self.held.pop((request, layer), None)
+                self._cpu.put(tr.ready_t, Job(header, tr.data, layer + 1, tr.ready_t, tr.hops))
+            else:
+                self._radio.put(tr.ready_t, Transfer(header, tr.data, tr.ready_t, tr.hops))
+
+    def _note(self, request: int, layer: int) -> None:
+        with self._held_lock:
+            if layer >= self.progress.get(request, -1):
+                self.progress[request] = layer
+
+    def _done(self, request: int) -> None:
+        with self._held_lock:
+            self.progress.pop(request, None)
 
     def _fail(self, h: FrameHeader, reason: str) -> None:
         self.transport.send_up(encode_msg("failed", run=h.run, request=h.request, uav=self.uav_id,

@@ -26,7 +26,7 @@ from splitinfer.wire import (WireError, check_msg, decode_msg, encode_msg, key_a
                              key_data, run_from_key)
 
 #: control messages each kind of sender may send a worker
-FROM_COORD = ("configure", "slot", "capture", "stop", "reroute", "cancel")
+FROM_COORD = ("configure", "slot", "capture", "stop", "reroute", "locate")
 FROM_PEER = ("ack",)
 
 
@@ -45,6 +45,7 @@ class WorkerConfig:
     lease_s: float = 2.0  # Zenoh link lease: a frozen peer is dropped within it
     grace_s: float = 10.0  # how long the coordinator may be away before this worker gives up
     parent_pid: int | None = None  # exit at once when this process is gone (launch's workers)
+    log_dir: str | None = None  # the launch's worker log folder, removed if the parent died
     extra: dict = field(default_factory=dict)
 
 
@@ -54,7 +55,7 @@ def _log(conf: WorkerConfig):
     return log
 
 
-def main(conf: WorkerConfig) -> int:
+def _main(conf: WorkerConfig) -> int:
     import torch
     import zenoh
 
@@ -76,6 +77,13 @@ def main(conf: WorkerConfig) -> int:
 
     signal.signal(signal.SIGTERM, lambda *_: request_stop("SIGTERM"))
     signal.signal(signal.SIGINT, lambda *_: request_stop("SIGINT"))
+    if conf.parent_pid is not None:  # from the start: a launch killed while spawning leaves no orphan
+        def watch_parent() -> None:
+            while not stop.wait(0.2):
+                if os.getppid() != conf.parent_pid:
+                    request_stop("parent process ended")
+
+        threading.Thread(target=watch_parent, name=f"uav{conf.uav_id}-parent", daemon=True).start()
     rejections = Rejections()
     signer = Signer(conf.secret, conf.uav_id)
     verifier = Verifier(conf.secret, rejections)
@@ -133,6 +141,8 @@ def main(conf: WorkerConfig) -> int:
                     verifier.roster.update(roster)
                     missing = transport.connect_peers(msg.get("peers", list(roster)), float(msg.get("match_timeout_s", 20)),
                                                       wait_for=list(roster))
+                    if missing:
+                        log(f"no subscriber matched on {missing} within {msg.get('match_timeout_s', 20)} s")
                     transport.send_up(encode_msg("configured", uav=conf.uav_id, ok=not missing,
                                                  unmatched=missing, pid=os.getpid()))
                 elif msg["type"] == "stop":
@@ -236,9 +246,7 @@ def main(conf: WorkerConfig) -> int:
             log(f"joined swarm {conf.swarm!r}: coordinator at {', '.join(conf.connect)}, run {verifier.run}, "
                 f"as UAV {conf.uav_id} ({kind.name}), listening on {', '.join(conf.listen)}")
             while not stop.wait(0.1):
-                if conf.parent_pid is not None and os.getppid() != conf.parent_pid:
-                    request_stop("parent process ended")
-                elif away[0] is not None and time.monotonic() - away[0] > conf.grace_s:
+                if away[0] is not None and time.monotonic() - away[0] > conf.grace_s:
                     request_stop("coordinator left the swarm")
             if conf.verbose:
                 log(f"stopping: {why[0] if why else '?'}")
@@ -252,6 +260,17 @@ def main(conf: WorkerConfig) -> int:
             uav.stop()
             token.undeclare()
     return 0
+
+
+def main(conf: WorkerConfig) -> int:
+    try:
+        return _main(conf)
+    finally:
+        if conf.parent_pid is not None and os.getppid() != conf.parent_pid:
+            from devices.cleanup import remove_logdir, remove_orphan_shm
+
+            remove_logdir(conf.log_dir)  # nobody else is left to clean up after the launch
+            remove_orphan_shm()
 
 
 def _wait(cond, timeout_s: float, stop: threading.Event) -> bool:

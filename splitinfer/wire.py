@@ -364,7 +364,7 @@ SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
     "capture": {"run": _str(16), "request": _REQ, "route": _ROUTE, "dtype": _str(16), "shape": _SHAPE,
                 "capture_t": _opt(_NUM)},
     "reroute": {"request": _REQ, "route": _ROUTE},
-    "cancel": {"request": _REQ},
+    "locate": {"requests": _list(_REQ, 1 << 16)},
     "stop": {},
     # worker -> worker
     "ack": {"request": _REQ, "layer": _int(0, MAX_LAYERS), "uav": _ID},
@@ -372,7 +372,7 @@ SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
     "hello": {"uav": _ID, "device": _str(64), "pid": _int(), "memory_bytes": _int(), "mults_per_s": _NUM},
     "configured": {"uav": _ID, "ok": _bool},
     "slot_ready": {"slot": _int(), "uav": _ID, "hold": _list(_int(1, MAX_LAYERS), MAX_LAYERS), "ok": _bool},
-    "rerouted": {"request": _REQ, "uav": _ID, "has": _opt(_int(0, MAX_LAYERS))},
+    "located": {"uav": _ID, "has": _obj},
     "result": {"request": _REQ, "uav": _ID, "capture_t": _NUM, "decision_t": _NUM, "decided": _int(0, 1 << 20),
                "dtype": _str(16), "shape": _SHAPE, "hops": _list(_obj, 4 * MAX_LAYERS)},
     "failed": {"request": _REQ, "uav": _ID, "reason": _str()},

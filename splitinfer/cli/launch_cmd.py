@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="the swarm secret (default: $SPLITINFER_SECRET; without --external, a fresh one)")
     g.add_argument("--lease", type=float, default=2.0, metavar="S",
                    help="a worker frozen this long leaves the roster (Zenoh link lease)")
+    g.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject a fault, seconds after the first slot starts: kill:UAV@S, freeze:UAV@S+D "
+                        "or join:UAV@S (repeatable; a UAV whose first fault is a join starts late)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,6 +65,11 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer import secret
 
     key = secret.resolve(args.secret_file, generate=not args.external)
+    from splitinfer.runtime.faults import parse_fault
+
+    faults = [parse_fault(f, scenario.uavs) for f in args.fault]
+    if faults and args.external:
+        raise UserError("--fault needs workers that launch starts (not --external)")
     planner = args.planner or ("ppo" if args.policy else default_planner(scenario))
     if args.policy and planner not in ("ppo", "a2c"):
         raise UserError(f"--policy is for --planner ppo or a2c, not {planner}")
@@ -72,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
                  "(no bundled ppo policy fits this scenario; pass --planner to choose)"), file=sys.stderr)
     conf = LaunchConfig(scenario, planner=planner, policy=args.policy, images_dir=args.images, external=args.external,
                         listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
-                        slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease)
+                        slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults)
     progress = RichProgress(scenario.uavs, scenario.requests, [k.name for k in scenario.device_kinds()])
 
     def on_term(*_):
@@ -130,6 +138,21 @@ def print_summary(result) -> None:
     ]
     for reason, n in s["failure_reasons"].items():
         rows.append([f"failed x{n}", reason])
+    f, rec = s.get("faults") or {}, s.get("recovery") or {}
+    if f.get("faults"):
+        detect = f.get("median_time_to_detect_s")
+        rows.append(["faults injected / detected", f"{f['injected']} / {f['detected']}"
+                     + ("" if detect is None else f" (median time to detect {detect * 1e3:.0f} ms)")])
+        for one in f["faults"]:
+            took = one.get("time_to_detect_s", one.get("time_to_join_s"))
+            rows.append([f"  {one['fault']}", "not injected" if one["injected_s"] is None else
+                         f"at {one['injected_s']:.2f} s, " + ("not detected" if took is None else
+                                                             f"{'in the roster' if 'time_to_join_s' in one else 'detected'} after {took:.3f} s")])
+    if rec.get("rerouted") or f.get("faults"):
+        rows.append(["requests re-routed / resumed / restarted",
+                     f"{rec.get('rerouted', 0)} / {rec.get('resumed', 0)} / {rec.get('restarted', 0)}"])
+    if s.get("rejected"):
+        rows.append(["samples rejected", ", ".join(f"{k} {v}" for k, v in s["rejected"].items())])
     title = (f"splitinfer launch: {sc['net']}, {sc['uavs']} UAVs, {sc['grid']['rows']}x{sc['grid']['cols']} grid, "
              f"planner {s['planner']}, preset {sc['preset']}, clock {sc['clock']} (figures {label}); {s['images']}")
     print_table(title, ["", "value"], rows)

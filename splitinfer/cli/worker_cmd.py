@@ -65,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
                         None if args.memory_mib is None else int(args.memory_mib * (1 << 20)),
                         args.join_timeout, args.verbose, shared_memory=not args.no_shared_memory,
                         secret=key, lease_s=args.lease, grace_s=max(5.0, 3 * args.lease),
-                        parent_pid=int(parent) if parent and parent.isdigit() else None)
+                        parent_pid=int(parent) if parent and parent.isdigit() else None,
+                        log_dir=os.environ.get("SPLITINFER_LOGDIR"))
     rc = main(conf)  # the Zenoh session is closed by now
     if started_as_command:
         sys.stdout.flush()

@@ -25,6 +25,8 @@ from typing import Any
 
 from splitinfer.config import Scenario
 from splitinfer.errors import UserError
+from splitinfer.runtime.failures import Failures
+from splitinfer.runtime.faults import FaultPlan
 from splitinfer.runtime.handlers import Handlers
 from splitinfer.runtime.handshake import Handshake
 from splitinfer.runtime.hooks import Hooks
@@ -65,8 +67,8 @@ class RunResult:
         return {"config": self.config, "requests": [r.to_json() for r in self.records], "summary": self.summary}
 
 
-class Coordinator(Handshake, SlotLoop, Injectors, Handlers):
-    """The glue of the handshake, slot loop, injectors and handlers.
+class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures):
+    """The glue of the handshake, slot loop, injectors, handlers and failure handling.
 
     A launch is :meth:`run`: :meth:`open` the swarm, one :meth:`session`, :meth:`close`. A
     benchmark opens the swarm once and runs a session per planner on it: every session after
@@ -91,6 +93,10 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers):
         self._used = False  # the workers have served a session since they were configured
         self.swarm_run = secrets.token_hex(6)
         self.run_id = self.swarm_run
+        self.running = False  # past start-up: a hello now is a (re)join
+        self.faults = FaultPlan(conf.faults)
+        self.slot_starts: list[float] = []
+        self._init_failures()
         self._new_session()
 
     def _new_session(self) -> None:
@@ -118,11 +124,19 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers):
         hub = _local_endpoint(self.listen)
         key = conf.secret if conf.secret is not None else resolve_secret(None, generate=not conf.external)
         self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.swarm_run, conf.lease_s).open()
+        held_back = self.faults.held_back()
+        self.lost |= held_back  # they join mid-run (--fault join:UAV@S)
+
+        def spawn(uav: int) -> None:
+            self.swarm.spawn(uav, self.kinds[uav].name, hub, conf.worker_args.get(uav, ()))
+            self.hooks.worker(uav, "starting", self.kinds[uav].name)
+
+        self._spawn = spawn
         try:
             if not conf.external:
-                for uav, kind in enumerate(self.kinds):
-                    self.swarm.spawn(uav, kind.name, hub, conf.worker_args.get(uav, ()))
-                    self.hooks.worker(uav, "starting", kind.name)
+                for uav in range(s.uavs):
+                    if uav not in held_back:
+                        spawn(uav)
             # while the workers import torch: the net, its costs and the images
             self.hooks.phase("preparing the net and images")
             self._prepare_net()
@@ -187,6 +201,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers):
             self.hooks.phase("resetting the workers")
             self._configure(self.specs, time.monotonic() + 60.0)
         self._used = True
+        self.running = True
         self.planner, self.workload, self.issue = planner, workload, issue
         self.hooks.phase(f"running {self.s.slots} slots with {planner.name}")
         t0 = time.monotonic()
@@ -206,6 +221,9 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers):
         summary["images"] = self.images.source
         summary["planner"] = planner_name
         summary["rejected"] = self._rejections() if self.swarm is not None else self._rejected
+        summary["faults"] = self.faults.summary()
+        summary["recovery"] = dict(self.recovery)
+        summary["slot_starts_s"] = self.slot_starts  # seconds after the first slot began
         config = {"scenario": s.to_json(), "planner": planner_name, "run_id": self.run_id,
                   "images": self.images.source, "hub": self.listen, "external_workers": self.conf.external,
                   "hot_cells": list(self.workload.hot_cells), "clock": s.clock, "figures": clock_label,
@@ -232,7 +250,12 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers):
             self._used = True
             self.planner, self.workload, self.issue = planner, make_workload(self.s, len(self.images)), "at_offset"
             run_start = time.monotonic()
-            self._run_slots()
+            self.running = True
+            self.faults.begin(self._spawn, self.swarm.pid)
+            try:
+                self._run_slots()
+            finally:
+                self.faults.stop()
             run_s = time.monotonic() - run_start
         finally:
             self.close()

@@ -20,14 +20,14 @@ from splitinfer.runtime.records import RequestRecord
 class Handlers:
     """Pump events from the swarm and apply them to the run's state."""
 
-    def _pump_until(self, cond, deadline: float, startup: bool = False) -> None:
+    def _pump_until(self, cond, deadline: float, startup: bool = False, recovering: bool = False) -> None:
         while not cond():
             left = deadline - time.monotonic()
             if left <= 0:
                 return
-            self._pump(min(left, 0.1), startup)
+            self._pump(min(left, 0.1), startup, recovering)
 
-    def _pump(self, timeout: float, startup: bool = False) -> None:
+    def _pump(self, timeout: float, startup: bool = False, recovering: bool = False) -> None:
         try:
             ev = self.swarm.events.get(timeout=max(timeout, 0.0))
         except queue.Empty:
@@ -36,20 +36,21 @@ class Handlers:
             self._handle(ev)
         for uav, rc in self.swarm.exited().items():
             if uav not in self.lost and not self.stopping:
-                self.lost.add(uav)
                 tail = self.swarm.log_tail(uav)
-                if startup or uav not in self.configured:
+                if startup:
                     raise UserError(f"UAV worker {uav} exited with status {rc} during start-up"
                                     + (f": {tail}" if tail else ""))
                 self._worker_lost(uav, f"UAV {uav} worker exited with status {rc}")
+        self.faults.tick()
+        if self._losses and not recovering and not startup:
+            self._recover_pending()
 
     def _handle(self, ev) -> None:
         if ev.kind == "alive":
             self.hooks.worker(ev.uav, "alive")
             return
         if ev.kind == "gone":
-            if not self.stopping and ev.uav in self.hello:
-                self.lost.add(ev.uav)
+            if not self.stopping and ev.uav in self.hello and ev.uav not in self.lost:
                 self._worker_lost(ev.uav, f"UAV {ev.uav} left the swarm (liveliness lost)")
             return
         msg = ev.msg
@@ -62,6 +63,8 @@ class Handlers:
             self.configured[ev.uav] = msg
         elif kind == "slot_ready":
             self.slot_ready[ev.uav] = msg
+        elif kind == "located":
+            self._located[ev.uav] = msg["has"]
         elif kind == "result":
             self._result(msg, ev.payload)
         elif kind == "failed":
@@ -87,14 +90,13 @@ class Handlers:
         self.hooks.worker(uav, "alive", f"pid {msg['pid']} on {msg.get('host')}")
         self._on_hello(uav)
 
-    def _on_hello(self, uav: int) -> None:
-        """A UAV (re)joined; the failure handling decides when it is used (next slot)."""
-
     def _result(self, msg: dict, payload: bytes) -> None:
         from splitinfer.wire import WireError, bytes_tensor
 
         rec = self.records.get(msg["request"])
         if rec is None or rec.status != "pending":
+            if rec is not None and rec.status == "completed":
+                self.recovery["duplicate_results"] = self.recovery.get("duplicate_results", 0) + 1
             return
         if msg["uav"] != rec.route[-1]:
             self.swarm.verifier.reject("result-sender")
@@ -123,9 +125,3 @@ class Handlers:
         rec.status = "failed"
         rec.reason = reason
         self.hooks.request(rec)
-
-    def _worker_lost(self, uav: int, reason: str) -> None:
-        self.hooks.worker(uav, "gone", reason)
-        for rec in self.records.values():
-            if rec.status == "pending" and (uav == rec.source or uav in rec.route):
-                self._fail(rec, reason)

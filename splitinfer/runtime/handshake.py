@@ -18,17 +18,17 @@ class Handshake:
     """Bring the workers up to a configured swarm, and take them down."""
 
     def _wait_hellos(self, deadline: float) -> None:
-        n = self.s.uavs
-        self._pump_until(lambda: len(self.hello) >= n, deadline, startup=True)
-        if len(self.hello) < n:
-            missing = sorted(set(range(n)) - set(self.hello))
+        expected = [u for u in range(self.s.uavs) if u not in self.lost]  # not those joining later
+        self._pump_until(lambda: all(u in self.hello for u in expected), deadline, startup=True)
+        if not all(u in self.hello for u in expected):
+            missing = sorted(set(expected) - set(self.hello))
             raise UserError(f"UAV worker(s) {missing} did not join within {self.conf.join_timeout_s:.0f} s")
         for uav, h in sorted(self.hello.items()):
-            expected = self.kinds[uav].name
-            if h.get("device") != expected:
-                raise UserError(f"UAV {uav} joined as {h.get('device')}, the scenario has it as {expected}")
+            kind = self.kinds[uav].name
+            if h.get("device") != kind:
+                raise UserError(f"UAV {uav} joined as {h.get('device')}, the scenario has it as {kind}")
         # control publishers must match before anything is put on them
-        pending = set(range(n))
+        pending = set(expected)
         while pending and time.monotonic() < deadline:
             pending = {u for u in pending if not self.swarm.matched(u)}
             if pending:
@@ -53,10 +53,33 @@ class Handshake:
         return {"mode": "file", "path": str(path)}
 
     def _configure(self, specs, deadline: float) -> None:
+        s = self.s
+        self._specs = specs
+        expected = [u for u in range(s.uavs) if u not in self.lost]
+        msg = self._configure_msg()
+        for uav in expected:
+            self.swarm.send(uav, msg)
+        self._pump_until(lambda: all(u in self.configured for u in expected), deadline)
+        bad = {u: c for u, c in self.configured.items() if not c.get("ok")}
+        reasons = [c["reason"] for c in bad.values() if c.get("reason")]
+        if reasons:
+            raise UserError(reasons[0])
+        if not all(u in self.configured for u in expected) or bad:
+            missing = sorted(set(expected) - set(self.configured))
+            first = (missing or sorted(bad))[0]
+            tail = self.swarm.log_tail(first, 2)
+            raise UserError(f"swarm did not form: UAVs {missing or sorted(bad)} could not reach every peer"
+                            + (f" ({next(iter(bad.values())).get('unmatched', [])[:2]})" if bad else "")
+                            + (f"; UAV {first} said: {tail}" if tail else ""))
+        for uav in expected:
+            self.hooks.worker(uav, "ready")
+
+    def _configure_msg(self) -> bytes:
+        """The ``configure`` message (net, weights, costs, channel, grid, the roster now)."""
         import dataclasses
 
-        s = self.s
-        msg = encode_msg(
+        s, specs = self.s, self._specs
+        return encode_msg(
             "configure", run=self.run_id, net=s.net, seed=s.seed, weights=self._weights_msg(), clock=s.clock,
             specs=[sp.to_json() for sp in specs], mults={str(l.index): l.mults for l in self.profile.layers},
             weight_bytes={str(l.index): l.weight_bytes for l in self.profile.layers},
@@ -65,19 +88,6 @@ class Handshake:
             channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=self._roster(),
             peers=list(range(s.uavs)), match_timeout_s=20.0,
         )
-        for uav in range(s.uavs):
-            self.swarm.send(uav, msg)
-        self._pump_until(lambda: len(self.configured) >= s.uavs, deadline)
-        bad = {u: c for u, c in self.configured.items() if not c.get("ok")}
-        reasons = [c["reason"] for c in bad.values() if c.get("reason")]
-        if reasons:
-            raise UserError(reasons[0])
-        if len(self.configured) < s.uavs or bad:
-            missing = sorted(set(range(s.uavs)) - set(self.configured))
-            raise UserError(f"swarm did not form: UAVs {missing or sorted(bad)} could not reach every peer"
-                            + (f" ({next(iter(bad.values())).get('unmatched', [])[:2]})" if bad else ""))
-        for uav in range(s.uavs):
-            self.hooks.worker(uav, "ready")
 
     def _roster(self) -> dict[str, str]:
         """UAV -> its live session id, for every UAV in the swarm now (workers accept only these)."""

@@ -28,6 +28,8 @@ class RequestRecord:
     label: int | None = None  # true class when the image set has labels
     matches_reference: bool | None = None  # logits bitwise equal to the unsplit model's
     overruns: int = 0
+    rerouted: int = 0  # times it was re-planned around a lost UAV
+    resumed_from: int | None = None  # layer whose surviving output it went on from (-1: captured again)
 
     def to_json(self) -> dict:
         d = asdict(self)

@@ -10,9 +10,9 @@ requests whose UAVs refused or left fail at once, the rest go to the clock's inj
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
-from splitinfer.config import DEVICE_KINDS
 from splitinfer.errors import UserError
 from splitinfer.runtime.records import RequestRecord
 from splitinfer.wire import encode_msg, tensor_bytes
@@ -22,29 +22,30 @@ class SlotLoop:
     """Run the scenario's slots one after another."""
 
     def _run_slots(self) -> None:
-        from splitinfer.plan import SwarmState, UavState, evaluate
+        from splitinfer.plan import SwarmState, UavState
 
         s = self.s
         positions = dict(self.workload.start_cells)
         virtual_t = 0.0
+        base = self.faults.t0 if self.faults.t0 is not None else time.monotonic()  # the faults' clock
+        self.slot_starts = []
         for t in range(s.slots):
+            self.slot_starts.append(round(time.monotonic() - base, 4))
+            self._admit_joiners()
+            alive = [u for u in range(s.uavs) if u not in self.lost]
             reqs = self.workload.slot_requests(t)
             self.hooks.slot(t, s.slots, len(reqs))
-            uavs = tuple(UavState(u, DEVICE_KINDS[self.kinds[u].name], positions[u]) for u in range(s.uavs))
+            if not alive:
+                for r in reqs:
+                    self._fail(self._record(r, t, None, None), f"slot {t + 1}: no UAV left in the swarm")
+                continue
+            # a request whose camera UAV is gone is captured by the living UAV with the lowest id
+            reqs = tuple(r if r.source in alive else dataclasses.replace(r, source=alive[0]) for r in reqs)
+            uavs = tuple(UavState(u, self.uav_kind(u), positions[u]) for u in alive)
             state = SwarmState(s, self.profile, t, uavs, tuple(self.workload.hot_cells), reqs)
-            plan = self.planner.plan(state)
-            cost = evaluate(state, plan)
-            if set(cost.requests) != {r.request_id for r in reqs}:
-                raise UserError(f"planner {self.planner.name} gave an unusable plan for slot {t}: "
-                                f"{'; '.join(cost.violations[:2])}")
-            labels = self.images.labels
+            plan, cost = self._plan(state, t)
             for r in reqs:
-                c = cost.requests[r.request_id]
-                self.records[r.request_id] = RequestRecord(
-                    id=r.request_id, slot=t, source=r.source, image=r.image,
-                    route=list(plan.routes[r.request_id]), positions=dict(plan.positions),
-                    predicted_s=c.predicted_s, isolated_s=c.isolated_s, predicted_bytes=c.shared_bytes,
-                    label=labels[r.image] if labels else None)
+                self._record(r, t, plan, cost.requests[r.request_id])
             refused = self._enter_slot(t, plan, reqs)
             self.slot_log.append((state, plan, dict(self.slot_ready)))
             runnable = []
@@ -53,7 +54,7 @@ class SlotLoop:
                 blocked = [u for u in dict.fromkeys([r.source, *rec.route]) if u in refused or u in self.lost]
                 if blocked:
                     u = blocked[0]
-                    self._fail(rec, refused.get(u, f"UAV {u} left the swarm"))
+                    self._fail(rec, refused.get(u, f"UAV {u} left the swarm before slot {t + 1}'s requests started"))
                 else:
                     runnable.append(r)
             one_at_a_time = getattr(self, "issue", "at_offset") == "on_completion"
@@ -62,15 +63,44 @@ class SlotLoop:
                 virtual_t = max(virtual_t, 0.0)
             else:
                 self._inject_real(runnable, t, one_at_a_time)
-            positions = dict(plan.positions)
+            positions.update(plan.positions)  # a lost UAV keeps its last cell, where it may rejoin
+
+    def _record(self, r, t: int, plan, c) -> RequestRecord:
+        labels = self.images.labels
+        rec = self.records[r.request_id] = RequestRecord(
+            id=r.request_id, slot=t, source=r.source, image=r.image,
+            route=list(plan.routes[r.request_id]) if plan else [], positions=dict(plan.positions) if plan else {},
+            predicted_s=c.predicted_s if c else 0.0, isolated_s=c.isolated_s if c else 0.0,
+            predicted_bytes=c.shared_bytes if c else 0, label=labels[r.image] if labels else None)
+        return rec
+
+    def _plan(self, state, t: int):
+        """The planner's plan for the slot; with UAVs missing, greedy's when the planner cannot."""
+        from planner.base import make_planner
+        from splitinfer.plan import evaluate
+
+        try:
+            plan = self.planner.plan(state)
+        except Exception as exc:
+            if len(state.uavs) == self.s.uavs:
+                raise
+            self.hooks.phase(f"slot {t + 1}: planner {self.planner.name} cannot plan {len(state.uavs)} of "
+                             f"{self.s.uavs} UAVs ({type(exc).__name__}); greedy plans this slot")
+            plan = make_planner("greedy", self.s).plan(state)
+        cost = evaluate(state, plan)
+        if set(cost.requests) != {r.request_id for r in state.requests}:
+            raise UserError(f"planner {self.planner.name} gave an unusable plan for slot {t + 1}: "
+                            f"{'; '.join(cost.violations[:2])}")
+        return plan, cost
 
     def _enter_slot(self, t: int, plan, reqs) -> dict[int, str]:
-        hold: dict[int, set[int]] = {u: set() for u in range(self.s.uavs)}
+        live = [u for u in range(self.s.uavs) if u not in self.lost]
+        hold: dict[int, set[int]] = {u: set() for u in live}
         for r in reqs:
             for j, u in enumerate(plan.routes[r.request_id], start=1):
                 hold[u].add(j)
+        self.current_slot, self.slot_positions, self.slot_holds = t, dict(plan.positions), hold
         self.slot_ready = {}
-        live = [u for u in range(self.s.uavs) if u not in self.lost]
         for u in live:
             self.swarm.send(u, encode_msg("slot", slot=t, positions={str(k): v for k, v in plan.positions.items()},
                                           hold=sorted(hold[u]), roster=self._roster()))
@@ -80,9 +110,9 @@ class SlotLoop:
         for u in live:
             ready = self.slot_ready.get(u)
             if ready is None:
-                refused[u] = f"UAV {u} did not confirm slot {t}"
+                refused[u] = f"UAV {u} did not confirm slot {t + 1}"
             elif not ready.get("ok"):
-                refused[u] = ready.get("reason", f"UAV {u} refused slot {t}")
+                refused[u] = ready.get("reason", f"UAV {u} refused slot {t + 1}")
             else:
                 self.hooks.worker(u, "ready", f"holds {ready.get('hold')}")
         for u, why in refused.items():

@@ -28,7 +28,7 @@ from splitinfer.errors import UserError
 from splitinfer.wire import WireError, check_msg, decode_msg, key_alive, key_coord, key_ctl, key_up, uav_from_key
 
 #: what workers may report to the coordinator
-FROM_WORKER = ("hello", "configured", "slot_ready", "rerouted", "result", "failed", "bye", "error")
+FROM_WORKER = ("hello", "configured", "slot_ready", "located", "result", "failed", "bye", "error")
 
 WORKER_ENV = {"MALLOC_MMAP_THRESHOLD_": "67108864", "MALLOC_TRIM_THRESHOLD_": "268435456"}
 #: the workers' log folder: a worker whose parent died removes it (nobody else is left to)
@@ -182,6 +182,11 @@ class Swarm:
         with open(log, "wb") as fh:
             self.procs[uav] = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
                                                env=env)
+
+    def pid(self, uav: int) -> int | None:
+        """The process id of the UAV's worker while it runs, else None."""
+        p = self.procs.get(uav)
+        return p.pid if p is not None and p.poll() is None else None
 
     def exited(self) -> dict[int, int]:
         return {u: p.returncode for u, p in self.procs.items() if p.poll() is not None}

@@ -1,0 +1,60 @@
+"""What a worker removes when the process that started it died without cleaning up (SIGKILL).
+
+The coordinator owns the workers' log folder and Zenoh's shared-memory segments of its session;
+killed, it cannot remove them, so the workers that notice it is gone do: the log folder (its
+path is in their environment) and every ``/dev/shm/*.zenoh`` segment that no living process
+maps any more (Zenoh maps a segment for as long as its session lives, so an unmapped one is
+garbage; young ones are left alone in case their creator has not mapped them yet).
+"""
+from __future__ import annotations
+
+import glob
+import os
+import shutil
+import time
+
+SHM_GLOB = "/dev/shm/*.zenoh"
+
+
+def mapped_files() -> set[str]:
+    """Paths mapped by any process this user can see."""
+    seen: set[str] = set()
+    for maps in glob.glob("/proc/[0-9]*/maps"):
+        try:
+            with open(maps) as fh:
+                for line in fh:
+                    if "/dev/shm/" in line:
+                        seen.add(line.split(None, 5)[-1].strip().removesuffix(" (deleted)"))
+        except OSError:
+            continue
+    return seen
+
+
+def remove_orphan_shm(min_age_s: float = 2.0) -> list[str]:
+    """Remove Zenoh segments nobody maps, older than ``min_age_s``; the paths removed."""
+    now = time.time()
+    candidates = []
+    for path in glob.glob(SHM_GLOB):
+        try:
+            if now - os.stat(path).st_mtime >= min_age_s:
+                candidates.append(path)
+        except OSError:
+            continue
+    if not candidates:
+        return []
+    mapped = mapped_files()
+    removed = []
+    for path in candidates:
+        if path not in mapped:
+            try:
+                os.unlink(path)
+                removed.append(path)
+            except OSError:
+                pass
+    return removed
+
+
+def remove_logdir(path: str | None) -> None:
+    """The launch's worker log folder (only a ``splitinfer-workers-*`` folder in the temp dir)."""
+    if path and os.path.basename(os.path.normpath(path)).startswith("splitinfer-workers-"):
+        shutil.rmtree(path, ignore_errors=True)
