@@ -32,9 +32,15 @@ def zenoh_password(secret: bytes) -> str:
 
 
 def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_memory: bool = True,
-                dictionary_file: str | None = None, password: str | None = None, lease_s: float | None = None):
+                dictionary_file: str | None = None, password: str | None = None, lease_s: float | None = None,
+                autoconnect: bool = True):
     """``shared_memory=False`` keeps every payload on the TCP link; otherwise Zenoh moves payloads
-    of 3 kB and more between processes of one host through /dev/shm, whatever the endpoint."""
+    of 3 kB and more between processes of one host through /dev/shm, whatever the endpoint.
+
+    Of two peers that learn of each other by gossip only the one with the greater id opens the
+    link, and the hub (``autoconnect=False``) opens none: with user/password authentication,
+    Zenoh 1.x rejects the second of two links opened at once in both directions
+    (``Close(INVALID)``, eclipse-zenoh/zenoh#2577), which left workers unable to reach a peer."""
     import zenoh
 
     conf = zenoh.Config()
@@ -42,6 +48,10 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "true")
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    conf.insert_json5("scouting/gossip/autoconnect_strategy",
+                      '{ peer: { to_router: "always", to_peer: "greater-zid" } }')
+    if not autoconnect:
+        conf.insert_json5("scouting/gossip/autoconnect", '{ peer: [] }')
     if not shared_memory:
         conf.insert_json5("transport/shared_memory/enabled", "false")
     if connect:
@@ -58,7 +68,7 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_
 
 
 def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (), secret: bytes | None = None,
-                 lease_s: float | None = LEASE_S, shared_memory: bool = True):
+                 lease_s: float | None = LEASE_S, shared_memory: bool = True, autoconnect: bool = True):
     """A peer session; with ``secret``, every link in and out is password-authenticated.
 
     Zenoh reads the accepted credentials from a file: it exists, readable by this user only,
@@ -67,14 +77,14 @@ def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (), secret
     import zenoh
 
     if secret is None:
-        return zenoh.open(peer_config(listen, connect, shared_memory, lease_s=lease_s))
+        return zenoh.open(peer_config(listen, connect, shared_memory, lease_s=lease_s, autoconnect=autoconnect))
     password = zenoh_password(secret)
     with tempfile.TemporaryDirectory(prefix="splitinfer-auth-") as tmp:
         path = os.path.join(tmp, "users")
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
         with contextlib.closing(os.fdopen(fd, "w")) as fh:
             fh.write(f"{ZENOH_USER}:{password}\n")
-        return zenoh.open(peer_config(listen, connect, shared_memory, path, password, lease_s))
+        return zenoh.open(peer_config(listen, connect, shared_memory, path, password, lease_s, autoconnect))
 
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:

@@ -130,8 +130,10 @@ def external_workers():
 EXTERNAL_SECRET = "external-workers-test-secret"
 
 
-def test_external_workers_join_and_over_budget_layers_are_refused(external_workers):
+def test_external_workers_join_and_the_planner_uses_the_budget_they_report(external_workers):
+    """UAV 1 reports 0.05 MiB for weights: no plan gives it more, so nothing is refused or fails."""
     from splitinfer.config import resolve_scenario
+    from splitinfer.costs import net_profile
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
     hub, procs = external_workers
@@ -140,15 +142,14 @@ def test_external_workers_join_and_over_budget_layers_are_refused(external_worke
     result = run_launch(LaunchConfig(scenario, external=True, listen=hub, swarm="t-ext", join_timeout_s=90.0,
                                      secret=EXTERNAL_SECRET.encode()))
     recs = result.records
-    assert len(recs) == 10 and all(r.status in ("completed", "failed") for r in recs)
-    through_1 = [r for r in recs if 1 in r.route]
-    assert through_1, "the seed should route some request through UAV 1"
-    for r in through_1:
-        assert r.status == "failed"
-        assert "UAV 1" in r.reason and "exceed its memory budget" in r.reason
-    rest = [r for r in recs if 1 not in r.route]
-    assert rest and all(r.status == "completed" and r.matches_reference for r in rest)
-    assert result.summary["failed"] == len(through_1)
+    assert len(recs) == 10 and all(r.status == "completed" and r.matches_reference for r in recs), \
+        [r.reason for r in recs if r.status != "completed"]
+    assert result.config["workers"]["1"]["memory_bytes"] == int(0.05 * (1 << 20))
+    layers = net_profile("lenet").layers
+    for slot in range(2):  # the device table says 512 MiB; the worker said 0.05 MiB, and that is used
+        on_1 = {j for r in recs if r.slot == slot for j, u in enumerate(r.route, start=1) if u == 1}
+        assert sum(layers[j - 1].weight_bytes for j in on_1) <= int(0.05 * (1 << 20))
+    assert any(r.route.count(0) == len(r.route) for r in recs)  # fc layers stay on UAV 0
     assert result.config["external_workers"] is True
     for p in procs:  # the coordinator told the external workers to stop
         assert p.wait(timeout=15) == 0

@@ -88,7 +88,7 @@ class Swarm:
         zenoh.init_log_from_env_or("error")  # Zenoh's own warnings only with RUST_LOG=warn
         try:
             self.session = open_session([self.listen], secret=self.secret, lease_s=self.lease_s,
-                                        shared_memory=self.shared_memory)
+                                        shared_memory=self.shared_memory, autoconnect=False)
         except zenoh.ZError as exc:
             raise UserError(f"cannot listen on {self.listen}: {_first_line(exc)}") from None
         s = self.session
