@@ -66,7 +66,7 @@ def test_frozen_worker_is_detected_within_the_lease_and_rejoins(kill_and_freeze)
 
 
 def test_joining_worker_is_used_from_the_slot_after_it_joined():
-    r = _run(["join:2@0"], requests=60, slots=30, slot_s=0.5)
+    r = _run(["join:2@0"], requests=40, slots=40, slot_s=1.0)  # a fresh worker takes 10-30 s to start here
     join = r.summary["faults"]["faults"][0]
     assert join["time_to_join_s"] is not None, "UAV 2 never joined"
     joined_slot = slot_at(r, join["detected_s"])

@@ -53,6 +53,7 @@ class LaunchConfig:
     worker_args: dict[int, tuple[str, ...]] = field(default_factory=dict)  # extra flags per UAV
     secret: bytes | None = field(default=None, repr=False)  # None: $SPLITINFER_SECRET, or made up here
     lease_s: float = 2.0  # a worker frozen this long is dropped from the roster
+    faults: list = field(default_factory=list)  # splitinfer.runtime.faults.Fault, from --fault
 
 
 @dataclass
