@@ -22,6 +22,7 @@ COMMANDS = {
     "plan": ("splitinfer.cli.plan_cmd", "evaluate planners on the cost model over seeded scenarios"),
     "train": ("splitinfer.cli.train_cmd", "train a PPO/A2C planner and save a run folder"),
     "bench": ("splitinfer.cli.bench_cmd", "planners head to head on the real runtime; --suite paper"),
+    "calibrate": ("splitinfer.cli.calibrate_cmd", "measure this host's compute and transport as a device kind"),
 }
 
 
