@@ -85,32 +85,42 @@ class Compute:
             return
         x = bytes_tensor(h.dtype, h.shape, job.data)
         e = self.kind.mults_per_s
-        start = max(job.ready_t, self._cpu_free)
-        deadline = t = start
+        clock = self.clock
+        begun = clock.now()  # when the host really got to it (emulated seconds)
+        start = clock.begin(max(job.ready_t, self._cpu_free))
+        # The job (this UAV's run of consecutive layers) is due sum c_j / e after it started, as
+        # in the model (the same expression as splitinfer.latency.stages); nothing observes the
+        # boundaries inside it, so it waits once, at its end.
+        deadline = start + sum(self.mults[j] for j in layers) / e
         overruns, overrun_s, real_total = 0, 0.0, 0.0
         with torch.inference_mode():
             for j in layers:
                 modeled = self.mults[j] / e
                 r0 = time.perf_counter()
                 x = self.units[j](x)
-                real = time.perf_counter() - r0
+                real = clock.host_s(time.perf_counter() - r0)
                 real_total += real
                 if real > modeled:  # the host is slower than the emulated device on this layer
                     overruns += 1
                     overrun_s += real - modeled
-                deadline += modeled
-        # The job (this UAV's run of consecutive layers) is due sum c_j / e after it started, as
-        # in the model; nothing observes the boundaries inside it, so it waits once, at its end.
-        t, late = self.clock.finish(deadline)
-        self.counters.late_layers += late
+        t, late = clock.finish(deadline)
+        self.counters.late_jobs += late
         self._cpu_free = t
+        # Host lag this job's start absorbed: the host began it after the emulated timeline did,
+        # and after its input really arrived (a late arrival is its transfer's lag, not this one's).
+        lag = 0.0
+        if clock.paced and not clock.virtual:
+            arrived = job.hops[-1].get("arrived", job.ready_t) if job.hops and job.hops[-1].get("k") == "tx" \
+                else job.ready_t
+            lag = max(0.0, begun - max(start, arrived))
         c = self.counters
         c.jobs += 1
         c.layers += len(layers)
         c.overruns += overruns
         c.overrun_s += overrun_s
         hops = job.hops + [{"k": "cpu", "uav": self.uav_id, "layers": layers, "start": start, "end": t,
-                            "real_s": real_total, "overruns": overruns}]
+                            "begun": begun, "lag_s": lag, "late": bool(late), "real_s": real_total,
+                            "overruns": overruns}]
         last = layers[-1]
         if last == len(route):
             self._decide(h, x, t, hops)
@@ -121,7 +131,7 @@ class Compute:
         out = FrameHeader(run=h.run, request=h.request, source=h.source, route=route, layer=last,
                           dtype=dtype, shape=shape, length=len(data), sender=self.uav_id,
                           dest=route[last], capture_t=h.capture_t)
-        self._radio.put(t, Transfer(out, data, t, hops))
+        self._enqueue(self._radio, t, Transfer(out, data, t, hops))
 
     def _decide(self, h: FrameHeader, logits, end_t: float, hops: list) -> None:
         decision_t = self.clock.now() if not self.clock.virtual else end_t

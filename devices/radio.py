@@ -13,7 +13,6 @@ queues, ``_tx_free``, ``rates``, ``held``, ``inbox``, ``run``, ``clock``, ``coun
 """
 from __future__ import annotations
 
-import time
 import traceback
 
 from devices.queues import Job, Transfer
@@ -59,15 +58,20 @@ class Radio:
         self.counters.frames_received += 1
         last = asm.header
         self._note(last.request, last.layer)
-        ready = self.clock.arrival(last.ready_t)
+        clock = self.clock
+        ready = clock.arrival(last.ready_t)
         hops = [dict(h) for h in last.hops]
         if hops and hops[-1].get("k") == "tx":
-            hops[-1]["bytes_received"] = asm.received
-            if not self.clock.virtual:
-                hops[-1]["arrived"] = time.time()  # real: when the last byte was here
+            hop = hops[-1]
+            hop["bytes_received"] = asm.received
+            if not clock.virtual:
+                hop["arrived"] = arrived = clock.now()  # real: when the last byte was here
+                # how late the bytes really arrived against the emulated radio: the timeline
+                # absorbs it (the frame is ready at its modeled end), the record counts it
+                hop["lag_s"] = max(0.0, arrived - hop["end"]) if clock.paced else 0.0
         self.transport.send_ctl(last.sender, encode_msg("ack", run=last.run, request=last.request,
                                                         layer=last.layer, uav=self.uav_id))
-        self._cpu.put(ready, Job(last, asm.buffer, last.layer + 1, ready, hops))
+        self._enqueue(self._cpu, ready, Job(last, asm.buffer, last.layer + 1, ready, hops))
 
     def _reject(self, reason: str, detail: str = "") -> None:
         self.counters.rejected_frames += 1
@@ -101,7 +105,8 @@ class Radio:
             raise WireError(f"no link from UAV {self.uav_id} to UAV {dest} this slot")
         rate = self.rates[dest]
         total = len(tr.data)
-        start = max(tr.ready_t, self._tx_free)
+        clock = self.clock
+        start = clock.begin(max(tr.ready_t, self._tx_free))
         end = start + transfer_s(total, rate)
         chunk = int(min(MAX_CHUNK, max(MIN_CHUNK, rate / 8 * CHUNK_AIRTIME_S)))
         bounds = chunk_bounds(total, chunk)
@@ -111,14 +116,16 @@ class Radio:
         sent = 0
         for n, (a, b) in enumerate(bounds):
             # byte b can have crossed the emulated radio no earlier than start + 8 b / rho
-            self.clock.wait_until(start + 8.0 * b / rate)
+            clock.wait_until(start + 8.0 * b / rate)
             if n == len(bounds) - 1:
                 # The emulated radio's timeline is the reference: bytes are released on it, and a
                 # radio that fell behind it (the host did not schedule this thread in time) catches
                 # up and is counted late, so host jitter is not added to the link. The record says
                 # when the last byte really left, so a catch-up is visible, never hidden.
-                left = self.clock.now()
-                late = (not self.clock.virtual) and left > end + LATE_TOLERANCE_S
+                left = clock.now()
+                if not clock.paced:  # native: the transfer ends when the host has sent it
+                    end = left
+                late = clock.paced and not clock.virtual and left > end + LATE_TOLERANCE_S
                 self.counters.late_transfers += late
                 hop = {"k": "tx", "from": self.uav_id, "to": dest, "layer": h.layer, "bytes_sent": sent + (b - a),
                        "rho_bps": rate, "start": start, "end": end, "left": left, "late": bool(late)}

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Protocol
 
 from devices.compute import Compute
+from devices.memory import process_memory, tensor_bytes_held
 from devices.queues import Job, ReadyQueue, Transfer
 from devices.radio import Radio
 from splitinfer.channel import Channel, Grid, rate_table_bps
@@ -45,7 +46,7 @@ class Counters:
     layers: int = 0
     overruns: int = 0
     overrun_s: float = 0.0
-    late_layers: int = 0
+    late_jobs: int = 0
     late_transfers: int = 0
     bytes_sent: int = 0
     bytes_received: int = 0
@@ -86,6 +87,8 @@ class Uav(Compute, Radio):
         self._cpu_free = 0.0
         self._tx_free = 0.0
         self._threads: list[threading.Thread] = []
+        self._parked: dict[int, tuple[ReadyQueue, float, Any]] = {}  # virtual clock: request -> its next stage
+        self._parked_lock = threading.Lock()
         self.clock = None
         self.stopped = threading.Event()
 
@@ -125,6 +128,14 @@ class Uav(Compute, Radio):
             self.transport.send_up(encode_msg("located", uav=self.uav_id, has=has))
         elif kind == "reroute":
             self.reroute(int(msg["request"]), tuple(int(u) for u in msg["route"]))
+        elif kind == "ping":  # the coordinator measures the host's per-hop overhead
+            self.transport.send_up(encode_msg("pong", uav=self.uav_id, n=msg.get("n")))
+        elif kind == "dilation":  # chosen at start-up (--time-dilation auto), before the first slot
+            from devices.clock import make_clock
+
+            self.clock = make_clock(self.clock_name, float(msg["dilation"]))
+        elif kind == "go":  # virtual clock: the coordinator releases the swarm's next stage
+            self._release(int(msg["request"]))
         else:
             raise WireError(f"unknown control message {kind!r}")
 
@@ -137,6 +148,8 @@ class Uav(Compute, Radio):
         # a configure is also the reset between sessions: nothing of an earlier run survives it
         self.run = msg["run"]
         self._cpu.clear()
+        with self._parked_lock:
+            self._parked.clear()
         self._radio.clear()
         with self._held_lock:
             self.held.clear()
@@ -153,7 +166,7 @@ class Uav(Compute, Radio):
         self.clock_name = msg["clock"]
         from devices.clock import make_clock
 
-        self.clock = make_clock(self.clock_name)
+        self.clock = make_clock(self.clock_name, float(msg.get("dilation", 1.0)))
         self.channel: Channel = ChannelConfig(**msg["channel"]).channel()
         self.grid: Grid = GridConfig(**msg["grid"]).grid()
         weights = msg["weights"]
@@ -204,11 +217,22 @@ class Uav(Compute, Radio):
         for j in hold:
             if j not in self.units:
                 fresh[j] = build_unit(self.specs[j], self.net, self.seed, self.state, getattr(self, "state_source", ""))
+        # what the process really holds, beside the cost model's m_j: the same refusal applies
+        real = tensor_bytes_held([*self.units.values(), *fresh.values()])
+        reply.update(real_weight_bytes=real, budget_bytes=self.memory_bytes)
+        if real > self.memory_bytes:
+            self.units = {}
+            del fresh
+            reason = (f"UAV {self.uav_id} ({self.kind.name}) refuses layers {hold}: the weight tensors it "
+                      f"would hold take {real:,} bytes, over its memory budget of {self.memory_bytes:,} bytes")
+            self.log(reason)
+            self.transport.send_up(encode_msg("slot_ready", ok=False, reason=reason, **reply, **process_memory()))
+            return
         self._warm_up(fresh)
         self.units.update(fresh)
         self._cpu_free = self._tx_free = 0.0
         self.transport.send_up(encode_msg("slot_ready", ok=True, load_s=time.perf_counter() - t0, fresh=sorted(fresh),
-                                          **reply))
+                                          **reply, **process_memory()))
 
     def capture(self, msg: dict, image: bytes | None) -> None:
         """The camera: this UAV takes the image, and the request starts here."""
@@ -226,9 +250,34 @@ class Uav(Compute, Radio):
         header.check()
         self._note(header.request, 0)
         if route[0] == self.uav_id:
-            self._cpu.put(capture_t, Job(header, image, 1, capture_t, []))
+            self._enqueue(self._cpu, capture_t, Job(header, image, 1, capture_t, []))
         else:
-            self._radio.put(capture_t, Transfer(header, image, capture_t, []))
+            self._enqueue(self._radio, capture_t, Transfer(header, image, capture_t, []))
+
+    def _enqueue(self, q: ReadyQueue, ready_t: float, item: Job | Transfer) -> None:
+        """A request's next stage, ready at ``ready_t``: queued here at once, or, under the
+        virtual clock, parked until the coordinator releases it.
+
+        Nothing is slept under the virtual clock, so a worker cannot tell whether a stage with an
+        earlier modeled time is still on its way from another UAV; the coordinator, which hears
+        of every ready stage, releases them one at a time in the swarm's order of readiness
+        (ties: capture order), the order :func:`splitinfer.latency.simulate` serves in."""
+        if not self.clock.virtual:
+            q.put(ready_t, item)
+            return
+        rid = item.header.request
+        with self._parked_lock:
+            self._parked[rid] = (q, ready_t, item)
+        self.transport.send_up(encode_msg("ready", run=item.header.run, request=rid, uav=self.uav_id,
+                                          ready_t=ready_t))
+
+    def _release(self, request: int) -> None:
+        with self._parked_lock:
+            parked = self._parked.pop(request, None)
+        if parked is None:
+            raise WireError(f"UAV {self.uav_id} holds no stage of request {request}")
+        q, ready_t, item = parked
+        q.put(ready_t, item)
 
     def route_of(self, h: FrameHeader) -> tuple[int, ...]:
         return self.reroutes.get(h.request, h.route)

@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass, field
 
 from splitinfer.auth import COORD, Rejected, Rejections, Signer, Verifier
-from splitinfer.config import DEVICE_KINDS
+from splitinfer.config.kinds import resolve_kind
 from splitinfer.wire import (WireError, check_msg, decode_msg, encode_msg, key_alive, key_coord, key_ctl,
                              key_data, run_from_key)
 
@@ -55,7 +55,7 @@ def _log(conf: WorkerConfig):
     return log
 
 
-def _main(conf: WorkerConfig) -> int:
+def _main(conf: WorkerConfig, transport_cls=None) -> int:
     import torch
     import zenoh
 
@@ -66,7 +66,7 @@ def _main(conf: WorkerConfig) -> int:
     torch.set_num_threads(1)
     zenoh.init_log_from_env_or("error")  # Zenoh's own warnings only with RUST_LOG=warn; ours are one line each
     log = _log(conf)
-    kind = DEVICE_KINDS[conf.device]
+    kind = resolve_kind(conf.device)
     stop = threading.Event()
     why: list[str] = []
 
@@ -92,7 +92,7 @@ def _main(conf: WorkerConfig) -> int:
     first_slot: list[float] = []
 
     with open_session(conf.listen, conf.connect, conf.secret, conf.lease_s, conf.shared_memory) as session:
-        transport = ZenohTransport(session, conf.swarm, conf.uav_id, signer)
+        transport = (transport_cls or ZenohTransport)(session, conf.swarm, conf.uav_id, signer)
         uav = Uav(conf.uav_id, kind, transport, conf.memory_bytes, log)
         uav.rejections = rejections
         ctl_sub = session.declare_subscriber(key_ctl(conf.swarm, conf.uav_id), zenoh.handlers.FifoChannel(CTL_FIFO))
@@ -262,9 +262,11 @@ def _main(conf: WorkerConfig) -> int:
     return 0
 
 
-def main(conf: WorkerConfig) -> int:
+def main(conf: WorkerConfig, transport_cls=None) -> int:
+    """Serve until told to stop; ``transport_cls`` (default :class:`devices.transport.ZenohTransport`)
+    is what the UAV sends through."""
     try:
-        return _main(conf)
+        return _main(conf, transport_cls)
     finally:
         if conf.parent_pid is not None and os.getppid() != conf.parent_pid:
             from devices.cleanup import remove_logdir, remove_orphan_shm

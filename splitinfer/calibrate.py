@@ -210,12 +210,13 @@ def kind_toml(name: str, mults_per_s: float, memory_bytes: int, layers: list[Lay
     """The device kind as TOML; the calibration data rides along as comments."""
     import platform
 
+    from splitinfer.config import DeviceKind
+    from splitinfer.config.kinds import kind_table
+
     lines = [f"# splitinfer calibrate on {platform.node()} ({platform.machine()}, {os.cpu_count()} cores), "
              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
              f"# nets: {', '.join(sorted({l.net for l in layers}))}; e_i = sum c_j / sum measured time",
-             f"[device_kinds.{name}]",
-             f"mults_per_s = {mults_per_s:.6g}",
-             f"memory_bytes = {int(memory_bytes)}"]
+             kind_table(DeviceKind(name, mults_per_s, int(memory_bytes))).rstrip("\n")]
     if transport is not None:
         lines += [f"# transport to {transport.peer}: {transport.throughput_bps / 1e6:.1f} Mbit/s, "
                   f"{transport.latency_s * 1e6:.0f} us per message (p95 {transport.latency_p95_s * 1e6:.0f} us)"]

@@ -78,9 +78,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"splitinfer launch: planner {planner} "
               + ("(a bundled policy fits this scenario)" if planner == "ppo" else
                  "(no bundled ppo policy fits this scenario; pass --planner to choose)"), file=sys.stderr)
+    from splitinfer.cli.options import time_dilation_arg
+
     conf = LaunchConfig(scenario, planner=planner, policy=args.policy, images_dir=args.images, external=args.external,
                         listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
-                        slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults)
+                        slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults,
+                        backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation))
     progress = RichProgress(scenario.uavs, scenario.requests, [k.name for k in scenario.device_kinds()])
 
     def on_term(*_):
@@ -133,7 +136,9 @@ def print_summary(result) -> None:
         ["logits equal to the unsplit model", f"{s['matches_reference']}/{s['completed']}"],
         ["accuracy (labelled images)", "-" if s["accuracy"] is None else f"{s['accuracy']:.1%}"],
         ["compute overruns (host slower than device)", f"{s['overruns']} layers, {s['overrun_s'] * 1e3:.1f} ms in all"],
-        ["late jobs / late transfers", f"{s['late_layers']} / {s['late_transfers']}"],
+        ["late jobs / late transfers", f"{s['late_jobs']} / {s['late_transfers']}"],
+        *lag_rows(s),
+        *memory_rows(s),
         ["wall time (start-up)", f"{s['wall_s']:.1f} s ({s['startup_s']:.1f} s)"],
     ]
     for reason, n in s["failure_reasons"].items():
@@ -153,6 +158,40 @@ def print_summary(result) -> None:
                      f"{rec.get('rerouted', 0)} / {rec.get('resumed', 0)} / {rec.get('restarted', 0)}"])
     if s.get("rejected"):
         rows.append(["samples rejected", ", ".join(f"{k} {v}" for k, v in s["rejected"].items())])
+    if s.get("dilation_why"):
+        rows.append(["time dilation", s["dilation_why"]])
     title = (f"splitinfer launch: {sc['net']}, {sc['uavs']} UAVs, {sc['grid']['rows']}x{sc['grid']['cols']} grid, "
              f"planner {s['planner']}, preset {sc['preset']}, clock {sc['clock']} (figures {label}); {s['images']}")
     print_table(title, ["", "value"], rows)
+    for w in s.get("warnings", []):
+        print(w)
+
+
+def lag_rows(s: dict) -> list[list[str]]:
+    """What the emulated timeline absorbed, and the coordinator's own stopwatch."""
+    lag = s.get("absorbed_lag") or {}
+    if not lag.get("hops") or s["clock"] in ("modeled", "native"):
+        rows = []
+    else:
+        def us(v):
+            return "-" if v is None else f"{v * 1e3:.3f} ms"
+
+        rows = [["absorbed host lag per hop p50 / p95 / max",
+                 f"{us(lag['hop_p50_s'])} / {us(lag['hop_p95_s'])} / {us(lag['hop_max_s'])}"],
+                ["absorbed host lag per request p50 / p95",
+                 f"{us(lag['request_p50_s'])} / {us(lag['request_p95_s'])} ({lag['share']:.2%} of the time)"]]
+    if s.get("e2e_ratio_p50") is not None:
+        rows.append(["e2e (coordinator's stopwatch)/predicted p50 / p95",
+                     f"{s['e2e_ratio_p50']:.3f} / {s['e2e_ratio_p95']:.3f}"])
+    return rows
+
+
+def memory_rows(s: dict) -> list[list[str]]:
+    from splitinfer.report import human_bytes
+
+    def b(v):
+        return "-" if v is None else human_bytes(v)
+
+    return [[f"UAV {u} memory: m_j sum / real weights / PSS (RSS) / budget",
+             f"{b(m.get('weight_bytes'))} / {b(m.get('real_weight_bytes'))} / {b(m.get('pss_bytes'))} "
+             f"({b(m.get('rss_bytes'))}) / {b(m.get('budget_bytes'))}"] for u, m in s.get("memory", {}).items()]

@@ -55,6 +55,22 @@ def add_scenario_options(parser: argparse.ArgumentParser) -> None:
                    help="override any setting, e.g. --set channel.bandwidth_hz=5e6 (repeatable)")
 
 
+def _kind_files(o: dict[str, Any]) -> dict[str, Any]:
+    """``--devices laptop.toml,rpi-560``: the files' device kinds, and their names in the mix."""
+    from splitinfer.config.kinds import PREFIX, read_kinds
+
+    names, extra = [], {}
+    for item in (i.strip() for i in o["devices"].split(",")):
+        if item.endswith(".toml"):
+            for kind in read_kinds(item).values():
+                names.append(kind.name)
+                extra[f"{PREFIX}{kind.name}.mults_per_s"] = kind.mults_per_s
+                extra[f"{PREFIX}{kind.name}.memory_bytes"] = kind.memory_bytes
+        elif item:
+            names.append(item)
+    return {**extra, "devices": ",".join(names)}
+
+
 def _grid_overrides(text: str) -> dict[str, Any]:
     rows, sep, cols = text.lower().partition("x")
     if not sep or not rows.isdigit() or not cols.isdigit():
@@ -75,6 +91,8 @@ def scenario_from_args(args: argparse.Namespace):
     for attr, key in simple.items():
         if getattr(args, attr, None) is not None:
             o[key] = getattr(args, attr)
+    if isinstance(o.get("devices"), str):
+        o.update(_kind_files(o))
     if getattr(args, "grid", None):
         o.update(_grid_overrides(args.grid))
     hot = getattr(args, "hot_cells", None)
@@ -136,3 +154,22 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                    help="trained policy for --planner ppo/a2c (default: the bundled one for the scenario)")
     g.add_argument("--images", metavar="DIR", help="capture these pictures (PNG/JPEG/BMP) instead of the built-in set")
     g.add_argument("--out", metavar="FILE", help="write config, every request's record and the summary as JSON")
+    g.add_argument("--time-dilation", default="auto", metavar="auto|F",
+                   help="run every modeled duration F times slower and divide measured ones by F (default "
+                        "auto: the smallest F keeping the host's per-hop overhead under 2%% of the shortest stage)")
+    g.add_argument("--backend", choices=("emulated", "native"), default="emulated",
+                   help="emulated: compute throttled to e_i, radio paced at rho; native: neither, "
+                        "the host's own speed (the runtime's cost on one host, the real latency on boards)")
+
+
+def time_dilation_arg(text: str) -> float | str:
+    """``auto`` or a factor >= 1; a one-line error otherwise."""
+    if text == "auto":
+        return text
+    try:
+        f = float(text)
+    except ValueError:
+        f = float("nan")
+    if not (1 <= f < 1e6):
+        raise UserError(f"--time-dilation takes auto or a factor >= 1, got {text!r}")
+    return f

@@ -11,6 +11,7 @@ from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
+from splitinfer.config.kinds import PREFIX, kinds_from_table
 from splitinfer.config.scenario import NET_SLOT_S, Scenario
 from splitinfer.errors import UserError
 
@@ -125,7 +126,15 @@ def resolve_scenario(preset: str = "default", toml_path: str | Path | None = Non
     merged["preset"] = preset
     if "slot_s" not in merged:  # the slot length follows the net unless set explicitly
         merged["slot_s"] = NET_SLOT_S.get(str(merged.get("net", (base or Scenario()).net)), 1.0)
-    return apply_overrides(base or Scenario(), merged)
+    base = base or Scenario()
+    kinds = kinds_from_table(merged, str(toml_path or "--devices"))
+    if kinds:  # device kinds from TOML (splitinfer calibrate); a file of kinds alone runs on them
+        for key in [k for k in merged if k.startswith(PREFIX)]:
+            del merged[key]
+        merged.setdefault("devices", ",".join(kinds))
+        base = dataclasses.replace(base, custom_kinds=tuple({**{k.name: k for k in base.custom_kinds},
+                                                             **kinds}.values()))
+    return apply_overrides(base, merged)
 
 
 def parse_set_args(items: list[str]) -> dict[str, str]:

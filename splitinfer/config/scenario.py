@@ -88,6 +88,7 @@ class Scenario:
     mobility_cells: int = 0  # most cells a UAV may move per slot; 0 = unlimited
     weights: str | None = None  # state-dict file; None = bundled (LeNet) or seeded
     preset: str = "default"
+    custom_kinds: tuple[DeviceKind, ...] = ()  # kinds from TOML (splitinfer calibrate), beside DEVICE_KINDS
 
     def __post_init__(self) -> None:
         from splitinfer.config.validation import validate
@@ -96,8 +97,12 @@ class Scenario:
             object.__setattr__(self, "slot_s", NET_SLOT_S.get(self.net, 1.0))
         validate(self)
 
+    def known_kinds(self) -> dict[str, DeviceKind]:
+        return {**DEVICE_KINDS, **{k.name: k for k in self.custom_kinds}}
+
     def device_kinds(self) -> list[DeviceKind]:
-        return [DEVICE_KINDS[self.devices[i % len(self.devices)]] for i in range(self.uavs)]
+        known = self.known_kinds()
+        return [known[self.devices[i % len(self.devices)]] for i in range(self.uavs)]
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)

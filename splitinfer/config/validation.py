@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from splitinfer.config.scenario import DEVICE_KINDS, Scenario
+from splitinfer.config.scenario import Scenario
 from splitinfer.errors import UserError
 
 
@@ -19,10 +19,11 @@ def validate(s: Scenario) -> Scenario:
         raise UserError(f"unknown net {s.net!r}; choose one of {', '.join(NET_NAMES)}")
     if s.uavs < 1:
         raise UserError(f"--uavs must be at least 1, got {s.uavs}")
-    unknown = [d for d in s.devices if d not in DEVICE_KINDS]
+    known = s.known_kinds()
+    unknown = [d for d in s.devices if d not in known]
     if unknown or not s.devices:
         raise UserError(f"unknown device kind {unknown[0] if unknown else ''!r}; "
-                        f"choose from {', '.join(DEVICE_KINDS)}")
+                        f"choose from {', '.join(known)} or give a kind file (splitinfer calibrate)")
     if s.grid.rows < 1 or s.grid.cols < 1 or not (s.grid.cell_m > 0 and math.isfinite(s.grid.cell_m)):
         raise UserError("the grid needs at least one row and column and a positive, finite cell size")
     if s.uavs > s.grid.rows * s.grid.cols:

@@ -27,6 +27,7 @@ from splitinfer.config import Scenario
 from splitinfer.errors import UserError
 from splitinfer.runtime.failures import Failures
 from splitinfer.runtime.faults import FaultPlan
+from splitinfer.runtime.dilation import AutoDilation
 from splitinfer.runtime.handlers import Handlers
 from splitinfer.runtime.handshake import Handshake
 from splitinfer.runtime.hooks import Hooks
@@ -54,6 +55,8 @@ class LaunchConfig:
     secret: bytes | None = field(default=None, repr=False)  # None: $SPLITINFER_SECRET, or made up here
     lease_s: float = 2.0  # a worker frozen this long is dropped from the roster
     faults: list = field(default_factory=list)  # splitinfer.runtime.faults.Fault, from --fault
+    backend: str = "emulated"  # "emulated": throttled compute, paced radio; "native": neither
+    time_dilation: float | str = "auto"  # F >= 1, or "auto" (see splitinfer.runtime.dilation)
 
 
 @dataclass
@@ -68,7 +71,7 @@ class RunResult:
         return {"config": self.config, "requests": [r.to_json() for r in self.records], "summary": self.summary}
 
 
-class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures):
+class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilation):
     """The glue of the handshake, slot loop, injectors, handlers and failure handling.
 
     A launch is :meth:`run`: :meth:`open` the swarm, one :meth:`session`, :meth:`close`. A
@@ -98,6 +101,9 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures):
         self.faults = FaultPlan(conf.faults)
         self.slot_starts: list[float] = []
         self._init_failures()
+        self.dilation = 1.0  # set by _check_backend / the start-up probe (--time-dilation auto)
+        self.dilation_why = ""
+        self.pongs: list[tuple[int, int, float]] = []
         self._new_session()
 
     def _new_session(self) -> None:
@@ -109,6 +115,8 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures):
         self.configured: dict[int, dict] = {}
         self.slot_ready: dict[int, dict] = {}
         self.slot_log: list[tuple] = []  # per slot: (SwarmState, SlotPlan, {uav: slot_ready reply})
+        self.memory: dict[int, dict] = {}  # per UAV, the most any slot accounted / really held
+        self.ready_stage: dict[int, tuple[float, int]] = {}  # virtual clock: request -> (ready_t, uav)
 
     # --- the swarm -----------------------------------------------------------------------------
 
@@ -119,6 +127,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures):
 
         s, conf = self.s, self.conf
         t0 = time.monotonic()
+        self._check_backend()
         self.kinds = s.device_kinds()
         self._weights_msg()  # a missing weights file fails before anything starts
         self.listen = conf.listen or f"tcp/127.0.0.1:{free_tcp_port()}"
@@ -216,8 +225,11 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures):
         records = [self.records[k] for k in sorted(self.records)]
         for r in records:
             r.overruns = sum(h.get("overruns", 0) for h in r.hops if h.get("k") == "cpu")
-        clock_label = "modeled" if s.clock == "virtual" else "measured"
-        summary = summarize(records, clock_label, worker_stats, wall_s, self.startup_s or 0.0)
+        clock_label = self.figures_label()
+        summary = summarize(records, clock_label, worker_stats, wall_s, self.startup_s or 0.0, self.dilation)
+        summary["backend"] = self.conf.backend
+        summary["memory"] = {str(u): m for u, m in sorted(self.memory.items())}
+        summary["dilation_why"] = self.dilation_why
         summary["run_s"] = run_s
         summary["images"] = self.images.source
         summary["planner"] = planner_name
@@ -228,7 +240,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures):
         config = {"scenario": s.to_json(), "planner": planner_name, "run_id": self.run_id,
                   "images": self.images.source, "hub": self.listen, "external_workers": self.conf.external,
                   "hot_cells": list(self.workload.hot_cells), "clock": s.clock, "figures": clock_label,
-                  "workers": self.worker_facts()}
+                  "backend": self.conf.backend, "dilation": self.dilation, "workers": self.worker_facts()}
         slots = [(state, plan) for state, plan, _ in self.slot_log]
         ready = [{str(u): {k: m.get(k) for k in ("hold", "fresh", "ok")} for u, m in sorted(r.items())}
                  for _, _, r in self.slot_log]
@@ -263,6 +275,43 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures):
         result = self._run_result(conf.planner, run_s, 0.0, self.stats)
         result.summary["wall_s"] = time.monotonic() - t0
         return result
+
+
+    # --- backend and clock ---------------------------------------------------------------------
+
+    def _check_backend(self) -> None:
+        conf, s = self.conf, self.s
+        if conf.backend not in ("emulated", "native"):
+            raise UserError(f"--backend must be emulated or native, got {conf.backend!r}")
+        f = conf.time_dilation
+        if f != "auto" and not (isinstance(f, (int, float)) and 1 <= f < 1e6):
+            raise UserError(f"--time-dilation must be auto or a factor >= 1, got {f!r}")
+        if conf.backend == "native" and s.clock == "virtual":
+            raise UserError("--backend native runs on the wall clock; it cannot use the virtual clock")
+        if s.clock == "virtual" or conf.backend == "native" or f == "auto":
+            self.dilation = 1.0  # auto: chosen once the slots are planned and the workers measured
+        else:
+            self.dilation = float(f)
+            self.dilation_why = f"time dilation F = {self.dilation:g} (asked for)"
+
+    def _device_arg(self, kind) -> str:
+        """A spawned worker's ``--device``: a built-in kind's name, or a file holding the kind."""
+        from splitinfer.config import DEVICE_KINDS
+        from splitinfer.config.kinds import kind_table
+
+        if kind.name in DEVICE_KINDS:
+            return kind.name
+        return str(self.swarm.private_file(f"{kind.name}.toml", kind_table(kind)))
+
+    def worker_clock(self) -> str:
+        return "native" if self.conf.backend == "native" else self.s.clock
+
+    def figures_label(self) -> str:
+        if self.s.clock == "virtual":
+            return "modeled"
+        if self.conf.backend == "native":
+            return "native"
+        return "measured" if self.dilation == 1.0 else f"measured at {self.dilation:g}x dilation"
 
 
 def _local_endpoint(listen: str) -> str:

@@ -74,6 +74,12 @@ class Handlers:
         elif kind == "bye":
             self.stats[ev.uav] = msg.get("stats", {})
             self.hooks.worker(ev.uav, "stopped")
+        elif kind == "ready":  # virtual clock: a request's next stage is ready on that UAV
+            rec = self.records.get(msg["request"])
+            if rec is not None and rec.status == "pending":
+                self.ready_stage[rec.id] = (float(msg["ready_t"]), ev.uav)
+        elif kind == "pong":
+            self.pongs.append((ev.uav, msg.get("n"), time.monotonic()))
         elif kind == "error":
             self.hooks.phase(f"UAV {ev.uav}: {msg.get('reason')}")
 
@@ -112,7 +118,9 @@ class Handlers:
         rec.status = "completed"
         rec.measured_s = float(msg["decision_t"]) - float(msg["capture_t"])
         sent_at = self.injected_at.get(rec.id)
-        rec.e2e_s = (time.monotonic() - sent_at) if sent_at is not None and self.s.clock != "virtual" else None
+        # the coordinator's own stopwatch, capture command sent to decision received (emulated seconds)
+        rec.e2e_s = ((time.monotonic() - sent_at) / self.dilation
+                     if sent_at is not None and self.s.clock != "virtual" else None)
         rec.hops = list(msg.get("hops", []))
         txs = [h for h in rec.hops if h.get("k") == "tx"]
         rec.bytes_sent = [int(h.get("bytes_sent", 0)) for h in txs]

@@ -80,7 +80,8 @@ class Handshake:
 
         s, specs = self.s, self._specs
         return encode_msg(
-            "configure", run=self.run_id, net=s.net, seed=s.seed, weights=self._weights_msg(), clock=s.clock,
+            "configure", run=self.run_id, net=s.net, seed=s.seed, weights=self._weights_msg(),
+            clock=self.worker_clock(), dilation=self.dilation,
             specs=[sp.to_json() for sp in specs], mults={str(l.index): l.mults for l in self.profile.layers},
             weight_bytes={str(l.index): l.weight_bytes for l in self.profile.layers},
             in_shapes={str(l.index): list(self.profile.input_shape if l.index == 1 else

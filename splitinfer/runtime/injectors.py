@@ -2,8 +2,8 @@
 
 Real clock: each request is captured at its arrival offset after the slot starts (in the FIFO
 order), and the slot ends when every request completed or failed, or at the slot timeout.
-Virtual clock: requests are injected one after another in capture order and carry modeled
-capture times; the next waits for the previous to end.
+Virtual clock: requests carry modeled capture times, and the coordinator releases the swarm's
+stages one at a time in order of readiness (see :meth:`Injectors._inject_virtual`).
 One at a time (LoadGen's SingleStream, ``one_at_a_time``): offsets are ignored; each request is
 captured as soon as the previous one has ended (on the virtual clock: at its modeled end).
 Every record keeps when it was issued, in seconds after its slot started (``issued_s``).
@@ -14,14 +14,17 @@ from __future__ import annotations
 
 import time
 
+from splitinfer.wire import encode_msg
+
 
 class Injectors:
     """The real-clock and the virtual-clock injector."""
 
     def _inject_real(self, reqs, t: int, one_at_a_time: bool = False) -> None:
         ordered = sorted(reqs, key=lambda r: (r.offset_s, r.request_id))
+        f = self.dilation  # arrivals stretch with every other modeled duration
         longest = max((self.records[r.request_id].predicted_s for r in ordered), default=0.0)
-        limit = self.conf.slot_timeout_s or (10.0 + 3.0 * longest)
+        limit = self.conf.slot_timeout_s or (10.0 + 3.0 * longest * f)
         start = time.monotonic()
         for r in ordered:
             rec = self.records[r.request_id]
@@ -29,11 +32,11 @@ class Injectors:
                 self._pump_until(lambda: all(self.records[q.request_id].status != "pending" for q in ordered
                                              if q.request_id in self.injected_at), time.monotonic() + limit)
             else:
-                target = start + r.offset_s
+                target = start + r.offset_s * f
                 while (left := target - time.monotonic()) > 0:
                     self._pump(left)
             if rec.status == "pending":
-                rec.issued_s = time.monotonic() - start
+                rec.issued_s = (time.monotonic() - start) / f
                 self._capture(rec)
         ids = [r.request_id for r in ordered]
         deadline = time.monotonic() + limit
@@ -42,23 +45,49 @@ class Injectors:
             if self.records[i].status == "pending":
                 self._fail(self.records[i], f"timeout: no decision within {limit:.1f} s after the slot's last capture")
 
-    def _inject_virtual(self, reqs, slot_start: float, one_at_a_time: bool = False) -> float:
-        """Modeled time: each request captured at slot start + offset (or at the previous one's
-        end, one at a time), one after another."""
-        end = slot_start + self.s.slot_s
-        last_end = slot_start
-        for r in sorted(reqs, key=lambda r: (r.offset_s, r.request_id)):
+    def _inject_virtual(self, reqs, one_at_a_time: bool = False) -> None:
+        """Modeled time, one stage at a time in the swarm's order of readiness.
+
+        Every request is captured at its offset (modeled seconds from the slot's start; every
+        worker's resources are free at 0 when a slot begins), or one at a time at the previous
+        one's modeled end. Each worker parks a request's next stage and says when it is ready;
+        once every unfinished request has said so, the earliest (ties: capture order) is released,
+        runs, and announces the next. That is the order :func:`splitinfer.latency.simulate` serves
+        in, so modeled figures are the model's.
+        """
+        ordered = [r for r in sorted(reqs, key=lambda r: (r.offset_s, r.request_id))
+                   if self.records[r.request_id].status == "pending"]
+        if not one_at_a_time:
+            for r in ordered:
+                self._capture_virtual(self.records[r.request_id], r.offset_s)
+            self._release_in_order([r.request_id for r in ordered])
+            return
+        last_end = 0.0
+        for r in ordered:
             rec = self.records[r.request_id]
-            if rec.status != "pending":
-                continue
-            capture_t = last_end if one_at_a_time else slot_start + r.offset_s
-            rec.issued_s = capture_t - slot_start
-            self._capture(rec, capture_t=capture_t)
-            limit = self.conf.slot_timeout_s or 60.0
-            self._pump_until(lambda: rec.status != "pending", time.monotonic() + limit)
-            if rec.status == "pending":
-                self._fail(rec, f"timeout: no decision within {limit:.0f} s (virtual clock)")
-            elif rec.status == "completed":
-                last_end = capture_t + rec.measured_s
-                end = max(end, last_end)
-        return end
+            self._capture_virtual(rec, last_end)
+            self._release_in_order([rec.id])
+            if rec.status == "completed":
+                last_end += rec.measured_s
+
+    def _capture_virtual(self, rec, capture_t: float) -> None:
+        rec.issued_s = capture_t
+        self._capture(rec, capture_t=capture_t)
+
+    def _release_in_order(self, ids: list[int]) -> None:
+        rank = {i: n for n, i in enumerate(ids)}
+        limit = self.conf.slot_timeout_s or 60.0
+        while True:
+            pending = [i for i in ids if self.records[i].status == "pending"]
+            if not pending:
+                return
+            self._pump_until(lambda: all(i in self.ready_stage or self.records[i].status != "pending"
+                                         for i in pending), time.monotonic() + limit)
+            for i in pending:
+                if i not in self.ready_stage and self.records[i].status == "pending":
+                    self._fail(self.records[i], f"timeout: no stage ready within {limit:.0f} s (virtual clock)")
+            waiting = [i for i in pending if i in self.ready_stage and self.records[i].status == "pending"]
+            if waiting:
+                nxt = min(waiting, key=lambda i: (self.ready_stage[i][0], rank[i]))
+                _, uav = self.ready_stage.pop(nxt)
+                self.swarm.send(uav, encode_msg("go", run=self.run_id, request=nxt))

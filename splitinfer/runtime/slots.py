@@ -14,7 +14,7 @@ import dataclasses
 import time
 
 from splitinfer.errors import UserError
-from splitinfer.runtime.records import RequestRecord
+from splitinfer.runtime.records import RequestRecord, note_memory
 from splitinfer.wire import encode_msg, tensor_bytes
 
 
@@ -26,7 +26,7 @@ class SlotLoop:
 
         s = self.s
         positions = dict(self.workload.start_cells)
-        virtual_t = 0.0
+        dilation_chosen = False
         base = self.faults.t0 if self.faults.t0 is not None else time.monotonic()  # the faults' clock
         self.slot_starts = []
         for t in range(s.slots):
@@ -46,6 +46,9 @@ class SlotLoop:
             plan, cost = self._plan(state, t)
             for r in reqs:
                 self._record(r, t, plan, cost.requests[r.request_id])
+            if reqs and not dilation_chosen:  # --time-dilation auto: from the first planned stages
+                self._choose_dilation(list(plan.routes.values()))
+                dilation_chosen = True
             refused = self._enter_slot(t, plan, reqs)
             self.slot_log.append((state, plan, dict(self.slot_ready)))
             runnable = []
@@ -59,8 +62,7 @@ class SlotLoop:
                     runnable.append(r)
             one_at_a_time = getattr(self, "issue", "at_offset") == "on_completion"
             if s.clock == "virtual":
-                virtual_t = self._inject_virtual(runnable, virtual_t, one_at_a_time)
-                virtual_t = max(virtual_t, 0.0)
+                self._inject_virtual(runnable, one_at_a_time)
             else:
                 self._inject_real(runnable, t, one_at_a_time)
             positions.update(plan.positions)  # a lost UAV keeps its last cell, where it may rejoin
@@ -107,6 +109,8 @@ class SlotLoop:
         self._pump_until(lambda: all(u in self.slot_ready for u in live if u not in self.lost),
                          time.monotonic() + 120.0)
         refused = {}
+        for u, ready in self.slot_ready.items():
+            note_memory(self.memory, u, ready)
         for u in live:
             ready = self.slot_ready.get(u)
             if ready is None:

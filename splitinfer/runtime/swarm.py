@@ -188,6 +188,12 @@ class Swarm:
         p = self.procs.get(uav)
         return p.pid if p is not None and p.poll() is None else None
 
+    def private_file(self, name: str, text: str) -> Path:
+        """A file in this swarm's own folder (removed with it), e.g. a device kind for a worker."""
+        path = Path(self._logdir.name) / name
+        path.write_text(text)
+        return path
+
     def exited(self) -> dict[int, int]:
         return {u: p.returncode for u, p in self.procs.items() if p.poll() is not None}
 
