@@ -20,6 +20,19 @@ def alive(pid: int) -> bool:
         return False
 
 
+def stop_all(procs) -> None:
+    """Every process here ends: asked with SIGTERM, killed after 10 s."""
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 def cli(*args: str, timeout: float = 120.0, **kw) -> subprocess.CompletedProcess:
     """Run ``python -m splitinfer ARGS`` from the source tree and capture its output."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "COLUMNS": "160"}

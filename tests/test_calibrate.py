@@ -42,3 +42,42 @@ def test_calibrate_writes_a_device_kind_toml_and_measures_a_peer(tmp_path):
 def test_calibrate_bad_input_is_one_line():
     r = cli("calibrate", "--nets", "resnet")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_calibrated_kind_is_what_devices_and_config_run_on(tmp_path):
+    import json
+
+    kind = tmp_path / "laptop.toml"
+    kind.write_text("[device_kinds.laptop]\nmults_per_s = 2.5e9\nmemory_bytes = 1000000\n")
+    for flags in (["--devices", f"{kind},rpi-256"], ["--config", str(kind)]):
+        r = cli("scenario", "--net", "lenet", "--uavs", "2", *flags, "--json")
+        assert r.returncode == 0, r.stderr
+        s = json.loads(r.stdout)
+        assert s["custom_kinds"] == [{"name": "laptop", "mults_per_s": 2.5e9, "memory_bytes": 1000000}]
+        assert s["devices"][0] == "laptop"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[device_kinds.x]\nmults_per_s = -1\nmemory_bytes = 5\n")
+    r = cli("scenario", "--devices", str(bad))
+    assert r.returncode == 2 and "mults_per_s > 0" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_swarm_runs_on_a_calibrated_kind(tmp_path):
+    """Spawned workers get the kind as a file and throttle to its e_i."""
+    import json
+
+    kind = tmp_path / "slowpi.toml"
+    kind.write_text("[device_kinds.slowpi]\nmults_per_s = 1e8\nmemory_bytes = 10000000\n")
+    out = tmp_path / "run.json"
+    r = cli("launch", "--net", "lenet", "--uavs", "2", "--hot-cells", "1", "--devices", str(kind), "--requests", "3",
+            "--slots", "1", "--slot-s", "0.1", "--planner", "greedy", "--time-dilation", "1", "--out", str(out),
+            timeout=240)
+    assert r.returncode == 0, r.stderr[-2000:]
+    d = json.loads(out.read_text())
+    assert {w["device"] for w in d["config"]["workers"].values()} == {"slowpi"}
+    for rec in d["requests"]:
+        for h in rec["hops"]:
+            if h["k"] == "cpu":  # throttled to 1e8 mults/s, not to any built-in kind's speed
+                from splitinfer.costs import net_profile
+
+                mults = sum(net_profile("lenet").layers[j - 1].mults for j in h["layers"])
+                assert h["end"] - h["start"] >= mults / 1e8 * 0.999

@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from conftest import ROOT, alive, cli
+from conftest import ROOT, alive, cli, stop_all
 
 
 def test_swarm_completes_every_request_with_reference_logits(lenet_swarm_run):
@@ -90,7 +90,7 @@ def test_record_json_has_the_documented_fields(lenet_swarm_run):
     for key in ("completed", "failed", "measured_p50_s", "measured_p95_s", "predicted_p50_s", "predicted_p95_s",
                 "ratio_p50", "shared_bytes_sent", "overruns"):
         assert key in d["summary"]
-    assert d["summary"]["clock"] == "measured"
+    assert d["summary"]["clock"].startswith("measured")  # "measured at F x dilation" under --time-dilation
 
 
 def test_no_worker_survives_the_run(lenet_swarm_run):
@@ -116,15 +116,7 @@ def external_workers():
                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
         yield hub, procs
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_all(procs)
 
 
 EXTERNAL_SECRET = "external-workers-test-secret"

@@ -1,0 +1,154 @@
+"""Measurement you can trust: absorbed host lag counted, the virtual clock equal to the model,
+time dilation, the native backend, and memory really held (real worker processes over Zenoh)."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT, stop_all
+
+HOLD_S = 0.05  # far past any LeNet stage's slack (all under 3 ms)
+
+
+@pytest.fixture
+def held_frames_swarm():
+    """Two real workers; UAV 0's transport holds the last chunk of every frame it sends for HOLD_S."""
+    from devices.zconf import free_tcp_port
+
+    hub = f"tcp/127.0.0.1:{free_tcp_port()}"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmds = [[sys.executable, str(ROOT / "tests" / "held_frames_worker.py"), str(HOLD_S)],
+            [sys.executable, "-m", "splitinfer", "worker"]]
+    procs = [subprocess.Popen([*cmd, "--uav-id", str(uav), "--device", "rpi-560", "--connect", hub,
+                               "--swarm", "t-held"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for uav, cmd in enumerate(cmds)]
+    try:
+        yield hub
+    finally:
+        stop_all(procs)
+
+
+def test_a_frame_held_in_delivery_shows_in_absorbed_lag_and_past_the_slack_in_measured(held_frames_swarm):
+    from splitinfer.config import resolve_scenario
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
+
+    scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 2, "requests": 8, "slots": 2,
+                                                      "devices": "rpi-560", "n_hot_cells": 1, "seed": 4})
+    result = run_launch(LaunchConfig(scenario, planner="random", external=True, listen=held_frames_swarm,
+                                     swarm="t-held", time_dilation=1.0))
+    recs = result.records
+    assert all(r.status == "completed" for r in recs), [r.reason for r in recs]
+    held = [r for r in recs if any(h["k"] == "tx" and h["from"] == 0 for h in r.hops)]
+    assert held, "the seed should send some activation from UAV 0"
+    for r in held:
+        for h in r.hops:
+            if h["k"] == "tx" and h["from"] == 0:
+                assert h["lag_s"] >= HOLD_S * 0.95  # counted on the hop ...
+        assert r.lag_s >= HOLD_S * 0.95  # ... and in the request's sum
+        # the hold is far past the slack of what follows it: the timeline slipped, measured_s shows it
+        assert r.measured_s >= r.predicted_s + HOLD_S * 0.95 - r.isolated_s
+    s = result.summary
+    assert s["absorbed_lag"]["hop_max_s"] >= HOLD_S * 0.95
+    assert s["late_jobs"] >= 1
+    assert s["warnings"] and "absorbed host lag" in s["warnings"][0]
+
+
+def test_virtual_clock_serves_in_readiness_order_so_modeled_equals_predicted():
+    """The paper preset's 1 kHz links make every hop seconds long: a slot's requests overlap
+    heavily, and the random planner crosses them over every UAV."""
+    from splitinfer.config import resolve_scenario
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
+
+    scenario = resolve_scenario("paper", overrides={"net": "lenet", "uavs": 3, "requests": 14, "slots": 2,
+                                                    "seed": 5})
+    result = run_launch(LaunchConfig(scenario, planner="random", swarm="t-virtual"))
+    recs = result.records
+    assert all(r.status == "completed" for r in recs), [r.reason for r in recs]
+    queued = [r for r in recs if r.predicted_s > 1.5 * r.isolated_s]
+    assert len(queued) >= 3, "the workload should queue requests behind each other"
+    for r in recs:
+        assert r.measured_s == pytest.approx(r.predicted_s, rel=1e-9, abs=1e-12), r.id
+    assert result.summary["clock"] == "modeled" and result.summary["median_ratio"] == pytest.approx(1.0)
+
+
+def test_native_backend_neither_throttles_nor_paces(tmp_path):
+    """A device kind a thousand times slower than the host and a 1 kHz channel: emulated, one
+    LeNet request would take many seconds; native runs at the host's speed."""
+    from splitinfer.config import resolve_scenario
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
+
+    scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 2, "requests": 4, "slots": 1,
+                                                      "n_hot_cells": 1, "seed": 2, "channel.bandwidth_hz": 1e3})
+    result = run_launch(LaunchConfig(scenario, planner="random", backend="native", swarm="t-native"))
+    recs = result.records
+    assert all(r.status == "completed" and r.matches_reference for r in recs), [r.reason for r in recs]
+    assert result.summary["clock"] == "native" and result.summary["dilation"] == 1.0
+    for r in recs:
+        assert r.measured_s < r.predicted_s / 5  # nothing waited for the 1 kHz radio
+        for h in r.hops:
+            assert h["end"] >= h["start"]
+            if h["k"] == "cpu":  # the job took what the host took, not c_j / e_i
+                assert h["end"] - h["start"] < h["real_s"] + 0.5
+    assert result.summary["late_jobs"] == result.summary["late_transfers"] == 0
+
+
+def test_auto_dilation_picks_the_smallest_factor_that_keeps_overhead_under_two_percent():
+    from splitinfer.runtime.dilation import MAX_AUTO, choose
+
+    f, why = choose(0.0001, 0.010)  # 0.1 ms against 10 ms: 1 % already
+    assert f == 1.0 and "F = 1" in why
+    f, why = choose(0.0001, 0.001)  # 10 % at F = 1: F = 5 gives exactly 2 %
+    assert f == 5.0 and "0.100 ms" in why and "1.000 ms" in why
+    f, why = choose(0.001, 0.000001)
+    assert f == MAX_AUTO and "cap" in why
+
+
+def test_a_worker_refuses_when_the_tensors_it_would_hold_exceed_its_budget():
+    """Real bytes, not the m_j the coordinator sent: here the coordinator's accounting says 0."""
+    from devices.uav import Uav
+    from splitinfer.config import DEVICE_KINDS
+    from splitinfer.costs import net_profile
+    from splitinfer.nets import unit_specs
+    from splitinfer.wire import decode_msg
+
+    class Recorder:
+        def __init__(self):
+            self.up = []
+
+        def send_up(self, message, payload=None):
+            self.up.append(decode_msg(message))
+
+        def send_chunk(self, *a):
+            raise AssertionError("nothing is sent")
+
+        send_ctl = send_chunk
+
+    profile = net_profile("lenet")
+    fc1 = profile.layers[2]  # 48,120 parameters: 192,480 bytes
+    t = Recorder()
+    uav = Uav(0, DEVICE_KINDS["rpi-560"], t, memory_bytes=fc1.weight_bytes - 1)
+    uav.start()
+    try:
+        uav.configure({"run": "r", "net": "lenet", "seed": 0, "weights": {"mode": "seed"}, "clock": "real",
+                       "specs": [s.to_json() for s in unit_specs("lenet")],
+                       "mults": {str(l.index): l.mults for l in profile.layers},
+                       "weight_bytes": {str(l.index): 0 for l in profile.layers},  # accounting that lies
+                       "in_shapes": {"1": list(profile.input_shape),
+                                     **{str(l.index + 1): list(l.out_shape) for l in profile.layers[:-1]}},
+                       "channel": {}, "grid": {}})
+        uav.enter_slot({"slot": 0, "positions": {"0": 0}, "hold": [3]})
+        reply = t.up[-1]
+        assert reply["type"] == "slot_ready" and reply["ok"] is False
+        assert reply["weight_bytes"] == 0 and reply["real_weight_bytes"] == fc1.weight_bytes
+        assert "weight tensors" in reply["reason"] and not uav.units
+        uav.memory_bytes = fc1.weight_bytes  # now it fits
+        uav.enter_slot({"slot": 1, "positions": {"0": 0}, "hold": [3]})
+        reply = t.up[-1]
+        assert reply["ok"] is True and reply["real_weight_bytes"] == fc1.weight_bytes
+        assert reply["pss_bytes"] > 0 and reply["rss_bytes"] >= reply["pss_bytes"]
+    finally:
+        uav.stop()
+        uav.join()
