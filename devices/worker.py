@@ -26,7 +26,7 @@ from splitinfer.wire import (WireError, check_msg, decode_msg, encode_msg, key_a
                              key_data, run_from_key)
 
 #: control messages each kind of sender may send a worker
-FROM_COORD = ("configure", "slot", "capture", "stop", "reroute", "locate")
+FROM_COORD = ("configure", "slot", "capture", "stop", "reroute", "locate", "ping", "dilation", "go")
 FROM_PEER = ("ack",)
 
 

@@ -366,6 +366,9 @@ SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
     "reroute": {"request": _REQ, "route": _ROUTE},
     "locate": {"requests": _list(_REQ, 1 << 16)},
     "stop": {},
+    "ping": {"n": _int()},  # the start-up overhead probe (--time-dilation auto)
+    "dilation": {"dilation": _NUM},
+    "go": {"run": _str(16), "request": _REQ},  # virtual clock: release a parked stage
     # worker -> worker
     "ack": {"request": _REQ, "layer": _int(0, MAX_LAYERS), "uav": _ID},
     # worker -> coordinator
@@ -378,6 +381,8 @@ SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
     "failed": {"request": _REQ, "uav": _ID, "reason": _str()},
     "bye": {"uav": _ID},
     "error": {"uav": _ID, "reason": _str()},
+    "pong": {"uav": _ID, "n": _int()},
+    "ready": {"run": _str(16), "request": _REQ, "uav": _ID, "ready_t": _NUM},  # virtual clock: a stage is ready
 }
 
 

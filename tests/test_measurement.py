@@ -11,6 +11,7 @@ import pytest
 from conftest import ROOT, stop_all
 
 HOLD_S = 0.05  # far past any LeNet stage's slack (all under 3 ms)
+HELD_SECRET = "held-frames-test-secret"
 
 
 @pytest.fixture
@@ -19,7 +20,7 @@ def held_frames_swarm():
     from devices.zconf import free_tcp_port
 
     hub = f"tcp/127.0.0.1:{free_tcp_port()}"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "SPLITINFER_SECRET": HELD_SECRET}
     cmds = [[sys.executable, str(ROOT / "tests" / "held_frames_worker.py"), str(HOLD_S)],
             [sys.executable, "-m", "splitinfer", "worker"]]
     procs = [subprocess.Popen([*cmd, "--uav-id", str(uav), "--device", "rpi-560", "--connect", hub,
@@ -38,7 +39,7 @@ def test_a_frame_held_in_delivery_shows_in_absorbed_lag_and_past_the_slack_in_me
     scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 2, "requests": 8, "slots": 2,
                                                       "devices": "rpi-560", "n_hot_cells": 1, "seed": 4})
     result = run_launch(LaunchConfig(scenario, planner="random", external=True, listen=held_frames_swarm,
-                                     swarm="t-held", time_dilation=1.0))
+                                     swarm="t-held", time_dilation=1.0, secret=HELD_SECRET.encode()))
     recs = result.records
     assert all(r.status == "completed" for r in recs), [r.reason for r in recs]
     held = [r for r in recs if any(h["k"] == "tx" and h["from"] == 0 for h in r.hops)]

@@ -28,7 +28,8 @@ from splitinfer.errors import UserError
 from splitinfer.wire import WireError, check_msg, decode_msg, key_alive, key_coord, key_ctl, key_up, uav_from_key
 
 #: what workers may report to the coordinator
-FROM_WORKER = ("hello", "configured", "slot_ready", "located", "result", "failed", "bye", "error")
+FROM_WORKER = ("hello", "configured", "slot_ready", "located", "result", "failed", "bye", "error", "pong",
+               "ready")
 
 WORKER_ENV = {"MALLOC_MMAP_THRESHOLD_": "67108864", "MALLOC_TRIM_THRESHOLD_": "268435456"}
 #: the workers' log folder: a worker whose parent died removes it (nobody else is left to)
