@@ -238,7 +238,7 @@ def fig11(ctx: Ctx) -> list[Figure]:
     from splitinfer.bench.runner import reference_planner
 
     names = ["greedy"] if ctx.quick else ["greedy", reference_planner()]
-    seeds = [ctx.seed] if ctx.quick else [ctx.seed + k for k in range(3)]
+    seeds = [ctx.seed] if ctx.quick else [ctx.seed + k for k in range(2)]
     rows, tot = [], {}
     for kind in ("rpi-560", "rpi-512", "rpi-256"):
         for n in (10, 20):
@@ -368,7 +368,7 @@ def fig04_07(ctx: Ctx) -> list[Figure]:
     from splitinfer.bench.training_runs import Run, smooth, trend
 
     nets = ["lenet", "alexnet", "vgg16"]
-    steps = _steps(ctx, 30_000)
+    steps = _steps(ctx, 20_000)
     runs, rows = {}, []
     for net in nets:
         ctx.say(f"training masked PPO on {net} for {steps} steps (reward convergence)")
