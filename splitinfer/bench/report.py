@@ -17,7 +17,7 @@ CSV_COLUMNS = ("planner", "repeats", "requests", "completed", "failed", "measure
                "predicted_p99_s", "measured_mean_s", "mean_ci95_s", "predicted_mean_s", "ratio_median", "ratio_p50",
                "ratio_p90", "shared_mb", "shared_mb_predicted", "respect_requests", "respect_steps", "hot_coverage",
                "decision_ms_per_slot", "decision_ms_max", "slot_ms", "fits_slot", "throughput_per_s",
-               "matches_reference", "overruns", "late_transfers", "sustained", "latency_bound_s")
+               "matches_reference", "overruns", "late_transfers", "sustained", "latency_bound_s", "peak_rate_per_s")
 
 
 def command_line(argv: list[str] | None = None) -> str:
