@@ -155,7 +155,7 @@ def fig09_10(ctx: Ctx) -> list[Figure]:
                "the gap is negligible for few requests and grows to 40 % at 25 requests",
                f"at {top} requests ppo's cumulative latency is {_pct(gap_p)} above {ref}'s on the cost model and "
                f"{_pct(gap_m)} measured; cumulative latency grows with requests: {'yes' if grows else 'no'}",
-               "partly" if gap_p is not None and gap_p < 0.2 else "yes", "real runtime (LeNet swarm) + cost model",
+               "yes" if gap_p is not None and gap_p >= 0.2 else "no", "real runtime (LeNet swarm) + cost model",
                [figs[0], f1], "our learned planner is polished by the same queue-aware search as the reference, "
                "so a 40 % gap does not appear; LeNet's sub-millisecond stages make measured latencies noisy on "
                "a busy 2-core host (see the README's fidelity section)",
@@ -496,7 +496,8 @@ def fig17(ctx: Ctx) -> list[Figure]:
                    f"masked: both {100 * res['ppo'][0]['respect_requests']:.0f} / "
                    f"{100 * res['a2c'][0]['respect_requests']:.0f} %; unmasked after {steps} steps: PPO "
                    f"{100 * p:.1f} %, A2C {100 * a:.1f} % of steps",
-                   "yes" if p > a else "no", "bundled policies + training", [png, f1],
+                   "yes" if p > a + 0.02 else ("partly" if p > a else "no"), "bundled policies + training", [png, f1],
+                   "one seed per agent: a difference under 2 points of steps is counted as a tie",
                    data={"ppo_unmasked_steps": p, "a2c_unmasked_steps": a})]
 
 
@@ -583,8 +584,18 @@ def fig14(ctx: Ctx) -> list[Figure]:
     png = _save(fig, ctx, "fig14.png", f"AlexNet, 5 UAVs, {steps} steps per S_f, {episodes} fresh slots")
     return [Figure("fig14", "Hot-cell coverage (QoS) vs S_f", "about 0.56 at S_f = 0, all hot cells at S_f = 1",
                    ", ".join(f"S_f={k:g}: {v:.2f}" for k, v in cov.items()) + f"; masked agent {masked:.2f}",
-                   "yes" if cov[values[-1]] > cov[values[0]] else "no", "training (PPO, paper MDP)", [png, f1],
+                   _coverage_agrees(cov, values), "training (PPO, paper MDP)", [png, f1],
+                   "unmasked coverage is what each trained agent reached in this many steps; with masks "
+                   "coverage is a constraint and always holds",
                    data={"coverage": {str(k): v for k, v in cov.items()}, "masked": masked})]
+
+
+def _coverage_agrees(cov: dict, values: list) -> str:
+    """Paper: about 0.56 at S_f = 0 and full coverage at S_f = 1."""
+    at1 = max(v for k, v in cov.items() if k >= 1.0)
+    if at1 >= 0.9 and at1 > cov[values[0]]:
+        return "yes"
+    return "partly" if at1 > cov[values[0]] + 0.1 else "no"
 
 
 #: cheap first; each entry: (function, figures it makes)
