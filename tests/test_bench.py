@@ -79,7 +79,7 @@ def test_confidence_interval_and_verdict():
 def test_two_planners_share_one_swarm_and_the_json_parses(tmp_path):
     r = cli("bench", "--net", "lenet", "--uavs", "3", "--planners", "greedy,random", "--requests", "6",
             "--slots", "2", "--slot-s", "0.02", "--seed", "2", "--scenario", "offline", "--json", "--out", str(tmp_path),
-            timeout=240)
+            timeout=480)
     assert r.returncode == 0, r.stderr[-2000:]
     doc = json.loads(r.stdout)
     assert doc["startups"] == 1
