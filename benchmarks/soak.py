@@ -1,0 +1,113 @@
+"""Soak: a LeNet swarm serving hundreds of requests while workers are killed and restarted.
+
+Every ``--every`` seconds one UAV (1 .. N-1 in turn; UAV 0 is never touched, so the swarm is
+never empty) is killed with SIGKILL and started again ``--restart-after`` seconds later, through
+``launch --fault kill:U@S --fault join:U@S+R``. The verdict counts every accepted request:
+completed, failed (with a reason), lost (no record at all, or still pending) and duplicated (a
+second result for a completed request); lost and duplicated must be 0. It also reports the
+median time from a kill to the coordinator noticing, and the requests re-routed / resumed /
+captured again. Writes its section of benchmarks/RESULTS.md.
+
+    python benchmarks/soak.py                       # 4 UAVs, 600 requests, 60 slots of 1 s
+    python benchmarks/soak.py --requests 300 --slots 30
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def faults(n_uavs: int, run_s: float, every: float, restart_after: float, first: float) -> list[str]:
+    out, t, k = [], first, 0
+    while t + restart_after < run_s:
+        uav = 1 + k % (n_uavs - 1)
+        out += [f"kill:{uav}@{t:g}", f"join:{uav}@{t + restart_after:g}"]
+        t += every
+        k += 1
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--uavs", type=int, default=4)
+    ap.add_argument("--requests", type=int, default=600)
+    ap.add_argument("--slots", type=int, default=60)
+    ap.add_argument("--slot-s", type=float, default=1.0)
+    ap.add_argument("--every", type=float, default=6.0, help="seconds between kills")
+    ap.add_argument("--restart-after", type=float, default=1.0, help="seconds from a kill to the restart")
+    ap.add_argument("--lease", type=float, default=2.0)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--no-results", action="store_true", help="do not write benchmarks/RESULTS.md")
+    args = ap.parse_args()
+
+    plan = faults(args.uavs, args.slots * args.slot_s, args.every, args.restart_after, first=3.0)
+    with tempfile.TemporaryDirectory(prefix="splitinfer-soak-") as tmp:
+        out = Path(tmp) / "run.json"
+        cmd = [sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", str(args.uavs),
+               "--requests", str(args.requests), "--slots", str(args.slots), "--slot-s", str(args.slot_s),
+               "--planner", "random", "--seed", str(args.seed), "--lease", str(args.lease),
+               "--set", "channel.bandwidth_hz=5e5", "--out", str(out)]
+        for f in plan:
+            cmd += ["--fault", f]
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+        t0 = time.monotonic()
+        proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
+        wall = time.monotonic() - t0
+        if not out.exists():
+            print(proc.stderr[-3000:], file=sys.stderr)
+            return 2
+        run = json.loads(out.read_text())
+    reqs = run["requests"]
+    s = run["summary"]
+    ids = [r["id"] for r in reqs]
+    completed = sum(r["status"] == "completed" for r in reqs)
+    failed = sum(r["status"] == "failed" for r in reqs)
+    lost = args.requests - completed - failed + sum(r["status"] not in ("completed", "failed") for r in reqs)
+    lost += len(ids) - len(set(ids))
+    duplicated = s["recovery"].get("duplicate_results", 0)
+    wrong = sum(r["status"] == "completed" and not r["matches_reference"] for r in reqs)
+    f = s["faults"]
+    kills = [x for x in f["faults"] if x["fault"].startswith("kill")]
+    joins = [x for x in f["faults"] if x["fault"].startswith("join")]
+    rejoined = sum(x["time_to_join_s"] is not None for x in joins)
+    reasons = s.get("failure_reasons", {})
+    median = f["median_time_to_detect_s"]
+    detect = "-" if median is None else f"{median * 1e3:.0f} ms"
+    verdict = "VALID" if lost == 0 and duplicated == 0 and wrong == 0 else "INVALID"
+    lines = [
+        f"{args.requests} LeNet requests on {args.uavs} UAVs ({args.slots} slots of {args.slot_s:g} s, random "
+        f"planner, 500 kHz links), a UAV killed every {args.every:g} s and restarted {args.restart_after:g} s later; "
+        f"lease {args.lease:g} s. Wall {wall:.0f} s on a shared machine.",
+        "",
+        "| completed | failed | lost | duplicated | wrong logits | kills (detected) | median time to detect | "
+        "restarts back in the roster | re-routed / resumed / captured again |",
+        "|---|---|---|---|---|---|---|---|---|",
+        f"| {completed} | {failed} | {lost} | {duplicated} | {wrong} | {len(kills)} ({f['detected']}) | "
+        f"{detect} | "
+        f"{rejoined} of {len(joins)} | {s['recovery']['rerouted']} / {s['recovery']['resumed']} / "
+        f"{s['recovery']['restarted']} |",
+        "",
+        f"Verdict: **{verdict}** (lost and duplicated must be 0; every completed decision equals the unsplit model's).",
+    ]
+    if reasons:
+        lines += ["", "Failure reasons: " + "; ".join(f"{n} x {r[:120]}" for r, n in reasons.items())]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if not args.no_results:
+        from _results import update_section
+
+        update_section("soak", text)
+    return 0 if verdict == "VALID" else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

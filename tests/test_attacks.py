@@ -1,0 +1,165 @@
+"""Strangers and forgers against a live swarm (launch in a subprocess, 3-UAV LeNet).
+
+- an outsider without the secret connects to the hub endpoint it sees in ``ps``: it reads
+  nothing and nothing it sends arrives;
+- an insider past the Zenoh layer (it has the link password, not the frame key) forges results,
+  failures, stops and hellos, replays real frames it captured, and throws a few thousand random
+  and mutated samples at the coordinator's and every worker's keys: all rejected and counted,
+  and the run still completes every request with the unsplit model's logits.
+"""
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT
+
+SECRET = "attack-test-secret-0123456789abcdef"
+
+
+def _hub_of(pid: int, timeout: float = 120.0) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        kids = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+        for k in kids:
+            try:
+                cmd = open(f"/proc/{k}/cmdline").read().split("\0")
+            except OSError:
+                continue
+            if "--connect" in cmd:
+                assert SECRET not in " ".join(cmd)  # the secret is never on a command line
+                return cmd[cmd.index("--connect") + 1]
+        time.sleep(0.2)
+    raise AssertionError("no worker started")
+
+
+def _session(hub: str, password: bool):
+    import zenoh
+
+    from devices.zconf import peer_config, zenoh_password
+
+    conf = peer_config(connect=[hub], password=zenoh_password(SECRET.encode()) if password else None)
+    return zenoh.open(conf)
+
+
+@pytest.fixture(scope="module")
+def attacked(tmp_path_factory):
+    import zenoh
+
+    from splitinfer.auth import COORD, Signer
+    from splitinfer.wire import encode_msg
+
+    tmp = tmp_path_factory.mktemp("attack")
+    secret_file = tmp / "secret"
+    secret_file.write_text(SECRET)
+    out = tmp / "run.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("SPLITINFER_SECRET", None)
+    proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
+                             "--requests", "60", "--slots", "12", "--slot-s", "1", "--planner", "random",
+                             "--seed", "4", "--secret-file", str(secret_file), "--out", str(out)],
+                            env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    facts: dict = {}
+    try:
+        hub = _hub_of(proc.pid)
+        deadline = time.monotonic() + 150
+        while time.monotonic() < deadline:
+            line = proc.stderr.readline()
+            if "slot 1/" in line or not line:
+                break
+        # the outsider: reads, and writes, with no secret
+        read: list[str] = []
+        outsider_reader = _session(hub, password=False)
+        outsider_reader.declare_subscriber("splitinfer/**", lambda s: read.append(str(s.key_expr)))
+        outsider = _session(hub, password=False)
+        for r in range(60):
+            outsider.put("splitinfer/swarm/up", b"", attachment=encode_msg(
+                "result", request=r, uav=0, capture_t=0.0, decision_t=0.001, decided=3, dtype="float32",
+                shape=[1, 10], hops=[]))
+        outsider.put("splitinfer/swarm/up", b"", attachment=b'{"v":1,"type":"failed"}')
+        # the insider: captures real samples, then forges, replays and fuzzes
+        stolen: list[tuple[str, bytes, bytes]] = []
+        insider = _session(hub, password=True)
+        insider.declare_subscriber("splitinfer/swarm/**", lambda s: stolen.append(
+            (str(s.key_expr), s.payload.to_bytes(), s.attachment.to_bytes() if s.attachment else b"")))
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 8 and len([k for k, _p, _a in stolen if "/data/" in k]) < 5:
+            time.sleep(0.1)
+        forger = Signer(b"not the swarm secret, a guess", 0)
+        up, ctl, data = "splitinfer/swarm/up", "splitinfer/swarm/ctl/", "splitinfer/swarm/data/"
+        sent = {"forged": 0, "replayed": 0, "fuzz": 0}
+        for r in range(60):  # forged results, sealed with the wrong key
+            body = encode_msg("result", request=r, uav=2, capture_t=0.0, decision_t=0.001, decided=3,
+                              dtype="float32", shape=[1, 10], hops=[])
+            insider.put(up, bytes(40), attachment=forger.seal(body, bytes(40)))
+            sent["forged"] += 1
+        for u in range(3):
+            insider.put(ctl + str(u), b"", attachment=forger.seal(encode_msg("stop")))
+            insider.put(ctl + str(u), b"", attachment=encode_msg("stop"))  # the old, unsealed form
+            sent["forged"] += 2
+        insider.put(up, b"", attachment=encode_msg("hello", uav="zero", device="rpi-560", pid=1))
+        insider.put(up, b"", attachment=b'{"v":1,"type":"failed"}')
+        sent["forged"] += 2
+        snapshot = list(stolen)
+        for key, payload, att in snapshot:  # replayed, exactly as captured
+            insider.put(key, payload, attachment=att)
+            sent["replayed"] += 1
+        rng = random.Random(11)
+        keys = [up] + [ctl + str(u) for u in range(3)] + [data + str(u) for u in range(3)]
+        for n in range(3000):  # random and mutated samples
+            if snapshot and n % 2:
+                key, payload, att = rng.choice(snapshot)
+                att, payload = bytearray(att), bytearray(payload)
+                for _ in range(rng.randint(1, 4)):
+                    target = att if (rng.random() < 0.7 or not payload) else payload
+                    if target:
+                        target[rng.randrange(len(target))] ^= 1 << rng.randrange(8)
+                if rng.random() < 0.2:
+                    att = att[: rng.randrange(len(att) + 1)]
+                insider.put(key, bytes(payload), attachment=bytes(att))
+            else:
+                insider.put(rng.choice(keys), rng.randbytes(rng.randint(0, 200)),
+                            attachment=rng.randbytes(rng.randint(0, 300)) if rng.random() < 0.9 else None)
+            sent["fuzz"] += 1
+        facts.update(read=list(read), sent=sent, stolen=len(snapshot))
+        stdout, stderr = proc.communicate(timeout=240)
+        facts.update(rc=proc.returncode, stderr=stderr, stdout=stdout)
+        for s in (outsider_reader, outsider, insider):
+            s.close()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    facts["run"] = json.loads(out.read_text()) if out.exists() else None
+    return facts
+
+
+def test_outsider_without_the_secret_reads_nothing_and_injects_nothing(attacked):
+    assert attacked["read"] == [], attacked["read"][:5]
+    run = attacked["run"]
+    assert run is not None, attacked["stderr"][-2000:]
+    assert run["summary"]["completed"] == 60
+
+
+def test_forged_replayed_and_fuzzed_samples_are_rejected_and_the_run_still_serves(attacked):
+    run = attacked["run"]
+    assert run is not None, attacked["stderr"][-2000:]
+    assert attacked["stolen"] > 0 and attacked["sent"]["fuzz"] == 3000
+    reqs = run["requests"]
+    assert [r["status"] for r in reqs] == ["completed"] * 60, [r["reason"] for r in reqs if r["status"] != "completed"]
+    assert all(r["matches_reference"] for r in reqs)  # no forged result was counted
+    assert all(r["decided"] is not None and r["decided"] == r["decided"] for r in reqs)
+    rejected = run["summary"]["rejected"]
+    assert rejected.get("bad-mac", 0) >= 60  # the forged results at least
+    assert rejected.get("replay", 0) >= 1  # frames and messages replayed with their stolen headers
+    assert rejected.get("unsealed", 0) >= 3
+    assert sum(rejected.values()) >= 3000
+    assert attacked["rc"] == 0
