@@ -8,7 +8,7 @@ second result for a completed request); lost and duplicated must be 0. It also r
 median time from a kill to the coordinator noticing, and the requests re-routed / resumed /
 captured again. Writes its section of benchmarks/RESULTS.md.
 
-    python benchmarks/soak.py                       # 4 UAVs, 600 requests, 60 slots of 1 s
+    python benchmarks/soak.py                       # 4 UAVs, 600 requests, 90 slots of 1 s
     python benchmarks/soak.py --requests 300 --slots 30
 """
 from __future__ import annotations
@@ -40,9 +40,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--uavs", type=int, default=4)
     ap.add_argument("--requests", type=int, default=600)
-    ap.add_argument("--slots", type=int, default=60)
+    ap.add_argument("--slots", type=int, default=90)
     ap.add_argument("--slot-s", type=float, default=1.0)
-    ap.add_argument("--every", type=float, default=6.0, help="seconds between kills")
+    ap.add_argument("--every", type=float, default=8.0, help="seconds between kills")
     ap.add_argument("--restart-after", type=float, default=1.0, help="seconds from a kill to the restart")
     ap.add_argument("--lease", type=float, default=2.0)
     ap.add_argument("--seed", type=int, default=1)
@@ -83,15 +83,17 @@ def main() -> int:
     median = f["median_time_to_detect_s"]
     detect = "-" if median is None else f"{median * 1e3:.0f} ms"
     verdict = "VALID" if lost == 0 and duplicated == 0 and wrong == 0 else "INVALID"
+    print("command:", " ".join(cmd[1:]), file=sys.stderr)
     lines = [
         f"{args.requests} LeNet requests on {args.uavs} UAVs ({args.slots} slots of {args.slot_s:g} s, random "
         f"planner, 500 kHz links), a UAV killed every {args.every:g} s and restarted {args.restart_after:g} s later; "
         f"lease {args.lease:g} s. Wall {wall:.0f} s on a shared machine.",
         "",
-        "| completed | failed | lost | duplicated | wrong logits | kills (detected) | median time to detect | "
-        "restarts back in the roster | re-routed / resumed / captured again |",
+        "| completed | failed | lost | duplicated | wrong logits | kills (detected; of a UAV still starting) | "
+        "median time to detect | restarts back in the roster | re-routed / resumed / captured again |",
         "|---|---|---|---|---|---|---|---|---|",
-        f"| {completed} | {failed} | {lost} | {duplicated} | {wrong} | {len(kills)} ({f['detected']}) | "
+        f"| {completed} | {failed} | {lost} | {duplicated} | {wrong} | {len(kills)} ({f['detected']}; "
+        f"{sum('note' in x for x in kills)}) | "
         f"{detect} | "
         f"{rejoined} of {len(joins)} | {s['recovery']['rerouted']} / {s['recovery']['resumed']} / "
         f"{s['recovery']['restarted']} |",

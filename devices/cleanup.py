@@ -54,6 +54,27 @@ def remove_orphan_shm(min_age_s: float = 2.0) -> list[str]:
     return removed
 
 
+def own_segments(pid: int | str = "self") -> set[str]:
+    """Zenoh segments a process maps (its own, and peers' it read from)."""
+    try:
+        with open(f"/proc/{pid}/maps") as fh:
+            return {ln.split()[-1] for ln in fh if ln.rstrip().endswith(".zenoh")}
+    except OSError:
+        return set()
+
+
+def remove_segments(paths, only_unmapped: bool) -> None:
+    """Unlink ``paths`` (all of them, or those no process maps any more)."""
+    paths = set(paths)
+    if only_unmapped:
+        paths -= mapped_files()
+    for path in paths:
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
+
+
 def remove_logdir(path: str | None) -> None:
     """The launch's worker log folder (only a ``splitinfer-workers-*`` folder in the temp dir)."""
     if path and os.path.basename(os.path.normpath(path)).startswith("splitinfer-workers-"):

@@ -216,7 +216,10 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     try:
         state = torch.load(path, map_location="cpu", mmap=True, weights_only=True)
     except Exception as exc:  # torch raises many types for a bad file
-        raise UserError(f"cannot read weights file {path}: {str(exc).splitlines()[0]}") from None
+        first = str(exc).splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if "mmap" in first or "zip" in first.lower() or "magic" in first.lower():
+            first = "not a PyTorch checkpoint (a state dict saved with torch.save)"
+        raise UserError(f"cannot read weights file {path}: {first}") from None
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise UserError(f"weights file {path} is not a state dict of tensors")
     return state

@@ -106,6 +106,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     import tomllib
 
     path = Path(path)
+    if path.is_dir():
+        raise UserError(f"--config {path} is a folder; give a .toml file")
     if not path.is_file():
         raise UserError(f"config file not found: {path}")
     try:

@@ -32,6 +32,7 @@ from splitinfer.runtime.handlers import Handlers
 from splitinfer.runtime.handshake import Handshake
 from splitinfer.runtime.hooks import Hooks
 from splitinfer.runtime.injectors import Injectors
+from splitinfer.runtime.prechecks import check_before_start
 from splitinfer.runtime.records import RequestRecord, summarize
 from splitinfer.runtime.reference import check_reference
 from splitinfer.runtime.slots import SlotLoop
@@ -130,6 +131,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         self._check_backend()
         self.kinds = s.device_kinds()
         self._weights_msg()  # a missing weights file fails before anything starts
+        check_before_start(s, conf.images_dir)  # so do a net that cannot fit and missing images
         self.listen = conf.listen or f"tcp/127.0.0.1:{free_tcp_port()}"
         hub = _local_endpoint(self.listen)
         key = conf.secret if conf.secret is not None else resolve_secret(None, generate=not conf.external)
@@ -264,7 +266,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
             self.planner, self.workload, self.issue = planner, make_workload(self.s, len(self.images)), "at_offset"
             run_start = time.monotonic()
             self.running = True
-            self.faults.begin(self._spawn, self.swarm.pid)
+            self.faults.begin(self._spawn, self.swarm.pid, lambda u: u not in self.lost)
             try:
                 self._run_slots()
             finally:

@@ -32,6 +32,7 @@ class Fault:
     injected_s: float | None = None  # seconds after the first slot started
     detected_s: float | None = None  # lost (kill, freeze) or in the roster (join)
     thawed: bool = False
+    note: str = ""  # e.g. why a kill had nothing to detect
 
     @property
     def text(self) -> str:
@@ -41,8 +42,11 @@ class Fault:
     def to_json(self) -> dict:
         detect = (None if self.detected_s is None or self.injected_s is None
                   else round(self.detected_s - self.injected_s, 4))
-        return {"fault": self.text, "injected_s": self.injected_s, "detected_s": self.detected_s,
-                "time_to_detect_s" if self.kind != "join" else "time_to_join_s": detect}
+        out = {"fault": self.text, "injected_s": self.injected_s, "detected_s": self.detected_s,
+               "time_to_detect_s" if self.kind != "join" else "time_to_join_s": detect}
+        if self.note:
+            out["note"] = self.note
+        return out
 
 
 def parse_fault(text: str, n_uavs: int) -> Fault:
@@ -74,9 +78,9 @@ class FaultPlan:
             first.setdefault(f.uav, f.kind)
         return {u for u, k in first.items() if k == "join"}
 
-    def begin(self, spawn, pid) -> None:
+    def begin(self, spawn, pid, in_roster=lambda uav: True) -> None:
         self.t0 = time.monotonic()
-        self.spawn, self.pid = spawn, pid
+        self.spawn, self.pid, self.in_roster = spawn, pid, in_roster
 
     def _now(self, t: float) -> float:
         return round(t - self.t0, 4)
@@ -94,6 +98,8 @@ class FaultPlan:
                 self._signal(f.uav, signal.SIGCONT)
 
     def _inject(self, f: Fault) -> None:
+        if f.kind != "join" and not self.in_roster(f.uav):
+            f.note = "the UAV was not in the roster (not started yet, or still starting): nothing to detect"
         if f.kind == "kill":
             self._signal(f.uav, signal.SIGKILL)
         elif f.kind == "freeze":
@@ -112,9 +118,10 @@ class FaultPlan:
     def lost(self, uav: int, at: float) -> None:
         if self.t0 is None:
             return
-        for f in self.faults:
-            if f.uav == uav and f.kind in ("kill", "freeze") and f.injected_s is not None and f.detected_s is None:
-                f.detected_s = self._now(at)
+        for f in reversed(self.faults):  # the latest fault on that UAV is the one noticed
+            if f.uav == uav and f.kind in ("kill", "freeze") and f.injected_s is not None:
+                if f.detected_s is None and not f.note:
+                    f.detected_s = self._now(at)
                 return
 
     def joined(self, uav: int, at: float) -> None:
@@ -138,6 +145,7 @@ class FaultPlan:
         detect = [f.detected_s - f.injected_s for f in self.faults
                   if f.kind != "join" and f.detected_s is not None and f.injected_s is not None]
         return {"injected": sum(f.injected_s is not None for f in self.faults),
+                "nothing_to_detect": sum(bool(f.note) for f in self.faults),
                 "detected": len(detect),
                 "median_time_to_detect_s": round(statistics.median(detect), 4) if detect else None,
                 "faults": [f.to_json() for f in self.faults]}

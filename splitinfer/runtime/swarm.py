@@ -244,12 +244,16 @@ class Swarm:
             self.stop_processes(grace_s=3.0 if self.procs else 0)
         finally:
             if self.session is not None:
+                from devices.cleanup import own_segments, remove_segments
+
+                segments = own_segments()
                 try:
                     self._token.undeclare()
                 except Exception:
                     pass
                 self.session.close()
                 self.session = None
+                remove_segments(segments, only_unmapped=True)  # Zenoh leaves them behind at exit
             for t in self._threads:
                 t.join(1.0)
             self._logdir.cleanup()

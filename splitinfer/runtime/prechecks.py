@@ -1,0 +1,43 @@
+"""What is checked before any process starts: input a swarm could only fail on later.
+
+Today each of these spawned the workers first and then failed every request or waited a
+minute: a net whose weights cannot fit the swarm's memory budgets, an ``--images`` folder that
+does not exist or holds no image. (``--config`` pointing to a folder, a ``--weights`` file that
+is not a checkpoint and a hub port in use are refused where they are read.)
+"""
+from __future__ import annotations
+
+from splitinfer.errors import UserError
+
+MIB = 1 << 20
+
+
+def check_fits(scenario) -> None:
+    """Every layer fits some UAV, and all the net's weights fit the swarm's budgets together."""
+    from splitinfer.costs import net_profile
+
+    profile = net_profile(scenario.net)
+    kinds = scenario.device_kinds()
+    budgets = [k.memory_bytes for k in kinds]
+    big = max(profile.layers, key=lambda l: l.weight_bytes)
+    total = sum(l.weight_bytes for l in profile.layers)
+    if big.weight_bytes > max(budgets):
+        raise UserError(f"{scenario.net} cannot run on this swarm: its layer {big.index} alone needs "
+                        f"{big.weight_bytes / MIB:.1f} MiB of weights, the largest UAV budget is "
+                        f"{max(budgets) / MIB:.1f} MiB")
+    if total > sum(budgets):
+        raise UserError(f"{scenario.net} cannot run on this swarm: its weights need {total / MIB:.1f} MiB, "
+                        f"the {len(kinds)} UAV(s) hold {sum(budgets) / MIB:.1f} MiB together; add UAVs")
+
+
+def check_images(scenario, images_dir) -> None:
+    if images_dir is None:
+        return
+    from splitinfer.images import image_set
+
+    image_set(scenario.net, scenario.seed, images_dir)  # a one-line error for a missing or empty folder
+
+
+def check_before_start(scenario, images_dir=None) -> None:
+    check_fits(scenario)
+    check_images(scenario, images_dir)

@@ -1,0 +1,102 @@
+"""Bad input is refused before any worker starts, in one line; a killed launch leaves nothing behind."""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT, alive, cli
+
+
+def _port_in_use():
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen()
+    return s
+
+
+@pytest.mark.parametrize("case", ["vgg16-one-uav", "images-missing", "config-folder", "weights-not-checkpoint",
+                                  "port-in-use"])
+def test_bad_input_fails_in_one_line_before_any_worker_starts(case, tmp_path):
+    args = ["launch", "--net", "lenet", "--uavs", "3", "--requests", "2", "--slots", "1", "--planner", "greedy"]
+    held = None
+    if case == "vgg16-one-uav":  # spawned the swarm and failed every request before
+        args = ["launch", "--net", "vgg16", "--uavs", "1", "--hot-cells", "1", "--requests", "1", "--slots", "1",
+                "--planner", "greedy"]
+        words = "cannot run on this swarm"
+    elif case == "images-missing":  # waited a minute for the workers first
+        args += ["--images", str(tmp_path / "nowhere")]
+        words = "--images: not a folder"
+    elif case == "config-folder":  # said 'config file not found'
+        args += ["--config", str(tmp_path)]
+        words = "is a folder"
+    elif case == "weights-not-checkpoint":  # quoted torch's mmap message
+        bad = tmp_path / "w.pt"
+        bad.write_bytes(b"not a checkpoint")
+        args += ["--weights", str(bad)]
+        words = "not a PyTorch checkpoint"
+    else:  # quoted the transport's Rust source paths
+        held = _port_in_use()
+        args += ["--listen", f"tcp/127.0.0.1:{held.getsockname()[1]}"]
+        words = "already in use"
+    try:
+        proc = cli(*args, timeout=120)
+    finally:
+        if held is not None:
+            held.close()
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr[-1500:]
+    assert words in lines[-1] and lines[-1].startswith("splitinfer launch: error:"), lines[-1]
+    assert ".rs" not in proc.stderr and "Traceback" not in proc.stderr
+    assert "starting" not in proc.stderr  # no worker was started
+    assert len(lines) <= 2  # the error, at most after the planner notice
+
+
+def _tree(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+    return [int(p) for p in out]
+
+
+def test_sigkill_of_the_coordinator_leaves_no_worker_log_folder_or_segment():
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
+                             "--requests", "2000", "--slots", "100", "--slot-s", "1", "--planner", "random"],
+                            env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 150
+        while time.monotonic() < deadline:
+            line = proc.stderr.readline()
+            if "slot 2/" in line or not line:
+                break
+        workers = _tree(proc.pid)
+        assert len(workers) == 3
+        logdir = dict(kv.split("=", 1) for kv in open(f"/proc/{workers[0]}/environ").read().split("\0")
+                      if "=" in kv).get("SPLITINFER_LOGDIR")
+        assert logdir and os.path.isdir(logdir)
+        segments = set()  # Zenoh shm segments this run's processes map
+        for pid in [proc.pid, *workers]:
+            with open(f"/proc/{pid}/maps") as fh:
+                segments |= {ln.split()[-1] for ln in fh if ln.rstrip().endswith(".zenoh")}
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 8
+        while time.monotonic() < deadline and ([p for p in workers if alive(p)] or os.path.isdir(logdir)
+                                               or any(os.path.exists(s) for s in segments)):
+            time.sleep(0.2)
+        assert not [p for p in workers if alive(p)], "workers outlived the coordinator"
+        assert not os.path.isdir(logdir), "the workers' log folder was left behind"
+        assert not [s for s in segments if os.path.exists(s)], "Zenoh shared-memory segments were left behind"
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        for p in workers:
+            if alive(p):
+                os.kill(p, signal.SIGKILL)
