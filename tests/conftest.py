@@ -33,6 +33,19 @@ def stop_all(procs) -> None:
             p.wait()
 
 
+def kill_leftovers(proc: subprocess.Popen, workers) -> None:
+    """SIGKILL a launch started with start_new_session=True (its process group) and its workers."""
+    import os
+    import signal
+
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    for p in workers:
+        if alive(p):
+            os.kill(p, signal.SIGKILL)
+
+
 def cli(*args: str, timeout: float = 120.0, **kw) -> subprocess.CompletedProcess:
     """Run ``python -m splitinfer ARGS`` from the source tree and capture its output."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "COLUMNS": "160"}

@@ -51,9 +51,7 @@ def _session(hub: str, password: bool):
 
 @pytest.fixture(scope="module")
 def attacked(tmp_path_factory):
-    import zenoh
-
-    from splitinfer.auth import COORD, Signer
+    from splitinfer.auth import Signer
     from splitinfer.wire import encode_msg
 
     tmp = tmp_path_factory.mktemp("attack")

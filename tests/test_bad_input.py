@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from conftest import ROOT, alive, cli
+from conftest import ROOT, alive, cli, kill_leftovers
 
 
 def _port_in_use():
@@ -94,9 +94,4 @@ def test_sigkill_of_the_coordinator_leaves_no_worker_log_folder_or_segment():
         assert not os.path.isdir(logdir), "the workers' log folder was left behind"
         assert not [s for s in segments if os.path.exists(s)], "Zenoh shared-memory segments were left behind"
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        for p in workers:
-            if alive(p):
-                os.kill(p, signal.SIGKILL)
+        kill_leftovers(proc, workers)

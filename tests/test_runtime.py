@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from conftest import ROOT, alive, cli, stop_all
+from conftest import ROOT, alive, cli, kill_leftovers, stop_all
 
 
 def test_swarm_completes_every_request_with_reference_logits(lenet_swarm_run):
@@ -208,12 +208,7 @@ def test_signal_stops_launch_and_every_worker(sig):
         time.sleep(0.2)
         assert not [p for p in workers if alive(p)]
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        for p in workers:
-            if alive(p):
-                os.kill(p, signal.SIGKILL)
+        kill_leftovers(proc, workers)
 
 
 def test_bad_input_is_one_line_and_nonzero():
