@@ -3,13 +3,15 @@
 One radio thread serves transfers in order of readiness; a transfer of K bytes takes 8 K / rho
 seconds, rho from :func:`splitinfer.channel.rate_table_bps` for the current cells; the bytes
 really flow at that rate: the frame goes out in chunks, each released when the emulated radio
-has had time to send it. Arriving chunks are reassembled per (request, layer, sender) in a
+has had time to send it. Under ``radio_mode == "tc"`` the kernel shapes each link instead (see
+:mod:`splitinfer.runtime.shaping`): the frame goes out at once, and it is ready at the receiver
+when it really arrived. Arriving chunks are reassembled per (request, layer, sender) in a
 bounded :class:`~splitinfer.wire.Inbox` (shapes the net really produces, a few frames, a
 timeout) and the whole activation is queued for the compute thread at its modeled arrival.
 
 :class:`Radio` is a part of :class:`devices.uav.Uav`: it uses the UAV's ``_radio`` and ``_cpu``
 queues, ``_tx_free``, ``rates``, ``held``, ``inbox``, ``run``, ``clock``, ``counters``,
-``rejections``, ``transport`` and ``_fail``.
+``rejections``, ``transport``, ``radio_mode`` and ``_fail``.
 """
 from __future__ import annotations
 
@@ -59,7 +61,8 @@ class Radio:
         last = asm.header
         self._note(last.request, last.layer)
         clock = self.clock
-        ready = clock.arrival(last.ready_t)
+        # a kernel-shaped link delivers at the shaped time itself: the frame is ready when it is here
+        ready = clock.now() if self.radio_mode == "tc" else clock.arrival(last.ready_t)
         hops = [dict(h) for h in last.hops]
         if hops and hops[-1].get("k") == "tx":
             hop = hops[-1]
@@ -106,7 +109,8 @@ class Radio:
         rate = self.rates[dest]
         total = len(tr.data)
         clock = self.clock
-        start = clock.begin(max(tr.ready_t, self._tx_free))
+        kernel = self.radio_mode == "tc"  # the kernel shapes this link: no pacing here
+        start = clock.now() if kernel else clock.begin(max(tr.ready_t, self._tx_free))
         end = start + transfer_s(total, rate)
         chunk = int(min(MAX_CHUNK, max(MIN_CHUNK, rate / 8 * CHUNK_AIRTIME_S)))
         bounds = chunk_bounds(total, chunk)
@@ -115,8 +119,10 @@ class Radio:
         view = memoryview(tr.data)
         sent = 0
         for n, (a, b) in enumerate(bounds):
-            # byte b can have crossed the emulated radio no earlier than start + 8 b / rho
-            clock.wait_until(start + 8.0 * b / rate)
+            if not kernel:  # byte b can have crossed the emulated radio no earlier than start + 8 b / rho
+                w0 = time.perf_counter()
+                clock.wait_until(start + 8.0 * b / rate)
+                self.counters.paced_s += time.perf_counter() - w0
             if n == len(bounds) - 1:
                 # The emulated radio's timeline is the reference: bytes are released on it, and a
                 # radio that fell behind it (the host did not schedule this thread in time) catches
@@ -125,10 +131,11 @@ class Radio:
                 left = clock.now()
                 if not clock.paced:  # native: the transfer ends when the host has sent it
                     end = left
-                late = clock.paced and not clock.virtual and left > end + LATE_TOLERANCE_S
+                late = clock.paced and not clock.virtual and not kernel and left > end + LATE_TOLERANCE_S
                 self.counters.late_transfers += late
                 hop = {"k": "tx", "from": self.uav_id, "to": dest, "layer": h.layer, "bytes_sent": sent + (b - a),
-                       "rho_bps": rate, "start": start, "end": end, "left": left, "late": bool(late)}
+                       "rho_bps": rate, "start": start, "end": end, "left": left, "late": bool(late),
+                       "radio": "tc" if kernel else "app"}
                 att = h.chunk(a, ready_t=end, sent_bytes=sent + (b - a), hops=tuple(tr.hops + [hop]))
             else:
                 att = h.chunk(a)

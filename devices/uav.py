@@ -54,6 +54,7 @@ class Counters:
     frames_received: int = 0
     rejected_frames: int = 0
     stale_frames: int = 0
+    paced_s: float = 0.0  # seconds the radio waited to release chunks at rho (0 when the kernel shapes)
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
@@ -90,6 +91,7 @@ class Uav(Compute, Radio):
         self._parked: dict[int, tuple[ReadyQueue, float, Any]] = {}  # virtual clock: request -> its next stage
         self._parked_lock = threading.Lock()
         self.clock = None
+        self.radio_mode = "app"
         self.stopped = threading.Event()
 
     # --- life cycle ----------------------------------------------------------------------------
@@ -167,6 +169,10 @@ class Uav(Compute, Radio):
         from devices.clock import make_clock
 
         self.clock = make_clock(self.clock_name, float(msg.get("dilation", 1.0)))
+        # "app": the radio releases chunks at rho; "tc": the kernel shapes the link, frames go out at once
+        self.radio_mode = msg.get("radio", "app")
+        if self.radio_mode not in ("app", "tc"):
+            raise WireError(f"configure: unknown radio {self.radio_mode!r}")
         self.channel: Channel = ChannelConfig(**msg["channel"]).channel()
         self.grid: Grid = GridConfig(**msg["grid"]).grid()
         weights = msg["weights"]

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, alive
 
 needs_root = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("ip") or not shutil.which("tc"),
                                 reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
@@ -107,3 +107,146 @@ def test_a_later_run_sweeps_what_a_killed_owner_and_reaper_left():
     with Namespaces(1) as later:
         assert leftovers(tag) == []
         assert len(leftovers(later.tag)) == 3
+
+
+# --- swarms across namespaces ---------------------------------------------------------------------
+
+def _run(net: str, overrides: dict, planner: str = "random", **hosts):
+    from splitinfer.config import resolve_scenario
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
+    from splitinfer.runtime.hosts import HostsConfig
+
+    scenario = resolve_scenario("default", overrides={"net": net, "uavs": 3, **overrides})
+    return run_launch(LaunchConfig(scenario, planner=planner, join_timeout_s=180.0,
+                                   hosts=HostsConfig(hosts="netns", **hosts)))
+
+
+@pytest.fixture(scope="module")
+def netns_lenet_run():
+    """3-UAV LeNet, one namespace per UAV, app pacing; the random planner makes many hops."""
+    return _run("lenet", {"requests": 12, "slots": 2, "slot_s": 0.02, "seed": 3})
+
+
+def _no_trace_of(report: dict) -> None:
+    from splitinfer.runtime.netns import leftovers
+
+    assert leftovers(report["tag"]) == []  # namespaces (with their eth0 and its qdiscs), veths, bridge
+    netns = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    assert not [ns for ns in report["namespaces"] if ns in netns]
+    host = subprocess.run(["ip", "-o", "addr"], capture_output=True, text=True).stdout
+    assert report["subnet"].rsplit(".", 1)[0] + "." not in host
+    qdiscs = subprocess.run(["tc", "qdisc", "show"], capture_output=True, text=True).stdout
+    assert f"sinf{report['tag']}" not in qdiscs
+
+
+@needs_root
+def test_lenet_swarm_across_namespaces_completes_exactly_and_leaves_nothing(netns_lenet_run):
+    result = netns_lenet_run
+    s, h = result.summary, result.summary["hosts"]
+    assert s["completed"] == 12, s["failure_reasons"]
+    assert all(r.matches_reference for r in result.records)
+    for r in result.records:
+        assert r.bytes_sent == r.bytes_received and len(r.bytes_sent) >= 1
+    assert s["shared_bytes_sent"] == s["shared_bytes_received"] == s["shared_bytes_predicted"]
+    assert h["hosts"] == "netns" and result.config["hub"].startswith(f"tcp/{h['subnet'].rsplit('.', 1)[0]}.1:")
+    # every shared byte crossed a kernel link between namespaces (not Zenoh's shared memory);
+    # the links carry headers and control on top
+    assert h["link_bytes"] >= s["shared_bytes_sent"] > 0
+    assert s["paced_s"] > 0  # app radio: the worker paced its chunks
+    _no_trace_of(h)
+
+
+@needs_root
+def test_kernel_shaping_holds_a_frame_of_many_chunks_to_its_rate_without_worker_pacing():
+    """AlexNet frames (600 kB input, 130-260 kB activations) cross tc-shaped links: each takes at
+    least 8K/rho from the sender's first put to the receiver's last byte, and no worker slept to
+    pace it (paced_s is the radio's total pacing wait; under app pacing it is > 0)."""
+    from devices.radio import CHUNK_AIRTIME_S, MAX_CHUNK, MIN_CHUNK
+
+    result = _run("alexnet", {"requests": 2, "slots": 1, "seed": 1}, radio="tc")
+    s = result.summary
+    assert s["completed"] == 2, s["failure_reasons"]
+    assert all(r.matches_reference for r in result.records)
+    txs = [h for r in result.records for h in r.hops if h["k"] == "tx"]
+    assert txs and all(h["radio"] == "tc" for h in txs)
+    many = []
+    for h in txs:
+        chunk = int(min(MAX_CHUNK, max(MIN_CHUNK, h["rho_bps"] / 8 * CHUNK_AIRTIME_S)))
+        if h["bytes_sent"] >= 8 * chunk:
+            many.append(h)
+            assert h["arrived"] - h["start"] >= 8 * h["bytes_sent"] / h["rho_bps"], h
+    assert many, "no frame of many chunks crossed a link"
+    assert s["paced_s"] == 0.0
+    assert all(w["paced_s"] == 0.0 for w in s["workers"].values())
+    assert s["hosts"]["rate_changes"] >= 6  # every ordered pair of 3 UAVs got its rho
+    _no_trace_of(s["hosts"])
+
+
+@needs_root
+def test_lossy_links_drop_packets_in_the_kernel_and_every_request_is_accounted_for():
+    result = _run("lenet", {"requests": 8, "slots": 1, "slot_s": 0.02, "seed": 5}, loss=0.05)
+    s = result.summary
+    assert s["completed"] + s["failed"] == 8 and s["lost"] == 0
+    assert all(r.status == "completed" or r.reason for r in result.records)
+    assert all(r.matches_reference for r in result.records if r.status == "completed")
+    assert s["hosts"]["dropped_packets"] > 0  # the kernel really dropped packets between UAVs
+    assert s["drift_p50_s"] is not None and s["hosts"]["label"].endswith("loss 5.0%")
+    _no_trace_of(s["hosts"])
+
+
+@needs_root
+def test_jitter_is_a_netem_delay_on_each_uav_port_or_a_one_line_refusal():
+    from splitinfer.runtime.netns import Namespaces, NetnsError, leftovers, run_cmd
+    from splitinfer.runtime.shaping import LinkShaper
+
+    with Namespaces(2) as spaces:
+        try:
+            LinkShaper(spaces, False, jitter_ms=4.0).install()
+        except NetnsError as exc:  # this kernel has no netem
+            assert "netem" in str(exc) and "\n" not in str(exc)
+        else:
+            port = run_cmd(["tc", "qdisc", "show", "dev", spaces.host_link(1)]).stdout
+            assert "netem" in port and "delay 2ms  2ms" in port.replace("2.0ms", "2ms")
+    assert leftovers(spaces.tag) == []
+
+
+@needs_root
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_interrupted_or_killed_launch_leaves_no_namespace(sig):
+    from splitinfer.runtime.netns import leftovers
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
+                             "--requests", "200", "--slots", "50", "--slot-s", "1", "--hosts", "netns"],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    tag = f"{proc.pid:x}0"
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # until a worker runs inside each of the 3 namespaces
+            spaces = [n for n in leftovers(tag) if n.startswith("splitinfer-")]
+            pids = [subprocess.run(["ip", "netns", "pids", n], capture_output=True, text=True).stdout.split()
+                    for n in spaces]
+            if len(spaces) == 3 and all(pids):
+                break
+            time.sleep(0.2)
+        assert len(spaces) == 3 and all(pids)
+        proc.send_signal(sig)
+        proc.wait(timeout=30)
+        assert _gone_within(tag, 15.0) == []
+        time.sleep(0.2)
+        assert not [p for ps in pids for p in ps if alive(int(p))]  # the workers inside ended too
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def test_launch_refuses_netns_in_one_line_without_root(monkeypatch, capsys):
+    from splitinfer.cli import main
+
+    monkeypatch.setattr(os, "geteuid", lambda: 1000)
+    assert main(["launch", "--net", "lenet", "--uavs", "3", "--hosts", "netns"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs root" in err[0]
+    assert main(["launch", "--net", "lenet", "--uavs", "3", "--radio", "tc"]) == 2
+    assert "--hosts netns" in capsys.readouterr().err

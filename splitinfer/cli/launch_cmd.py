@@ -16,10 +16,11 @@ import sys
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from splitinfer.cli.options import add_run_options, add_scenario_options
+    from splitinfer.cli.options import add_hosts_options, add_run_options, add_scenario_options
 
     add_scenario_options(parser)
     add_run_options(parser)
+    add_hosts_options(parser)
     g = parser.add_argument_group("swarm")
     g.add_argument("--external", action="store_true",
                    help="do not start workers: wait for --uavs 'splitinfer worker' processes to join")
@@ -44,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from devices.zconf import check_endpoint
     from planner.registry import default_planner, validate
-    from splitinfer.cli.options import scenario_from_args, writable_path
+    from splitinfer.cli.options import hosts_from_args, scenario_from_args, writable_path
     from splitinfer.cli.scenario_cmd import derived
     from splitinfer.errors import UserError
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
@@ -52,6 +53,11 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = scenario_from_args(args)
     writable_path(args.out, make_parents=True)
+    hosts = hosts_from_args(args, scenario.clock)
+    if hosts.hosts == "netns":
+        from splitinfer.runtime.netns import check_allowed
+
+        check_allowed()  # before anything starts: one line saying why not
     if scenario.weights:  # on this host; workers on other hosts check their own copy
         from splitinfer.nets import validate_weights
 
@@ -83,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     conf = LaunchConfig(scenario, planner=planner, policy=args.policy, images_dir=args.images, external=args.external,
                         listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
                         slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults,
-                        backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation))
+                        backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation), hosts=hosts)
     progress = RichProgress(scenario.uavs, scenario.requests, [k.name for k in scenario.device_kinds()])
 
     def on_term(*_):
@@ -124,13 +130,15 @@ def print_summary(result) -> None:
         return "-" if v is None else f"{v:.3f}"
 
     rows = [
-        ["requests", f"{s['completed']} completed, {s['failed']} failed of {s['requests']}"],
+        ["requests", f"{s['completed']} completed, {s['failed'] - s['lost']} failed, {s['lost']} lost "
+                     f"of {s['requests']}"],
         [f"latency p50 ({label})", ms(s["measured_p50_s"])],
         ["latency p50 (predicted)", ms(s["predicted_p50_s"])],
         [f"latency p95 ({label})", ms(s["measured_p95_s"])],
         ["latency p95 (predicted)", ms(s["predicted_p95_s"])],
         [f"{label} p50 / predicted p50", ratio(s["ratio_p50"])],
         [f"{label}/predicted per request: median (fidelity)", ratio(s["median_ratio"])],
+        [f"drift ({label} - predicted) p50 / p95", f"{ms(s['drift_p50_s'])} / {ms(s['drift_p95_s'])}"],
         ["shared bytes sent / received", f"{human_bytes(s['shared_bytes_sent'])} / {human_bytes(s['shared_bytes_received'])}"],
         ["shared bytes (predicted)", human_bytes(s["shared_bytes_predicted"])],
         ["logits equal to the unsplit model", f"{s['matches_reference']}/{s['completed']}"],
@@ -139,6 +147,7 @@ def print_summary(result) -> None:
         ["late jobs / late transfers", f"{s['late_jobs']} / {s['late_transfers']}"],
         *lag_rows(s),
         *memory_rows(s),
+        *_hosts_rows(s.get("hosts") or {}, human_bytes),
         ["wall time (start-up)", f"{s['wall_s']:.1f} s ({s['startup_s']:.1f} s)"],
     ]
     for reason, n in s["failure_reasons"].items():
@@ -195,3 +204,14 @@ def memory_rows(s: dict) -> list[list[str]]:
     return [[f"UAV {u} memory: m_j sum / real weights / PSS (RSS) / budget",
              f"{b(m.get('weight_bytes'))} / {b(m.get('real_weight_bytes'))} / {b(m.get('pss_bytes'))} "
              f"({b(m.get('rss_bytes'))}) / {b(m.get('budget_bytes'))}"] for u, m in s.get("memory", {}).items()]
+
+
+def _hosts_rows(h: dict, human_bytes) -> list[list[str]]:
+    """Which hosts and radio ran, and what the kernel links really carried."""
+    if not h:
+        return []
+    rows = [["hosts", "local (loopback)" if h["hosts"] == "local" else f"netns, one namespace per UAV ({h['subnet']})"],
+            ["radio", h["label"]]]
+    if "link_bytes" in h:
+        rows.append(["bytes on the UAV-to-UAV kernel links", human_bytes(h["link_bytes"])])
+    return rows

@@ -173,3 +173,27 @@ def time_dilation_arg(text: str) -> float | str:
     if not (1 <= f < 1e6):
         raise UserError(f"--time-dilation takes auto or a factor >= 1, got {text!r}")
     return f
+
+
+def add_hosts_options(parser: argparse.ArgumentParser) -> None:
+    """Where the workers run and what shapes their links (see splitinfer.runtime.hosts)."""
+    from splitinfer.runtime.hosts import HOSTS, RADIOS
+
+    g = parser.add_argument_group("hosts and radio")
+    g.add_argument("--hosts", choices=HOSTS, default="local",
+                   help="local: workers on loopback; netns: one network namespace per UAV on links the run "
+                        "creates, Zenoh over TCP without shared memory (needs root)")
+    g.add_argument("--radio", choices=RADIOS, default="app",
+                   help="app: each worker paces its chunks at rho; tc: the kernel shapes every UAV-to-UAV link "
+                        "at rho, changed each slot (needs --hosts netns)")
+    g.add_argument("--loss", type=float, default=0.0, metavar="P",
+                   help="drop this fraction of packets (kernel, at random) on every UAV-to-UAV link (needs --hosts netns)")
+    g.add_argument("--jitter", type=float, default=0.0, metavar="MS",
+                   help="netem: delay every packet on UAV-to-UAV links by 0..MS ms (needs --hosts netns and a kernel "
+                        "with netem)")
+
+
+def hosts_from_args(args: argparse.Namespace, clock: str = "real"):
+    from splitinfer.runtime.hosts import HostsConfig
+
+    return HostsConfig(args.hosts, args.radio, args.loss, args.jitter).check(clock)

@@ -31,6 +31,7 @@ from splitinfer.runtime.dilation import AutoDilation
 from splitinfer.runtime.handlers import Handlers
 from splitinfer.runtime.handshake import Handshake
 from splitinfer.runtime.hooks import Hooks
+from splitinfer.runtime.hosts import HostsConfig
 from splitinfer.runtime.injectors import Injectors
 from splitinfer.runtime.prechecks import check_before_start
 from splitinfer.runtime.records import RequestRecord, summarize
@@ -58,6 +59,7 @@ class LaunchConfig:
     faults: list = field(default_factory=list)  # splitinfer.runtime.faults.Fault, from --fault
     backend: str = "emulated"  # "emulated": throttled compute, paced radio; "native": neither
     time_dilation: float | str = "auto"  # F >= 1, or "auto" (see splitinfer.runtime.dilation)
+    hosts: HostsConfig = field(default_factory=HostsConfig)  # where workers run, what shapes their links
 
 
 @dataclass
@@ -93,6 +95,9 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         self.lost: set[int] = set()
         self.stopping = False
         self.swarm = None
+        self.hosts = None  # the run's hosts (splitinfer.runtime.hosts), open while the swarm is
+        self._hosts_stack = None
+        self._hosts_report: dict = {}
         self.startups = 0  # times workers were started and configured from scratch
         self.startup_s: float | None = None
         self._used = False  # the workers have served a session since they were configured
@@ -123,7 +128,9 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
 
     def open(self) -> "Coordinator":
         """Start (or wait for) the workers and configure them: the one start-up of a swarm."""
-        from devices.zconf import free_tcp_port
+        import contextlib
+
+        from splitinfer.runtime.hosts import open_hosts
         from splitinfer.runtime.swarm import Swarm
 
         s, conf = self.s, self.conf
@@ -132,15 +139,28 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         self.kinds = s.device_kinds()
         self._weights_msg()  # a missing weights file fails before anything starts
         check_before_start(s, conf.images_dir)  # so do a net that cannot fit and missing images
-        self.listen = conf.listen or f"tcp/127.0.0.1:{free_tcp_port()}"
-        hub = _local_endpoint(self.listen)
+        conf.hosts.check(s.clock)
+        if conf.hosts.radio == "tc" and conf.backend == "native":
+            raise UserError("--radio tc is an emulated radio: it does not go with --backend native")
+        if conf.hosts.hosts != "local" and (conf.external or conf.listen):
+            raise UserError("--hosts netns starts its own workers on its own links: drop --external and --listen")
         key = conf.secret if conf.secret is not None else resolve_secret(None, generate=not conf.external)
-        self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.swarm_run, conf.lease_s).open()
+        self._hosts_stack = contextlib.ExitStack()
+        try:
+            self.hosts = hosts = self._hosts_stack.enter_context(open_hosts(conf.hosts, s.uavs))
+            self.listen = conf.listen or hosts.hub_listen()
+            hub = _local_endpoint(self.listen)
+            self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.swarm_run, conf.lease_s,
+                               hosts.shared_memory).open()
+        except BaseException:
+            self.close()
+            raise
         held_back = self.faults.held_back()
         self.lost |= held_back  # they join mid-run (--fault join:UAV@S)
 
         def spawn(uav: int) -> None:
-            self.swarm.spawn(uav, self.kinds[uav].name, hub, conf.worker_args.get(uav, ()))
+            self.swarm.spawn(uav, self.kinds[uav].name, hub, (*hosts.worker_args(uav), *conf.worker_args.get(uav, ())),
+                             prefix=hosts.prefix(uav))
             self.hooks.worker(uav, "starting", self.kinds[uav].name)
 
         self._spawn = spawn
@@ -175,17 +195,27 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         self._net_key = (self.s.net, self.s.seed, self.s.weights)
 
     def close(self) -> None:
-        """Stop every worker (collecting their counters) and close the session; idempotent."""
-        if self.swarm is None:
-            return
+        """Stop every worker (collecting their counters), close the session, remove the run's
+        hosts; idempotent."""
         try:
-            if not self.stopping:
-                self.hooks.phase("stopping workers")
-                self._stop_workers()
+            if self.swarm is not None:
+                try:
+                    if not self.stopping:
+                        self.hooks.phase("stopping workers")
+                        self._stop_workers()
+                finally:
+                    self._rejected = self._rejections()
+                    self.swarm.close()
+                    self.swarm = None
         finally:
-            self._rejected = self._rejections()
-            self.swarm.close()
-            self.swarm = None
+            stack, self._hosts_stack = self._hosts_stack, None
+            if stack is not None:
+                try:
+                    if self.hosts is not None:
+                        self._hosts_report = self.hosts.report()  # the links' counters, before they go
+                finally:
+                    self.hosts = None
+                    stack.close()
 
     def worker_facts(self) -> dict:
         return {str(u): {k: h.get(k) for k in ("device", "pid", "host", "memory_bytes")}
@@ -239,8 +269,10 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         summary["faults"] = self.faults.summary()
         summary["recovery"] = dict(self.recovery)
         summary["slot_starts_s"] = self.slot_starts  # seconds after the first slot began
+        summary["hosts"] = self.hosts.report() if self.hosts is not None else self._hosts_report
         config = {"scenario": s.to_json(), "planner": planner_name, "run_id": self.run_id,
                   "images": self.images.source, "hub": self.listen, "external_workers": self.conf.external,
+                  "hosts": self.conf.hosts.to_json(),
                   "hot_cells": list(self.workload.hot_cells), "clock": s.clock, "figures": clock_label,
                   "backend": self.conf.backend, "dilation": self.dilation, "workers": self.worker_facts()}
         slots = [(state, plan) for state, plan, _ in self.slot_log]

@@ -7,8 +7,9 @@
 - ``radio``: ``app`` (the worker releases its chunks at rho_ik) or ``tc`` (the kernel shapes each
   UAV-to-UAV link at rho_ik, changed every slot; the worker does not pace; see
   :mod:`splitinfer.runtime.shaping`). ``tc`` needs ``netns``.
-- ``loss`` / ``jitter_ms``: netem on every UAV-to-UAV link (``netns`` only); the cost model does
-  not predict them, the summary shows the drift.
+- ``loss`` / ``jitter_ms``: random packet loss and delay on every UAV-to-UAV link (``netns``
+  only; jitter needs the kernel's netem); the cost model does not predict them, the summary shows
+  the drift.
 
 :func:`open_hosts` is the one entry point, for ``launch`` and for benchmarks alike: a context
 manager giving the hub endpoint, each worker's command prefix and flags, and a per-slot hook.
@@ -30,7 +31,7 @@ RADIOS = ("app", "tc")
 class HostsConfig:
     hosts: str = "local"  # "local" | "netns"
     radio: str = "app"  # "app": worker pacing | "tc": kernel shaping per link
-    loss: float = 0.0  # fraction of packets netem drops on each UAV-to-UAV link
+    loss: float = 0.0  # fraction of packets the kernel drops on each UAV-to-UAV link
     jitter_ms: float = 0.0  # netem delay, uniform in 0..jitter_ms, on each UAV-to-UAV link
 
     def check(self, clock: str = "real") -> "HostsConfig":
@@ -112,9 +113,10 @@ class NetnsHosts(LocalHosts):
 
     def report(self) -> dict:
         links = self.shaper.link_bytes()
-        return {**super().report(), "subnet": str(self.spaces.subnet), "namespaces": list(self.spaces.names),
+        return {**super().report(), "tag": self.spaces.tag, "subnet": str(self.spaces.subnet),
+                "namespaces": list(self.spaces.names),
                 "link_bytes": sum(links.values()), "links": {f"{i}->{k}": b for (i, k), b in sorted(links.items())},
-                "rate_changes": self.shaper.changes}
+                "rate_changes": self.shaper.changes, "dropped_packets": self.shaper.dropped_packets()}
 
 
 @contextmanager

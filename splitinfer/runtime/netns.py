@@ -51,11 +51,12 @@ class NetnsError(UserError):
 
 
 def run_cmd(args: list[str], stdin: str | None = None, check: bool = True) -> subprocess.CompletedProcess:
-    """Run one iproute2 command; a failure raises :class:`NetnsError` with its stderr's last line."""
+    """Run one iproute2 command; a failure raises :class:`NetnsError` with the line saying why."""
     proc = subprocess.run(args, input=stdin, capture_output=True, text=True)
     if check and proc.returncode != 0:
-        lines = [ln for ln in (proc.stderr or proc.stdout).strip().splitlines() if ln.strip()]
-        raise NetnsError(f"{' '.join(args[:4])} failed: {lines[-1] if lines else f'status {proc.returncode}'}")
+        lines = [ln.strip() for ln in (proc.stderr or proc.stdout).splitlines() if ln.strip()]
+        why = [ln for ln in lines if ln.startswith(("Error", "RTNETLINK"))] or lines or [f"status {proc.returncode}"]
+        raise NetnsError(f"{' '.join(args[:4])} failed: {why[0]}")
     return proc
 
 
@@ -196,6 +197,10 @@ class Namespaces:
     def ns(self, uav: int) -> str:
         return self.names[uav]
 
+    def host_link(self, uav: int) -> str:
+        """The bridge's port toward UAV ``uav`` (host side of its veth): what reaches the UAV leaves here."""
+        return f"{LINK_PREFIX}{self.tag}v{uav}"
+
     def prefix(self, uav: int) -> list[str]:
         """The command that runs a program inside UAV ``uav``'s namespace."""
         return ["ip", "netns", "exec", self.names[uav]]
@@ -241,7 +246,7 @@ class Namespaces:
                 run_cmd(["ip", "netns", "add", ns])
             except NetnsError as exc:
                 raise NetnsError(f"--hosts netns: cannot create a network namespace here ({exc})") from None
-            host_end = f"{LINK_PREFIX}{self.tag}v{uav}"
+            host_end = self.host_link(uav)
             run_cmd(["ip", "link", "add", host_end, "type", "veth", "peer", "name", "eth0", "netns", ns])
             run_cmd(["ip", "link", "set", host_end, "addrgenmode", "none"])
             run_cmd(["ip", "link", "set", host_end, "master", br, "up"])

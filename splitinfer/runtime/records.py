@@ -100,6 +100,7 @@ def summarize(records: Iterable[RequestRecord], clock_label: str, worker_stats: 
     measured = [r.measured_s for r in done]
     predicted = [r.predicted_s for r in done]
     ratios = [r.measured_s / r.predicted_s for r in done if r.predicted_s > 0]
+    drift = [r.measured_s - r.predicted_s for r in done]  # what the cost model does not predict
     p50m, p50p = percentile(measured, 50), percentile(predicted, 50)
     reasons: dict[str, int] = {}
     for r in failed:
@@ -114,6 +115,7 @@ def summarize(records: Iterable[RequestRecord], clock_label: str, worker_stats: 
         "requests": len(recs),
         "completed": len(done),
         "failed": len(failed),
+        "lost": sum(1 for r in failed if r.status != "failed"),  # neither outcome: a bug, always 0
         "failure_reasons": reasons,
         "measured_p50_s": p50m,
         "measured_p95_s": percentile(measured, 95),
@@ -128,6 +130,9 @@ def summarize(records: Iterable[RequestRecord], clock_label: str, worker_stats: 
         "e2e_ratio_p50": percentile(e2e, 50),  # coordinator's send-to-receive time / predicted
         "e2e_ratio_p95": percentile(e2e, 95),
         "warnings": lag_warnings(lag, clock_label),
+        "drift_p50_s": percentile(drift, 50),
+        "drift_p95_s": percentile(drift, 95),
+        "drift_mean_s": (sum(drift) / len(drift)) if drift else None,
         "shared_bytes_sent": sum(sum(r.bytes_sent) for r in done),
         "shared_bytes_received": sum(sum(r.bytes_received) for r in done),
         "shared_bytes_predicted": sum(r.predicted_bytes for r in done),
@@ -137,6 +142,7 @@ def summarize(records: Iterable[RequestRecord], clock_label: str, worker_stats: 
         "overrun_s": sum(s.get("overrun_s", 0.0) for s in worker_stats.values()),
         "late_jobs": sum(s.get("late_jobs", 0) for s in worker_stats.values()),
         "late_transfers": sum(s.get("late_transfers", 0) for s in worker_stats.values()),
+        "paced_s": sum(s.get("paced_s", 0.0) for s in worker_stats.values()),
         "rejected_frames": sum(s.get("rejected_frames", 0) for s in worker_stats.values()),
         "workers": {str(k): v for k, v in sorted(worker_stats.items())},
         "wall_s": wall_s,

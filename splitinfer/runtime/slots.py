@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import time
 
+from splitinfer.channel import rate_table_bps
 from splitinfer.errors import UserError
 from splitinfer.runtime.records import RequestRecord, note_memory
 from splitinfer.wire import encode_msg, tensor_bytes
@@ -103,6 +104,11 @@ class SlotLoop:
                 hold[u].add(j)
         self.current_slot, self.slot_positions, self.slot_holds = t, dict(plan.positions), hold
         self.slot_ready = {}
+        # the kernel's link rates (under --radio tc) follow the slot's positions, as the workers' do;
+        # under time dilation F every modeled second lasts F wall seconds, so a link carries rho / F
+        f = getattr(self, "dilation", 1.0) or 1.0
+        self.hosts.enter_slot({k: r / f for k, r in
+                               rate_table_bps(self.s.channel.channel(), self.s.grid.grid(), plan.positions).items()})
         for u in live:
             self.swarm.send(u, encode_msg("slot", slot=t, positions={str(k): v for k, v in plan.positions.items()},
                                           hold=sorted(hold[u]), roster=self._roster()))
