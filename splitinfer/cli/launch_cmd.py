@@ -214,4 +214,6 @@ def _hosts_rows(h: dict, human_bytes) -> list[list[str]]:
             ["radio", h["label"]]]
     if "link_bytes" in h:
         rows.append(["bytes on the UAV-to-UAV kernel links", human_bytes(h["link_bytes"])])
+    if h.get("loss"):
+        rows.append(["packets dropped by the lossy radio", str(h.get("dropped_packets", 0))])
     return rows
