@@ -250,3 +250,6 @@ def test_launch_refuses_netns_in_one_line_without_root(monkeypatch, capsys):
     assert len(err) == 1 and "needs root" in err[0]
     assert main(["launch", "--net", "lenet", "--uavs", "3", "--radio", "tc"]) == 2
     assert "--hosts netns" in capsys.readouterr().err
+    assert main(["bench", "--net", "lenet", "--uavs", "3", "--hosts", "netns"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs root" in err[0]

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 from splitinfer.config import Scenario
 from splitinfer.errors import UserError
+from splitinfer.runtime.hosts import HostsConfig
 
 from splitinfer.bench.metrics import Session
 from splitinfer.bench.scenarios import Schedule, make_schedule
@@ -38,6 +39,7 @@ class BenchConfig:
     images_dir: str | None = None
     join_timeout_s: float = 180.0
     planner_kwargs: dict = field(default_factory=dict)
+    hosts: HostsConfig = field(default_factory=HostsConfig)  # --hosts / --radio / --loss (runtime.hosts)
 
     def bound_s(self) -> float:
         return self.latency_bound_s if self.latency_bound_s is not None else float(self.scenario.slot_s)
@@ -97,7 +99,7 @@ class SwarmBench:
         self.conf = conf
         self.hooks = hooks
         self.coordinator = Coordinator(LaunchConfig(conf.scenario, images_dir=conf.images_dir,
-                                                    join_timeout_s=conf.join_timeout_s), hooks)
+                                                    join_timeout_s=conf.join_timeout_s, hosts=conf.hosts), hooks)
 
     def __enter__(self) -> "SwarmBench":
         self.coordinator.open()

@@ -10,9 +10,10 @@ import sys
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from splitinfer.bench import SCENARIOS
-    from splitinfer.cli.options import add_scenario_options
+    from splitinfer.cli.options import add_hosts_options, add_scenario_options
 
     add_scenario_options(parser)
+    add_hosts_options(parser)
     g = parser.add_argument_group("bench")
     g.add_argument("--planners", metavar="P1,P2,..",
                    help="planners to compare (default: ppo,ppo-raw,greedy,random,static and the reference "
@@ -45,9 +46,10 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--quick and --figures are for --suite paper")
     from splitinfer.bench.runner import BenchConfig, default_planners
 
-    from splitinfer.cli.options import scenario_from_args
+    from splitinfer.cli.options import hosts_from_args, scenario_from_args
 
     scenario = scenario_from_args(args)
+    hosts = hosts_from_args(args, scenario.clock)  # refuses netns without root, in one line
     if args.repeats < 1:
         raise UserError("--repeats must be >= 1")
     if args.find_peak and args.scenario != "server":
@@ -61,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     conf = BenchConfig(scenario, names, schedule=args.scenario,
                        rate=None if args.rate is None else args.rate * scenario.uavs, find_peak=args.find_peak,
                        latency_bound_s=args.latency_bound, repeats=args.repeats, policy=args.policy,
-                       images_dir=args.images)
+                       images_dir=args.images, hosts=hosts)
     return run_bench(conf, args.out, args.json)
 
 

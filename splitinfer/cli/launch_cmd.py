@@ -53,11 +53,7 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = scenario_from_args(args)
     writable_path(args.out, make_parents=True)
-    hosts = hosts_from_args(args, scenario.clock)
-    if hosts.hosts == "netns":
-        from splitinfer.runtime.netns import check_allowed
-
-        check_allowed()  # before anything starts: one line saying why not
+    hosts = hosts_from_args(args, scenario.clock)  # refuses netns without root, in one line
     if scenario.weights:  # on this host; workers on other hosts check their own copy
         from splitinfer.nets import validate_weights
 

@@ -194,6 +194,13 @@ def add_hosts_options(parser: argparse.ArgumentParser) -> None:
 
 
 def hosts_from_args(args: argparse.Namespace, clock: str = "real"):
+    """The run's hosts and radio, checked; ``--hosts netns`` without root is refused here, before
+    anything starts."""
     from splitinfer.runtime.hosts import HostsConfig
 
-    return HostsConfig(args.hosts, args.radio, args.loss, args.jitter).check(clock)
+    conf = HostsConfig(args.hosts, args.radio, args.loss, args.jitter).check(clock)
+    if conf.hosts == "netns":
+        from splitinfer.runtime.netns import check_allowed
+
+        check_allowed()
+    return conf

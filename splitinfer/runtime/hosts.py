@@ -110,6 +110,7 @@ class NetnsHosts(LocalHosts):
 
     def enter_slot(self, rates: Mapping[tuple[int, int], float]) -> None:
         self.shaper.set_rates(rates)
+        self.shaper.start_loss()
 
     def report(self) -> dict:
         links = self.shaper.link_bytes()

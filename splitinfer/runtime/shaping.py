@@ -9,9 +9,9 @@ under ``--radio app`` the class is unlimited and the worker paces its own chunks
 byte counters say how many bytes really crossed each link.
 
 Receiving side, on the bridge's port toward each UAV (the host end of its veth), only where
-``--loss`` or ``--jitter`` asks: packets from other UAVs (never the coordinator's) are dropped
-with probability P by a classic-BPF classifier (``ld rand``) that sends them to a class whose
-pfifo holds nothing, and, with ``--jitter MS``, delayed uniformly in 0..MS by a netem leaf. The
+``--loss`` or ``--jitter`` asks: from the first slot on (the swarm forms on clean links),
+packets from other UAVs (never the coordinator's) are dropped with probability P by a
+classic-BPF classifier (``ld rand``) that sends them to a class whose pfifo holds nothing, and, with ``--jitter MS``, delayed uniformly in 0..MS by a netem leaf. The
 loss sits on the receiving side on purpose: a packet dropped by the sender's own qdisc is
 reported to its TCP at once and resent without any loss recovery, which is not a lossy radio.
 The kernel here has no netem (CONFIG_NET_SCH_NETEM unset), so the loss is built from htb, u32,
@@ -86,6 +86,7 @@ class LinkShaper:
         self.jitter_ms = jitter_ms
         self.rates: dict[tuple[int, int], float] = {}
         self.changes = 0
+        self.losing = False
 
     def _batch(self, uav: int | None, lines: list[str]) -> None:
         """One ``tc -batch``: inside UAV ``uav``'s namespace, or in the host's (None)."""
@@ -116,11 +117,9 @@ class LinkShaper:
                  f"filter add dev {dev} parent 1: protocol ip prio 2 u32 match ip src {hub}/32 flowid {PORT_CONTROL}",
                  f"filter add dev {dev} parent 1: protocol ip prio 3 u32 match ip src {self.spaces.subnet} "
                  f"flowid {PORT_UAVS}"]
-        if self.loss:
+        if self.loss:  # the class that drops; its filter comes with the first slot (start_loss)
             lines += [f"class add dev {dev} parent 1: classid {PORT_DROP} htb {_rate_spec(None)}",
-                      f"qdisc add dev {dev} parent {PORT_DROP} handle 3: pfifo limit 0",  # holds nothing: drops
-                      f'filter add dev {dev} parent 1: protocol ip prio 1 bpf bytecode "{loss_bytecode(self.loss, hub)}" '
-                      f"flowid {PORT_DROP}"]
+                      f"qdisc add dev {dev} parent {PORT_DROP} handle 3: pfifo limit 0"]  # holds nothing: drops
         if self.jitter_ms:
             lines.append(f"qdisc add dev {dev} parent {PORT_UAVS} handle 2: netem {jitter_spec(self.jitter_ms)}")
         try:
@@ -130,6 +129,17 @@ class LinkShaper:
                 raise NetnsError("--jitter needs the kernel's netem qdisc, which this kernel lacks "
                                  "(CONFIG_NET_SCH_NETEM); --loss works without it") from None
             raise
+
+    def start_loss(self) -> None:
+        """From now on, drop packets between UAVs (called at the first slot: the swarm forms on
+        clean links, the mission flies on lossy ones). Idempotent."""
+        if not self.loss or self.losing:
+            return
+        hub = self.spaces.hub_address
+        for k in range(self.spaces.n_uavs):
+            self._batch(None, [f"filter add dev {self.spaces.host_link(k)} parent 1: protocol ip prio 1 bpf bytecode "
+                               f'"{loss_bytecode(self.loss, hub)}" flowid {PORT_DROP}'])
+        self.losing = True
 
     def set_rates(self, rates: Mapping[tuple[int, int], float]) -> None:
         """Under kernel shaping, each link's class to its rho_ik this slot (changed links only)."""
