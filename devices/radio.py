@@ -15,6 +15,7 @@ queues, ``_tx_free``, ``rates``, ``held``, ``inbox``, ``run``, ``clock``, ``coun
 """
 from __future__ import annotations
 
+import time
 import traceback
 
 from devices.queues import Job, Transfer
