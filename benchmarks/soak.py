@@ -8,7 +8,7 @@ second result for a completed request); lost and duplicated must be 0. It also r
 median time from a kill to the coordinator noticing, and the requests re-routed / resumed /
 captured again. Writes its section of benchmarks/RESULTS.md.
 
-    python benchmarks/soak.py                       # 4 UAVs, 600 requests, 90 slots of 1 s
+    python benchmarks/soak.py                       # 4 UAVs, 600 requests, 60 slots of 1 s
     python benchmarks/soak.py --requests 300 --slots 30
 """
 from __future__ import annotations
@@ -40,9 +40,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--uavs", type=int, default=4)
     ap.add_argument("--requests", type=int, default=600)
-    ap.add_argument("--slots", type=int, default=90)
+    ap.add_argument("--slots", type=int, default=60)
     ap.add_argument("--slot-s", type=float, default=1.0)
-    ap.add_argument("--every", type=float, default=8.0, help="seconds between kills")
+    ap.add_argument("--every", type=float, default=6.0, help="seconds between kills")
     ap.add_argument("--restart-after", type=float, default=1.0, help="seconds from a kill to the restart")
     ap.add_argument("--lease", type=float, default=2.0)
     ap.add_argument("--seed", type=int, default=1)
