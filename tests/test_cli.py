@@ -57,12 +57,15 @@ def test_profile_table_lists_every_layer_and_totals():
     (("launch", "--uavs", "3", "--net", "lenet", "--out", "/no/such/dir/x.json"), "--out: cannot write"),
     (("launch", "--uavs", "5", "--net", "alexnet", "--policy", "planner/policies/ppo-lenet-5uav.npz"),
      "was trained for another scenario: net 'lenet' (scenario has 'alexnet')"),
-    (("launch", "--uavs", "3", "--net", "lenet", "--planner", "ppo"), "no bundled ppo policy for lenet with 3 UAVs"),
+    (("launch", "--uavs", "3", "--net", "lenet", "--grid", "3x3", "--planner", "ppo"),
+     "no bundled ppo policy fits this scenario (ppo-lenet-any.npz: rows 3 outside the trained 4-10"),
     (("launch", "--uavs", "3", "--planner", "greedy", "--policy", "x.npz"), "--policy is for --planner ppo or a2c"),
     (("launch", "--uavs", "3", "--planner", "optimal"), "'optimal' was a heuristic and is now called 'search'"),
     (("plan", "--planners", "greedy,optimal"), "'optimal' was a heuristic and is now called 'search'"),
-    (("plan", "--net", "alexnet", "--uavs", "8", "--grid", "7x7", "--planners", "greedy,ppo"),
-     "no bundled ppo policy for alexnet with 8 UAVs"),
+    (("plan", "--net", "alexnet", "--uavs", "21", "--grid", "7x7", "--planners", "greedy,ppo"),
+     "uavs 21 outside the trained 3-20"),
+    (("plan", "--net", "vgg16", "--uavs", "8", "--grid", "7x7", "--planners", "greedy,ppo"),
+     "no bundled ppo policy for vgg16 with 8 UAVs"),
 ])
 def test_bad_input_is_one_line_on_stderr_and_nonzero(args, message):
     out = run_cli(*args)

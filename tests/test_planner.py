@@ -156,10 +156,12 @@ def test_bundled_policies_fit_the_default_scenarios_and_refuse_others():
         s = resolve_scenario(overrides={"net": net})
         assert find_bundled("ppo", s) is not None
         make_planner("ppo", s)
-    with pytest.raises(UserError, match="another scenario|no bundled"):
-        make_planner("ppo", resolve_scenario(overrides={"net": "lenet", "grid.rows": 6, "grid.cols": 6}))
+    # other swarms fall to the any-swarm policy where its range covers them, and are refused outside it
+    assert make_planner("ppo", resolve_scenario(overrides={"net": "lenet", "uavs": 4})).path.name == "ppo-lenet-any.npz"
+    with pytest.raises(UserError, match="no bundled ppo policy fits this scenario.*rows 3 outside"):
+        make_planner("ppo", resolve_scenario(overrides={"net": "lenet", "grid.rows": 3, "grid.cols": 3}))
     with pytest.raises(UserError, match="no bundled"):
-        make_planner("ppo", resolve_scenario(overrides={"net": "lenet", "uavs": 4}))
+        make_planner("ppo", resolve_scenario(overrides={"net": "lenet", "slot_s": 0.02}))
 
 
 def test_plan_command_prints_results_and_rejects_bad_planners(capsys):
@@ -233,7 +235,8 @@ def test_default_planner_is_ppo_only_where_a_bundled_policy_fits():
     from planner.base import default_planner
 
     assert default_planner(resolve_scenario(overrides={"net": "lenet"})) == "ppo"
-    assert default_planner(resolve_scenario(overrides={"net": "lenet", "uavs": 4})) == "greedy"
+    assert default_planner(resolve_scenario(overrides={"net": "lenet", "uavs": 4})) == "ppo"  # any-swarm policy
+    assert default_planner(resolve_scenario(overrides={"net": "lenet", "uavs": 4, "grid.rows": 3})) == "greedy"
     assert default_planner(resolve_scenario(overrides={"net": "lenet", "slot_s": 0.02})) == "greedy"
 
 
