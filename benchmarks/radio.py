@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 #: Seeded workloads: 3 UAVs, the random planner (many hops: the radio is what is measured).
-WORKLOADS = {"lenet": {"requests": 60, "slots": 6, "slot_s": 0.02}, "alexnet": {"requests": 6, "slots": 2}}
+WORKLOADS = {"lenet": {"requests": 30, "slots": 3, "slot_s": 0.02}, "alexnet": {"requests": 3, "slots": 1}}
 LEVELS = [("loopback, app pacing", {}), ("netns, app pacing", {"hosts": "netns"}),
           ("netns, kernel shaping", {"hosts": "netns", "radio": "tc"})]
 
@@ -52,7 +52,9 @@ def run_level(net: str, uavs: int, seed: int, planner: str, hosts: dict) -> dict
 
     scenario = resolve_scenario("default", overrides={"net": net, "uavs": uavs, "seed": seed, **WORKLOADS[net]})
     t0 = time.monotonic()
-    result = run_launch(LaunchConfig(scenario, planner=planner, join_timeout_s=300.0, hosts=HostsConfig(**hosts)))
+    # no time dilation: the levels differ only in what carries the bytes
+    result = run_launch(LaunchConfig(scenario, planner=planner, join_timeout_s=300.0, hosts=HostsConfig(**hosts),
+                                     time_dilation=1.0))
     done = [r for r in result.records if r.status == "completed"]
     hops = [h for r in done for h in r.hops if h.get("k") == "tx" and h.get("end", 0) > h.get("start", 0)]
     s, net_report = result.summary, result.summary.get("hosts", {})
