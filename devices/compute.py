@@ -17,6 +17,7 @@ import traceback
 from typing import Any
 
 from devices.queues import Job, Task, Transfer
+from splitinfer.latency import compute_s
 from splitinfer.wire import FrameHeader, WireError, bytes_tensor, encode_msg, tensor_bytes
 
 
@@ -95,7 +96,7 @@ class Compute:
         overruns, overrun_s, real_total = 0, 0.0, 0.0
         with torch.inference_mode():
             for j in layers:
-                modeled = self.mults[j] / e
+                modeled = compute_s(self.mults[j], e)
                 r0 = time.perf_counter()
                 x = self.units[j](x)
                 real = clock.host_s(time.perf_counter() - r0)

@@ -26,6 +26,7 @@ from devices.compute import Compute
 from devices.memory import process_memory, tensor_bytes_held
 from devices.queues import Job, ReadyQueue, Transfer
 from devices.radio import Radio
+from splitinfer.caps import held_weight_bytes
 from splitinfer.channel import Channel, Grid, rate_table_bps
 from splitinfer.config import DeviceKind
 from splitinfer.wire import FrameHeader, Inbox, WireError, encode_msg
@@ -191,6 +192,7 @@ class Uav(Compute, Radio):
             self.progress.clear()
         self.reroutes.clear()
         self._param_bytes = {int(j): int(b) for j, b in msg["weight_bytes"].items()}  # m_j, from the cost model
+        self.memory_mode = msg["memory_mode"]
         self._cpu_free = self._tx_free = 0.0
         torch.set_grad_enabled(False)
         self._prime()
@@ -207,7 +209,8 @@ class Uav(Compute, Radio):
         table = rate_table_bps(self.channel, self.grid, self.cells)
         self.rates = {k: r for (i, k), r in table.items() if i == self.uav_id}
         hold = sorted(int(j) for j in msg["hold"])
-        need = sum(self._param_bytes[j] for j in hold)
+        uses = [int(j) for j in msg["uses"]]  # one entry per request's layer
+        need = held_weight_bytes(self._param_bytes, uses, self.memory_mode)
         reply = {"slot": msg["slot"], "uav": self.uav_id, "hold": hold, "weight_bytes": need}
         if need > self.memory_bytes:
             self.units = {}  # a refusing UAV holds nothing: its requests must not run half-loaded

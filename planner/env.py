@@ -14,7 +14,8 @@ from gymnasium import spaces
 
 from splitinfer.channel import transfer_s
 from splitinfer.config import Scenario, resolve_scenario
-from splitinfer.plan import SlotPlan, evaluate
+from splitinfer.latency import compute_s
+from splitinfer.plan import SlotPlan, evaluate, in_fifo_order
 
 from planner.episodes import sample_slot
 from planner.formation import allowed_cells
@@ -154,7 +155,7 @@ class PaperEnv(gym.Env):
         self.state = sample_slot(self.scenario, self.np_random)
         s = self.state
         self.ids = sorted(s.uav_ids)
-        self.reqs = sorted(s.requests, key=lambda r: (r.offset_s, r.request_id))
+        self.reqs = in_fifo_order(s.requests)
         self.L = s.profile.n_layers
         self.look = Lookahead(s, len(self.reqs))
         self.cells = s.positions()
@@ -163,7 +164,7 @@ class PaperEnv(gym.Env):
         self.t = 0  # step index within the episode
         self.chosen: int | None = None  # UAV that took the current layer
         self.e = s.mults_per_s()
-        self.scale = s.profile.total_mults / max(self.e.values())
+        self.scale = s.latency_scale()
         self.rate = None
         return self._obs(), {}
 
@@ -246,7 +247,7 @@ class PaperEnv(gym.Env):
                 cons3 = self.look.ok(u)
                 self.chosen = u
                 holder = route[-1] if route else req.source
-                lat = self.state.profile.layers[j - 1].mults / self.e[u]  # c_j / e_i (eq. 10)
+                lat = compute_s(self.state.profile.layers[j - 1].mults, self.e[u])  # c_j / e_i (eq. 10)
                 if holder != u:  # K_{j-1} / rho (eqs. 9, 11)
                     lat += transfer_s(self.state.profile.in_bytes(j), self._rate(holder, u))
                 reward -= lat / self.scale

@@ -21,7 +21,10 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from splitinfer import caps
+from splitinfer.caps import CAP_TOLERANCE
 from splitinfer.channel import transfer_s
+from splitinfer.latency import compute_s
 from splitinfer.plan import Request, SwarmState, rate_fn
 
 from planner.budgets import MILP_NODES
@@ -70,7 +73,7 @@ def edge_costs(state: SwarmState, positions: Mapping[int, int],
     rate = rate or rate_fn(state, positions)
     ids = list(state.uav_ids)
     p = state.profile
-    comp = np.array([[layer.mults / state.kind(u).mults_per_s for u in ids] for layer in p.layers])
+    comp = np.array([[compute_s(layer.mults, state.kind(u).mults_per_s) for u in ids] for layer in p.layers])
     # tx[j][a][b]: seconds to send the input of layer j+1 (1-based j+1, i.e. in_bytes(j+1)) from a to b
     tx = np.zeros((p.n_layers + 1, len(ids), len(ids)))
     for j in range(1, p.n_layers + 1):
@@ -101,7 +104,7 @@ def solve_placement(state: SwarmState, positions: Mapping[int, int], requests: S
     ids, comp, tx = edge_costs(state, positions, rate)
     n, L, R = len(ids), state.profile.n_layers, len(requests)
     index = {u: a for a, u in enumerate(ids)}
-    per_request = state.scenario.memory_mode == "per_request"
+    per_request = caps.per_request(state.scenario.memory_mode)  # 8a's rows below encode caps.added_weight_bytes
 
     # column layout: y[r,j,a] | x[r,j,a,b] (j < L-1, a != b counted too; cost 0 on a == b) | z[j,a]
     ny = R * L * n
@@ -149,7 +152,7 @@ def solve_placement(state: SwarmState, positions: Mapping[int, int], requests: S
     wbytes = [layer.weight_bytes for layer in state.profile.layers]
     for a, u in enumerate(ids):
         cols = [y(r, j, a) for r in range(R) for j in range(L)]
-        row(-np.inf, state.compute_cap(u) * (1 + 1e-12), cols, [float(mults[j]) for r in range(R) for j in range(L)])
+        row(-np.inf, state.compute_cap(u) * CAP_TOLERANCE, cols, [float(mults[j]) for r in range(R) for j in range(L)])
         mem = float(state.kind(u).memory_bytes)
         if per_request:
             row(-np.inf, mem, cols, [float(wbytes[j]) for r in range(R) for j in range(L)])

@@ -10,7 +10,7 @@ same costs; the plan's predicted latency still comes from :func:`splitinfer.plan
 from __future__ import annotations
 
 from splitinfer.latency import QueueTracker
-from splitinfer.plan import SlotPlan, SwarmState, rate_fn
+from splitinfer.plan import SlotPlan, SwarmState, in_fifo_order, rate_fn
 
 from planner.base import Planner
 from planner.resources import Ledger
@@ -32,7 +32,7 @@ def greedy_routes(state: SwarmState, positions: dict[int, int]) -> dict[int, tup
     ledger = Ledger(state)
     queues = QueueTracker(state.profile, state.uav_ids)
     routes: dict[int, tuple[int, ...]] = {}
-    for req in sorted(state.requests, key=lambda r: (r.offset_s, r.request_id)):
+    for req in in_fifo_order(state.requests):
         holder, ready, route = req.source, req.offset_s, []
         for j in range(1, state.profile.n_layers + 1):
             u = min(ledger.candidates(j), key=lambda v: queues.finish(holder, ready, v, j, rates, e[v]))

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from splitinfer.plan import SlotPlan, SwarmState
+from splitinfer.plan import SlotPlan, SwarmState, in_fifo_order
 
 from planner.best_known import climb_formations, place_at
 from planner.episodes import sample_slot
@@ -43,7 +43,7 @@ def replay(state: SwarmState, plan: SlotPlan, view=SessionView):
     """(obs, mask, action, reward) for every step of ``plan`` in the per-layer formulation."""
     s = view.new_session(state)
     out = []
-    order = sorted(state.requests, key=lambda r: (r.offset_s, r.request_id))
+    order = in_fifo_order(state.requests)
     actions = [plan.positions[u] for u in s.ids]
     actions += [s.slot_of[u] for r in order for u in plan.routes[r.request_id]]
     for a in actions:

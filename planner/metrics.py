@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from splitinfer.plan import SlotPlan, SwarmState
+from splitinfer.plan import SlotPlan, SwarmState, in_fifo_order
 
 from planner.formation import legal, reachable
 from planner.resources import Ledger
@@ -45,7 +45,7 @@ def respect(state: SwarmState, plan: SlotPlan) -> Respect:
     ledger = Ledger(state)
     req_ok = 0
     ids = set(state.uav_ids)
-    for req in sorted(state.requests, key=lambda r: (r.offset_s, r.request_id)):
+    for req in in_fifo_order(state.requests):
         route = plan.routes.get(req.request_id, ())
         good = len(route) == state.profile.n_layers
         for j, u in enumerate(route, start=1):

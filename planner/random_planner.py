@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from splitinfer.plan import SlotPlan, SwarmState
+from splitinfer.plan import SlotPlan, SwarmState, in_fifo_order
 
 from planner.base import Planner
 from planner.formation import random_formation
@@ -25,7 +25,7 @@ class RandomPlanner(Planner):
 
     def decide(self, state: SwarmState) -> SlotPlan:
         positions = random_formation(state, self.rng)
-        reqs = sorted(state.requests, key=lambda r: (r.offset_s, r.request_id))
+        reqs = in_fifo_order(state.requests)
         look = Lookahead(state, len(reqs))
         routes = {}
         for req in reqs:

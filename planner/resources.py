@@ -11,9 +11,21 @@ has), the look-ahead degrades to "fits now" and the resulting plan shows the vio
 from __future__ import annotations
 
 from collections import Counter
+
+from splitinfer.caps import added_weight_bytes, held_weight_bytes, per_request, within_cap
 from splitinfer.plan import SwarmState
 
-_EPS = 1 + 1e-12
+
+class _HeldOrPlanned:
+    """Layers a UAV holds, or that the witness already places on it (a container for caps)."""
+
+    __slots__ = ("resident", "planned")
+
+    def __init__(self, resident: set[int], planned: Counter) -> None:
+        self.resident, self.planned = resident, planned
+
+    def __contains__(self, j: object) -> bool:
+        return j in self.resident or self.planned[j] > 0
 
 
 class Ledger:
@@ -22,19 +34,18 @@ class Ledger:
     def __init__(self, state: SwarmState) -> None:
         self.state = state
         self.profile = state.profile
-        self.per_request = state.scenario.memory_mode == "per_request"
+        self.memory_mode = state.scenario.memory_mode
+        self.per_request = per_request(self.memory_mode)
         self.mem_left = {u.uav_id: u.kind.memory_bytes for u in state.uavs}
         self.cpu_left = {u: state.compute_cap(u) for u in state.uav_ids}
         self.resident: dict[int, set[int]] = {u: set() for u in state.uav_ids}
 
     def mem_cost(self, uav: int, j: int) -> int:
-        if not self.per_request and j in self.resident[uav]:
-            return 0
-        return self.profile.layers[j - 1].weight_bytes
+        return added_weight_bytes(self.profile.layers[j - 1].weight_bytes, j, self.resident[uav], self.memory_mode)
 
     def fits(self, uav: int, j: int) -> bool:
         return (self.mem_cost(uav, j) <= self.mem_left[uav]
-                and self.profile.layers[j - 1].mults <= self.cpu_left[uav] * _EPS)
+                and within_cap(self.profile.layers[j - 1].mults, self.cpu_left[uav]))
 
     def candidates(self, j: int) -> list[int]:
         """UAVs that can take layer j; all UAVs if none can (the plan will then show a violation)."""
@@ -79,9 +90,7 @@ class Lookahead(Ledger):
         self.w_mem = {u: self._wmem(u) for u in self.ids}
 
     def _wmem(self, u: int) -> int:
-        if self.per_request:
-            return sum(self._m[j] * n for j, n in self.w_layers[u].items())
-        return sum(self._m[j] for j, n in self.w_layers[u].items() if n > 0 and j not in self.resident[u])
+        return held_weight_bytes(self._m, self.w_layers[u].elements(), self.memory_mode, held=self.resident[u])
 
     def _complete(self, start: int, first: int | None) -> list[int] | None:
         """First-fit packing of items[start:] (items[start] forced onto ``first``), or None."""
@@ -93,8 +102,8 @@ class Lookahead(Ledger):
 
         def put(k: int, u: int) -> bool:
             j = self.items[k]
-            need_m = 0 if (not self.per_request and j in hosted[u]) else self._m[j]
-            if need_m > mem[u] or self._c[j] > cpu[u] * _EPS:
+            need_m = added_weight_bytes(self._m[j], j, hosted[u], self.memory_mode)
+            if need_m > mem[u] or not within_cap(self._c[j], cpu[u]):
                 return False
             mem[u] -= need_m
             cpu[u] -= self._c[j]
@@ -122,11 +131,8 @@ class Lookahead(Ledger):
     def _fast_ok(self, u: int) -> bool:
         """Swap the next item onto ``u`` in the current witness and keep everything else."""
         j = self.items[self.pos]
-        if self.per_request:
-            extra = self._m[j]
-        else:
-            extra = 0 if (j in self.resident[u] or self.w_layers[u][j] > 0) else self._m[j]
-        return (self.w_cpu[u] + self._c[j] <= self.cpu_left[u] * _EPS
+        extra = added_weight_bytes(self._m[j], j, _HeldOrPlanned(self.resident[u], self.w_layers[u]), self.memory_mode)
+        return (within_cap(self.w_cpu[u] + self._c[j], self.cpu_left[u])
                 and self.w_mem[u] + extra <= self.mem_left[u])
 
     def ok(self, u: int) -> bool:

@@ -17,8 +17,9 @@ import itertools
 import time
 from typing import Mapping
 
+from splitinfer.caps import within_cap
 from splitinfer.latency import Timed, simulate
-from splitinfer.plan import SlotPlan, SwarmState, compute_use, memory_use, rate_fn
+from splitinfer.plan import SlotPlan, SwarmState, compute_use, in_fifo_order, memory_use, rate_fn
 
 from planner.budgets import SEARCH_MOVES
 
@@ -30,9 +31,9 @@ class QueuedScorer:
         self.state = state
         self.rates = rate_fn(state, positions)
         self.e = state.mults_per_s()
-        self.reqs = sorted(state.requests, key=lambda r: (r.offset_s, r.request_id))
+        self.reqs = in_fifo_order(state.requests)
         self.mem = {u.uav_id: u.kind.memory_bytes for u in state.uavs}
-        self.cap = {u: state.compute_cap(u) * (1 + 1e-12) for u in state.uav_ids}
+        self.cap = {u: state.compute_cap(u) for u in state.uav_ids}
 
     def total(self, routes: Mapping[int, tuple[int, ...]]) -> float:
         timed = [Timed(r.request_id, r.source, r.offset_s, tuple(routes[r.request_id])) for r in self.reqs]
@@ -42,7 +43,7 @@ class QueuedScorer:
     def feasible(self, routes: Mapping[int, tuple[int, ...]]) -> bool:
         mem = memory_use(self.state, routes)
         cpu = compute_use(self.state, routes)
-        return all(mem[u] <= self.mem[u] and cpu[u] <= self.cap[u] for u in self.state.uav_ids)
+        return all(mem[u] <= self.mem[u] and within_cap(cpu[u], self.cap[u]) for u in self.state.uav_ids)
 
 
 def _moves(routes: dict[int, tuple[int, ...]], ids: list[int], L: int):

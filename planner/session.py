@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from splitinfer.channel import transfer_s
-from splitinfer.latency import QueueTracker
-from splitinfer.plan import SlotPlan, SwarmState, evaluate, rate_fn
+from splitinfer.latency import QueueTracker, compute_s
+from splitinfer.plan import SlotPlan, SwarmState, evaluate, in_fifo_order, rate_fn
 
 from planner.formation import allowed_cells
 from planner.resources import Lookahead
@@ -54,8 +54,8 @@ class SlotSession:
         self.ids = sorted(state.uav_ids)
         self.slot_of = {u: k for k, u in enumerate(self.ids)}
         self.e = state.mults_per_s()
-        self.scale = self.profile.total_mults / max(self.e.values())
-        self.reqs = sorted(state.requests, key=lambda r: (r.offset_s, r.request_id))
+        self.scale = state.latency_scale()
+        self.reqs = in_fifo_order(state.requests)
         self.L = self.profile.n_layers
         self.n_cells = self.grid.n_cells
         self.placed: dict[int, int] = {}
@@ -197,8 +197,8 @@ class SlotSession:
             f[4] = mask[k]
             link = 0.0 if u == holder else transfer_s(n_in, self.rates(holder, u))
             start = max(self.queues.arrival(holder, ready, u, j, self.rates), self.queues.cpu_free[u])
-            f[5] = min((start + c_j / self.e[u] - ready) / self.scale, 10.0)
-            f[6] = min((start + self._tail[j - 1] / self.e[u] - ready) / self.scale, 10.0)
+            f[5] = min((start + compute_s(c_j, self.e[u]) - ready) / self.scale, 10.0)
+            f[6] = min((start + compute_s(self._tail[j - 1], self.e[u]) - ready) / self.scale, 10.0)
             f[7] = min(max(0.0, self.queues.cpu_free[u] - ready) / self.scale, 10.0)
             f[8] = min(link / self.scale, 10.0)
         return out

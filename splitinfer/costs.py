@@ -49,6 +49,10 @@ class NetProfile:
     def n_layers(self) -> int:
         return len(self.layers)
 
+    def weight_bytes_by_layer(self) -> dict[int, int]:
+        """m_j by paper layer j (1-based)."""
+        return {layer.index: layer.weight_bytes for layer in self.layers}
+
     def in_bytes(self, j: int) -> int:
         """Bytes that flow into paper layer j (1-based): K_{j-1}."""
         return self.input_bytes if j == 1 else self.layers[j - 2].out_bytes

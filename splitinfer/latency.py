@@ -39,6 +39,11 @@ class Timed:
     route: tuple[int, ...]
 
 
+def compute_s(mults: float, mults_per_s: float) -> float:
+    """Seconds a UAV doing ``mults_per_s`` (e_i) takes for ``mults`` multiplications: c_j / e_i (eq. 10)."""
+    return mults / mults_per_s
+
+
 def segments(route: Sequence[int]) -> list[tuple[int, tuple[int, ...]]]:
     """Runs of consecutive layers on one UAV: [(uav, (j, ...)), ...], j 1-based."""
     out: list[tuple[int, tuple[int, ...]]] = []
@@ -59,7 +64,7 @@ def stages(profile: NetProfile, source: int, route: Sequence[int],
         if uav != holder:
             n = profile.in_bytes(layers[0])
             chain.append(Stage(("tx", holder), transfer_s(n, rate_bps(holder, uav)), n_bytes=n, dest=uav))
-        compute = sum(profile.layers[j - 1].mults for j in layers) / mults_per_s[uav]
+        compute = compute_s(sum(profile.layers[j - 1].mults for j in layers), mults_per_s[uav])
         chain.append(Stage(("cpu", uav), compute, layers=layers))
         holder = uav
     return chain
@@ -128,12 +133,12 @@ class QueueTracker:
     def finish(self, holder: int, ready: float, u: int, j: int, rate_bps: RateFn, mults_per_s: float) -> float:
         """When UAV ``u`` would finish layer j, behind what it already has queued (eq. 10)."""
         start = max(self.arrival(holder, ready, u, j, rate_bps), self.cpu_free[u])
-        return start + self.profile.layers[j - 1].mults / mults_per_s
+        return start + compute_s(self.profile.layers[j - 1].mults, mults_per_s)
 
     def place(self, holder: int, ready: float, u: int, j: int, rate_bps: RateFn, mults_per_s: float) -> float:
         """Put layer j on ``u``: the radio and the compute queue it uses are busy until then."""
         arrive = self.arrival(holder, ready, u, j, rate_bps)
         if u != holder:
             self.tx_free[holder] = arrive
-        self.cpu_free[u] = max(arrive, self.cpu_free[u]) + self.profile.layers[j - 1].mults / mults_per_s
+        self.cpu_free[u] = max(arrive, self.cpu_free[u]) + compute_s(self.profile.layers[j - 1].mults, mults_per_s)
         return self.cpu_free[u]

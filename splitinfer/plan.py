@@ -9,10 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
+from splitinfer.caps import held_weight_bytes, within_cap
 from splitinfer.channel import Grid, rate_table_bps
 from splitinfer.config import DeviceKind, Scenario
 from splitinfer.costs import NetProfile
-from splitinfer.latency import Timed, isolated_s, shared_bytes, simulate
+from splitinfer.latency import Timed, compute_s, isolated_s, shared_bytes, simulate
 
 
 @dataclass(frozen=True)
@@ -24,6 +25,16 @@ class Request:
     slot: int
     offset_s: float
     image: int  # index into the run's image set
+
+    @property
+    def fifo_key(self) -> tuple[float, int]:
+        """Where the request stands in the swarm's FIFO queues: by arrival, ties by id."""
+        return (self.offset_s, self.request_id)
+
+
+def in_fifo_order(requests: Sequence[Request]) -> list[Request]:
+    """The requests in the order the FIFO queues serve them (:attr:`Request.fifo_key`)."""
+    return sorted(requests, key=lambda r: r.fifo_key)
 
 
 @dataclass(frozen=True)
@@ -65,6 +76,10 @@ class SwarmState:
     def positions(self) -> dict[int, int]:
         return {u.uav_id: u.cell for u in self.uavs}
 
+    def latency_scale(self) -> float:
+        """One request's whole compute on the fastest UAV: the unit learned planners see latency in."""
+        return compute_s(self.profile.total_mults, max(self.mults_per_s().values()))
+
 
 @dataclass
 class SlotPlan:
@@ -75,6 +90,26 @@ class SlotPlan:
     planner: str = ""
     decision_s: float = 0.0
     info: dict = field(default_factory=dict)  # planner-specific facts (bound, gap, ...)
+
+
+class Violation(str):
+    """One broken constraint: its message, and its ``kind`` for code to branch on.
+
+    Kinds: ``positions`` (not one cell per roster UAV), ``grid``, ``shared_cell`` (8g),
+    ``hot_cells`` (8h), ``mobility``, ``route`` (8c), ``memory`` (8a), ``compute`` (8b).
+    A ``str`` so messages print and compare as before.
+    """
+
+    kind: str
+
+    def __new__(cls, kind: str, message: str) -> "Violation":
+        v = super().__new__(cls, message)
+        v.kind = kind
+        return v
+
+
+#: Violations that leave no routes to score.
+UNSCORABLE = frozenset({"positions", "route"})
 
 
 @dataclass(frozen=True)
@@ -88,7 +123,7 @@ class RequestCost:
 @dataclass
 class PlanCost:
     requests: dict[int, RequestCost]
-    violations: list[str]
+    violations: list[Violation]
 
     @property
     def feasible(self) -> bool:
@@ -108,19 +143,20 @@ def rate_fn(state: SwarmState, positions: Mapping[int, int]):
     return lambda i, k: table[(i, k)]
 
 
-def memory_use(state: SwarmState, routes: Mapping[int, Sequence[int]]) -> dict[int, int]:
-    """Weight bytes each UAV must hold for these routes, under the scenario's memory reading."""
-    use = {u: 0 for u in state.uav_ids}
-    if state.scenario.memory_mode == "per_request":  # eq. 8a as written: one copy per request
-        for route in routes.values():
-            for j, uav in enumerate(route, start=1):
-                use[uav] += state.profile.layers[j - 1].weight_bytes
-        return use
-    resident: dict[int, set[int]] = {u: set() for u in state.uav_ids}
+def layers_held(uav_ids: Sequence[int], routes: Mapping[int, Sequence[int]]) -> dict[int, list[int]]:
+    """The paper layers each UAV runs for these routes, one entry per request (j 1-based)."""
+    out: dict[int, list[int]] = {u: [] for u in uav_ids}
     for route in routes.values():
         for j, uav in enumerate(route, start=1):
-            resident[uav].add(j)
-    return {u: sum(state.profile.layers[j - 1].weight_bytes for j in layers) for u, layers in resident.items()}
+            out[uav].append(j)
+    return out
+
+
+def memory_use(state: SwarmState, routes: Mapping[int, Sequence[int]]) -> dict[int, int]:
+    """Weight bytes each UAV must hold for these routes, under the scenario's memory reading."""
+    m = state.profile.weight_bytes_by_layer()
+    return {u: held_weight_bytes(m, layers, state.scenario.memory_mode)
+            for u, layers in layers_held(state.uav_ids, routes).items()}
 
 
 def compute_use(state: SwarmState, routes: Mapping[int, Sequence[int]]) -> dict[int, float]:
@@ -131,56 +167,56 @@ def compute_use(state: SwarmState, routes: Mapping[int, Sequence[int]]) -> dict[
     return use
 
 
-def violations(state: SwarmState, plan: SlotPlan) -> list[str]:
+def violations(state: SwarmState, plan: SlotPlan) -> list[Violation]:
     """Every constraint of eqs. 8a-8h (plus the mobility limit) that ``plan`` breaks."""
-    out: list[str] = []
+    out: list[Violation] = []
     ids = set(state.uav_ids)
     grid = state.grid
     pos = plan.positions
     if set(pos) != ids:
-        out.append(f"positions given for {sorted(pos)}, roster is {sorted(ids)}")
+        out.append(Violation("positions", f"positions given for {sorted(pos)}, roster is {sorted(ids)}"))
         return out
     if any(not grid.contains(c) for c in pos.values()):
-        out.append("a UAV is placed outside the grid")
+        out.append(Violation("grid", "a UAV is placed outside the grid"))
     if len(set(pos.values())) != len(pos):
-        out.append("two UAVs share a cell (8g)")
+        out.append(Violation("shared_cell", "two UAVs share a cell (8g)"))
     missing_hot = [h for h in state.hot_cells if h not in set(pos.values())]
     if missing_hot:
-        out.append(f"hot cells {missing_hot} not covered (8h)")
+        out.append(Violation("hot_cells", f"hot cells {missing_hot} not covered (8h)"))
     limit = state.scenario.mobility_cells
     if limit:
         for u in state.uavs:
             if grid.moves(u.cell, pos[u.uav_id]) > limit:
-                out.append(f"UAV {u.uav_id} moves more than {limit} cells")
+                out.append(Violation("mobility", f"UAV {u.uav_id} moves more than {limit} cells"))
     bad_routes = False
     for req in state.requests:
         route = plan.routes.get(req.request_id)
         if route is None:
-            out.append(f"request {req.request_id} has no route (8c)")
+            out.append(Violation("route", f"request {req.request_id} has no route (8c)"))
             bad_routes = True
         elif len(route) != state.profile.n_layers or any(u not in ids for u in route):
-            out.append(f"request {req.request_id}: route {route} is not one roster UAV per layer (8c)")
+            out.append(Violation("route", f"request {req.request_id}: route {route} is not one roster UAV per layer (8c)"))
             bad_routes = True
     if bad_routes:  # resources cannot be counted on routes that do not exist
         return out
     for uav, used in memory_use(state, plan.routes).items():
         if used > state.kind(uav).memory_bytes:
-            out.append(f"UAV {uav} needs {used} weight bytes, budget {state.kind(uav).memory_bytes} (8a)")
+            out.append(Violation("memory", f"UAV {uav} needs {used} weight bytes, budget {state.kind(uav).memory_bytes} (8a)"))
     for uav, used in compute_use(state, plan.routes).items():
-        if used > state.compute_cap(uav) * (1 + 1e-12):
-            out.append(f"UAV {uav} takes {used:.0f} mults, cap {state.compute_cap(uav):.0f} per slot (8b)")
+        if not within_cap(used, state.compute_cap(uav)):
+            out.append(Violation("compute", f"UAV {uav} takes {used:.0f} mults, cap {state.compute_cap(uav):.0f} per slot (8b)"))
     return out
 
 
 def evaluate(state: SwarmState, plan: SlotPlan) -> PlanCost:
     """Constraint violations and, per request, isolated and queued latency and shared bytes."""
     bad = violations(state, plan)
-    if any("(8c)" in v or "roster" in v for v in bad):
+    if any(v.kind in UNSCORABLE for v in bad):
         return PlanCost({}, bad)
     rates = rate_fn(state, plan.positions)
     e = state.mults_per_s()
     timed = [Timed(r.request_id, r.source, r.offset_s, tuple(plan.routes[r.request_id]))
-             for r in sorted(state.requests, key=lambda r: (r.offset_s, r.request_id))]
+             for r in in_fifo_order(state.requests)]
     finish = simulate(state.profile, timed, e, rates)
     costs = {
         t.request_id: RequestCost(t.request_id, isolated_s(state.profile, t.source, t.route, e, rates),

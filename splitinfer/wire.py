@@ -359,8 +359,9 @@ SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
     # coordinator -> worker
     "configure": {"run": _str(16), "net": _str(64), "seed": _int(), "weights": _obj, "clock": _str(16),
                   "specs": _list(_obj, MAX_LAYERS), "mults": _obj, "weight_bytes": _obj, "in_shapes": _obj,
-                  "channel": _obj, "grid": _obj, "roster": _obj},
-    "slot": {"slot": _int(), "positions": _obj, "hold": _list(_int(1, MAX_LAYERS), MAX_LAYERS), "roster": _obj},
+                  "channel": _obj, "grid": _obj, "roster": _obj, "memory_mode": _str(16)},
+    "slot": {"slot": _int(), "positions": _obj, "hold": _list(_int(1, MAX_LAYERS), MAX_LAYERS),
+             "uses": _list(_int(1, MAX_LAYERS), 1 << 20), "roster": _obj},  # uses: one entry per request's layer
     "capture": {"run": _str(16), "request": _REQ, "route": _ROUTE, "dtype": _str(16), "shape": _SHAPE,
                 "capture_t": _opt(_NUM)},
     "reroute": {"request": _REQ, "route": _ROUTE},

@@ -9,8 +9,8 @@ import argparse
 import os
 import sys
 
-#: glibc malloc settings that keep 1-4 MB activations off the mmap/trim churn (DESIGN.md §4).
-MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": "67108864", "MALLOC_TRIM_THRESHOLD_": "268435456"}
+from splitinfer.runtime.worker_env import MALLOC_ENV  # glibc malloc settings (DESIGN.md §4)
+
 #: set by ``launch`` for the workers it starts: they exit as soon as that process is gone
 PARENT_ENV = "SPLITINFER_PARENT"
 

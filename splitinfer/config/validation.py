@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+from splitinfer.caps import MEMORY_MODES
 from splitinfer.config.scenario import Scenario
 from splitinfer.errors import UserError
 
@@ -50,7 +51,7 @@ def validate(s: Scenario) -> Scenario:
         raise UserError("requests must be >= 0")
     if s.clock not in ("real", "virtual"):
         raise UserError(f"clock must be 'real' or 'virtual', got {s.clock!r}")
-    if s.memory_mode not in ("resident", "per_request"):
+    if s.memory_mode not in MEMORY_MODES:
         raise UserError(f"memory_mode must be 'resident' or 'per_request', got {s.memory_mode!r}")
     if s.mobility_cells < 0:
         raise UserError("mobility_cells must be >= 0 (0 = unlimited)")

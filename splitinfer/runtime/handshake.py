@@ -87,7 +87,7 @@ class Handshake:
             in_shapes={str(l.index): list(self.profile.input_shape if l.index == 1 else
                                           self.profile.layers[l.index - 2].out_shape) for l in self.profile.layers},
             channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=self._roster(),
-            peers=list(range(s.uavs)), match_timeout_s=20.0, radio=self.conf.hosts.radio,
+            peers=list(range(s.uavs)), memory_mode=s.memory_mode, match_timeout_s=20.0, radio=self.conf.hosts.radio,
         )
 
     def _roster(self) -> dict[str, str]:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import time
 
+from splitinfer.plan import in_fifo_order
 from splitinfer.wire import encode_msg
 
 
@@ -21,7 +22,7 @@ class Injectors:
     """The real-clock and the virtual-clock injector."""
 
     def _inject_real(self, reqs, t: int, one_at_a_time: bool = False) -> None:
-        ordered = sorted(reqs, key=lambda r: (r.offset_s, r.request_id))
+        ordered = in_fifo_order(reqs)
         f = self.dilation  # arrivals stretch with every other modeled duration
         longest = max((self.records[r.request_id].predicted_s for r in ordered), default=0.0)
         limit = self.conf.slot_timeout_s or (10.0 + 3.0 * longest * f)
@@ -55,7 +56,7 @@ class Injectors:
         runs, and announces the next. That is the order :func:`splitinfer.latency.simulate` serves
         in, so modeled figures are the model's.
         """
-        ordered = [r for r in sorted(reqs, key=lambda r: (r.offset_s, r.request_id))
+        ordered = [r for r in in_fifo_order(reqs)
                    if self.records[r.request_id].status == "pending"]
         if not one_at_a_time:
             for r in ordered:

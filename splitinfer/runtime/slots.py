@@ -97,11 +97,11 @@ class SlotLoop:
         return plan, cost
 
     def _enter_slot(self, t: int, plan, reqs) -> dict[int, str]:
+        from splitinfer.plan import layers_held
+
         live = [u for u in range(self.s.uavs) if u not in self.lost]
-        hold: dict[int, set[int]] = {u: set() for u in live}
-        for r in reqs:
-            for j, u in enumerate(plan.routes[r.request_id], start=1):
-                hold[u].add(j)
+        uses = layers_held(live, {r.request_id: plan.routes[r.request_id] for r in reqs})
+        hold: dict[int, set[int]] = {u: set(uses[u]) for u in live}
         self.current_slot, self.slot_positions, self.slot_holds = t, dict(plan.positions), hold
         self.slot_ready = {}
         # the kernel's link rates (under --radio tc) follow the slot's positions, as the workers' do;
@@ -111,7 +111,8 @@ class SlotLoop:
                                rate_table_bps(self.s.channel.channel(), self.s.grid.grid(), plan.positions).items()})
         for u in live:
             self.swarm.send(u, encode_msg("slot", slot=t, positions={str(k): v for k, v in plan.positions.items()},
-                                          hold=sorted(hold[u]), roster=self._roster()))
+                                          hold=sorted(set(uses[u])), uses=sorted(uses[u]),
+                                          roster=self._roster()))
         self._pump_until(lambda: all(u in self.slot_ready for u in live if u not in self.lost),
                          time.monotonic() + 120.0)
         refused = {}

@@ -25,13 +25,13 @@ from typing import Sequence
 
 from splitinfer.auth import COORD, Rejected, Signer, Verifier
 from splitinfer.errors import UserError
+from splitinfer.runtime.worker_env import MALLOC_ENV
 from splitinfer.wire import WireError, check_msg, decode_msg, key_alive, key_coord, key_ctl, key_up, uav_from_key
 
 #: what workers may report to the coordinator
 FROM_WORKER = ("hello", "configured", "slot_ready", "located", "result", "failed", "bye", "error", "pong",
                "ready")
 
-WORKER_ENV = {"MALLOC_MMAP_THRESHOLD_": "67108864", "MALLOC_TRIM_THRESHOLD_": "268435456"}
 #: the workers' log folder: a worker whose parent died removes it (nobody else is left to)
 LOGDIR_ENV = "SPLITINFER_LOGDIR"
 
@@ -173,7 +173,7 @@ class Swarm:
         from splitinfer.secret import child_env
 
         root = Path(__file__).resolve().parents[2]
-        env = {**os.environ, **WORKER_ENV, **child_env(self.secret), PARENT_ENV: str(os.getpid()),
+        env = {**os.environ, **MALLOC_ENV, **child_env(self.secret), PARENT_ENV: str(os.getpid()),
                LOGDIR_ENV: self._logdir.name,
                "PYTHONPATH": os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])])}
         cmd = [*prefix, sys.executable, "-m", "splitinfer", "worker", "--uav-id", str(uav), "--device", device,
