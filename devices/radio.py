@@ -129,7 +129,8 @@ class Radio:
                 # radio that fell behind it (the host did not schedule this thread in time) catches
                 # up and is counted late, so host jitter is not added to the link. The record says
                 # when the last byte really left, so a catch-up is visible, never hidden.
-                left = clock.now()
+                # (a virtual clock has no real time: its last byte left at the modeled end)
+                left = end if clock.virtual else clock.now()
                 if not clock.paced:  # native: the transfer ends when the host has sent it
                     end = left
                 late = clock.paced and not clock.virtual and not kernel and left > end + LATE_TOLERANCE_S

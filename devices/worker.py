@@ -46,7 +46,6 @@ class WorkerConfig:
     grace_s: float = 10.0  # how long the coordinator may be away before this worker gives up
     parent_pid: int | None = None  # exit at once when this process is gone (launch's workers)
     log_dir: str | None = None  # the launch's worker log folder, removed if the parent died
-    extra: dict = field(default_factory=dict)
 
 
 def _log(conf: WorkerConfig):

@@ -87,7 +87,7 @@ def edge_costs(state: SwarmState, positions: Mapping[int, int],
 
 def solve_placement(state: SwarmState, positions: Mapping[int, int], requests: Sequence[Request] | None = None,
                     time_limit_s: float = 10.0, rate: Callable[[int, int], float] | None = None,
-                    warm: Mapping[int, Sequence[int]] | None = None, relax: bool = False,
+                    warm: Mapping[int, Sequence[int]] | None = None,
                     node_limit: int | None = MILP_NODES) -> ExactResult:
     """Minimum total isolated latency over placements that respect 8a-8c at ``positions``.
 
@@ -180,13 +180,12 @@ def solve_placement(state: SwarmState, positions: Mapping[int, int], requests: S
     lp.a_matrix_.start_ = np.array(starts + [len(idx)], dtype=np.int32)
     lp.a_matrix_.index_ = np.array(idx, dtype=np.int32)
     lp.a_matrix_.value_ = np.array(val, dtype=float)
-    if not relax:
-        integ = [highspy.HighsVarType.kContinuous] * ncol
-        for k in list(range(ny)) + list(range(ny + nx, ncol)):
-            integ[k] = highspy.HighsVarType.kInteger
-        lp.integrality_ = integ
+    integ = [highspy.HighsVarType.kContinuous] * ncol
+    for k in list(range(ny)) + list(range(ny + nx, ncol)):
+        integ[k] = highspy.HighsVarType.kInteger
+    lp.integrality_ = integ
     h.passModel(lp)
-    if warm is not None and not relax:
+    if warm is not None:
         sol = np.zeros(ncol)
         for r, req in enumerate(requests):
             route = [index[u] for u in warm[req.request_id]]
@@ -205,11 +204,6 @@ def solve_placement(state: SwarmState, positions: Mapping[int, int], requests: S
     info = h.getInfo()
     seconds = time.perf_counter() - t0
     M = highspy.HighsModelStatus
-    if relax:
-        if status != M.kOptimal:
-            return ExactResult(None, float("inf"), 0.0, "infeasible", seconds)
-        obj = h.getInfo().objective_function_value
-        return ExactResult(None, float("inf"), obj, "relaxation", seconds)
     has_sol = info.primal_solution_status == 2  # kSolutionStatusFeasible
     if status == M.kInfeasible or not has_sol:
         bound = info.mip_dual_bound if status == M.kTimeLimit else float("inf")

@@ -53,7 +53,6 @@ class LaunchConfig:
     swarm: str = "swarm"
     join_timeout_s: float = 120.0
     slot_timeout_s: float | None = None  # None: derived from the slot's predictions
-    worker_args: dict[int, tuple[str, ...]] = field(default_factory=dict)  # extra flags per UAV
     secret: bytes | None = field(default=None, repr=False)  # None: $SPLITINFER_SECRET, or made up here
     lease_s: float = 2.0  # a worker frozen this long is dropped from the roster
     faults: list = field(default_factory=list)  # splitinfer.runtime.faults.Fault, from --fault
@@ -159,7 +158,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         self.lost |= held_back  # they join mid-run (--fault join:UAV@S)
 
         def spawn(uav: int) -> None:
-            self.swarm.spawn(uav, self.kinds[uav].name, hub, (*hosts.worker_args(uav), *conf.worker_args.get(uav, ())),
+            self.swarm.spawn(uav, self.kinds[uav].name, hub, hosts.worker_args(uav),
                              prefix=hosts.prefix(uav))
             self.hooks.worker(uav, "starting", self.kinds[uav].name)
 
