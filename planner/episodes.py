@@ -10,12 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from splitinfer.config import DEVICE_KINDS, Scenario
+from splitinfer.config import DEVICE_KINDS, Scenario, resolve_scenario
 from splitinfer.costs import net_profile
 from splitinfer.plan import PlanCost, Request, SlotPlan, SwarmState, UavState, evaluate
 from splitinfer.workload import make_workload
 
 from planner.resources import packable
+
+
+def scenario_or_default(scenario: Scenario | None, net: str, uavs: int) -> Scenario:
+    """``scenario``, or the default scenario for ``net`` with ``uavs`` UAVs (the envs' keyword form)."""
+    return scenario if scenario is not None else resolve_scenario(overrides={"net": net, "uavs": uavs})
 
 
 def run_planner(planner, scenario: Scenario) -> list[tuple[SwarmState, SlotPlan, PlanCost]]:

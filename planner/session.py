@@ -42,10 +42,10 @@ def n_actions(n_cells: int) -> int:
 
 
 class SlotSession:
-    def __init__(self, state: SwarmState, masked: bool = True, max_uavs: int = MAX_UAVS) -> None:
+    def __init__(self, state: SwarmState, masked: bool = True, max_uavs: int | None = MAX_UAVS) -> None:
         from splitinfer.errors import UserError
 
-        if len(state.uavs) > max_uavs:
+        if max_uavs is not None and len(state.uavs) > max_uavs:
             raise UserError(f"the learned planners handle at most {max_uavs} UAVs, the roster has {len(state.uavs)}")
         self.state = state
         self.masked = masked
@@ -215,11 +215,8 @@ class SlotSession:
                 opts = self.cell_options()
                 action = opts[0] if opts else action
             self.step_ok += ok
-            self.placed[uav] = action if action < self.n_cells else self.state.positions()[uav]
-            reward = 0.0 if ok else -VIOLATION_PENALTY
-            if not self.positioning:
-                self._rates = None
-            return reward
+            self.place_cell(uav, action if action < self.n_cells else self.state.positions()[uav])
+            return 0.0 if ok else -VIOLATION_PENALTY
         req, j, holder, ready = self._holder_ready()
         u = self.ids[action] if action < len(self.ids) else None
         ok = u is not None and self.look.ok(u)
@@ -227,8 +224,7 @@ class SlotSession:
             u = self.look.allowed()[0] if u is None or self.masked else u
         self.step_ok += ok
         finish = self.queues.place(holder, ready, u, j, self.rates, self.e[u])
-        self.look.take_next(u)
-        self.routes[req.request_id].append(u)
+        self.take(u)
         self._ready = finish
         reward = -(finish - ready) / self.scale - (0.0 if ok else VIOLATION_PENALTY)
         if j == self.L:
@@ -238,9 +234,25 @@ class SlotSession:
             reward -= (exact - self.approx_total) / self.scale
         return float(reward)
 
+    def place_cell(self, uav: int, cell: int) -> None:
+        """UAV ``uav`` flies to ``cell`` for the slot (as chosen: checking is the caller's)."""
+        self.placed[uav] = cell
+        if not self.positioning:
+            self._rates = None
+
+    def take(self, u: int) -> None:
+        """The current layer runs on UAV ``u``: commit it to the look-ahead and the route."""
+        req, _ = self._current()
+        self.look.take_next(u)
+        self.routes[req.request_id].append(u)
+
+    def positions(self) -> dict[int, int]:
+        """Each UAV's cell: where it was placed, or where the slot started for one not placed yet."""
+        start = self.state.positions()
+        return {u: self.placed.get(u, start[u]) for u in self.ids}
+
     def plan(self) -> SlotPlan:
-        positions = {u: self.placed.get(u, self.state.positions()[u]) for u in self.ids}
-        return SlotPlan(positions, {rid: tuple(r) for rid, r in self.routes.items()})
+        return SlotPlan(self.positions(), {rid: tuple(r) for rid, r in self.routes.items()})
 
 
 class SessionView:
