@@ -142,6 +142,44 @@ def test_memory_modes_resident_versus_per_request():
     assert memory_use(literal, routes)[0] == 2 * weights  # eq. 8a summed over requests
 
 
+def test_weight_bytes_of_a_layer_set_by_hand():
+    from splitinfer.caps import held_weight_bytes, within_cap
+
+    m = {1: 600, 2: 100}
+    assert held_weight_bytes(m, [1, 1, 2], "resident") == 700  # each distinct layer once
+    assert held_weight_bytes(m, [1, 1, 2], "per_request") == 1300  # a copy per request's layer
+    assert held_weight_bytes(m, [1, 2], "resident", held=[1]) == 100  # already holding layer 1
+    assert within_cap(1e9 * (1 + 1e-13), 1e9) and not within_cap(1e9 * (1 + 1e-11), 1e9)
+
+
+def test_violations_have_kinds_and_evaluate_skips_only_unscorable_plans():
+    reqs = [Request(0, 0, 0, 0.0, 0)]
+    state = _state(reqs)
+    shared = violations(state, SlotPlan({0: 0, 1: 0, 2: 2}, {0: (0,) * 5}))
+    assert [v.kind for v in shared] == ["shared_cell"]
+    assert [v.kind for v in violations(state, SlotPlan({0: 0, 1: 1, 2: 2}, {0: (0,) * 4}))] == ["route"]
+    assert [v.kind for v in violations(state, SlotPlan({0: 0, 1: 1}, {0: (0,) * 5}))] == ["positions"]
+    # a formation breach is still scored; a plan without usable routes is not
+    assert set(evaluate(state, SlotPlan({0: 0, 1: 0, 2: 2}, {0: (0,) * 5})).requests) == {0}
+    assert evaluate(state, SlotPlan({0: 0, 1: 1, 2: 2}, {0: (0,) * 4})).requests == {}
+
+
+def test_a_scenario_cannot_be_made_invalid_directly_or_by_replace():
+    import dataclasses
+
+    from splitinfer.errors import UserError
+
+    with pytest.raises(UserError, match="--uavs must be at least 1"):
+        Scenario(uavs=0)
+    with pytest.raises(UserError, match="unknown net"):
+        dataclasses.replace(Scenario(), net="resnet")
+    with pytest.raises(UserError, match="memory_mode"):
+        dataclasses.replace(Scenario(), memory_mode="shared")
+    # overrides are applied together, so their order never matters
+    s = resolve_scenario(overrides={"uavs": "30", "grid.rows": "6", "grid.cols": "6"})
+    assert (s.uavs, s.grid.rows) == (30, 6)
+
+
 def test_mobility_limit_is_checked_against_previous_cells():
     s = resolve_scenario(overrides={"net": "lenet", "uavs": 3, "hot_cells": "", "n_hot_cells": 0, "mobility_cells": 1})
     state = _state([], s, cells=(0, 1, 2))

@@ -89,14 +89,32 @@ def test_unmasked_random_policy_does_violate():
     assert bad >= 5
 
 
-def test_episode_return_is_minus_the_queued_latency():
-    from splitinfer.plan import evaluate
+def test_episode_return_is_minus_the_queued_latency_worked_by_hand():
+    """Two LeNet requests at t = 0 both run on UAV 1 (rpi-512); A is captured by UAV 0 and must
+    first cross 20 m, B is captured on UAV 1 itself. The step rewards follow the planner's
+    estimate, which queues B behind A (A was placed first); the real FIFO serves B first, while
+    A is still on the radio, so the slot's queued latency is B: T, A: 2T with T = c / 512e6.
+    In units of one request on the fastest UAV (c / 560e6) the return is -3 * 560 / 512."""
+    from splitinfer.costs import net_profile
+    from splitinfer.plan import Request, SwarmState, UavState, evaluate
 
-    env = LayerEnv(net="alexnet")
-    env.reset(seed=3)
-    total, done = 0.0, False
-    while not done:
-        _, r, done, _, _ = env.step(int(np.flatnonzero(env.action_masks())[-1]))
-        total += r
-    cost = evaluate(env.session.state, env.plan())
-    assert total == pytest.approx(-sum(c.predicted_s for c in cost.requests.values()) / env.session.scale, rel=1e-9)
+    from planner.session import SlotSession
+
+    s = resolve_scenario(overrides={"net": "lenet", "uavs": 2, "grid.rows": 2, "grid.cols": 2, "hot_cells": "0"})
+    kinds = s.device_kinds()
+    assert [k.mults_per_s for k in kinds] == [560e6, 512e6]
+    profile = net_profile("lenet")
+    T = profile.total_mults / 512e6
+    tx = 8 * 3 * 32 * 32 * 4 / (20e6 * np.log2(1 + 0.1 * 1e-3 / 20.0**2 / 7.9e-9))  # K_0 over 20 m
+    assert tx < T  # so A, arriving at tx, finds UAV 1 busy with B until T
+    state = SwarmState(s, profile, 0, (UavState(0, kinds[0], 0), UavState(1, kinds[1], 1)), (0,),
+                       (Request(0, 0, 0, 0.0, 0), Request(1, 1, 0, 0.0, 0)))
+    session = SlotSession(state)
+    total = 0.0
+    for action in [0, 1] + [1] * (2 * profile.n_layers):  # cells 0 and 1, then every layer on UAV 1
+        assert session.mask()[action]
+        total += session.step(action)
+    assert session.done
+    cost = evaluate(state, session.plan())
+    assert (cost.requests[1].predicted_s, cost.requests[0].predicted_s) == (pytest.approx(T), pytest.approx(2 * T))
+    assert total == pytest.approx(-3 * 560 / 512, rel=1e-9)

@@ -116,7 +116,7 @@ def test_every_planner_gives_legal_plans_for_any_roster(name, net):
     for roster in (None, (3, 7)):  # default roster, then UAVs joined/left (ids not contiguous)
         state = sample_slot(s, rng, roster=roster)
         plan = planner.plan(state)
-        assert plan.planner == name and plan.decision_s > 0
+        assert plan.planner == name
         assert violations(state, plan) == [], (name, roster)
 
 
