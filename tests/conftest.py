@@ -46,6 +46,24 @@ def kill_leftovers(proc: subprocess.Popen, workers) -> None:
             os.kill(p, signal.SIGKILL)
 
 
+def wait_gone(pids, timeout: float) -> list[int]:
+    """Wait (on the kernel's exit events, not by sleeping) until every pid has exited; the ones left."""
+    import select
+
+    left = []
+    for pid in pids:
+        try:
+            fd = os.pidfd_open(pid)
+        except ProcessLookupError:
+            continue  # already gone (and reaped)
+        try:
+            if not select.select([fd], [], [], timeout)[0] and alive(pid):
+                left.append(pid)
+        finally:
+            os.close(fd)
+    return left
+
+
 def cli(*args: str, timeout: float = 120.0, **kw) -> subprocess.CompletedProcess:
     """Run ``python -m splitinfer ARGS`` from the source tree and capture its output."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "COLUMNS": "160"}

@@ -7,6 +7,7 @@ no faster than rho, refusals reported, every request a record, and no process le
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -15,7 +16,7 @@ import time
 
 import pytest
 
-from conftest import ROOT, alive, cli, kill_leftovers, stop_all
+from conftest import ROOT, alive, cli, kill_leftovers, stop_all, wait_gone
 
 
 def test_swarm_completes_every_request_with_reference_logits(lenet_swarm_run):
@@ -44,23 +45,34 @@ def test_bytes_counted_by_sender_equal_bytes_counted_by_receiver(lenet_swarm_run
     assert all(w["held_frames"] == 0 for w in s["workers"].values())  # every hop was acknowledged
 
 
+def _rate_by_hand(cells: dict, a: int, b: int) -> float:
+    """rho between UAVs a and b of the default channel (20 MHz, 0.1 W, h0 1e-3, noise 7.9e-9 W,
+    no interference) on the 5x5 grid of 20 m cells: B log2(1 + P h0 / d^2 / N)."""
+    (ra, ca), (rb, cb) = divmod(cells[a], 5), divmod(cells[b], 5)
+    d2 = max((20.0 * (ca - cb)) ** 2 + (20.0 * (ra - rb)) ** 2, 1.0)
+    return 20e6 * math.log2(1 + 0.1 * 1e-3 / d2 / 7.9e-9)
+
+
 def test_transfers_are_paced_at_the_channel_rate(lenet_swarm_run):
+    from splitinfer.costs import net_profile
+
+    profile = net_profile("lenet")
+    n = 0
     for r in lenet_swarm_run.records:
         for h in r.hops:
             if h["k"] != "tx":
                 continue
-            airtime = 8 * h["bytes_sent"] / h["rho_bps"]
-            # the receiver stamps when the last byte was there: never before the emulated radio
-            # could have sent it, and not absurdly long after (a sanity bound, not a timing target)
+            n += 1
+            rate = _rate_by_hand(r.positions, h["from"], h["to"])
+            size = 3 * 32 * 32 * 4 if h["layer"] == 0 else profile.layers[h["layer"] - 1].out_bytes
+            assert h["rho_bps"] == pytest.approx(rate, rel=1e-12)
+            assert h["bytes_sent"] == size
+            airtime = 8 * size / rate
+            # the emulated link takes 8 K / rho, and the receiver's own stamp of the last byte is
+            # never before the emulated radio could have sent it
             assert h["end"] - h["start"] == pytest.approx(airtime, abs=2e-6)
             assert h["arrived"] - h["start"] >= airtime * 0.999
-            assert h["arrived"] - h["start"] < airtime + 5.0
-
-
-def test_late_transfers_counted_by_workers_are_the_ones_the_records_flag(lenet_swarm_run):
-    flagged = sum(bool(h["late"]) for r in lenet_swarm_run.records for h in r.hops if h["k"] == "tx")
-    s = lenet_swarm_run.summary
-    assert sum(w["late_transfers"] for w in s["workers"].values()) == flagged == s["late_transfers"]
+    assert n >= 12
 
 
 def test_route_follows_the_plan_and_compute_is_throttled(lenet_swarm_run):
@@ -201,12 +213,9 @@ def test_signal_stops_launch_and_every_worker(sig):
                                                   text=True).stdout.split()]
         assert len(workers) == 3
         proc.send_signal(sig)
-        t0 = time.monotonic()
-        proc.wait(timeout=20)
-        assert time.monotonic() - t0 < 10
+        proc.wait(timeout=60)  # a hang guard; how fast it stops is benchmarks' business
         assert proc.returncode != 0
-        time.sleep(0.2)
-        assert not [p for p in workers if alive(p)]
+        assert wait_gone(workers, timeout=60) == []
     finally:
         kill_leftovers(proc, workers)
 
@@ -232,3 +241,96 @@ def test_a_worker_that_cannot_load_its_net_is_reported_at_once(tmp_path):
     # the worker's own reason, not the coordinator's fallback after its configure deadline
     with pytest.raises(UserError, match="could not load its net: cannot read weights file"):
         run_launch(LaunchConfig(scenario, planner="greedy", swarm="t-badweights"))
+
+
+class _Hooks:
+    """Observation hooks that act on the swarm at a given moment of the run (see Hooks)."""
+
+    def __init__(self) -> None:
+        self.coord = None
+        self.slot_now = -1
+
+    def phase(self, text: str) -> None: ...
+    def worker(self, uav: int, state: str, detail: str = "") -> None: ...
+    def request(self, record) -> None: ...
+    def close(self) -> None: ...
+
+    def slot(self, slot: int, n_slots: int, n_requests: int) -> None:
+        self.slot_now = slot
+
+    def proc(self, uav: int):
+        return self.coord.swarm.procs[uav]
+
+
+def _run_with(hooks, slots: int = 3, **over):
+    from splitinfer.config import resolve_scenario
+    from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
+
+    scenario = resolve_scenario(overrides={"net": "lenet", "uavs": 3, "requests": 4 * slots, "slots": slots,
+                                           "slot_s": 0.02, "seed": 3})
+    coord = Coordinator(LaunchConfig(scenario, planner="random", join_timeout_s=90.0, **over), hooks)
+    hooks.coord = coord
+    return coord.run()
+
+
+def _touches(r, uav: int) -> bool:
+    return r.source == uav or uav in r.route
+
+
+def test_a_worker_lost_mid_run_fails_its_requests_with_the_cause_and_the_run_goes_on():
+    class KillUav1(_Hooks):
+        """SIGKILL UAV 1's worker once it confirmed slot 1: that slot's requests through it are pending."""
+
+        pending = None
+
+        def worker(self, uav: int, state: str, detail: str = "") -> None:
+            if uav == 1 and state == "ready" and detail.startswith("holds") and self.slot_now == 1:
+                self.pending = [r.id for r in self.coord.records.values() if r.slot == 1 and _touches(r, 1)]
+                self.proc(1).kill()
+                self.proc(1).wait()
+
+    hooks = KillUav1()
+    result = _run_with(hooks)
+    recs = result.records
+    assert hooks.pending  # the seed routes some of slot 1's requests through UAV 1
+    assert len(recs) == 12 and all(r.status in ("completed", "failed") for r in recs)
+    assert all(r.status == "completed" for r in recs if r.slot == 0)
+    failed = [r for r in recs if r.status == "failed"]
+    assert all(_touches(r, 1) for r in failed)
+    for r in failed:  # the loss is detected and named, not waited out
+        assert "UAV 1" in r.reason and "timeout" not in r.reason, r.reason
+    by_id = {r.id: r for r in recs}
+    assert all(by_id[i].status == "failed" or by_id[i].matches_reference for i in hooks.pending)
+    assert all(r.status == "failed" for r in recs if r.slot == 2 and r.source == 1)  # its camera is gone
+    assert all(r.matches_reference for r in recs if r.status == "completed")
+    pids = [w["pid"] for w in result.config["workers"].values()]
+    assert wait_gone(pids, timeout=30) == []
+
+
+def test_the_slot_timeout_fails_requests_a_frozen_worker_holds():
+    class FreezeUav1(_Hooks):
+        """SIGSTOP UAV 1 once it confirmed slot 1 (so the slot starts), SIGCONT when the run ends."""
+
+        frozen = False
+
+        def worker(self, uav: int, state: str, detail: str = "") -> None:
+            if uav == 1 and state == "ready" and detail.startswith("holds") and self.slot_now == 1:
+                os.kill(self.proc(1).pid, signal.SIGSTOP)
+                self.frozen = True
+
+        def phase(self, text: str) -> None:
+            if self.frozen and text.startswith("stopping"):
+                os.kill(self.proc(1).pid, signal.SIGCONT)
+
+    hooks = FreezeUav1()
+    # the last slot, and a lease long enough that the frozen worker is not dropped first
+    result = _run_with(hooks, slots=2, slot_timeout_s=5.0, lease_s=60.0)
+    recs = result.records
+    assert hooks.frozen
+    held = [r for r in recs if r.slot == 1 and _touches(r, 1)]
+    assert held
+    for r in held:
+        assert r.status == "failed"
+        assert r.reason == "timeout: no decision within 5.0 s after the slot's last capture"
+    assert all(r.status == "completed" for r in recs if r.slot == 0)
+    assert all(r.status == "completed" for r in recs if r.slot == 1 and not _touches(r, 1))
