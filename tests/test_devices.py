@@ -72,10 +72,18 @@ class StepClock:
     """A real-clock stand-in: waiting moves time forward at once; ``lag`` is how late the thread wakes."""
 
     virtual = False
+    paced = True
+    dilation = 1.0
 
     def __init__(self, lag: float = 0.0) -> None:
         self.t = 0.0
         self.lag = lag
+
+    def begin(self, modeled_start: float) -> float:
+        return modeled_start
+
+    def host_s(self, wall_s: float) -> float:
+        return wall_s
 
     def wait_until(self, t: float) -> None:
         self.t = max(self.t, t)
@@ -159,6 +167,8 @@ def test_a_radio_that_wakes_late_counts_the_transfer_late_and_records_when_it_le
     ("per_request", [1, 1, 2], False, 1300),  # eq. 8a as written: a copy per request
 ])
 def test_a_worker_counts_memory_the_way_the_scenario_reads_it(monkeypatch, mode, uses, ok, need):
+    import torch
+
     import splitinfer.nets
 
     uav, sent = _uav(StepClock())
@@ -166,7 +176,7 @@ def test_a_worker_counts_memory_the_way_the_scenario_reads_it(monkeypatch, mode,
     uav.channel, uav.grid = ChannelConfig().channel(), GridConfig().grid()
     uav._param_bytes, uav.memory_mode = {1: 600, 2: 100}, mode
     uav.specs, uav.net, uav.seed, uav.state = {1: None, 2: None}, "lenet", 0, None
-    monkeypatch.setattr(splitinfer.nets, "build_unit", lambda *a: object())
+    monkeypatch.setattr(splitinfer.nets, "build_unit", lambda *a: torch.nn.Linear(1, 1))  # 8 bytes of tensors
     monkeypatch.setattr(uav, "_warm_up", lambda units: None)
     uav.enter_slot({"slot": 0, "positions": {"0": 0, "1": 1}, "hold": sorted(set(uses)), "uses": uses})
     (reply,) = sent.up
