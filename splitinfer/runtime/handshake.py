@@ -14,6 +14,12 @@ from splitinfer.errors import UserError
 from splitinfer.wire import encode_msg
 
 
+# How long a worker waits for every peer's subscriber to match. On a quiet host the mesh forms in
+# well under a second; at load 30 on 2 cores it took 28-48 s, so leave room inside the 60 s
+# configure deadline rather than failing a start-up that would have succeeded.
+PEER_MATCH_TIMEOUT_S = 45.0
+
+
 class Handshake:
     """Bring the workers up to a configured swarm, and take them down."""
 
@@ -87,7 +93,7 @@ class Handshake:
             in_shapes={str(l.index): list(self.profile.input_shape if l.index == 1 else
                                           self.profile.layers[l.index - 2].out_shape) for l in self.profile.layers},
             channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=self._roster(),
-            peers=list(range(s.uavs)), memory_mode=s.memory_mode, match_timeout_s=20.0, radio=self.conf.hosts.radio,
+            peers=list(range(s.uavs)), memory_mode=s.memory_mode, match_timeout_s=PEER_MATCH_TIMEOUT_S, radio=self.conf.hosts.radio,
         )
 
     def _roster(self) -> dict[str, str]:
