@@ -21,18 +21,26 @@ from splitinfer.latency import compute_s
 from splitinfer.wire import FrameHeader, WireError, bytes_tensor, encode_msg, tensor_bytes
 
 
+def prime_torch() -> None:
+    """Pay torch's one-time set-up (meta build, first conv / linear): 0.8 s in a fresh process.
+
+    The fork server runs it once before forking (with one thread, so no pool thread starts);
+    in a forked worker it then costs milliseconds."""
+    import torch
+    from torch import nn
+
+    for module, shape in ((nn.Conv2d(3, 4, 3, device="meta"), (1, 3, 8, 8)), (nn.Linear(8, 4, device="meta"), (1, 8))):
+        m = module.to_empty(device="cpu")
+        with torch.inference_mode():
+            nn.Sequential(m, nn.ReLU(), *( [nn.MaxPool2d(2)] if len(shape) == 4 else [])).eval()(torch.zeros(shape))
+
+
 class Compute:
     """The compute thread's work: warm-up, jobs, and the decision at a request's last layer."""
 
     def _prime(self) -> None:
-        """Pay torch's one-time set-up (meta build, first conv / linear) before the first slot."""
-        import torch
-        from torch import nn
-
-        for module, shape in ((nn.Conv2d(3, 4, 3, device="meta"), (1, 3, 8, 8)), (nn.Linear(8, 4, device="meta"), (1, 8))):
-            m = module.to_empty(device="cpu")
-            with torch.inference_mode():
-                nn.Sequential(m, nn.ReLU(), *( [nn.MaxPool2d(2)] if len(shape) == 4 else [])).eval()(torch.zeros(shape))
+        """Pay torch's one-time set-up before the first slot (see :func:`prime_torch`)."""
+        prime_torch()
 
     def _warm_up(self, units: dict[int, Any], timeout_s: float = 30.0) -> None:
         """Untimed passes of new layers *on the compute thread*, before the slot is confirmed.

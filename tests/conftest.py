@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -44,6 +45,35 @@ def kill_leftovers(proc: subprocess.Popen, workers) -> None:
     for p in workers:
         if alive(p):
             os.kill(p, signal.SIGKILL)
+
+def descendants(pid: int) -> list[int]:
+    """Every live process below ``pid`` (children, their children, ...)."""
+    out, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        kids = subprocess.run(["pgrep", "-P", str(parent)], capture_output=True, text=True).stdout.split()
+        out += [int(k) for k in kids]
+        todo += [int(k) for k in kids]
+    return out
+
+
+def launch_until_first_slot(*args: str) -> subprocess.Popen:
+    """``python -m splitinfer launch ARGS`` in its own session, returned once slot 1 has started."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    lines = []
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        lines.append(line)
+        if "slot 1/" in line or not line:
+            break
+    if not any("slot 1/" in ln for ln in lines):
+        proc.kill()
+        proc.wait()
+        raise AssertionError("".join(lines)[-2000:])
+    return proc
 
 
 def wait_gone(pids, timeout: float) -> list[int]:

@@ -16,7 +16,7 @@ import time
 
 import pytest
 
-from conftest import ROOT, alive, cli, kill_leftovers, stop_all, wait_gone
+from conftest import ROOT, alive, cli, descendants, kill_leftovers, launch_until_first_slot, stop_all, wait_gone
 
 
 def test_swarm_completes_every_request_with_reference_logits(lenet_swarm_run):
@@ -111,9 +111,16 @@ def test_no_worker_survives_the_run(lenet_swarm_run):
     assert not [p for p in pids if alive(p)]
 
 
-@pytest.fixture
-def external_workers():
-    """Two 'splitinfer worker' processes started by hand; UAV 1 has too little memory for LeNet's fc1."""
+#: The same two UAVs as two worker processes, or as one process hosting both (devices.worker groups).
+EXTERNAL_LAYOUTS = {
+    "two processes": [["--uav-id", "0"], ["--uav-id", "1", "--memory-mib", "0.05"]],
+    "one process": [["--uav-id", "0", "--uav-id", "1", "--memory-mib", "512", "--memory-mib", "0.05"]],
+}
+
+
+@pytest.fixture(params=list(EXTERNAL_LAYOUTS))
+def external_workers(request):
+    """'splitinfer worker' processes started by hand; UAV 1 has too little memory for LeNet's fc1."""
     from devices.zconf import free_tcp_port
 
     port = free_tcp_port()
@@ -121,10 +128,10 @@ def external_workers():
     env = {**os.environ, "PYTHONPATH": str(ROOT), "SPLITINFER_SECRET": EXTERNAL_SECRET}
     procs = []
     try:
-        for uav, extra in ((0, []), (1, ["--memory-mib", "0.05"])):
+        for flags in EXTERNAL_LAYOUTS[request.param]:
             procs.append(subprocess.Popen(
-                [sys.executable, "-m", "splitinfer", "worker", "--uav-id", str(uav), "--device", "rpi-560",
-                 "--connect", hub, "--swarm", "t-ext", *extra],
+                [sys.executable, "-m", "splitinfer", "worker", *flags, "--device", "rpi-560",
+                 "--connect", hub, "--swarm", "t-ext"],
                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
         yield hub, procs
     finally:
@@ -155,6 +162,8 @@ def test_external_workers_join_and_the_planner_uses_the_budget_they_report(exter
         assert sum(layers[j - 1].weight_bytes for j in on_1) <= int(0.05 * (1 << 20))
     assert any(r.route.count(0) == len(r.route) for r in recs)  # fc layers stay on UAV 0
     assert result.config["external_workers"] is True
+    # one UAV fails on its own, also while its process-mate serves
+    assert len({w["pid"] for w in result.config["workers"].values()}) == len(procs)
     for p in procs:  # the coordinator told the external workers to stop
         assert p.wait(timeout=15) == 0
     for p in procs:  # and each said whom it joined and when its first slot came
@@ -194,24 +203,12 @@ def test_virtual_clock_labels_modeled_figures_and_does_not_sleep(tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signal_stops_launch_and_every_worker(sig):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
-                             "--requests", "2000", "--slots", "100", "--slot-s", "1"],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    proc = launch_until_first_slot("--net", "lenet", "--uavs", "3", "--requests", "2000", "--slots", "100",
+                                   "--slot-s", "1")
     workers: list[int] = []
     try:
-        lines = []
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            line = proc.stderr.readline()
-            lines.append(line)
-            if "slot 1/" in line or not line:
-                break
-        assert any("slot 1/" in ln for ln in lines), "".join(lines)[-2000:]
-        workers = [int(p) for p in subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True,
-                                                  text=True).stdout.split()]
-        assert len(workers) == 3
+        workers = descendants(proc.pid)  # the fork server and the 3 workers it forked
+        assert len(workers) == 4
         proc.send_signal(sig)
         proc.wait(timeout=60)  # a hang guard; how fast it stops is benchmarks' business
         assert proc.returncode != 0

@@ -33,6 +33,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="seconds to wait for every worker to join")
     g.add_argument("--slot-timeout", type=float, metavar="S",
                    help="seconds after a slot's last capture before its unfinished requests fail")
+    g.add_argument("--uavs-per-process", type=int, metavar="N",
+                   help="emulated UAVs hosted by each worker process (default: from the cores and memory, "
+                        "one per process for small swarms)")
+    g.add_argument("--start-method", choices=("fork", "spawn"), default="fork",
+                   help="fork: workers fork from a server that imported torch once (default, seconds faster); "
+                        "spawn: a fresh interpreter per worker process")
     g.add_argument("--secret-file", metavar="FILE",
                    help="the swarm secret (default: $SPLITINFER_SECRET; without --external, a fresh one)")
     g.add_argument("--lease", type=float, default=2.0, metavar="S",
@@ -62,6 +68,8 @@ def run(args: argparse.Namespace) -> int:
         check_endpoint(args.listen)
     if args.join_timeout <= 0 or (args.slot_timeout is not None and args.slot_timeout <= 0):
         raise UserError("--join-timeout and --slot-timeout must be positive")
+    if args.uavs_per_process is not None and args.uavs_per_process < 1:
+        raise UserError(f"--uavs-per-process must be at least 1, got {args.uavs_per_process}")
     if not 0.1 <= args.lease <= 60:
         raise UserError(f"--lease must be between 0.1 and 60 s, got {args.lease}")
     from splitinfer import secret
@@ -85,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
     conf = LaunchConfig(scenario, planner=planner, policy=args.policy, images_dir=args.images, external=args.external,
                         listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
                         slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults,
-                        backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation), hosts=hosts)
+                        backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation), hosts=hosts,
+                        start_method=args.start_method, uavs_per_process=args.uavs_per_process)
     progress = RichProgress(scenario.uavs, scenario.requests, [k.name for k in scenario.device_kinds()])
 
     def on_term(*_):

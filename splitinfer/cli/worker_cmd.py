@@ -1,4 +1,4 @@
-"""``splitinfer worker``: one emulated UAV that joins a swarm over Zenoh.
+"""``splitinfer worker``: one emulated UAV, or a group of them in one process, that joins a swarm over Zenoh.
 
 ``launch`` starts its workers with this very command; on another machine, run it by hand with
 ``--connect tcp/COORDINATOR_HOST:PORT --listen tcp/THIS_HOST_IP:0`` (see README, multi-host).
@@ -9,8 +9,6 @@ import argparse
 import os
 import sys
 
-from splitinfer.runtime.worker_env import MALLOC_ENV  # glibc malloc settings (DESIGN.md §4)
-
 #: set by ``launch`` for the workers it starts: they exit as soon as that process is gone
 PARENT_ENV = "SPLITINFER_PARENT"
 
@@ -18,18 +16,19 @@ PARENT_ENV = "SPLITINFER_PARENT"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from splitinfer.config import DEVICE_KINDS
 
-    parser.add_argument("--uav-id", type=int, required=True, help="this UAV's id in the swarm (0 .. N-1)")
-    parser.add_argument("--device", required=True, metavar="KIND|FILE.toml",
+    parser.add_argument("--uav-id", type=int, action="append", required=True,
+                        help="this UAV's id in the swarm (0 .. N-1); repeat to host several UAVs in this process")
+    parser.add_argument("--device", action="append", required=True, metavar="KIND|FILE.toml",
                         help=f"emulated device kind ({', '.join(DEVICE_KINDS)}) or a kind file "
-                             "(splitinfer calibrate --out FILE.toml)")
+                             "(splitinfer calibrate --out FILE.toml): one for every --uav-id, or one per --uav-id")
     parser.add_argument("--connect", action="append", required=True, metavar="ENDPOINT",
                         help="the coordinator's hub, e.g. tcp/10.0.0.5:7447 (repeatable)")
     parser.add_argument("--listen", action="append", metavar="ENDPOINT",
                         help="where other UAVs reach this one (default tcp/127.0.0.1:0; "
                              "across hosts give this host's address, e.g. tcp/10.0.0.7:0)")
     parser.add_argument("--swarm", default="swarm", help="swarm name; must match the coordinator's")
-    parser.add_argument("--memory-mib", type=float, metavar="MIB",
-                        help="weight-memory budget in MiB (default: the device kind's)")
+    parser.add_argument("--memory-mib", type=float, action="append", metavar="MIB",
+                        help="weight-memory budget in MiB (default: the device kind's); one for all, or one per --uav-id")
     parser.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
                         help="seconds to wait for the coordinator")
     parser.add_argument("--verbose", action="store_true", help="say why the worker stops")
@@ -42,6 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from splitinfer.runtime.worker_env import MALLOC_ENV
+
     started_as_command = sys.argv[1:2] == ["worker"]  # not when called in-process
     if started_as_command and any(os.environ.get(k) != v for k, v in MALLOC_ENV.items()):
         # malloc reads these at process start only: start again with them set
@@ -59,17 +60,24 @@ def run(args: argparse.Namespace) -> int:
 
 
 def config_from_args(args: argparse.Namespace):
-    """The worker's settings from its flags, checked (one-line errors)."""
-    from devices.worker import WorkerConfig
+    """The worker group's settings from its flags, checked (one-line errors)."""
+    from devices.worker import UavSpec, WorkerConfig
     from devices.zconf import check_endpoint
     from splitinfer import secret
     from splitinfer.config.kinds import resolve_kind
     from splitinfer.errors import UserError
 
-    if args.uav_id < 0:
-        raise UserError(f"--uav-id must be >= 0, got {args.uav_id}")
-    resolve_kind(args.device)  # an unknown kind or a bad kind file fails here, in one line
-    if args.memory_mib is not None and args.memory_mib < 0:
+    ids = args.uav_id
+    bad = [i for i in ids if i < 0]
+    if bad:
+        raise UserError(f"--uav-id must be >= 0, got {bad[0]}")
+    if len(set(ids)) != len(ids):
+        raise UserError(f"--uav-id given twice: {sorted(i for i in set(ids) if ids.count(i) > 1)}")
+    devices = _per_uav("--device", args.device, len(ids))
+    for d in set(devices):
+        resolve_kind(d)  # an unknown kind or a bad kind file fails here, in one line
+    memory = _per_uav("--memory-mib", args.memory_mib or [None], len(ids))
+    if any(m is not None and m < 0 for m in memory):
         raise UserError("--memory-mib must be >= 0")
     if not 0.1 <= args.lease <= 60:
         raise UserError(f"--lease must be between 0.1 and 60 s, got {args.lease}")
@@ -77,9 +85,20 @@ def config_from_args(args: argparse.Namespace):
     listen = tuple(check_endpoint(e) for e in (args.listen or ["tcp/127.0.0.1:0"]))
     key = secret.resolve(args.secret_file, generate=False)
     parent = os.environ.get(PARENT_ENV)
-    return WorkerConfig(args.uav_id, args.device, connect, listen, args.swarm,
-                        None if args.memory_mib is None else int(args.memory_mib * (1 << 20)),
-                        args.join_timeout, args.verbose, shared_memory=not args.no_shared_memory,
+    uavs = tuple(UavSpec(i, d, None if m is None else int(m * (1 << 20))) for i, d, m in zip(ids, devices, memory))
+    return WorkerConfig(uavs, connect, listen, args.swarm, args.join_timeout, args.verbose,
+                        shared_memory=not args.no_shared_memory,
                         secret=key, lease_s=args.lease, grace_s=max(5.0, 3 * args.lease),
                         parent_pid=int(parent) if parent and parent.isdigit() else None,
                         log_dir=os.environ.get("SPLITINFER_LOGDIR"))
+
+
+def _per_uav(flag: str, values: list, n: int) -> list:
+    """One value for every UAV, or one per UAV in order."""
+    from splitinfer.errors import UserError
+
+    if len(values) == 1:
+        return values * n
+    if len(values) != n:
+        raise UserError(f"give {flag} once, or once per --uav-id ({n}), not {len(values)} times")
+    return values

@@ -53,6 +53,8 @@ class LaunchConfig:
     swarm: str = "swarm"
     join_timeout_s: float = 120.0
     slot_timeout_s: float | None = None  # None: derived from the slot's predictions
+    start_method: str = "fork"  # "fork": from a fork server that imported torch once; "spawn": fresh interpreters
+    uavs_per_process: int | None = None  # None: decided from the cores and memory (devices.launcher.plan_groups)
     secret: bytes | None = field(default=None, repr=False)  # None: $SPLITINFER_SECRET, or made up here
     lease_s: float = 2.0  # a worker frozen this long is dropped from the roster
     faults: list = field(default_factory=list)  # splitinfer.runtime.faults.Fault, from --fault
@@ -98,6 +100,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         self._hosts_stack = None
         self._hosts_report: dict = {}
         self.startups = 0  # times workers were started and configured from scratch
+        self.processes = 0  # worker processes this coordinator started at start-up
         self.startup_s: float | None = None
         self._used = False  # the workers have served a session since they were configured
         self.swarm_run = secrets.token_hex(6)
@@ -150,7 +153,8 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
             self.listen = conf.listen or hosts.hub_listen()
             hub = _local_endpoint(self.listen)
             self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.swarm_run, conf.lease_s,
-                               hosts.shared_memory).open()
+                               hosts.shared_memory,
+                               start_method=None if conf.external else conf.start_method).open()
         except BaseException:
             self.close()
             raise
@@ -165,10 +169,8 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         self._spawn = spawn
         try:
             if not conf.external:
-                for uav in range(s.uavs):
-                    if uav not in held_back:
-                        spawn(uav)
-            # while the workers import torch: the net, its costs and the images
+                self._start_workers(hub, held_back)
+            # while the workers start (the fork server imports torch): the net, its costs and the images
             self.hooks.phase("preparing the net and images")
             self._prepare_net()
             self.hooks.phase(f"waiting for {s.uavs} UAV workers on {self.listen}"
@@ -182,6 +184,24 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         self._used = False
         self.startup_s = time.monotonic() - t0
         return self
+
+    def _start_workers(self, hub: str, held_back: set[int]) -> None:
+        """Every UAV in a worker process, grouped by ``plan_groups``; a UAV a fault kills, freezes
+        or starts late gets a process of its own, so its fault hits it alone."""
+        from devices.launcher import plan_groups
+
+        alone = {f.uav for f in self.conf.faults}
+        start = [u for u in range(self.s.uavs) if u not in held_back]
+        groups = [[u] for u in start if u in alone]
+        groups += plan_groups([u for u in start if u not in alone], self.conf.uavs_per_process)
+        hosts = self.hosts
+        self.swarm.start_groups([[(u, self.kinds[u].name) for u in g] for g in groups], hub,
+                                {u: hosts.worker_args(u) for u in start}, {u: hosts.prefix(u) for u in start})
+        self.processes = len(self.swarm.procs)
+        for members in groups:
+            for u in members:
+                self.hooks.worker(u, "starting", f"{self.kinds[u].name}, process {self.swarm.group_of[u] + 1} of "
+                                                 f"{self.processes} ({self.conf.start_method})")
 
     def _prepare_net(self) -> None:
         from splitinfer.costs import net_profile
@@ -262,6 +282,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         summary["memory"] = {str(u): m for u, m in sorted(self.memory.items())}
         summary["dilation_why"] = self.dilation_why
         summary["run_s"] = run_s
+        summary["processes"] = self.processes
         summary["images"] = self.images.source
         summary["planner"] = planner_name
         summary["rejected"] = self._rejections() if self.swarm is not None else self._rejected
@@ -272,8 +293,10 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         config = {"scenario": s.to_json(), "planner": planner_name, "run_id": self.run_id,
                   "images": self.images.source, "hub": self.listen, "external_workers": self.conf.external,
                   "hosts": self.conf.hosts.to_json(),
-                  "hot_cells": list(self.workload.hot_cells), "clock": s.clock, "figures": clock_label,
-                  "backend": self.conf.backend, "dilation": self.dilation, "workers": self.worker_facts()}
+                  "start_method": None if self.conf.external else self.conf.start_method,
+                  "processes": self.processes, "hot_cells": list(self.workload.hot_cells), "clock": s.clock,
+                  "figures": clock_label, "backend": self.conf.backend, "dilation": self.dilation,
+                  "workers": self.worker_facts()}
         slots = [(state, plan) for state, plan, _ in self.slot_log]
         ready = [{str(u): {k: m.get(k) for k in ("hold", "fresh", "ok")} for u, m in sorted(r.items())}
                  for _, _, r in self.slot_log]

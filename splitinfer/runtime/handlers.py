@@ -46,6 +46,9 @@ class Handlers:
             self._recover_pending()
 
     def _handle(self, ev) -> None:
+        if ev.kind == "launcher":  # e.g. the fork server finished its imports
+            self.hooks.phase(ev.msg["text"])
+            return
         if ev.kind == "alive":
             self.hooks.worker(ev.uav, "alive")
             return

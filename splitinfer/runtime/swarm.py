@@ -1,8 +1,9 @@
 """The coordinator's side of the swarm: its Zenoh session (the hub), the worker processes it
 started, and the stream of events coming back from the workers.
 
-Workers are separate OS processes started as ``python -m splitinfer worker ...`` (never forked
-after ``zenoh.open``). The session listens on the hub endpoint (password-authenticated with
+Workers are separate OS processes, each hosting a group of UAVs, forked from a fork server
+that imported torch once or started as ``python -m splitinfer worker ...`` (see
+:mod:`devices.launcher`; never forked from a process with a Zenoh session open). The session listens on the hub endpoint (password-authenticated with
 the swarm secret), declares the coordinator's liveliness token ``P/coord/<run>`` (workers learn
 the run from it and exit when it stays away), one control publisher per UAV (BLOCK, matched
 before use) and one subscriber for everything the workers report. What it sends is sealed;
@@ -11,29 +12,25 @@ it names, in the session the roster admitted (:attr:`Swarm.verifier`).
 """
 from __future__ import annotations
 
-import os
 import queue
 import signal
-import subprocess
-import sys
 import tempfile
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 from splitinfer.auth import COORD, Rejected, Signer, Verifier
 from splitinfer.errors import UserError
-from splitinfer.runtime.worker_env import MALLOC_ENV
 from splitinfer.wire import WireError, check_msg, decode_msg, key_alive, key_coord, key_ctl, key_up, uav_from_key
 
 #: what workers may report to the coordinator
 FROM_WORKER = ("hello", "configured", "slot_ready", "located", "result", "failed", "bye", "error", "pong",
                "ready")
 
-#: the workers' log folder: a worker whose parent died removes it (nobody else is left to)
-LOGDIR_ENV = "SPLITINFER_LOGDIR"
+if TYPE_CHECKING:
+    from devices.launcher import WorkerProcess
 
 
 def _first_line(exc: BaseException) -> str:
@@ -48,7 +45,7 @@ def _first_line(exc: BaseException) -> str:
 
 @dataclass
 class Event:
-    kind: str  # "up" (a worker's message), "alive", "gone" (liveliness), "exit" (process ended)
+    kind: str  # "up" (a worker's message), "alive", "gone" (liveliness), "launcher" (start-up progress)
     uav: int
     msg: dict
     payload: bytes = b""
@@ -59,7 +56,7 @@ class Swarm:
     """Session, worker processes and events; use as a context manager so everything is stopped."""
 
     def __init__(self, swarm: str, listen: str, n_uavs: int, secret: bytes, run: str,
-                 lease_s: float = 2.0, shared_memory: bool = True) -> None:
+                 lease_s: float = 2.0, shared_memory: bool = True, start_method: str | None = None) -> None:
         self.swarm = swarm
         self.shared_memory = shared_memory
         self.listen = listen
@@ -71,8 +68,11 @@ class Swarm:
         self.verifier = Verifier(secret, run=run)
         self.rejections = self.verifier.rejections
         self.events: queue.Queue[Event] = queue.Queue()
-        self.procs: dict[int, subprocess.Popen] = {}
-        self._logs: dict[int, Path] = {}
+        self.start_method = start_method  # None: workers are started elsewhere
+        self.launcher = None
+        self.procs: dict[int, "WorkerProcess"] = {}  # group -> its worker process
+        self.group_of: dict[int, int] = {}  # uav -> group
+        self._logs: dict[int, Path] = {}  # group -> its log
         self._logdir = tempfile.TemporaryDirectory(prefix="splitinfer-workers-")
         self.session = None
         self._pubs: dict[int, object] = {}
@@ -84,8 +84,11 @@ class Swarm:
     def open(self) -> "Swarm":
         import zenoh
 
+        from devices.launcher import make_launcher
         from devices.zconf import open_session
 
+        if self.start_method is not None:  # first: a fork server imports while the session opens
+            self.launcher = make_launcher(self.start_method, Path(self._logdir.name), self._launcher_event)
         zenoh.init_log_from_env_or("error")  # Zenoh's own warnings only with RUST_LOG=warn
         try:
             self.session = open_session([self.listen], secret=self.secret, lease_s=self.lease_s,
@@ -163,30 +166,52 @@ class Swarm:
 
     # --- processes -----------------------------------------------------------------------------
 
+    def _launcher_event(self, text: str) -> None:
+        self.events.put(Event("launcher", -1, {"text": text}))
+
+    def start_groups(self, groups: Sequence[Sequence[tuple[int, str]]], hub: str,
+                     extra: dict[int, Sequence[str]] | None = None,
+                     prefix: dict[int, Sequence[str]] | None = None) -> None:
+        """Start every worker process: each group of ``(uav, device)`` pairs shares one process,
+        started by the launcher of ``start_method`` (see :mod:`devices.launcher`). A UAV with
+        ``extra`` command-line flags or a ``prefix`` command (``ip netns exec NS``) gets a process
+        of its own, spawned as a fresh interpreter under that command."""
+        extra, prefix = extra or {}, prefix or {}
+        if self.launcher is None:
+            raise RuntimeError("this swarm starts no workers (no start method)")
+        for members in groups:
+            alone = [(u, d) for u, d in members if extra.get(u) or prefix.get(u)]
+            for u, d in alone:
+                self._start([(u, d)], hub, extra.get(u, ()), prefix.get(u, ()))
+            shared = [m for m in members if m not in alone]
+            if shared:
+                self._start(shared, hub, (), ())
+
     def spawn(self, uav: int, device: str, hub: str, extra: Sequence[str] = (), prefix: Sequence[str] = ()) -> None:
-        """Start one UAV as ``python -m splitinfer worker`` (a fresh interpreter, no fork).
+        """Start one UAV in a process of its own; with a ``prefix`` (``ip netns exec NS``) it is a
+        fresh interpreter started by that command (a forked process stays in this namespace)."""
+        self.start_groups([[(uav, device)]], hub, {uav: extra}, {uav: prefix})
 
-        ``prefix`` is a command the worker runs under, e.g. ``ip netns exec NS`` to put it in a
-        network namespace: such a worker must be a fresh interpreter started by that command (a
-        process forked from this one stays in this one's namespace)."""
-        from splitinfer.cli.worker_cmd import PARENT_ENV
-        from splitinfer.secret import child_env
+    def _start(self, members: Sequence[tuple[int, str]], hub: str, extra: Sequence[str],
+               prefix: Sequence[str]) -> None:
+        from devices.worker import UavSpec, WorkerConfig
 
-        root = Path(__file__).resolve().parents[2]
-        env = {**os.environ, **MALLOC_ENV, **child_env(self.secret), PARENT_ENV: str(os.getpid()),
-               LOGDIR_ENV: self._logdir.name,
-               "PYTHONPATH": os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])])}
-        cmd = [*prefix, sys.executable, "-m", "splitinfer", "worker", "--uav-id", str(uav), "--device", device,
-               "--connect", hub, "--swarm", self.swarm, "--lease", str(self.lease_s), *extra]
-        log = Path(self._logdir.name) / f"uav{uav}.log"
-        self._logs[uav] = log
-        with open(log, "wb") as fh:
-            self.procs[uav] = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
-                                               env=env)
+        conf = WorkerConfig(tuple(UavSpec(u, d) for u, d in members), (hub,), swarm=self.swarm,
+                            shared_memory=self.shared_memory, secret=self.secret, lease_s=self.lease_s,
+                            grace_s=max(5.0, 3 * self.lease_s))
+        group = len(self.procs)
+        log = Path(self._logdir.name) / f"group{group}-uav{members[0][0]}.log"
+        self._logs[group] = log
+        for u, _ in members:
+            self.group_of[u] = group
+        self.procs[group] = self.launcher.start(conf, log, prefix=prefix, extra=extra)
+
+    def launcher_status(self) -> str:
+        return self.launcher.status() if self.launcher is not None else ""
 
     def pid(self, uav: int) -> int | None:
-        """The process id of the UAV's worker while it runs, else None."""
-        p = self.procs.get(uav)
+        """The process id of the UAV's worker while it runs, else None (shared by its group-mates)."""
+        p = self.procs.get(self.group_of.get(uav, -1))
         return p.pid if p is not None and p.poll() is None else None
 
     def private_file(self, name: str, text: str) -> Path:
@@ -196,10 +221,12 @@ class Swarm:
         return path
 
     def exited(self) -> dict[int, int]:
-        return {u: p.returncode for u, p in self.procs.items() if p.poll() is not None}
+        """Exit status of every UAV whose worker process has ended."""
+        done = {g: p.poll() for g, p in self.procs.items()}
+        return {u: done[g] for u, g in self.group_of.items() if done[g] is not None}
 
     def log_tail(self, uav: int, lines: int = 5) -> str:
-        path = self._logs.get(uav)
+        path = self._logs.get(self.group_of.get(uav, -1))
         if path is None or not path.exists():
             return ""
         text = path.read_text(errors="replace").strip().splitlines()
@@ -209,16 +236,13 @@ class Swarm:
         """Every worker this swarm started ends: asked by message, then SIGTERM, then SIGKILL."""
         deadline = time.monotonic() + grace_s
         for stage in ("wait", "term", "kill"):
-            for uav, p in self.procs.items():
-                if p.poll() is None and stage == "term":
-                    p.send_signal(signal.SIGTERM)
-                elif p.poll() is None and stage == "kill":
-                    p.kill()
             for p in self.procs.values():
-                try:
-                    p.wait(timeout=max(0.05, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    pass
+                if p.poll() is None and stage == "term":
+                    p.signal(signal.SIGTERM)
+                elif p.poll() is None and stage == "kill":
+                    p.signal(signal.SIGKILL)
+            for p in self.procs.values():
+                p.wait(timeout=max(0.05, deadline - time.monotonic()))
             if all(p.poll() is not None for p in self.procs.values()):
                 return
             deadline = time.monotonic() + (2.0 if stage == "wait" else 5.0)
@@ -242,6 +266,8 @@ class Swarm:
                     except Exception:
                         pass
             self.stop_processes(grace_s=3.0 if self.procs else 0)
+            if self.launcher is not None:
+                self.launcher.close()
         finally:
             if self.session is not None:
                 from devices.cleanup import own_segments, remove_segments

@@ -1,0 +1,269 @@
+"""How worker processes start: which UAVs share a process, and how each process is started.
+
+A *group* is one worker process hosting one or more UAVs (:class:`devices.worker.WorkerConfig`).
+Two launchers start groups and hand back a :class:`WorkerProcess` (``pid``, ``poll``,
+``signal``, ``wait``):
+
+- :class:`ForkLauncher` (the default): a fork server (:mod:`devices.forkserver`) imports torch
+  and the runtime once and forks each group from it, so a group starts in milliseconds and
+  shares those pages copy-on-write instead of paying 2.5 s and 0.65 GB for its own ``import
+  torch``;
+- :class:`SpawnLauncher`: ``python -m splitinfer worker ...`` as a fresh interpreter, behind an
+  optional prefix command (``ip netns exec NAME``, ``taskset -c 1``, ...). A forked child stays
+  in the fork server's network namespace and cgroup, so a group that needs a prefix is always
+  spawned: ``ForkLauncher.start(conf, log, prefix=[...])`` does that by itself.
+
+:func:`plan_groups` decides how many UAVs share a process from the core count and the memory
+available, unless the caller fixes ``uavs_per_process``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable, Protocol, Sequence
+
+if TYPE_CHECKING:
+    from devices.worker import WorkerConfig
+
+#: glibc malloc settings that keep 1-4 MB activations off the mmap/trim churn (DESIGN.md §4); malloc
+#: reads them at process start, so every worker process (and the fork server) starts with them.
+from splitinfer.runtime.worker_env import MALLOC_ENV  # noqa: E402  glibc malloc settings (DESIGN.md §4)
+#: the workers' log folder: whoever outlives a killed launch removes it (nobody else is left to)
+LOGDIR_ENV = "SPLITINFER_LOGDIR"
+
+#: Worker processes per core before UAVs start sharing processes: more processes than this only
+#: add Zenoh sessions (a full mesh) and private memory, not compute, on a small machine.
+PROCESSES_PER_CORE = 4
+#: Planning figure for one forked worker process's own memory (PSS, LeNet, 1 UAV; measured
+#: ~60-90 MB here by benchmarks/startup.py), and for each further UAV it hosts.
+PROCESS_BYTES = 120 << 20
+UAV_BYTES = 8 << 20
+#: Share of the memory available now that the workers may plan to use.
+MEMORY_SHARE = 0.5
+
+
+class WorkerProcess(Protocol):
+    pid: int | None
+
+    def poll(self) -> int | None: ...
+    def signal(self, sig: int) -> None: ...
+    def wait(self, timeout: float | None = None) -> int | None: ...
+
+
+def worker_env() -> dict[str, str]:
+    """The environment of a worker: this one, the malloc settings, and this source tree importable."""
+    root = Path(__file__).resolve().parents[1]
+    path = os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])])
+    return {**os.environ, **MALLOC_ENV, "PYTHONPATH": path}
+
+
+def available_bytes() -> int:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 4 << 30
+
+
+def plan_groups(uavs: Sequence[int], uavs_per_process: int | None = None, cores: int | None = None,
+                memory_bytes: int | None = None) -> list[list[int]]:
+    """Split ``uavs`` into worker processes: ``uavs_per_process`` each if given, else as few
+    processes as keep every core busy (``PROCESSES_PER_CORE`` per core) and fit the memory."""
+    uavs = list(uavs)
+    if not uavs:
+        return []
+    if uavs_per_process is None:
+        cores = cores or os.cpu_count() or 1
+        budget = (available_bytes() if memory_bytes is None else memory_bytes) * MEMORY_SHARE
+        fit = max(1, int((budget - len(uavs) * UAV_BYTES) // PROCESS_BYTES))
+        n_procs = max(1, min(len(uavs), PROCESSES_PER_CORE * cores, fit))
+    else:
+        n_procs = math.ceil(len(uavs) / uavs_per_process)
+    # contiguous, as even as possible: sizes differ by at most one
+    size, extra = divmod(len(uavs), n_procs)
+    groups, i = [], 0
+    for g in range(n_procs):
+        n = size + (g < extra)
+        groups.append(uavs[i:i + n])
+        i += n
+    return groups
+
+
+# --- spawn ---------------------------------------------------------------------------------------
+
+class _Spawned:
+    def __init__(self, popen: subprocess.Popen) -> None:
+        self.popen = popen
+        self.pid = popen.pid
+
+    def poll(self) -> int | None:
+        return self.popen.poll()
+
+    def signal(self, sig: int) -> None:
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+
+    def wait(self, timeout: float | None = None) -> int | None:
+        try:
+            return self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+
+class SpawnLauncher:
+    """Each group as ``[*prefix] python -m splitinfer worker ...``: a fresh interpreter, no fork."""
+
+    def __init__(self, prefix: Sequence[str] = ()) -> None:
+        self.prefix = tuple(prefix)
+
+    def start(self, conf: WorkerConfig, log: Path, prefix: Sequence[str] | None = None,
+              extra: Sequence[str] = ()) -> WorkerProcess:
+        from splitinfer.cli.worker_cmd import PARENT_ENV
+        from splitinfer.secret import child_env
+
+        cmd = [*(self.prefix if prefix is None else prefix), sys.executable, "-m", "splitinfer", "worker",
+               *conf.argv(), *extra]
+        # the secret in the environment, never on the command line; the worker exits when we do
+        env = {**worker_env(), **child_env(conf.secret), PARENT_ENV: str(os.getpid()), LOGDIR_ENV: str(log.parent)}
+        with open(log, "ab") as fh:
+            return _Spawned(subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
+                                             env=env))
+
+    def status(self) -> str:
+        return "spawning worker interpreters"
+
+    def close(self) -> None:
+        pass
+
+
+# --- fork server ---------------------------------------------------------------------------------
+
+class _Forked:
+    def __init__(self, server: "ForkLauncher", ident: int) -> None:
+        self.server = server
+        self.ident = ident
+        self.pid: int | None = None
+        self.returncode: int | None = None
+        self.done = threading.Event()
+
+    def poll(self) -> int | None:
+        return self.returncode
+
+    def signal(self, sig: int) -> None:
+        if self.returncode is None:
+            self.server._send({"op": "signal", "id": self.ident, "sig": int(sig)})
+
+    def wait(self, timeout: float | None = None) -> int | None:
+        self.done.wait(timeout)
+        return self.returncode
+
+    def _ended(self, rc: int) -> None:
+        self.returncode = rc
+        self.done.set()
+
+
+class ForkLauncher:
+    """Groups forked from one fork server, started at once so it imports while the caller prepares."""
+
+    def __init__(self, log: Path, on_event: Callable[[str], None] | None = None) -> None:
+        self._on_event = on_event or (lambda _text: None)
+        self._spawn = SpawnLauncher()
+        self._procs: dict[int, _Forked] = {}
+        self._lock = threading.Lock()
+        self._next = 0
+        self.ready = threading.Event()
+        self.import_s: float | None = None
+        self.started = time.monotonic()
+        self._log = open(log, "ab")
+        self.logdir = str(Path(log).parent)
+        self.server = subprocess.Popen([sys.executable, "-m", "devices.forkserver"], stdin=subprocess.PIPE,
+                                       stdout=subprocess.PIPE, stderr=self._log,
+                                       env={**worker_env(), LOGDIR_ENV: self.logdir})
+        self._reader = threading.Thread(target=self._read, name="forkserver-events", daemon=True)
+        self._reader.start()
+
+    def start(self, conf: WorkerConfig, log: Path, prefix: Sequence[str] | None = None,
+              extra: Sequence[str] = ()) -> WorkerProcess:
+        if prefix or extra:  # a prefix command (another namespace) or raw flags need a fresh interpreter
+            return self._spawn.start(conf, log, prefix, extra)
+        with self._lock:
+            ident = self._next
+            self._next += 1
+            proc = self._procs[ident] = _Forked(self, ident)
+        import dataclasses
+
+        conf = dataclasses.replace(conf, log_dir=self.logdir)
+        self._send({"op": "fork", "id": ident, "conf": conf.to_json(), "log": str(log)})
+        return proc
+
+    def status(self) -> str:
+        if self.ready.is_set():
+            return f"fork server imported torch and the runtime in {self.import_s:.1f} s; forking workers"
+        if self.server.poll() is not None:
+            return f"fork server exited with status {self.server.returncode}"
+        return f"fork server importing torch and the runtime ({time.monotonic() - self.started:.1f} s)"
+
+    def _send(self, cmd: dict) -> None:
+        try:
+            with self._lock:
+                self.server.stdin.write((json.dumps(cmd) + "\n").encode())
+                self.server.stdin.flush()
+        except (BrokenPipeError, ValueError, OSError):
+            pass  # the server is gone; its children's exits are reported by _read's end
+
+    def _read(self) -> None:
+        for line in self.server.stdout:
+            try:
+                ev = json.loads(line)
+            except ValueError:
+                continue
+            kind = ev.get("ev")
+            if kind == "ready":
+                self.import_s = float(ev.get("import_s", 0.0))
+                self.ready.set()
+                self._on_event(self.status())
+                continue
+            proc = self._procs.get(ev.get("id"))
+            if proc is None:
+                continue
+            if kind == "forked":
+                proc.pid = int(ev["pid"])
+            elif kind == "exit":
+                proc._ended(int(ev["rc"]))
+        # the server is gone (it stops its children before it exits, and they die with it)
+        rc = self.server.wait()
+        for proc in self._procs.values():
+            if proc.returncode is None:
+                proc._ended(rc if rc else -1)
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Stop the server; it stops every child it forked first (SIGTERM, then SIGKILL)."""
+        try:
+            self.server.stdin.close()
+        except OSError:
+            pass
+        try:
+            self.server.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.server.kill()
+            self.server.wait()
+        self._reader.join(2.0)
+        self._log.close()
+
+
+def make_launcher(method: str, logdir: Path, on_event: Callable[[str], None] | None = None) -> SpawnLauncher | ForkLauncher:
+    """The launcher for ``method`` (``fork`` or ``spawn``); ``on_event`` hears its progress."""
+    if method == "fork":
+        return ForkLauncher(logdir / "forkserver.log", on_event)
+    if method == "spawn":
+        return SpawnLauncher()
+    raise ValueError(f"unknown start method {method!r}")
