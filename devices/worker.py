@@ -317,7 +317,7 @@ def _main(conf: WorkerConfig, transport_cls=None) -> int:
     run: list[str | None] = [None]
     away: list[float | None] = [None]
     rejoin = threading.Event()
-    names = ",".join(str(u.uav_id) for u in conf.uavs)
+    tag = f"[uav {conf.uavs[0].uav_id}]" if len(conf.uavs) == 1 else f"[uavs {','.join(str(u.uav_id) for u in conf.uavs)}]"
 
     with open_session(conf.listen, conf.connect, conf.secret, conf.lease_s, conf.shared_memory) as session:
         coord_sub = session.liveliness().declare_subscriber(key_coord(conf.swarm), zenoh.handlers.FifoChannel(8),
@@ -346,7 +346,7 @@ def _main(conf: WorkerConfig, transport_cls=None) -> int:
                         joined.set()
                     elif rejoin.is_set():
                         rejoin.clear()
-                        print(f"[uavs {names}] coordinator back: saying hello again", file=sys.stderr, flush=True)
+                        print(f"{tag} coordinator back: saying hello again", file=sys.stderr, flush=True)
                         for h in group:
                             if not h.left:
                                 h.hello(conf)
@@ -361,7 +361,7 @@ def _main(conf: WorkerConfig, transport_cls=None) -> int:
             if not _wait(lambda: joined.is_set() and all(h.transport.up.matching for h in group),
                          conf.join_timeout_s, stop):
                 if not stop.is_set():
-                    print(f"[uavs {names}] no coordinator answered at {', '.join(conf.connect)} within "
+                    print(f"{tag} no coordinator answered at {', '.join(conf.connect)} within "
                           f"{conf.join_timeout_s:.0f} s", file=sys.stderr, flush=True)
                     return 3
                 return 0
