@@ -119,6 +119,7 @@ class Server:
         self.children: dict[int, int] = {}  # pid -> id
         self.by_id: dict[int, int] = {}  # id -> pid
         self.buf = b""
+        self.closing = False  # the launcher said it is closing us (a clean end)
 
     def fork(self, cmd: dict) -> None:
         if _threads() > 1:  # forking a threaded process can copy a held lock: refuse, loudly
@@ -131,6 +132,9 @@ class Server:
         self.children[pid] = cmd["id"]
         self.by_id[cmd["id"]] = pid
         _emit({"ev": "forked", "id": cmd["id"], "pid": pid})
+
+    def close(self, cmd: dict) -> None:
+        self.closing = True
 
     def signal(self, cmd: dict) -> None:
         pid = self.by_id.get(cmd["id"])
@@ -153,13 +157,13 @@ class Server:
                 self.by_id.pop(ident, None)
                 _emit({"ev": "exit", "id": ident, "rc": os.waitstatus_to_exitcode(status)})
 
-    def stop_all(self) -> None:
+    def stop_all(self, grace_s: float = STOP_GRACE_S) -> None:
         for pid in list(self.children):
             try:
                 os.kill(pid, signal.SIGTERM)
             except ProcessLookupError:
                 pass
-        deadline = time.monotonic() + STOP_GRACE_S
+        deadline = time.monotonic() + grace_s
         while self.children and time.monotonic() < deadline:
             self.reap()
             time.sleep(0.02)
@@ -177,7 +181,6 @@ class Server:
 
     def serve(self) -> int:
         self.stdin_fd = sys.stdin.fileno()
-        launcher = os.getppid()
         try:
             while True:
                 ready, _, _ = select.select([self.stdin_fd], [], [], 0.05)
@@ -194,13 +197,20 @@ class Server:
                         cmd = json.loads(line)
                         getattr(self, cmd["op"])(cmd)
         finally:
-            self.stop_all()
-            if os.getppid() != launcher:  # the launcher was killed: nobody else is left to clean up
-                from devices.cleanup import remove_logdir, remove_orphan_shm
-
+            killed = not self.closing  # stdin ended without "close": the launcher was killed, nobody else cleans up
+            if killed:
+                from devices.cleanup import remove_logdir
                 from devices.launcher import LOGDIR_ENV
 
-                remove_logdir(os.environ.get(LOGDIR_ENV))
+                remove_logdir(os.environ.get(LOGDIR_ENV))  # children keep their open log files
+                from devices.cleanup import own_segments
+
+                segments = set().union(*(own_segments(pid) for pid in self.children))  # theirs and the launcher's
+            self.stop_all(0.5 if killed else STOP_GRACE_S)  # killed: nobody is left to say goodbye to
+            if killed:
+                from devices.cleanup import remove_orphan_shm, remove_segments
+
+                remove_segments(segments, only_unmapped=False)  # the whole swarm is down
                 remove_orphan_shm()
 
 

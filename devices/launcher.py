@@ -247,6 +247,7 @@ class ForkLauncher:
 
     def close(self, timeout_s: float = 10.0) -> None:
         """Stop the server; it stops every child it forked first (SIGTERM, then SIGKILL)."""
+        self._send({"op": "close"})  # a clean end: the swarm removes its own folder
         try:
             self.server.stdin.close()
         except OSError:

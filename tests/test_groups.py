@@ -25,7 +25,7 @@ def grouped_run():
     scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 4, "requests": 16, "slots": 2,
                                                       "slot_s": 0.02, "seed": 5})
     return run_launch(LaunchConfig(scenario, planner="random", swarm="t-groups", uavs_per_process=2,
-                                   join_timeout_s=90.0))
+                                   start_method="fork", join_timeout_s=90.0))
 
 
 def test_uavs_sharing_a_process_give_the_unsplit_models_logits(grouped_run):
@@ -78,7 +78,7 @@ def test_no_forked_worker_survives_the_run(grouped_run):
 def test_killing_the_launcher_takes_the_fork_server_and_its_workers_with_it():
     """SIGKILL leaves the coordinator no chance to clean up: the fork server sees its stdin close."""
     proc = launch_until_first_slot("--net", "lenet", "--uavs", "3", "--uavs-per-process", "2", "--requests", "2000",
-                                   "--slots", "100", "--slot-s", "1")
+                                   "--slots", "100", "--slot-s", "1", "--start-method", "fork")
     below: list[int] = []
     try:
         below = descendants(proc.pid)

@@ -36,9 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--uavs-per-process", type=int, metavar="N",
                    help="emulated UAVs hosted by each worker process (default: from the cores and memory, "
                         "one per process for small swarms)")
-    g.add_argument("--start-method", choices=("fork", "spawn"), default="fork",
-                   help="fork: workers fork from a server that imported torch once (default, seconds faster); "
-                        "spawn: a fresh interpreter per worker process")
+    g.add_argument("--start-method", choices=("fork", "spawn"), default="spawn",
+                   help="fork: workers fork from a server that imported torch once (seconds faster; a SIGKILLed "
+                        "launch can still leave Zenoh shared memory behind); spawn: a fresh interpreter per "
+                        "worker process (default)")
     g.add_argument("--secret-file", metavar="FILE",
                    help="the swarm secret (default: $SPLITINFER_SECRET; without --external, a fresh one)")
     g.add_argument("--lease", type=float, default=2.0, metavar="S",
