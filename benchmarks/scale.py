@@ -1,0 +1,112 @@
+"""Scale benchmark: ``splitinfer launch`` with 20 and 50 LeNet UAVs, as a user runs it.
+
+Runs ``python -m splitinfer launch --net lenet --uavs N --grid GxG --planner P --out run.json``
+(LeNet's launch defaults: 200 requests over 20 slots) for each size, samples the PSS of the
+launch process and everything below it every half second, and reports wall time, start-up,
+requests completed, logits bitwise equal to the unsplit model, worker processes, peak memory
+per UAV (workers and fork server; and with the coordinator) and the measured/predicted ratio.
+
+    python benchmarks/scale.py                          # 20 UAVs on 7x7, 50 UAVs on 10x10, greedy
+    python benchmarks/scale.py --sizes 20:7 --planner ppo
+
+Not a test: the times depend on the host and on what else runs on it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+TARGET_MB_PER_UAV = 150
+
+
+def run_size(uavs: int, grid: int, planner: str, extra: list[str]) -> dict:
+    from _memory import PeakSampler, pss_bytes
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run.json"
+        cmd = [sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", str(uavs),
+               "--grid", f"{grid}x{grid}", "--planner", planner, "--out", str(out), *extra]
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        t0 = time.monotonic()
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        coord_peak = 0
+        with PeakSampler(proc.pid) as below:
+            while proc.poll() is None:
+                coord_peak = max(coord_peak, pss_bytes(proc.pid))
+                time.sleep(0.5)
+        stdout, stderr = proc.communicate()
+        wall = time.monotonic() - t0
+        if not out.exists():
+            return {"uavs": uavs, "grid": grid, "planner": planner, "rc": proc.returncode, "wall_s": wall,
+                    "error": (stderr.strip().splitlines() or ["?"])[-1]}
+        d = json.loads(out.read_text())
+    s = d["summary"]
+    return {"uavs": uavs, "grid": grid, "planner": planner, "rc": proc.returncode, "wall_s": wall,
+            "startup_s": s["startup_s"], "run_s": s["run_s"], "completed": s["completed"], "failed": s["failed"],
+            "requests": s["requests"], "matches_reference": s["matches_reference"], "processes": s.get("processes"),
+            "median_ratio": s.get("median_ratio"), "workers_peak_pss": below.peak, "workers_procs": below.procs,
+            "coordinator_peak_pss": coord_peak,
+            "command": "python -m splitinfer " + " ".join(cmd[3:-2])}
+
+
+def markdown(rows: list[dict], load: str) -> str:
+    from _results import table
+
+    body = []
+    for r in rows:
+        if "error" in r:
+            body.append([r["uavs"], f"{r['grid']}x{r['grid']}", r["planner"], "-", f"{r['wall_s']:.0f} s", "-",
+                         f"failed: {r['error']}", "-", "-", "-"])
+            continue
+        per = r["workers_peak_pss"] / r["uavs"] / 2**20
+        total = (r["workers_peak_pss"] + r["coordinator_peak_pss"]) / r["uavs"] / 2**20
+        verdict = "meets" if per <= TARGET_MB_PER_UAV else "misses"
+        body.append([r["uavs"], f"{r['grid']}x{r['grid']}", r["planner"], r["processes"], f"{r['wall_s']:.1f} s",
+                     f"{r['startup_s']:.1f} s", f"{r['completed']}/{r['requests']} ({r['matches_reference']} bitwise)",
+                     f"{per:.0f} MB ({verdict} {TARGET_MB_PER_UAV} MB)", f"{total:.0f} MB",
+                     "-" if r["median_ratio"] is None else f"{r['median_ratio']:.2f}"])
+    text = ("`splitinfer launch --net lenet` at scale (LeNet's launch defaults: 200 requests over 20 slots), "
+            "worker grouping chosen automatically. Memory: peak PSS sampled every 0.5 s, per UAV, of the worker "
+            "processes and the fork server, and with the coordinator added. Shared machine: other jobs were "
+            f"running ({load}).\n\n")
+    text += table(["UAVs", "grid", "planner", "worker processes", "wall", "start-up", "requests done",
+                   "PSS per UAV (workers)", "with coordinator", "measured/predicted median"], body)
+    text += "\nCommands: " + "; ".join(f"`{r['command']}`" for r in rows if "command" in r) + "\n"
+    return text
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", default="20:7,50:10", help="UAVs:grid side pairs (default 20:7,50:10)")
+    ap.add_argument("--planner", default="greedy")
+    ap.add_argument("--out", type=Path, help="write the rows as JSON")
+    ap.add_argument("--no-results", action="store_true", help="do not rewrite benchmarks/RESULTS.md")
+    args, extra = ap.parse_known_args()
+    from _results import load_average, update_section
+
+    rows = []
+    for pair in args.sizes.split(","):
+        n, g = (int(x) for x in pair.split(":"))
+        row = run_size(n, g, args.planner, extra)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    load = load_average()
+    if args.out:
+        args.out.write_text(json.dumps(rows, indent=1))
+    if not args.no_results:
+        update_section("scale", markdown(rows, load))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
