@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -54,6 +55,16 @@ class WorkerProcess(Protocol):
     def poll(self) -> int | None: ...
     def signal(self, sig: int) -> None: ...
     def wait(self, timeout: float | None = None) -> int | None: ...
+
+
+class _Signals:
+    """``kill`` and ``terminate`` as on ``subprocess.Popen``."""
+
+    def kill(self) -> None:
+        self.signal(signal.SIGKILL)
+
+    def terminate(self) -> None:
+        self.signal(signal.SIGTERM)
 
 
 def worker_env() -> dict[str, str]:
@@ -100,7 +111,7 @@ def plan_groups(uavs: Sequence[int], uavs_per_process: int | None = None, cores:
 
 # --- spawn ---------------------------------------------------------------------------------------
 
-class _Spawned:
+class _Spawned(_Signals):
     def __init__(self, popen: subprocess.Popen) -> None:
         self.popen = popen
         self.pid = popen.pid
@@ -147,7 +158,7 @@ class SpawnLauncher:
 
 # --- fork server ---------------------------------------------------------------------------------
 
-class _Forked:
+class _Forked(_Signals):
     def __init__(self, server: "ForkLauncher", ident: int) -> None:
         self.server = server
         self.ident = ident
