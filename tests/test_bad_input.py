@@ -65,7 +65,7 @@ def _tree(pid: int) -> list[int]:
 def test_sigkill_of_the_coordinator_leaves_no_worker_log_folder_or_segment():
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
-                             "--requests", "2000", "--slots", "100", "--slot-s", "1", "--planner", "random"],
+                             "--requests", "2000", "--slots", "100", "--slot-s", "1", "--planner", "random", "--time-dilation", "1"],
                             env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     workers: list[int] = []
