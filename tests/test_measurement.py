@@ -139,14 +139,14 @@ def test_a_worker_refuses_when_the_tensors_it_would_hold_exceed_its_budget():
                        "weight_bytes": {str(l.index): 0 for l in profile.layers},  # accounting that lies
                        "in_shapes": {"1": list(profile.input_shape),
                                      **{str(l.index + 1): list(l.out_shape) for l in profile.layers[:-1]}},
-                       "channel": {}, "grid": {}})
-        uav.enter_slot({"slot": 0, "positions": {"0": 0}, "hold": [3]})
+                       "channel": {}, "grid": {}, "memory_mode": "resident"})
+        uav.enter_slot({"slot": 0, "positions": {"0": 0}, "hold": [3], "uses": [3]})
         reply = t.up[-1]
         assert reply["type"] == "slot_ready" and reply["ok"] is False
         assert reply["weight_bytes"] == 0 and reply["real_weight_bytes"] == fc1.weight_bytes
         assert "weight tensors" in reply["reason"] and not uav.units
         uav.memory_bytes = fc1.weight_bytes  # now it fits
-        uav.enter_slot({"slot": 1, "positions": {"0": 0}, "hold": [3]})
+        uav.enter_slot({"slot": 1, "positions": {"0": 0}, "hold": [3], "uses": [3]})
         reply = t.up[-1]
         assert reply["ok"] is True and reply["real_weight_bytes"] == fc1.weight_bytes
         assert reply["pss_bytes"] > 0 and reply["rss_bytes"] >= reply["pss_bytes"]

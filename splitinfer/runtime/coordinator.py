@@ -162,7 +162,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         self.lost |= held_back  # they join mid-run (--fault join:UAV@S)
 
         def spawn(uav: int) -> None:
-            self.swarm.spawn(uav, self.kinds[uav].name, hub, hosts.worker_args(uav),
+            self.swarm.spawn(uav, self._device_arg(self.kinds[uav]), hub, hosts.worker_args(uav),
                              prefix=hosts.prefix(uav))
             self.hooks.worker(uav, "starting", self.kinds[uav].name)
 
@@ -195,7 +195,7 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         groups = [[u] for u in start if u in alone]
         groups += plan_groups([u for u in start if u not in alone], self.conf.uavs_per_process)
         hosts = self.hosts
-        self.swarm.start_groups([[(u, self.kinds[u].name) for u in g] for g in groups], hub,
+        self.swarm.start_groups([[(u, self._device_arg(self.kinds[u])) for u in g] for g in groups], hub,
                                 {u: hosts.worker_args(u) for u in start}, {u: hosts.prefix(u) for u in start})
         self.processes = len(self.swarm.procs)
         for members in groups:
