@@ -13,6 +13,10 @@ The object behaves exactly like the discrete-event model in :mod:`splitinfer.lat
 Nothing here knows Zenoh: the object talks through a *transport* (``send_chunk``,
 ``send_ctl``, ``send_up``), so several UAVs could later share one process, each still
 throttled, paced and failing on its own.
+
+Why one module of over 300 lines: it is the glue that remains after compute, radio and queues
+moved out; what is left is the UAV's life cycle (configure, slot, capture, reroute, stop) and its
+counters, which share one lock and one state.
 """
 from __future__ import annotations
 

@@ -17,6 +17,10 @@ hello from every UAV: they rejoin.
 Every sample is opened with the swarm secret (:class:`~splitinfer.auth.Verifier`) and checked
 against its message schema; the coordinator may send control messages, peers only acks and
 frames, and only from the session the roster names. Nothing a sample holds can end a loop.
+
+Why one module of over 300 lines: the process's session, its hosted UAVs' subscribers and its
+exit paths must be read together to see that every path closes the session and leaves nothing
+running.
 """
 from __future__ import annotations
 

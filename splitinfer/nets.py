@@ -10,6 +10,9 @@ Every unit is also described as plain data (:class:`ModuleSpec` tuples), so a wo
 rebuild exactly its own units with ``torch.nn`` alone, without importing torchvision, and fill
 them with the same weights: either from a per-unit seed (:func:`init_unit`) or from a state-dict
 file in torchvision's key format (:func:`load_unit_weights`).
+
+Why one module of about 300 lines: the three nets' cuts and their plain-data specs are one
+contract (a spec must rebuild exactly the unit it was cut from); apart, they would drift.
 """
 from __future__ import annotations
 

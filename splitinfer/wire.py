@@ -16,6 +16,9 @@ one or more chunks; every chunk's attachment is the frame header (:class:`FrameH
 chunk's offset, so the receiver can reassemble and check it. Control messages and events are
 JSON objects with a ``type`` and the protocol version ``v``; a message may carry a binary
 payload (an image, logits) described by its JSON part.
+
+Why one module of over 300 lines: it is the protocol's single definition (keys, frame header,
+message encoding and the schema of every message), which both sides and the fuzz tests import.
 """
 from __future__ import annotations
 

@@ -15,6 +15,9 @@ The jobs live in their own modules, each a part of :class:`Coordinator`: the sta
 (:mod:`~splitinfer.runtime.handshake`), the slot loop (:mod:`~splitinfer.runtime.slots`), one
 injector per clock (:mod:`~splitinfer.runtime.injectors`), the message handlers
 (:mod:`~splitinfer.runtime.handlers`) and the reference check (:mod:`~splitinfer.runtime.reference`).
+
+Why one module of over 300 lines: it holds the coordinator's life cycle (open, session, close)
+and the state every part shares; each job already lives in the module named above.
 """
 from __future__ import annotations
 
