@@ -100,7 +100,7 @@ class Compute:
         # The job (this UAV's run of consecutive layers) is due sum c_j / e after it started, as
         # in the model (the same expression as splitinfer.latency.stages); nothing observes the
         # boundaries inside it, so it waits once, at its end.
-        deadline = start + sum(self.mults[j] for j in layers) / e
+        deadline = start + compute_s(sum(self.mults[j] for j in layers), e)
         overruns, overrun_s, real_total = 0, 0.0, 0.0
         with torch.inference_mode():
             for j in layers:

@@ -18,6 +18,8 @@ import statistics
 import time
 from dataclasses import dataclass
 
+from splitinfer.latency import compute_s
+
 KEY_PING, KEY_PONG, KEY_BULK, KEY_DONE = ("splitinfer/calibrate/ping", "splitinfer/calibrate/pong",
                                           "splitinfer/calibrate/bulk", "splitinfer/calibrate/done")
 
@@ -33,7 +35,7 @@ class LayerTime:
 
     def error(self, mults_per_s: float) -> float:
         """(c_j / e_i - measured) / measured."""
-        return (self.mults / mults_per_s - self.seconds) / self.seconds
+        return (compute_s(self.mults, mults_per_s) - self.seconds) / self.seconds
 
 
 def time_layers(net: str, min_passes: int = 5, budget_s: float = 0.5, seed: int = 0) -> list[LayerTime]:
@@ -221,6 +223,6 @@ def kind_toml(name: str, mults_per_s: float, memory_bytes: int, layers: list[Lay
         lines += [f"# transport to {transport.peer}: {transport.throughput_bps / 1e6:.1f} Mbit/s, "
                   f"{transport.latency_s * 1e6:.0f} us per message (p95 {transport.latency_p95_s * 1e6:.0f} us)"]
     lines += ["# layer  measured_ms  c_j/e_i_ms  error"]
-    lines += [f"# {l.net}:{l.index} {l.name} {l.seconds * 1e3:.4f} {l.mults / mults_per_s * 1e3:.4f} "
+    lines += [f"# {l.net}:{l.index} {l.name} {l.seconds * 1e3:.4f} {compute_s(l.mults, mults_per_s) * 1e3:.4f} "
               f"{l.error(mults_per_s):+.1%}" for l in layers]
     return "\n".join(lines) + "\n"
