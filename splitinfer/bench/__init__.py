@@ -11,7 +11,8 @@ One job per module:
 - :mod:`~splitinfer.bench.report`: the table, the run folder (config, command, JSON lines, CSV);
 - :mod:`~splitinfer.bench.figures`: the run's PNG figures;
 - :mod:`~splitinfer.bench.suite`: ``--suite paper``, the paper's Figures 4-19 from this
-  project's runs, with a generated REPORT.md.
+  project's runs, with a generated REPORT.md; the figures live in :mod:`~splitinfer.bench.paper`,
+  one module per figure group.
 """
 
 #: LoadGen's scenarios, by the names ``--scenario`` takes (here so the CLI's parser stays light)

@@ -1,0 +1,66 @@
+"""What every figure function of the paper suite returns (:class:`Figure`), the suite's context
+(:class:`Ctx`), and the CSV, PNG and scenario helpers the figure groups share."""
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from splitinfer.config import Scenario
+
+from splitinfer.bench.figures import _plt
+
+
+@dataclass
+class Figure:
+    key: str  # "fig08"
+    title: str
+    paper: str  # the paper's claim
+    ours: str  # what our runs gave
+    agree: str  # "yes" | "no" | "partly" | "n/a"
+    backend: str  # what produced the numbers
+    files: list[str] = field(default_factory=list)
+    notes: str = ""
+    data: dict = field(default_factory=dict)  # numbers for tests and the JSON summary
+    seconds: float = 0.0  # wall time of the runs behind it
+
+
+@dataclass
+class Ctx:
+    out: Path
+    quick: bool
+    seed: int
+    command: str
+    swarm: object = None  # a SwarmBench on LeNet, 5 UAVs, opened on first use
+    log: object = None
+
+    def say(self, text: str) -> None:
+        if self.log:
+            self.log(text)
+
+
+def _csv(ctx: Ctx, name: str, header: list[str], rows: list[list]) -> str:
+    with open(ctx.out / name, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows(rows)
+    return name
+
+
+def _save(fig, ctx: Ctx, name: str, note: str = "") -> str:
+    if note:
+        fig.text(0.01, 0.005, note, fontsize=7, color="dimgray", va="bottom")
+    fig.tight_layout(rect=(0, 0.03 if note else 0, 1, 1))
+    fig.savefig(ctx.out / name, dpi=110)
+    _plt().close(fig)
+    return name
+
+
+def _scenario(**over) -> Scenario:
+    from splitinfer.defaults import resolve
+
+    return resolve("default", overrides=over)
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{100 * v:+.1f} %"
