@@ -42,6 +42,8 @@ class PaperEnv(gym.Env):
     ``R_Omega = S_f / (1 + uncovered hot cells)`` when UAV i sits on a hot cell (Algorithm 1's
     "UAV(i) not in Omega" reads inverted; this rewards coverage, as the text says). A layer that
     no UAV takes runs on the holder and counts as a violation.
+    The step's ``info["qos"]`` is its R_Omega term alone, so the QoS reward's own convergence
+    (the paper's Fig. 15) can be followed.
 
     **Masks**: allocate only where the look-ahead allows and only once per layer; "not
     allocate" is masked out for the last UAV that can still take the layer; cells as in
@@ -170,7 +172,7 @@ class PaperEnv(gym.Env):
             self.chosen = None
         self.t += 1
         done = self.t >= self._n_steps()
-        return self._obs(), float(reward), bool(done), False, {}
+        return self._obs(), float(reward), bool(done), False, {"qos": hot_bonus}  # R_Omega alone (Fig. 15)
 
     def _rate(self, a: int, b: int) -> float:
         """The link rate at the positions so far (the slot's start cells for UAVs not yet placed)."""

@@ -76,6 +76,34 @@ def test_confidence_interval_and_verdict():
     assert "within run-to-run noise" in verdict(rows)
 
 
+def test_qos_term_shapes_replace_only_the_hot_cell_reward():
+    import numpy as np
+
+    from planner.paper_env import PaperEnv
+    from splitinfer.bench.qos_rewards import QosTerm, demand_served
+
+    s = _scenario(uavs=3, requests=2, slots=1, n_hot_cells=2)
+    rng = np.random.default_rng(0)
+    for shape in ("paper", "linear", "sigmoid"):
+        env = QosTerm(PaperEnv(s, s_f=2.0 if shape == "paper" else 0.0), shape, 2.0)
+        bare = PaperEnv(s, s_f=2.0 if shape == "paper" else 0.0)
+        env.reset(seed=3)
+        bare.reset(seed=3)
+        extra, done = 0.0, False
+        while not done:
+            a = [int(rng.integers(2)), int(rng.integers(bare.n_cells))]
+            _, r, done, _, info = env.step(a)
+            _, r0, _, _, info0 = bare.step(a)
+            extra += r - r0
+        assert "hot_fraction" in info
+        if shape == "paper":  # the env's own term, reported, nothing added
+            assert extra == 0.0 and info["qos_return"] >= 0.0
+        else:  # the baseline's total for the cells covered, and nothing else changed
+            k = round(info["hot_fraction"] * 2)
+            assert extra == pytest.approx(info["qos_return"]) == pytest.approx(2.0 * demand_served(shape, k, 2))
+    assert demand_served("sigmoid", 1, 4) < demand_served("linear", 1, 4) and demand_served("sigmoid", 4, 4) == 1.0
+
+
 def test_two_planners_share_one_swarm_and_the_json_parses(tmp_path):
     r = cli("bench", "--net", "lenet", "--uavs", "3", "--planners", "greedy,random", "--requests", "6",
             "--slots", "2", "--slot-s", "0.02", "--seed", "2", "--scenario", "offline", "--json", "--out", str(tmp_path),
@@ -110,8 +138,8 @@ def test_paper_suite_quick_makes_every_figure_from_runs(tmp_path):
     doc = json.loads(r.stdout)
     run_dir = next(tmp_path.iterdir())
     figs = {f["key"]: f for f in doc["figures"]}
-    assert {"fig04-06", "fig07", "fig08", "fig09", "fig10", "fig11", "fig12", "fig13", "fig14", "fig16", "fig17",
-            "fig18", "fig19"} <= set(figs)
+    assert {"fig04-06", "fig07", "fig08", "fig09", "fig10", "fig11", "fig12", "fig13", "fig14", "fig15", "fig16",
+            "fig17", "fig18", "fig19"} <= set(figs)
     for f in figs.values():
         assert f["files"] and all((run_dir / x).stat().st_size > 0 for x in f["files"]), f["key"]
         assert any(x.endswith(".png") for x in f["files"]) and any(x.endswith(".csv") for x in f["files"])
@@ -126,5 +154,8 @@ def test_paper_suite_quick_makes_every_figure_from_runs(tmp_path):
         assert v["unmasked"]["respect_steps"] < 1.0
     d11 = figs["fig11"]["data"]["total"]
     assert d11["rpi-256/20/greedy"] > d11["rpi-560/20/greedy"] > d11["rpi-560/10/greedy"]
+    d14 = figs["fig14"]["data"]  # at S_f = 0 no QoS term is left, so the baselines share ours there
+    assert set(d14["baselines"]) == {"linear", "sigmoid"} and d14["baselines"]["linear"]["0.0"] == d14["coverage"]["0.0"]
+    assert figs["fig15"]["data"]["episodes"] >= 1 and figs["fig15"]["data"]["covered"][1] is not None
     with open(run_dir / "fig09_10_requests.csv") as fh:
         assert len(list(csv.DictReader(fh))) == 6  # 3 request counts x 2 planners, each a session on the swarm

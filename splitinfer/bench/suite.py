@@ -21,7 +21,7 @@ from splitinfer.errors import UserError
 
 from splitinfer.bench.paper.common import Ctx
 from splitinfer.bench.paper.cost_figs import fig11, fig12, fig13
-from splitinfer.bench.paper.qos_figs import fig14
+from splitinfer.bench.paper.qos_figs import fig14_15
 from splitinfer.bench.paper.report_md import report_md
 from splitinfer.bench.paper.runtime_figs import fig09_10, fig16
 from splitinfer.bench.paper.training_figs import fig04_07, fig08, fig17, fig18, fig19
@@ -29,11 +29,9 @@ from splitinfer.bench.paper.training_figs import fig04_07, fig08, fig17, fig18, 
 
 #: cheap first; each entry: (function, figures it makes)
 FIGURES = [(fig11, "11"), (fig12, "12"), (fig13, "13"), (fig09_10, "9, 10"), (fig16, "16"), (fig08, "8"),
-           (fig17, "17"), (fig04_07, "4-7"), (fig18, "18"), (fig19, "19"), (fig14, "14")]
-NOT_DONE = {"fig15": "convergence of the QoS reward term alone (AlexNet, S_f = 1): the environments report the "
-                     "whole return per episode, not its hot-cell term; Fig. 14's coverage vs S_f is measured instead",
-            "fig14 baselines": "the sigmoid and linear demand baselines of [chang2021multi, liu2020path] are "
-                               "not implemented"}
+           (fig17, "17"), (fig04_07, "4-7"), (fig18, "18"), (fig19, "19"), (fig14_15, "14, 15")]
+#: figures the suite cannot make honestly, each with the reason (none at present)
+NOT_DONE: dict[str, str] = {}
 
 
 def run_suite(args) -> int:

@@ -24,11 +24,16 @@ def _venv(make, n_envs: int, seed: int):
     return venv
 
 
-def make_env(scenario: Scenario, env: str, masked: bool, s_f: float | None = None):
+def make_env(scenario: Scenario, env: str, masked: bool, s_f: float | None = None, qos: str = "paper"):
+    """The per-layer env, or the paper's MDP with its QoS term shaped by ``qos``
+    (:mod:`splitinfer.bench.qos_rewards`: the paper's own, or a demand baseline of Fig. 14)."""
     from planner.env import LayerEnv, PaperEnv
 
+    from splitinfer.bench.qos_rewards import QosTerm
+
     if env == "paper":
-        return PaperEnv(scenario, masked=masked, **({} if s_f is None else {"s_f": s_f}))
+        s = 1.0 if s_f is None else s_f
+        return QosTerm(PaperEnv(scenario, masked=masked, s_f=s if qos == "paper" else 0.0), qos, s)
     return LayerEnv(scenario, masked=masked)
 
 
@@ -36,29 +41,34 @@ class Run:
     """A model and its reward curve: ``(timestep, episode return, episode length)`` per episode."""
 
     def __init__(self, scenario: Scenario, algo: str = "ppo", masked: bool = True, env: str = "layer",
-                 seed: int = 0, s_f: float | None = None) -> None:
+                 seed: int = 0, s_f: float | None = None, qos: str = "paper") -> None:
         import torch
 
         from planner.training import TrainConfig, _model
 
         torch.set_num_threads(1)
         self.scenario, self.algo, self.masked, self.env, self.seed, self.s_f = scenario, algo, masked, env, seed, s_f
+        self.qos = qos
         self.cfg = TrainConfig(scenario, algo=algo, masked=masked, env=env, seed=seed, imitation_slots=0)
-        self.venv = _venv(lambda: make_env(scenario, env, masked, s_f), self.cfg.n_envs, seed)
+        self.venv = _venv(lambda: make_env(scenario, env, masked, s_f, qos), self.cfg.n_envs, seed)
         self.model = _model(self.cfg, self.venv)
         self.curve: list[tuple[int, float, int]] = []
+        self.qos_curve: list[tuple[int, float, float]] = []  # paper MDP: (timestep, QoS return, fraction of hot cells covered)
         self.phases: list[tuple[int, str]] = [(0, f"{scenario.uavs} UAVs")]
 
     def learn(self, steps: int) -> "Run":
         from planner.training import _callback
 
-        self.model.learn(total_timesteps=steps, callback=_callback(self.curve, steps, None), reset_num_timesteps=False)
+        from stable_baselines3.common.callbacks import CallbackList
+
+        callbacks = CallbackList([_callback(self.curve, steps, None), _qos_callback(self.qos_curve)])
+        self.model.learn(total_timesteps=steps, callback=callbacks, reset_num_timesteps=False)
         return self
 
     def switch(self, scenario: Scenario, label: str) -> "Run":
         """Continue on another scenario (e.g. one more UAV): same model, new environments."""
         self.scenario = scenario
-        self.model.set_env(_venv(lambda: make_env(scenario, self.env, self.masked, self.s_f), self.cfg.n_envs,
+        self.model.set_env(_venv(lambda: make_env(scenario, self.env, self.masked, self.s_f, self.qos), self.cfg.n_envs,
                                  self.seed))
         self.phases.append((int(self.model.num_timesteps), label))
         return self
@@ -69,6 +79,7 @@ class Run:
 
         masks = self.masked if use_masks is None else use_masks
         env = make_env(self.scenario, self.env, masked=masks, s_f=self.s_f)
+        base = env.unwrapped  # the paper's MDP comes wrapped in its QoS term
         total, covered = None, 0
         for ep in range(episodes):
             obs, _ = env.reset(seed=seed + ep)
@@ -81,12 +92,26 @@ class Run:
                     if not m[int(action)]:
                         action = int(np.flatnonzero(m)[0])
                 obs, _, done, _, _ = env.step(action)
-            state = env.state if self.env == "paper" else env.session.state
-            r = respect(state, env.plan())
+            state = base.state if self.env == "paper" else base.session.state
+            r = respect(state, base.plan())
             covered += r.hot_covered
             total = r if total is None else total + r
         return {"episodes": episodes, "respect_requests": total.requests_ok / max(total.requests, 1),
                 "respect_steps": total.steps_ok / max(total.steps, 1), "hot_coverage": covered / max(episodes, 1)}
+
+
+def _qos_callback(curve: list):
+    """Per finished episode of the paper's MDP: its QoS return and the hot cells it covered."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Qos(BaseCallback):
+        def _on_step(self) -> bool:
+            for info, done in zip(self.locals["infos"], self.locals["dones"]):
+                if done and "hot_fraction" in info:
+                    curve.append((self.num_timesteps, float(info["qos_return"]), float(info["hot_fraction"])))
+            return True
+
+    return Qos()
 
 
 def trend(curve: list[tuple[int, float, int]], frac: float = 0.2) -> tuple[float | None, float | None]:

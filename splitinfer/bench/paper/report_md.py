@@ -30,6 +30,8 @@ def report_md(figures: list[Figure], doc: dict) -> str:
     lines += ["## Not done", ""]
     lines += [f"- {k}: {v}" for k, v in doc["not_done"].items()]
     lines += [f"- {k}: failed: {v}" for k, v in doc["failed"].items()]
+    if not doc["not_done"] and not doc["failed"]:
+        lines.append("- nothing: every figure of the paper's evaluation (4-19) was made by this run")
     return "\n".join(lines) + "\n"
 
 
