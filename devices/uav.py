@@ -198,8 +198,8 @@ class Uav(Compute, Radio):
         self._param_bytes = {int(j): int(b) for j, b in msg["weight_bytes"].items()}  # m_j, from the cost model
         self.memory_mode = msg["memory_mode"]
         self._cpu_free = self._tx_free = 0.0
-        torch.set_grad_enabled(False)
-        self._prime()
+        with torch.no_grad():  # not set_grad_enabled(False): that would stay set in the caller's thread
+            self._prime()
         import gc
 
         gc.collect()
