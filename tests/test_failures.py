@@ -25,8 +25,9 @@ def _run(faults, **overrides):
     from splitinfer.runtime.faults import parse_fault
 
     scenario = resolve_scenario("default", overrides={**FAULT_OVERRIDES, **overrides})
-    # F = 1: auto dilation would pick its cap (100) for LeNet fc stages of microseconds and stretch
-    # these 8 one-second slots to minutes; faults and recovery do not depend on F.
+    # F = 1: auto dilation picks near its cap (100) for the random planner's LeNet routes (0.2 ms a
+    # stage over 4-5 UAVs) and would stretch these one-second slots to minutes; faults and recovery
+    # do not depend on F.
     return run_launch(LaunchConfig(scenario, planner="random", join_timeout_s=120.0, lease_s=LEASE_S, time_dilation=1.0,
                                    faults=[parse_fault(f, scenario.uavs) for f in faults]))
 

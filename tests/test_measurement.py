@@ -96,15 +96,41 @@ def test_native_backend_neither_throttles_nor_paces(tmp_path):
     assert result.summary["late_jobs"] == result.summary["late_transfers"] == 0
 
 
-def test_auto_dilation_picks_the_smallest_factor_that_keeps_overhead_under_two_percent():
+def test_auto_dilation_picks_the_smallest_factor_that_keeps_n_hops_overhead_under_two_percent():
     from splitinfer.runtime.dilation import MAX_AUTO, choose
 
-    f, why = choose(0.0001, 0.010)  # 0.1 ms against 10 ms: 1 % already
+    f, why = choose(0.0001, (0.010, 1, 0.010))  # 0.1 ms against 10 ms a stage: 1 % already
     assert f == 1.0 and "F = 1" in why
-    f, why = choose(0.0001, 0.001)  # 10 % at F = 1: F = 5 gives exactly 2 %
-    assert f == 5.0 and "0.100 ms" in why and "1.000 ms" in why
-    f, why = choose(0.001, 0.000001)
+    f, why = choose(0.0001, (0.001, 3, 0.003))  # 10 % at F = 1: F = 5 gives exactly 2 %
+    assert f == 5.0 and "0.100 ms" in why and "3 stages in 3.000 ms" in why
+    f, why = choose(0.001, (0.000001, 1, 0.000001))
     assert f == MAX_AUTO and "cap" in why
+
+
+def test_auto_dilation_keys_on_time_per_stage_of_a_request_not_its_shortest_layer():
+    """A LeNet route that leaves fc3 (microseconds) alone on a second UAV: the request pays the
+    host's cost once per stage, so F follows its latency over its stages, not fc3's duration."""
+    from splitinfer.config import resolve_scenario
+    from splitinfer.costs import net_profile
+    from splitinfer.latency import stages
+    from splitinfer.plan import Request, SlotPlan, SwarmState, UavState, rate_fn
+    from splitinfer.runtime.dilation import MAX_AUTO, choose, time_per_stage
+
+    s = resolve_scenario("default", overrides={"net": "lenet", "uavs": 2, "seed": 0})
+    profile = net_profile("lenet")
+    kinds = s.device_kinds()
+    n = len(profile.layers)
+    state = SwarmState(s, profile, 0, tuple(UavState(u, kinds[u], u) for u in range(2)), (0,),
+                       (Request(0, 0, 0, 0.0, 0), Request(1, 0, 0, 0.0, 0)))
+    plan = SlotPlan({0: 0, 1: 1}, {0: (0,) * n, 1: (0,) * (n - 1) + (1,)})
+    chain = stages(profile, 0, plan.routes[1], state.mults_per_s(), rate_fn(state, plan.positions))
+    assert len(chain) == 3 and min(c.duration_s for c in chain) < 1e-5  # fc3 alone: microseconds
+    t, stages_n, total = time_per_stage(state, plan)
+    assert stages_n == 3 and total == pytest.approx(sum(c.duration_s for c in chain))
+    assert t == pytest.approx(total / 3)  # the split request: less time per stage than the whole one
+    f, why = choose(0.0004, (t, stages_n, total))
+    assert f < MAX_AUTO and f == pytest.approx(-(-0.0004 // (0.02 * t)), abs=1)
+    assert "3 stages" in why
 
 
 def test_a_worker_refuses_when_the_tensors_it_would_hold_exceed_its_budget():

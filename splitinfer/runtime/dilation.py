@@ -1,48 +1,63 @@
-"""Choosing the time dilation F: the smallest that keeps the host's per-hop overhead small.
+"""Choosing the time dilation F: the smallest that keeps the host's per-hop cost small against
+the modeled time a request spends per stage.
 
 Under dilation F every modeled second runs F wall seconds (see :mod:`devices.clock`), so a
-fixed host cost of h wall seconds per hop weighs h / F against the model. ``auto`` measures h at
-start-up (round trips coordinator -> worker -> coordinator through the real transport and the
-workers' control threads) and picks the smallest whole F with h / F under ``SHARE`` of the
-shortest modeled compute stage of the run's plans (a stage: a request's run of layers on one
-UAV; the host's per-hop costs are absorbed in, or slip, the stage that follows them).
+fixed host cost of h wall seconds per stage (a transport hand-off, a thread wake-up) weighs
+h / F against the model. A request whose route has n stages (its jobs and its transfers, as
+:func:`splitinfer.latency.stages` lists them) and modeled latency L on an idle swarm
+(``isolated_s``) can then come out at most 1 + n h / (F L) times its prediction, should none of
+those costs be absorbed by the slack of the stage after it. ``auto`` measures h at start-up
+(the median round trip coordinator -> worker -> coordinator through the real transport and
+the workers' control threads: a leg and a wake-up each way, so it over-counts one stage) and
+picks the smallest whole F that keeps that bound under 1 + ``SHARE`` for every request of the
+first planned slot, i.e. h / F under ``SHARE`` of the least modeled time per stage, L / n, of
+any of them. The rest of the target band (median 1.05, p95 1.15) is left to the host's jitter
+above its median cost. A net's shortest *layer* does not enter: a stage of microseconds
+(LeNet's fc3) after one of a millisecond costs the request one h, not a hundred-fold F.
 """
 from __future__ import annotations
 
 import math
-from typing import Iterable, Mapping, Sequence
+from typing import Iterable
 
-#: The host's per-hop overhead must stay under this share of the shortest modeled stage.
+#: Per request, the host's per-stage cost times its stages must stay under this share of its modeled latency.
 SHARE = 0.02
 #: The largest F auto picks: beyond it a run takes too long in wall time for what it buys.
 MAX_AUTO = 100
 
 
-def shortest_stage_s(profile, routes: Iterable[Sequence[int]], mults_per_s: Mapping[int, float]) -> float | None:
-    """The shortest modeled compute stage over these routes (the cost model's own durations)."""
-    from splitinfer.latency import segments
+def time_per_stage(state, plan) -> tuple[float, int, float] | None:
+    """(L / n, n, L) of the planned request with the least modeled time per stage, from the cost
+    model's own stage chain (:func:`splitinfer.latency.stages`); None without requests."""
+    from splitinfer.latency import stages
+    from splitinfer.plan import rate_fn
 
+    rates, e = rate_fn(state, plan.positions), state.mults_per_s()
     best = None
-    for route in routes:
-        for uav, layers in segments(route):
-            d = sum(profile.layers[j - 1].mults for j in layers) / mults_per_s[uav]
-            best = d if best is None else min(best, d)
+    for r in state.requests:
+        chain = stages(state.profile, r.source, plan.routes[r.request_id], e, rates)
+        total = sum(s.duration_s for s in chain)
+        if chain and total > 0 and (best is None or total / len(chain) < best[0]):
+            best = (total / len(chain), len(chain), total)
     return best
 
 
-def choose(overhead_s: float, stage_s: float | None, share: float = SHARE, cap: int = MAX_AUTO) -> tuple[float, str]:
-    """(F, the sentence that says why)."""
-    if stage_s is None or stage_s <= 0:
-        return 1.0, "time dilation auto: F = 1 (no compute stage planned)"
-    need = overhead_s / (share * stage_s)
+def choose(overhead_s: float, per_stage: tuple[float, int, float] | None, share: float = SHARE,
+           cap: int = MAX_AUTO) -> tuple[float, str]:
+    """(F, the sentence that says why); ``per_stage`` as :func:`time_per_stage` gives it."""
+    if per_stage is None or per_stage[0] <= 0:
+        return 1.0, "time dilation auto: F = 1 (no request planned)"
+    t, n, total = per_stage
+    need = overhead_s / (share * t)
     f = max(1, math.ceil(need - 1e-9))
-    head = (f"host per-hop overhead {overhead_s * 1e3:.3f} ms (measured at start-up), shortest modeled stage "
-            f"{stage_s * 1e3:.3f} ms: ")
+    head = (f"host per-hop overhead h = {overhead_s * 1e3:.3f} ms (measured at start-up); the planned "
+            f"request with the least modeled time per stage has {n} stage{'s' if n != 1 else ''} in "
+            f"{total * 1e3:.3f} ms ({t * 1e3:.3f} ms each): ")
     if f > cap:
-        why = (f"F = {cap}, the cap ({share:.0%} would need F = {f}; at F = {cap} the overhead is "
-               f"{overhead_s / cap / stage_s:.1%} of that stage)")
+        why = (f"F = {cap}, the cap ({share:.0%} would need F = {f}; at F = {cap} n h / F is "
+               f"{overhead_s / cap / t:.1%} of its latency)")
     else:
-        why = f"F = {f} keeps the overhead under {share:.0%} of that stage"
+        why = f"F = {f} keeps n h / F under {share:.0%} of every planned request's modeled latency"
     return float(min(f, cap)), "time dilation auto: " + head + why
 
 
@@ -74,13 +89,12 @@ class AutoDilation:
                 rtts.append(got[0][2] - t0)
         return statistics.median(rtts) if rtts else 0.0
 
-    def _choose_dilation(self, routes) -> None:
-        """``--time-dilation auto``: measure, pick F, say which and why."""
+    def _choose_dilation(self, state, plan) -> None:
+        """``--time-dilation auto``: measure, pick F from the first planned slot, say which and why."""
         if self.conf.time_dilation != "auto" or self.s.clock == "virtual" or self.conf.backend == "native":
             return
         overhead = self._probe_overhead()
-        e = {u: k.mults_per_s for u, k in enumerate(self.kinds)}
-        self.dilation, self.dilation_why = choose(overhead, shortest_stage_s(self.profile, routes, e))
+        self.dilation, self.dilation_why = choose(overhead, time_per_stage(state, plan))
         self.hooks.phase(self.dilation_why)
         from splitinfer.wire import encode_msg
 

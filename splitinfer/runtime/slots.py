@@ -48,7 +48,7 @@ class SlotLoop:
             for r in reqs:
                 self._record(r, t, plan, cost.requests[r.request_id])
             if reqs and not dilation_chosen:  # --time-dilation auto: from the first planned stages
-                self._choose_dilation(list(plan.routes.values()))
+                self._choose_dilation(state, plan)
                 dilation_chosen = True
             refused = self._enter_slot(t, plan, reqs)
             self.slot_log.append((state, plan, dict(self.slot_ready)))
