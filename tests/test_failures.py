@@ -19,7 +19,7 @@ def slot_at(result, t: float) -> int:
     return bisect.bisect_right(result.summary["slot_starts_s"], t) - 1
 
 
-def _run(faults, **overrides):
+def _run(faults, start_method="spawn", **overrides):
     from splitinfer.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.faults import parse_fault
@@ -29,7 +29,7 @@ def _run(faults, **overrides):
     # stage over 4-5 UAVs) and would stretch these one-second slots to minutes; faults and recovery
     # do not depend on F.
     return run_launch(LaunchConfig(scenario, planner="random", join_timeout_s=120.0, lease_s=LEASE_S, time_dilation=1.0,
-                                   faults=[parse_fault(f, scenario.uavs) for f in faults]))
+                                   faults=[parse_fault(f, scenario.uavs) for f in faults], start_method=start_method))
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +47,7 @@ def test_killed_worker_in_flight_requests_complete_elsewhere(kill_and_freeze):
     rec = r.summary["recovery"]
     assert rec.get("duplicate_results", 0) == 0  # completed once each
     assert rec["resumed"] >= 1  # at least one went on from an activation a living UAV held
+    assert not r.summary["rejected"]  # no outsider here: every message of the recovery was well-formed
     moved = [x for x in recs if x.rerouted]
     assert moved and all(1 not in x.route for x in moved)
     kill = r.summary["faults"]["faults"][0]
@@ -68,12 +69,83 @@ def test_frozen_worker_is_detected_within_the_lease_and_rejoins(kill_and_freeze)
     assert any(2 in x.route for x in r.records if x.slot > frozen_slot + 1)
 
 
-def test_joining_worker_is_used_from_the_slot_after_it_joined():
-    r = _run(["join:2@0"], requests=40, slots=40, slot_s=1.0)  # a fresh worker takes 10-30 s to start here
+@pytest.fixture(scope="module")
+def join_and_restart():
+    """UAV 2 joins the running swarm at 0 s; UAV 1 is killed at 3 s and started again at 4 s.
+    Workers fork from the fork server, so a (re)start takes milliseconds, not an import of torch."""
+    return _run(["join:2@0", "kill:1@3", "join:1@4"], start_method="fork", requests=60, slots=20)
+
+
+def test_joining_worker_is_used_from_the_slot_after_it_joined(join_and_restart):
+    r = join_and_restart
     join = r.summary["faults"]["faults"][0]
+    assert join["fault"] == "join:2@0"
     assert join["time_to_join_s"] is not None, "UAV 2 never joined"
     joined_slot = slot_at(r, join["detected_s"])
     recs = r.records
     assert all(x.status == "completed" for x in recs), [x.reason for x in recs if x.status != "completed"]
     assert all(2 not in x.route for x in recs if x.slot < joined_slot)
     assert any(2 in x.route for x in recs if x.slot >= joined_slot)
+
+
+def test_killed_worker_restarted_mid_run_is_used_again_from_a_later_slot(join_and_restart):
+    r = join_and_restart
+    kill, restart = r.summary["faults"]["faults"][1:]
+    assert (kill["fault"], restart["fault"]) == ("kill:1@3", "join:1@4")
+    assert kill["time_to_detect_s"] is not None and "note" not in kill  # it was in the roster when killed
+    assert restart["time_to_join_s"] is not None, "the restarted UAV 1 never came back to the roster"
+    assert r.summary["faults"]["joined"] == 2 and r.summary["faults"]["joins"] == 2
+    gone, back = slot_at(r, kill["detected_s"]), slot_at(r, restart["detected_s"])
+    recs = r.records
+    assert len({x.id for x in recs}) == 60 and all(x.status == "completed" and x.matches_reference for x in recs)
+    assert r.summary["recovery"].get("duplicate_results", 0) == 0 and not r.summary["rejected"]
+    assert all(1 not in x.route for x in recs if gone < x.slot < back)  # out of the roster while away
+    assert any(1 in x.route for x in recs if x.slot >= back)  # and planned again once back
+
+
+class _Joiners:
+    """The coordinator's rejoin bookkeeping alone (a stand-in for the swarm and hooks)."""
+
+    def __init__(self, lost):
+        from splitinfer.runtime.failures import Failures
+        from splitinfer.runtime.faults import FaultPlan
+
+        self.f = Failures()
+        self.sent = []
+        f = self.f
+        f._init_failures()
+        f.lost, f.configured, f.faults = set(lost), {}, FaultPlan()
+        f.hooks = type("H", (), {"worker": lambda *a: None})()
+        f.swarm = type("S", (), {"send": lambda _s, uav, msg: self.sent.append(uav)})()
+        f._configure_msg = lambda **kw: b"configure"
+
+
+def test_a_joiner_that_missed_only_a_peer_lost_meanwhile_joins_one_missing_a_living_peer_waits_again():
+    j = _Joiners(lost={1, 2, 3})
+    f = j.f
+    f.running = True
+    f._on_hello(1)
+    f._on_hello(2)
+    f._on_hello(3)
+    assert j.sent == [1, 2, 3]  # each configured again at its hello
+    f.configured = {1: {"uav": 1, "ok": False, "unmatched": ["splitinfer/swarm/data/3"]},  # 3 is lost too
+                    2: {"uav": 2, "ok": False, "unmatched": ["splitinfer/swarm/ctl/0"]},  # 0 is alive
+                    3: {"uav": 3, "ok": False, "reason": "UAV 3 could not load its net: no file"}}
+    assert f._admit_joiners() == [1]
+    assert f.lost == {2, 3} and j.sent == [1, 2, 3, 2]  # UAV 2 configured again, UAV 3 stays out
+    assert 2 in f.joining and 3 not in f.joining
+    f.configured[2] = {"uav": 2, "ok": True}
+    assert f._admit_joiners() == [2]
+
+
+def test_a_restart_waits_for_the_killed_process_to_be_reaped():
+    from splitinfer.runtime.faults import FaultPlan, parse_fault
+
+    running, started = {1: 4242}, []
+    plan = FaultPlan([parse_fault("join:1@0", 3)])
+    plan.begin(started.append, running.get, in_roster=lambda uav: False)
+    plan.tick()
+    assert started == [] and plan.faults[0].injected_s is None  # its killed process is still there
+    del running[1]
+    plan.tick()
+    assert started == [1] and plan.faults[0].injected_s is not None and not plan.faults[0].note

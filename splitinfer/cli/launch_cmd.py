@@ -164,10 +164,12 @@ def print_summary(result) -> None:
         rows.append(["faults injected / detected", f"{f['injected']} / {f['detected']}"
                      + ("" if detect is None else f" (median time to detect {detect * 1e3:.0f} ms)")])
         for one in f["faults"]:
-            took = one.get("time_to_detect_s", one.get("time_to_join_s"))
+            join = "time_to_join_s" in one
+            took = one.get("time_to_join_s" if join else "time_to_detect_s")
+            missed = one.get("note") or ("never in the roster" if join else "not detected")
             rows.append([f"  {one['fault']}", "not injected" if one["injected_s"] is None else
-                         f"at {one['injected_s']:.2f} s, " + ("not detected" if took is None else
-                                                             f"{'in the roster' if 'time_to_join_s' in one else 'detected'} after {took:.3f} s")])
+                         f"at {one['injected_s']:.2f} s, " + (missed if took is None else
+                                                             f"{'in the roster' if join else 'detected'} after {took:.3f} s")])
     if rec.get("rerouted") or f.get("faults"):
         rows.append(["requests re-routed / resumed / restarted",
                      f"{rec.get('rerouted', 0)} / {rec.get('resumed', 0)} / {rec.get('restarted', 0)}"])

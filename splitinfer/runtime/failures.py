@@ -17,7 +17,9 @@ recovered, one loss at a time, from the event pump:
 
 A request completes once: the coordinator takes the first result from the UAV that runs its
 last layer. A UAV that says hello again (a frozen one after it thawed, or a new process) is
-configured again and used from the next slot.
+configured again and used from the next slot once it reached every peer still alive: a peer
+lost while the joiner waited for it does not keep it out; a living one it has not reached yet
+gets it configured again (another bounded wait) at the next slot.
 
 :class:`Failures` is a part of :class:`splitinfer.runtime.coordinator.Coordinator`.
 """
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import time
 
+from splitinfer.plan import layers_held
 from splitinfer.wire import encode_msg
 
 
@@ -33,6 +36,9 @@ class Failures:
 
     #: how long the coordinator waits for workers to answer a locate or load new layers
     RECOVERY_WAIT_S = 3.0
+    #: how long a (re)joining worker waits for its peers before it answers; one that has not
+    #: reached a living peer by then is configured again at the next slot
+    REJOIN_MATCH_TIMEOUT_S = 10.0
 
     def _init_failures(self) -> None:
         self.joining: dict[int, float] = {}  # uav -> when its hello came (configured again)
@@ -124,7 +130,9 @@ class Failures:
                     grow.setdefault(u, set()).add(j)
         for u in grow:
             self.slot_holds[u] |= grow[u]
-        refused = self._load(sorted(grow)) if grow else {}
+        routes = {r.id: r.route for r in self.records.values() if r.slot == self.current_slot}
+        routes.update({rid: route for rid, (route, _has, _src) in plans.items()})
+        refused = self._load(sorted(grow), layers_held(range(self.s.uavs), routes)) if grow else {}
         # 3. resume, or restart from the capture
         for rid, (route, has, source) in plans.items():
             rec = self.records[rid]
@@ -153,11 +161,13 @@ class Failures:
                     rec.source = route[0]
                 self._capture(rec)
 
-    def _load(self, uavs: list[int]) -> dict[int, str]:
-        """Tell ``uavs`` their grown layer sets for the current slot; the reasons of those refusing."""
+    def _load(self, uavs: list[int], uses: dict[int, list[int]]) -> dict[int, str]:
+        """Tell ``uavs`` their grown layer sets for the current slot (``uses``: each UAV's layers,
+        one entry per request, the old routes and the new); the reasons of those refusing."""
         self.slot_ready = {}
         for u in uavs:
             self.swarm.send(u, encode_msg("slot", slot=self.current_slot, hold=sorted(self.slot_holds[u]),
+                                          uses=sorted(uses[u]),
                                           positions={str(k): v for k, v in self.slot_positions.items()},
                                           roster=self._roster()))
         self._pump_until(lambda: all(u in self.slot_ready or u in self.lost for u in uavs),
@@ -187,18 +197,44 @@ class Failures:
         if not self.running:
             return  # the first hello, during start-up
         self.joining[uav] = time.monotonic()
-        self.configured.pop(uav, None)
-        self.swarm.send(uav, self._configure_msg())
+        self._configure_joiner(uav)
         self.hooks.worker(uav, "joining", "configured again, in the roster from the next slot")
 
+    def _configure_joiner(self, uav: int) -> None:
+        self.configured.pop(uav, None)
+        self.swarm.send(uav, self._configure_msg(match_timeout_s=self.REJOIN_MATCH_TIMEOUT_S))
+
+    def _unreached(self, answer: dict) -> list[int]:
+        """The living peers a joiner's ``configured`` says it did not reach (-1: unreadable)."""
+        from splitinfer.wire import WireError, uav_from_key
+
+        keys = answer.get("unmatched") or []
+        try:
+            peers = {uav_from_key(k) for k in keys if isinstance(k, str)} if isinstance(keys, list) else {-1}
+        except WireError:
+            peers = {-1}
+        return sorted(u for u in peers if u not in self.lost)
+
     def _admit_joiners(self) -> list[int]:
-        """At a slot's start: UAVs configured again since their hello join the roster."""
+        """At a slot's start: UAVs configured again since their hello, that reached every peer
+        still alive, join the roster."""
         joined = []
         for uav in list(self.joining):
-            if self.configured.get(uav, {}).get("ok"):
+            answer = self.configured.get(uav)
+            if answer is None:
+                continue  # still loading its net or waiting for its peers
+            if not answer.get("ok") and answer.get("reason"):  # it cannot serve: it stays out
                 del self.joining[uav]
-                self.lost.discard(uav)
-                joined.append(uav)
-                self.faults.joined(uav, time.monotonic())
-                self.hooks.worker(uav, "ready", "rejoined")
+                self.hooks.worker(uav, "refused", str(answer["reason"])[:200])
+                continue
+            if not answer.get("ok") and self._unreached(answer):
+                self._configure_joiner(uav)  # a living peer it has not reached yet: wait again
+                self.hooks.worker(uav, "joining", f"UAV {uav} has not reached UAVs {self._unreached(answer)} "
+                                                  "yet; configured again")
+                continue
+            del self.joining[uav]
+            self.lost.discard(uav)
+            joined.append(uav)
+            self.faults.joined(uav, time.monotonic())
+            self.hooks.worker(uav, "ready", "rejoined")
         return joined

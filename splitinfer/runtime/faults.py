@@ -3,7 +3,8 @@
 Times are seconds after the first slot starts. ``kill`` sends SIGKILL to the UAV's worker;
 ``freeze`` sends SIGSTOP, then SIGCONT D seconds later; ``join`` starts the UAV's worker (a UAV
 whose first fault is a join is not started with the others, so it joins a running swarm; after
-a kill it is a restart). Faults are a hook object the coordinator's event pump ticks, like the
+a kill it is a restart, started once the killed process is reaped; a UAV whose worker still
+runs is not started twice). Faults are a hook object the coordinator's event pump ticks, like the
 progress hooks; :meth:`FaultPlan.summary` says what was injected and when the coordinator
 noticed (time to detect), or when a joining UAV was in the roster.
 """
@@ -65,6 +66,9 @@ class FaultPlan:
     """The run's faults; ``tick`` injects those due. ``spawn(uav)`` starts a UAV's worker and
     ``pid(uav)`` gives its process id (None: not running)."""
 
+    #: a join waits this long for the UAV's killed process to be reaped before it gives up
+    JOIN_WAIT_S = 5.0
+
     def __init__(self, faults: list[Fault] | None = None) -> None:
         self.faults = sorted(faults or [], key=lambda f: f.at_s)
         self.t0: float | None = None
@@ -90,22 +94,26 @@ class FaultPlan:
             return
         now = time.monotonic() - self.t0
         for f in self.faults:
-            if f.injected_s is None and now >= f.at_s:
-                self._inject(f)
+            if f.injected_s is None and now >= f.at_s and self._inject(f, now - f.at_s):
                 f.injected_s = round(now, 4)
             if f.kind == "freeze" and f.injected_s is not None and not f.thawed and now >= f.at_s + f.duration_s:
                 f.thawed = True
                 self._signal(f.uav, signal.SIGCONT)
 
-    def _inject(self, f: Fault) -> None:
-        if f.kind != "join" and not self.in_roster(f.uav):
+    def _inject(self, f: Fault, late_s: float) -> bool:
+        """Inject ``f`` now; False: not yet (a restart whose killed process is not reaped yet)."""
+        if f.kind == "join":
+            if self.pid(f.uav) is None:
+                self.spawn(f.uav)
+                return True
+            if self.in_roster(f.uav) or late_s >= self.JOIN_WAIT_S:
+                f.note = f"UAV {f.uav}'s worker was still running: nothing started"
+                return True
+            return False  # killed a moment ago: start it again once its process is gone
+        if not self.in_roster(f.uav):
             f.note = "the UAV was not in the roster (not started yet, or still starting): nothing to detect"
-        if f.kind == "kill":
-            self._signal(f.uav, signal.SIGKILL)
-        elif f.kind == "freeze":
-            self._signal(f.uav, signal.SIGSTOP)
-        elif self.pid(f.uav) is None:
-            self.spawn(f.uav)
+        self._signal(f.uav, signal.SIGKILL if f.kind == "kill" else signal.SIGSTOP)
+        return True
 
     def _signal(self, uav: int, sig: int) -> None:
         pid = self.pid(uav)
@@ -128,7 +136,7 @@ class FaultPlan:
         if self.t0 is None:
             return
         for f in self.faults:
-            if f.uav == uav and f.injected_s is not None and f.detected_s is None:
+            if f.uav == uav and f.injected_s is not None and f.detected_s is None and not f.note:
                 if f.kind == "join" or (f.kind == "freeze" and f.thawed):
                     if f.kind == "join":
                         f.detected_s = self._now(at)
@@ -142,10 +150,19 @@ class FaultPlan:
                 self._signal(f.uav, signal.SIGCONT)
 
     def summary(self) -> dict:
-        detect = [f.detected_s - f.injected_s for f in self.faults
-                  if f.kind != "join" and f.detected_s is not None and f.injected_s is not None]
+        """What was injected; ``detected`` counts kills and freezes the coordinator noticed, of
+        the ``detectable`` ones (their UAV was in the roster when hit); ``joined`` counts joins and
+        restarts whose UAV was back in the roster before the run ended, of ``joins`` started."""
+        took = {kind: [f.detected_s - f.injected_s for f in self.faults if (f.kind == "join") == (kind == "join")
+                       and f.detected_s is not None and f.injected_s is not None] for kind in ("detect", "join")}
+        median = {k: round(statistics.median(v), 4) if v else None for k, v in took.items()}
+        hits = [f for f in self.faults if f.kind != "join" and f.injected_s is not None]
         return {"injected": sum(f.injected_s is not None for f in self.faults),
-                "nothing_to_detect": sum(bool(f.note) for f in self.faults),
-                "detected": len(detect),
-                "median_time_to_detect_s": round(statistics.median(detect), 4) if detect else None,
+                "nothing_to_detect": sum(bool(f.note) for f in hits),
+                "detectable": sum(not f.note for f in hits),
+                "detected": len(took["detect"]),
+                "median_time_to_detect_s": median["detect"],
+                "joins": sum(f.kind == "join" and f.injected_s is not None and not f.note for f in self.faults),
+                "joined": len(took["join"]),
+                "median_time_to_join_s": median["join"],
                 "faults": [f.to_json() for f in self.faults]}

@@ -80,7 +80,7 @@ class Handshake:
         for uav in expected:
             self.hooks.worker(uav, "ready")
 
-    def _configure_msg(self) -> bytes:
+    def _configure_msg(self, match_timeout_s: float = PEER_MATCH_TIMEOUT_S) -> bytes:
         """The ``configure`` message (net, weights, costs, channel, grid, the roster now)."""
         import dataclasses
 
@@ -93,7 +93,7 @@ class Handshake:
             in_shapes={str(l.index): list(self.profile.input_shape if l.index == 1 else
                                           self.profile.layers[l.index - 2].out_shape) for l in self.profile.layers},
             channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=self._roster(),
-            peers=list(range(s.uavs)), memory_mode=s.memory_mode, match_timeout_s=PEER_MATCH_TIMEOUT_S, radio=self.conf.hosts.radio,
+            peers=list(range(s.uavs)), memory_mode=s.memory_mode, match_timeout_s=match_timeout_s, radio=self.conf.hosts.radio,
         )
 
     def _roster(self) -> dict[str, str]:
