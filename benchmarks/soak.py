@@ -2,11 +2,16 @@
 
 Every ``--every`` seconds one UAV (1 .. N-1 in turn; UAV 0 is never touched, so the swarm is
 never empty) is killed with SIGKILL and started again ``--restart-after`` seconds later, through
-``launch --fault kill:U@S --fault join:U@S+R``. The verdict counts every accepted request:
-completed, failed (with a reason), lost (no record at all, or still pending) and duplicated (a
-second result for a completed request); lost and duplicated must be 0. It also reports the
-median time from a kill to the coordinator noticing, and the requests re-routed / resumed /
-captured again. Writes its section of benchmarks/RESULTS.md.
+``launch --fault kill:U@S --fault join:U@S+R``. Workers fork from the fork server
+(``--start-method fork``), so a restart takes milliseconds instead of a fresh ``import torch``
+(15-25 s at load 30, longer than a UAV's turn between kills: no restart ever got back then).
+The verdict counts every accepted request: completed, failed (with a reason), lost (no record
+at all, or still pending) and duplicated (a second result for a completed request); lost and
+duplicated must be 0. It also reports how many kills hit a UAV in the roster (a kill of one
+that is not back yet has nothing to detect) and how many of those the coordinator noticed, the
+median time to notice, the restarts back in the roster (and the median time from the restart
+to the roster), and the requests re-routed / resumed / captured again. Writes its section of
+benchmarks/RESULTS.md.
 
     python benchmarks/soak.py                       # 4 UAVs, 600 requests, 60 slots of 1 s
     python benchmarks/soak.py --requests 300 --slots 30
@@ -46,6 +51,7 @@ def main() -> int:
     ap.add_argument("--restart-after", type=float, default=1.0, help="seconds from a kill to the restart")
     ap.add_argument("--lease", type=float, default=2.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--start-method", choices=("fork", "spawn"), default="fork")
     ap.add_argument("--no-results", action="store_true", help="do not write benchmarks/RESULTS.md")
     args = ap.parse_args()
 
@@ -55,6 +61,7 @@ def main() -> int:
         cmd = [sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", str(args.uavs),
                "--requests", str(args.requests), "--slots", str(args.slots), "--slot-s", str(args.slot_s),
                "--planner", "random", "--seed", str(args.seed), "--lease", str(args.lease),
+               "--start-method", args.start_method, "--time-dilation", "1",
                "--set", "channel.bandwidth_hz=5e5", "--out", str(out)]
         for f in plan:
             cmd += ["--fault", f]
@@ -71,32 +78,28 @@ def main() -> int:
     ids = [r["id"] for r in reqs]
     completed = sum(r["status"] == "completed" for r in reqs)
     failed = sum(r["status"] == "failed" for r in reqs)
-    lost = args.requests - completed - failed + sum(r["status"] not in ("completed", "failed") for r in reqs)
-    lost += len(ids) - len(set(ids))
+    lost = args.requests - completed - failed + len(ids) - len(set(ids))  # no record, or never ended
     duplicated = s["recovery"].get("duplicate_results", 0)
     wrong = sum(r["status"] == "completed" and not r["matches_reference"] for r in reqs)
     f = s["faults"]
-    kills = [x for x in f["faults"] if x["fault"].startswith("kill")]
-    joins = [x for x in f["faults"] if x["fault"].startswith("join")]
-    rejoined = sum(x["time_to_join_s"] is not None for x in joins)
+    kills = [x for x in f["faults"] if x["fault"].startswith("kill") and x["injected_s"] is not None]
     reasons = s.get("failure_reasons", {})
-    median = f["median_time_to_detect_s"]
-    detect = "-" if median is None else f"{median * 1e3:.0f} ms"
+    ms = lambda v: "-" if v is None else f"{v * 1e3:.0f} ms"  # noqa: E731
     verdict = "VALID" if lost == 0 and duplicated == 0 and wrong == 0 else "INVALID"
     print("command:", " ".join(cmd[1:]), file=sys.stderr)
     lines = [
         f"{args.requests} LeNet requests on {args.uavs} UAVs ({args.slots} slots of {args.slot_s:g} s, random "
-        f"planner, 500 kHz links), a UAV killed every {args.every:g} s and restarted {args.restart_after:g} s later; "
-        f"lease {args.lease:g} s. Wall {wall:.0f} s on a shared machine.",
+        f"planner, 500 kHz links, F = 1), a UAV killed every {args.every:g} s and restarted {args.restart_after:g} s "
+        f"later ({args.start_method}); lease {args.lease:g} s. Wall {wall:.0f} s on a shared machine.",
         "",
-        "| completed | failed | lost | duplicated | wrong logits | kills (detected; of a UAV still starting) | "
-        "median time to detect | restarts back in the roster | re-routed / resumed / captured again |",
+        "| completed | failed | lost | duplicated | wrong logits | kills (of a UAV in the roster; noticed) | "
+        "median time to detect | restarts back in the roster (median time to it) | "
+        "re-routed / resumed / captured again |",
         "|---|---|---|---|---|---|---|---|---|",
-        f"| {completed} | {failed} | {lost} | {duplicated} | {wrong} | {len(kills)} ({f['detected']}; "
-        f"{sum('note' in x for x in kills)}) | "
-        f"{detect} | "
-        f"{rejoined} of {len(joins)} | {s['recovery']['rerouted']} / {s['recovery']['resumed']} / "
-        f"{s['recovery']['restarted']} |",
+        f"| {completed} | {failed} | {lost} | {duplicated} | {wrong} | {len(kills)} ({f['detectable']}; "
+        f"{f['detected']}) | {ms(f['median_time_to_detect_s'])} | "
+        f"{f['joined']} of {f['joins']} ({ms(f['median_time_to_join_s'])}) | "
+        f"{s['recovery']['rerouted']} / {s['recovery']['resumed']} / {s['recovery']['restarted']} |",
         "",
         f"Verdict: **{verdict}** (lost and duplicated must be 0; every completed decision equals the unsplit model's).",
     ]
