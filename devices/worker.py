@@ -9,7 +9,8 @@ throttled, paced, counted and fails on its own: a ``stop`` for one UAV makes onl
 still crosses Zenoh and is paced by the sender's radio.
 
 The process serves until all its UAVs have left, SIGTERM/SIGINT, its parent process ending (a
-worker that ``launch`` or its fork server started), or the coordinator's liveliness token
+worker that ``launch`` or its fork server started; watched from the worker's first line, so one
+still importing torch exits too, see :mod:`devices.parentwatch`), or the coordinator's liveliness token
 staying away longer than ``grace_s`` (the coordinator died: nothing is left running). A token
 that comes back within the grace (this worker was frozen, or its link dropped) gets a fresh
 hello from every UAV: they rejoin.
@@ -281,6 +282,10 @@ class HostedUav:
 def main(conf: WorkerConfig, transport_cls=None) -> int:
     """Serve until told to stop; ``transport_cls`` (default :class:`devices.transport.ZenohTransport`)
     is what each UAV sends through."""
+    if conf.parent_pid is not None:  # before torch's import: a worker still starting is no orphan either
+        from devices import parentwatch
+
+        parentwatch.start(conf.parent_pid, conf.log_dir)
     try:
         return _main(conf, transport_cls)
     finally:
@@ -310,13 +315,10 @@ def _main(conf: WorkerConfig, transport_cls=None) -> int:
 
     signal.signal(signal.SIGTERM, lambda *_: request_stop("SIGTERM"))
     signal.signal(signal.SIGINT, lambda *_: request_stop("SIGINT"))
-    if conf.parent_pid is not None:  # from the start: a launch killed while spawning leaves no orphan
-        def watch_parent() -> None:
-            while not stop.wait(0.2):
-                if os.getppid() != conf.parent_pid:
-                    request_stop("parent process ended")
+    if conf.parent_pid is not None:  # from now on a gone parent stops this worker cleanly
+        from devices import parentwatch
 
-        threading.Thread(target=watch_parent, name="parent-watch", daemon=True).start()
+        parentwatch.start(conf.parent_pid, conf.log_dir).serving(request_stop)
     joined = threading.Event()  # the coordinator's token (and so the run id) is known
     run: list[str | None] = [None]
     away: list[float | None] = [None]

@@ -62,10 +62,11 @@ def _tree(pid: int) -> list[int]:
     return [int(p) for p in out]
 
 
-def test_sigkill_of_the_coordinator_leaves_no_worker_log_folder_or_segment():
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+def _sigkill_launch_once(args: list[str], until: str, env: dict, settle_s: float = 0.0) -> None:
+    """Start ``launch ARGS``, SIGKILL it once its stderr says ``until``: within 8 s none of its
+    3 workers, their log folder or a Zenoh segment its processes mapped is left."""
     proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
-                             "--requests", "2000", "--slots", "100", "--slot-s", "1", "--planner", "random", "--time-dilation", "1"],
+                             "--planner", "random", "--time-dilation", "1", *args],
                             env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     workers: list[int] = []
@@ -73,13 +74,15 @@ def test_sigkill_of_the_coordinator_leaves_no_worker_log_folder_or_segment():
         deadline = time.monotonic() + 150
         while time.monotonic() < deadline:
             line = proc.stderr.readline()
-            if "slot 2/" in line or not line:
+            if until in line or not line:
                 break
         workers = _tree(proc.pid)
-        assert len(workers) == 3
+        assert len(workers) == 3, line
         logdir = dict(kv.split("=", 1) for kv in open(f"/proc/{workers[0]}/environ").read().split("\0")
                       if "=" in kv).get("SPLITINFER_LOGDIR")
         assert logdir and os.path.isdir(logdir)
+        time.sleep(settle_s)
+        assert all(alive(p) for p in workers)
         segments = set()  # Zenoh shm segments this run's processes map
         for pid in [proc.pid, *workers]:
             with open(f"/proc/{pid}/maps") as fh:
@@ -95,3 +98,45 @@ def test_sigkill_of_the_coordinator_leaves_no_worker_log_folder_or_segment():
         assert not [s for s in segments if os.path.exists(s)], "Zenoh shared-memory segments were left behind"
     finally:
         kill_leftovers(proc, workers)
+
+
+def test_sigkill_of_the_coordinator_leaves_no_worker_log_folder_or_segment():
+    _sigkill_launch_once(["--requests", "2000", "--slots", "100", "--slot-s", "1"], "slot 2/",
+                         {**os.environ, "PYTHONPATH": str(ROOT)})
+
+
+def test_sigkill_of_the_coordinator_while_its_workers_import_torch_leaves_nothing():
+    """Workers whose ``import torch`` takes 60 s (tests/slow_import, as on a host at load 30)
+    watch their parent from their first line: the launch killed mid-start leaves nothing after
+    a few seconds (before, each lived on through its import)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "tests" / "slow_import"), str(ROOT)]),
+           "SPLITINFER_TEST_SLOW_IMPORT_S": "60"}
+    _sigkill_launch_once(["--requests", "3", "--slots", "1", "--start-method", "spawn", "--uavs-per-process", "1"],
+                         "waiting for 3 UAV workers", env, settle_s=1.0)  # they are in their imports by then
+
+
+def test_a_crash_while_spawning_the_workers_leaves_no_worker_or_log_folder(monkeypatch):
+    """The second worker's start fails (a stand-in for fork/exec failing): the one already
+    started is stopped and the swarm's log folder removed before the error reaches the caller."""
+    from devices import launcher
+    from splitinfer.config import resolve_scenario
+    from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
+
+    started, real = [], launcher.SpawnLauncher.start
+
+    def start(self, conf, log, prefix=None, extra=()):
+        if started:
+            raise OSError("cannot start another process (stand-in)")
+        started.append((real(self, conf, log, prefix, extra), log.parent))
+        return started[-1][0]
+
+    monkeypatch.setattr(launcher.SpawnLauncher, "start", start)
+    scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 3, "requests": 3, "slots": 1})
+    coordinator = Coordinator(LaunchConfig(scenario, planner="greedy", uavs_per_process=1, time_dilation=1.0))
+    t0 = time.monotonic()
+    with pytest.raises(OSError, match="stand-in"):
+        coordinator.open()
+    (worker, logdir), = started
+    assert worker.poll() is not None, "the worker started before the crash outlived it"
+    assert not logdir.exists(), "the swarm's log folder was left behind"
+    assert time.monotonic() - t0 < 30

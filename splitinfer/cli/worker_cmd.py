@@ -44,6 +44,12 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer.runtime.worker_env import MALLOC_ENV
 
     started_as_command = sys.argv[1:2] == ["worker"]  # not when called in-process
+    parent = os.environ.get(PARENT_ENV, "")
+    if started_as_command and parent.isdigit():
+        # first of all, before torch: a launch killed while this worker starts leaves no orphan
+        from devices import parentwatch
+
+        parentwatch.start(int(parent), os.environ.get("SPLITINFER_LOGDIR"))
     if started_as_command and any(os.environ.get(k) != v for k, v in MALLOC_ENV.items()):
         # malloc reads these at process start only: start again with them set
         env = {**os.environ, **MALLOC_ENV}
