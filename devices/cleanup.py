@@ -14,6 +14,8 @@ import shutil
 import time
 
 SHM_GLOB = "/dev/shm/*.zenoh"
+#: an unmapped segment younger than this may be one its creator has not mapped yet: left alone
+YOUNG_SHM_S = 2.0
 
 
 def mapped_files() -> set[str]:
@@ -30,7 +32,7 @@ def mapped_files() -> set[str]:
     return seen
 
 
-def remove_orphan_shm(min_age_s: float = 2.0) -> list[str]:
+def remove_orphan_shm(min_age_s: float = YOUNG_SHM_S) -> list[str]:
     """Remove Zenoh segments nobody maps, older than ``min_age_s``; the paths removed."""
     now = time.time()
     candidates = []

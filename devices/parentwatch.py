@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from typing import Callable
 
 from devices import cleanup  # imported now: the watch never imports while torch is being imported
@@ -50,6 +51,8 @@ class ParentWatch:
             return
         try:  # still starting: nothing of ours to close, only the dead launch's leftovers
             cleanup.remove_logdir(self.log_dir)
+            cleanup.remove_orphan_shm()
+            time.sleep(cleanup.YOUNG_SHM_S)  # the hub's segments may have been too young to tell
             cleanup.remove_orphan_shm()
         finally:
             os._exit(1)
