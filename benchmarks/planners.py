@@ -1,96 +1,201 @@
-"""The planner table: every planner and its ``+search`` twin on the default and unseen scenarios.
+"""The planner tables: every planner and its ``+search`` twin on the default and unseen scenarios.
 
-Runs ``splitinfer plan --json`` for each scenario (LeNet, AlexNet, VGG16 with 5 UAVs on the
-default grid, then swarms no 5-UAV policy was trained on: other UAV counts, grids, device mixes
-and hot cells) and writes one markdown table per scenario to the ``planners`` section of
-``benchmarks/RESULTS.md``: mean queued latency, gap to the best known plan and to ``exact``'s
-lower bound ("gap exact" where every slot was solved exactly), decision time per slot.
-Budgets are counts, so the latencies reproduce on any machine; the times do not.
+For each scenario (LeNet, AlexNet, VGG16 with 5 UAVs on the default grid, then three swarms no
+bundled 5-UAV policy was trained on: other UAV counts, grids, device mixes and hot cells, where
+``ppo`` serves the net's any-swarm policy) it runs ``splitinfer plan --json`` once per planner,
+merges the rows and writes the whole ``planners`` section of ``benchmarks/RESULTS.md``: mean
+queued latency, gap to the best known plan and to ``exact``'s lower bound ("gap to exact" where
+every slot was solved exactly), decision time per slot, which policy ``ppo`` used, and whether
+issue 9's target for ``ppo-raw`` is met. Budgets are counts (moves, MILP nodes), so the
+latencies and gaps reproduce on any machine at any load; the decision times do not.
 
-    python benchmarks/planners.py                    # every scenario (long on VGG16)
-    python benchmarks/planners.py --only lenet,unseen-lenet-8
+    python benchmarks/planners.py                          # every scenario (about an hour on 2 cores)
+    python benchmarks/planners.py --json-dir /tmp/pl       # keep one JSON per scenario and planner ...
+    python benchmarks/planners.py --json-dir /tmp/pl --reuse --rerun ppo,ppo-raw   # ... and rerun only those
+    python benchmarks/planners.py --only lenet --runs 2    # a quick check (does not match the stated runs)
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
-import subprocess
 import sys
 import time
+from pathlib import Path
 
+ALL = ["greedy", "greedy+search", "random", "random+search", "static", "static+search",
+       "ppo-raw", "ppo", "a2c-raw", "a2c", "search", "exact"]
+NO_SEARCH = [n for n in ALL if n != "search"]  # where exact is bounded, its plan is search's (same moves)
+
+#: name -> (plan arguments, planners, why fewer runs); runs are the issue's 10 where affordable
 SCENARIOS = {
-    "lenet": ["--net", "lenet", "--uavs", "5", "--runs", "10"],
-    "alexnet": ["--net", "alexnet", "--uavs", "5", "--runs", "3"],
-    "vgg16": ["--net", "vgg16", "--uavs", "5", "--runs", "2", "--milp-nodes", "100", "--planners",
-              "greedy,greedy+search,random,random+search,static,static+search,ppo-raw,ppo,exact"],
-    "unseen-lenet-8": ["--net", "lenet", "--uavs", "8", "--grid", "7x7", "--runs", "10"],
-    "unseen-lenet-12": ["--net", "lenet", "--uavs", "12", "--grid", "4x6", "--devices", "rpi-256,rpi-560",
-                        "--hot-cells", "3", "--runs", "10"],
-    "unseen-alexnet-7": ["--net", "alexnet", "--uavs", "7", "--grid", "6x6", "--devices", "rpi-512,rpi-256",
-                         "--hot-cells", "0,35", "--runs", "10"],
+    "lenet": (["--net", "lenet", "--uavs", "5", "--runs", "10"], ALL, None),
+    "alexnet": (["--net", "alexnet", "--uavs", "5", "--runs", "10"], ALL, None),
+    "vgg16": (["--net", "vgg16", "--uavs", "5", "--runs", "2", "--milp-nodes", "100"], NO_SEARCH,
+              "2 runs: exact takes about 140 s per VGG16 slot here"),
+    "unseen-lenet-8": (["--net", "lenet", "--uavs", "8", "--grid", "7x7", "--runs", "3"], NO_SEARCH,
+                       "3 runs of 25 slots"),
+    "unseen-lenet-12": (["--net", "lenet", "--uavs", "12", "--grid", "4x6", "--devices", "rpi-256,rpi-560",
+                         "--hot-cells", "3", "--runs", "3"], NO_SEARCH, "3 runs of 25 slots"),
+    "unseen-alexnet-7": (["--net", "alexnet", "--uavs", "7", "--grid", "6x6", "--devices", "rpi-512,rpi-256",
+                          "--hot-cells", "0,35", "--runs", "3"], NO_SEARCH, "3 runs of 6 slots"),
 }
 
+#: issue 9, item 3: ppo-raw (no search) beats greedy+search and is within this of the best known plan
+TARGET = {"lenet": 0.02, "alexnet": 0.02}
+TARGET_DEFAULT = 0.05
 
-def run(name: str, extra: list[str]) -> dict:
-    cmd = [sys.executable, "-m", "splitinfer", "plan", *SCENARIOS[name], *extra, "--json"]
-    t0 = time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True, env=os.environ)
-    if out.returncode:
-        raise SystemExit(f"{name}: {out.stderr.strip()}")
-    doc = json.loads(out.stdout)
-    if "exact" in {r["planner"] for r in doc["results"]} and "search" not in {r["planner"] for r in doc["results"]}:
-        doc["note"] = "search left out: where exact is bounded its plan is search's"
-    doc["wall_s"] = time.perf_counter() - t0
-    doc["argv"] = "splitinfer plan " + " ".join(SCENARIOS[name] + extra)
-    return doc
+
+def argv_for(name: str, runs: int | None) -> list[str]:
+    argv = list(SCENARIOS[name][0])
+    if runs is not None:
+        argv[argv.index("--runs") + 1] = str(runs)
+    return argv
+
+
+def plan_json(argv: list[str]) -> dict:
+    """``splitinfer plan ARGV --json`` in this process; a one-line SystemExit if it refuses."""
+    from splitinfer.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main(["plan", *argv, "--json"])
+        except SystemExit as exc:
+            rc = exc.code
+    if rc:
+        raise SystemExit(f"splitinfer plan {' '.join(argv)}: {err.getvalue().strip().splitlines()[-1:]}")
+    return json.loads(out.getvalue())
+
+
+def run_scenario(name: str, runs: int | None, json_dir: Path | None, reuse: bool, rerun: set[str]) -> dict:
+    """One ``plan`` run per planner (kept under ``json_dir/name/`` when given), merged into one doc."""
+    from planner.evaluation import with_gaps
+
+    argv = argv_for(name, runs)
+    docs = []
+    for planner in SCENARIOS[name][1]:
+        path = json_dir / name / f"{planner}.json" if json_dir else None
+        if path and reuse and path.is_file() and planner not in rerun:
+            doc = json.loads(path.read_text())
+            if doc.get("argv") != argv:
+                raise SystemExit(f"{path} was run with other arguments ({doc.get('argv')}); drop --reuse")
+        else:
+            try:
+                t0 = time.perf_counter()
+                doc = plan_json([*argv, "--planners", planner])
+                doc["wall_s"] = time.perf_counter() - t0
+            except SystemExit as exc:  # e.g. a2c: no policy for this scenario
+                doc = {"skipped": str(exc)}
+            doc["argv"] = argv
+            doc["written"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+            doc["load"] = os.getloadavg()[0]
+            if path:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text(json.dumps(doc, indent=1))
+        print(f"{name} {planner}: " + ("skipped" if "skipped" in doc else f"{doc['wall_s']:.0f} s"),
+              file=sys.stderr, flush=True)
+        docs.append(doc)
+    ran = [d for d in docs if "skipped" not in d]
+    first = ran[0]
+    results, reference = with_gaps([d["results"][0] for d in ran], first["scenario"].get("mobility_cells", 0))
+    policies = {}
+    for d in ran:
+        policies.update(d.get("policies", {}))
+    return {"name": name, "argv": argv, "scenario": first["scenario"], "seeds": first["seeds"],
+            "reference": reference, "results": results, "policies": policies,
+            "wall_s": sum(d["wall_s"] for d in ran), "loads": [d["load"] for d in ran],
+            "written": sorted(d["written"] for d in ran), "skipped": [d["skipped"] for d in docs if "skipped" in d]}
 
 
 def ms(x: float) -> str:
     return f"{x:.0f}" if x >= 100 else f"{x:.3g}"  # never scientific notation
 
 
+def verdict(doc: dict) -> str:
+    """Issue 9's target for ppo-raw on this scenario, from the rows."""
+    rows = {r["planner"]: r for r in doc["results"]}
+    if "ppo-raw" not in rows or "greedy+search" not in rows:
+        return ""
+    limit = TARGET.get(doc["scenario"]["net"], TARGET_DEFAULT)
+    raw, gs = rows["ppo-raw"], rows["greedy+search"]
+    ok = raw["mean_s"] < gs["mean_s"] and raw["gap_to_best"] <= limit
+    return (f"Target (ppo-raw beats greedy+search and is within {100 * limit:.0f} % of the best known): "
+            f"**{'met' if ok else 'not met'}** (ppo-raw {100 * raw['gap_to_best']:+.1f} %, "
+            f"greedy+search {100 * gs['gap_to_best']:+.1f} %).")
+
+
 def table(doc: dict) -> str:
     s = doc["scenario"]
     scale, unit = (1e3, "ms") if s["net"] == "lenet" else (1.0, "s")
     gap = "gap to exact" if doc["reference"] == "exact" else "gap to bound"
-    lines = [f"`{doc['argv']}` ({s['net']}, {s['uavs']} UAVs, {s['grid']['rows']}x{s['grid']['cols']}, "
-             f"devices {','.join(s['devices'])}; {len(doc['seeds'])} runs x {s['slots']} slots)", "",
-             f"| planner | mean ({unit}) | gap to best | {gap} | decision ms/slot |", "|---|---|---|---|---|"]
+    why = SCENARIOS.get(doc["name"], (None, None, None))[2]
+    head = (f"`splitinfer plan {' '.join(doc['argv'])}` ({s['net']}, {s['uavs']} UAVs, "
+            f"{s['grid']['rows']}x{s['grid']['cols']}, devices {','.join(s['devices'])}, "
+            f"hot cells {','.join(map(str, s['hot_cells'])) or s['n_hot_cells']}; {len(doc['seeds'])} runs x "
+            f"{s['slots']} slots{'; ' + why if why else ''})")
+    lines = [head, "", f"| planner | mean ({unit}) | gap to best | {gap} | decision ms/slot |", "|---|---|---|---|---|"]
     for r in doc["results"]:
         def pct(x):
             return "-" if x is None else f"{100 * x:+.1f} %"
         lines.append(f"| `{r['planner']}` | {scale * r['mean_s']:.4g} | {pct(r['gap_to_best'])} | "
                      f"{pct(r['gap_to_bound'])} | {ms(r['decision_ms_per_slot'])} |")
-    if doc.get("note"):
-        lines += ["", doc["note"]]
-    return "\n".join(lines) + "\n"
+    notes = []
+    if doc["policies"]:
+        notes.append("Policies: " + ", ".join(f"{k} `{v}`" for k, v in sorted(doc["policies"].items())) + ".")
+    names = {r["planner"] for r in doc["results"]}
+    if "exact" in names and "search" not in names:
+        notes.append("`search` left out: where `exact` is bounded, its plan is `search`'s (same budgets).")
+    notes += [f"Not run: {why}." for why in doc["skipped"]]
+    v = verdict(doc)
+    if v:
+        notes.append(v)
+    return "\n".join(lines + ([""] + [" ".join(notes)] if notes else [])) + "\n"
+
+
+INTRO = ("Every planner beside its `+search` twin over the same seeded runs, scored on the cost model "
+         "(`splitinfer plan`, one run per planner, rows merged): mean FIFO-queued latency per request; gap "
+         "to the best plan any planner found; gap to `exact`'s lower bound (the isolated-latency MILP "
+         "optimum over every formation the slot allows, a valid bound on the queued total; \"gap to exact\" "
+         "only where every slot was solved exactly); decision time per slot. Every search is budgeted in "
+         "evaluated moves ({moves}) and MILP nodes, never seconds, so the latencies and gaps are the same on "
+         "any machine at any load; only the decision times depend on the machine: these were taken on the "
+         "shared 2-core host under `nice -n 10`, load average {load} (1 min) over the runs. The default "
+         "scenarios use the bundled 5-UAV policies; the three \"unseen\" swarms fit no 5-UAV policy, so "
+         "`ppo` serves the net's any-swarm policy there (`a2c` has none). Wall time of the runs: {wall}.\n")
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--only", default=",".join(SCENARIOS), help="comma-separated scenario names")
-    p.add_argument("--extra", default="", help="extra flags for every plan run, e.g. '--planners greedy,ppo'")
-    p.add_argument("--json-dir", default=None, help="also keep each run's JSON here")
-    p.add_argument("--from-json", action="store_true", help="rebuild the tables from --json-dir without running")
+    p.add_argument("--runs", type=int, default=None, help="override every scenario's runs (quick checks)")
+    p.add_argument("--json-dir", type=Path, default=None, help="keep each planner's JSON here")
+    p.add_argument("--reuse", action="store_true", help="take a planner's JSON from --json-dir where present")
+    p.add_argument("--rerun", default="", help="with --reuse: planners to run again anyway (e.g. after retraining)")
+    p.add_argument("--no-write", action="store_true", help="print the tables, leave RESULTS.md alone")
     a = p.parse_args()
-    parts = []
+    unknown = set(a.only.split(",")) - set(SCENARIOS)
+    if unknown:
+        raise SystemExit(f"unknown scenario(s) {', '.join(sorted(unknown))}; choose from {', '.join(SCENARIOS)}")
+    parts, loads, wall = [], [], []
     for name in a.only.split(","):
-        if a.from_json:
-            with open(os.path.join(a.json_dir, f"{name}.json")) as fh:
-                doc = json.load(fh)
-        else:
-            doc = run(name, a.extra.split())
-        if a.json_dir and not a.from_json:
-            with open(os.path.join(a.json_dir, f"{name}.json"), "w") as fh:
-                json.dump(doc, fh, indent=1)
+        doc = run_scenario(name, a.runs, a.json_dir, a.reuse, set(filter(None, a.rerun.split(","))))
         parts.append(table(doc))
+        loads += doc["loads"]
+        wall.append(f"{name} {doc['wall_s'] / 60:.0f} min")
         print(parts[-1], flush=True)
+    if a.no_write:
+        return 0
+    from planner.budgets import SEARCH_MOVES
+
+    intro = INTRO.format(moves=SEARCH_MOVES, load=f"{min(loads):.1f}-{max(loads):.1f}", wall=", ".join(wall))
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from _results import update_section
 
-    update_section("planners", "\n".join(parts))
+    update_section("planners", intro + "\n" + "\n".join(parts))
     return 0
 
 

@@ -123,21 +123,11 @@ def validation_slots(base: Scenario, n: int, seed: int = 777):
     return [sample_slot(agnostic.sample_scenario(base, rng), rng) for _ in range(n)]
 
 
-def serve(policy, state) -> float:
-    """Total queued latency of the policy's own plan of ``state`` (no search)."""
-    from planner.search import QueuedScorer
-
-    s = agnostic.new_session(state)
-    while not s.done:
-        m = agnostic.mask(s)
-        s.step(policy.act(agnostic.observe(s, m), m))
-    plan = s.plan()
-    return QueuedScorer(state, plan.positions).total(plan.routes)
-
-
 def validate(policy, slots, reference: list[float]) -> float:
     """Mean of (policy total / reference total) over ``slots``."""
-    return float(np.mean([serve(policy, st) / ref for st, ref in zip(slots, reference)]))
+    from planner.learned import served_total
+
+    return float(np.mean([served_total(policy, st) / ref for st, ref in zip(slots, reference)]))
 
 
 @dataclass

@@ -61,7 +61,8 @@ class PlannerStats:
                                    "mean_s": plan.info["mean_s"], "bound_s": plan.info["bound_s"],
                                    "free_bound_s": plan.info["free_bound_s"], "gap": plan.info["gap"]})
 
-    def summary(self, best_mean: float | None = None, bound_mean: float | None = None) -> dict:
+    def summary(self) -> dict:
+        """Everything but the gaps (:func:`with_gaps` adds them, across planners)."""
         lat = np.array(self.latencies) if self.latencies else np.array([np.nan])
         mean = float(lat.mean())
         return {
@@ -70,8 +71,6 @@ class PlannerStats:
             "mean_s": mean,
             "p95_s": float(np.percentile(lat, 95)),
             "isolated_mean_s": float(np.mean(self.isolated)) if self.isolated else float("nan"),
-            "gap_to_best": (mean / best_mean - 1.0) if best_mean else None,
-            "gap_to_bound": (mean / bound_mean - 1.0) if bound_mean else None,
             "respect_steps": self.respect.steps_ok / max(self.respect.steps, 1),
             "respect_requests": self.respect.requests_ok / max(self.respect.requests, 1),
             "hot_coverage": self.hot_ok / max(self.slots, 1),
@@ -95,13 +94,22 @@ def evaluate_planners(scenario: Scenario, planners: list[str], seeds: list[int],
                 stats[name].add(state, plan, cost)
             if progress:
                 progress(name, seed)
-    means = [stats[n].summary()["mean_s"] for n in planners if stats[n].latencies]
+    return with_gaps([stats[name].summary() for name in planners], scenario.mobility_cells)
+
+
+def with_gaps(results: list[dict], mobility_cells: int = 0) -> tuple[list[dict], str | None]:
+    """``results`` (summaries of the same seeded slots) with ``gap_to_best`` and ``gap_to_bound``
+    filled in, and what the bound is (``"exact"``, ``"bound"``, None): also for summaries from
+    separate runs (``benchmarks/planners.py`` runs each planner on its own)."""
+    means = [r["mean_s"] for r in results if r["requests"]]
     best = min(means) if means else None
     bound, reference = None, None
-    if "exact" in stats and stats["exact"].slot_info:
-        slots = stats["exact"].slot_info
+    slots = next((r.get("slots") for r in results if r["planner"] == "exact"), None)
+    if slots:
         n = sum(s["requests"] for s in slots)
         bound = sum(s["free_bound_s"] * s["requests"] for s in slots) / n if n else None
-        exact = all(s["status"] == "exact" for s in slots) and not scenario.mobility_cells
+        exact = all(s["status"] == "exact" for s in slots) and not mobility_cells
         reference = "exact" if exact else "bound"
-    return [stats[name].summary(best, bound) for name in planners], reference
+    out = [{**r, "gap_to_best": (r["mean_s"] / best - 1.0) if best else None,
+            "gap_to_bound": (r["mean_s"] / bound - 1.0) if bound else None} for r in results]
+    return out, reference

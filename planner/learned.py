@@ -28,6 +28,24 @@ from planner.base import Planner
 from planner.search import SEARCH_MOVES, polish as polish_plan
 
 
+def run_policy(policy, state: SwarmState, masked: bool = True):
+    """The finished session of ``policy`` making every decision of ``state``'s slot (its own plan: ``.plan()``)."""
+    view = policy.view
+    session = view.new_session(state, masked=masked)
+    while not session.done:
+        mask = view.mask(session)
+        session.step(policy.act(view.observe(session, mask), mask))
+    return session
+
+
+def served_total(policy, state: SwarmState) -> float:
+    """Total queued latency of ``policy``'s own plan of ``state`` (no search), as the planners score it."""
+    from planner.search import QueuedScorer
+
+    plan = run_policy(policy, state).plan()
+    return QueuedScorer(state, plan.positions).total(plan.routes)
+
+
 class LearnedPlanner(Planner):
     algo = "ppo"
     polish = True
@@ -44,12 +62,8 @@ class LearnedPlanner(Planner):
         self.path, self.policy = policy_io.resolve(self.algo, scenario, policy)
 
     def decide(self, state: SwarmState) -> SlotPlan:
-        view = self.policy.view
-        session = view.new_session(state, masked=self.masked)
         t0 = time.perf_counter()
-        while not session.done:
-            mask = view.mask(session)
-            session.step(self.policy.act(view.observe(session, mask), mask))
+        session = run_policy(self.policy, state, self.masked)
         plan = session.plan()
         steps = max(session.steps, 1)
         plan.info = {"per_layer_s": (time.perf_counter() - t0) / steps, "policy": self.path.name,

@@ -131,20 +131,23 @@ def resolve(algo: str, scenario: Scenario, policy: str | Path | None = None):
         if diff:
             raise UserError(f"policy {path.name} was trained for another scenario: " + "; ".join(diff))
         return path, loaded
+    why = []  # per bundled file: why it does not serve this scenario
     path = POLICY_DIR / bundled_name(algo, signature(scenario))
     if path.is_file():
         loaded = load(path)
-        if not mismatch(loaded.signature, signature(scenario)):
+        diff = mismatch(loaded.signature, signature(scenario))
+        if not diff:
             return path, loaded
+        why.append(f"{path.name} was trained for {', '.join(diff)}")
     any_path = agnostic.bundled_path(algo, scenario.net)
     if any_path.is_file():
         loaded = agnostic.load(any_path)
         diff = agnostic.uncovered(loaded.header, scenario)
         if not diff:
             return any_path, loaded
-        raise UserError(f"no bundled {algo} policy fits this scenario ({any_path.name}: " + "; ".join(diff)
-                        + f"); train one: splitinfer train --net {scenario.net} --uavs {scenario.uavs} "
-                          f"--planner {algo}, then pass --policy RUN_DIR")
-    raise UserError(f"no bundled {algo} policy for {scenario.net} with {scenario.uavs} UAVs; "
+        why.append(f"{any_path.name}: {', '.join(diff)}")
+    else:
+        why.append(f"no any-swarm {algo} policy {any_path.name} is bundled")
+    raise UserError(f"no bundled {algo} policy fits this scenario ({' and '.join(why)}); "
                     f"train one: splitinfer train --net {scenario.net} --uavs {scenario.uavs} "
                     f"--planner {algo}, then pass --policy RUN_DIR")

@@ -44,6 +44,9 @@ class TrainConfig:
     roster: tuple[int, int] | None = None  # train over rosters of lo..hi UAVs (joins/leaves)
     imitation_slots: int = 200  # expert slots for the behaviour-cloning warm start (0 = pure RL)
     bc_epochs: int = 30
+    val_slots: int = 40  # held-out slots deciding whether PPO's result or the imitation start is kept (0: keep PPO's)
+    hidden: int = 64  # width of the actor's and critic's two tanh layers (the paper: 64)
+    expert_cache: Path | None = None  # keep the expert's steps here, and reuse them when present
     expert_search_moves: int = SEARCH_MOVES  # the expert's queue-aware search per slot, evaluated moves (planner.search)
     expert: str = "search"  # "search" (greedy + search) or "milp" (also the flow MILP; planner.imitation)
     eval_episodes: int = 200
@@ -53,6 +56,7 @@ class TrainConfig:
         d = asdict(self)
         d["scenario"] = self.scenario.to_json()
         d["out"] = str(self.out)
+        d["expert_cache"] = None if self.expert_cache is None else str(self.expert_cache)
         return d
 
 
@@ -66,7 +70,8 @@ def make_env(cfg: TrainConfig, masked: bool | None = None):
 
 
 def _model(cfg: TrainConfig, venv):
-    policy_kwargs = {"net_arch": {"pi": [64, 64], "vf": [64, 64]}}
+    h = cfg.hidden
+    policy_kwargs = {"net_arch": {"pi": [h, h], "vf": [h, h]}}
     common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
                   n_steps=cfg.n_steps, policy_kwargs=policy_kwargs, seed=cfg.seed, verbose=0,
                   ent_coef=cfg.ent_coef, device="cpu")
@@ -123,24 +128,63 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
     if cfg.imitation_slots and cfg.env == "layer":
         from planner.imitation import clone, collect
 
-        data = collect(cfg.scenario, cfg.imitation_slots, cfg.seed, cfg.roster,
-                       progress=(lambda k, n: progress("imitation", k, n)) if progress else None,
-                       search_moves=cfg.expert_search_moves, expert=cfg.expert)
+        cache = cfg.expert_cache
+        if cache is not None and Path(cache).is_file():
+            with np.load(cache) as z:
+                data = tuple(z[k] for k in ("obs", "masks", "acts", "rtg"))
+        else:
+            data = collect(cfg.scenario, cfg.imitation_slots, cfg.seed, cfg.roster,
+                           progress=(lambda k, n: progress("imitation", k, n)) if progress else None,
+                           search_moves=cfg.expert_search_moves, expert=cfg.expert)
+            if cache is not None:
+                np.savez(cache, obs=data[0], masks=data[1], acts=data[2], rtg=data[3])
         if progress:
             progress("cloning", 0, None)
         bc_accuracy = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed)
     bc_s = time.perf_counter() - t0
+    check = bc_accuracy is not None and cfg.val_slots > 0
+    if check:  # PPO may lose what imitation taught: keep the better of the two on held-out slots
+        import copy
+
+        slots = validation_slots(cfg)
+        warm = copy.deepcopy(model.policy.state_dict())
+        warm_score = held_out_score(model, cfg, slots)
     model.learn(total_timesteps=cfg.steps, callback=_callback(curve, cfg.steps, progress))
+    kept = "ppo"
+    if check:
+        score = held_out_score(model, cfg, slots)
+        if warm_score < score:
+            model.policy.load_state_dict(warm)
+            kept, score = "imitation", warm_score
     wall = time.perf_counter() - t0
     model.save(run_dir / "model.zip")
     meta = {"algo": cfg.algo, "masked": cfg.masked, "env": cfg.env, "steps": cfg.steps, "seed": cfg.seed,
-            "train_s": wall, "imitation_s": bc_s, "bc_accuracy": bc_accuracy}
+            "imitation_slots": cfg.imitation_slots, "expert": cfg.expert, "bc_epochs": cfg.bc_epochs, "hidden": cfg.hidden,
+            "train_s": wall, "imitation_s": bc_s, "bc_accuracy": bc_accuracy,
+            **({"kept": kept, "val_slots": cfg.val_slots, "val_mean_total_s": score} if check else {})}
     if cfg.env == "layer":
         policy_io.save(policy_io.from_sb3(model, policy_io.signature(cfg.scenario), meta), run_dir / "policy.npz")
     (run_dir / "config.json").write_text(json.dumps(cfg.to_json(), indent=2))
     write_curve(curve, run_dir, cfg, meta, progress)
     return {"train_s": wall, "episodes": len(curve), "final_return": _tail_mean(curve), "meta": meta,
             "model": model}
+
+
+def validation_slots(cfg: TrainConfig) -> list:
+    """Held-out slots (their own seed stream, not the expert's nor PPO's)."""
+    from planner.episodes import sample_slot
+
+    rng = np.random.default_rng([cfg.seed, 31])
+    return [sample_slot(cfg.scenario, rng, roster=cfg.roster) for _ in range(cfg.val_slots)]
+
+
+def held_out_score(model, cfg: TrainConfig, slots) -> float:
+    """Mean total queued latency of the model's own plans (as served: numpy, masked argmax) over ``slots``."""
+    from planner import policy_io
+    from planner.learned import served_total
+
+    policy = policy_io.from_sb3(model, policy_io.signature(cfg.scenario), {})
+    return float(np.mean([served_total(policy, st) for st in slots]))
 
 
 def _tail_mean(curve, frac: float = 0.1) -> float | None:

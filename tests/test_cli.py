@@ -65,7 +65,9 @@ def test_profile_table_lists_every_layer_and_totals():
     (("plan", "--net", "alexnet", "--uavs", "21", "--grid", "7x7", "--planners", "greedy,ppo"),
      "uavs 21 outside the trained 3-20"),
     (("plan", "--net", "vgg16", "--uavs", "8", "--grid", "7x7", "--planners", "greedy,ppo"),
-     "no bundled ppo policy for vgg16 with 8 UAVs"),
+     "no bundled ppo policy fits this scenario (no any-swarm ppo policy ppo-vgg16-any.npz is bundled)"),
+    (("plan", "--net", "lenet", "--uavs", "5", "--grid", "7x7", "--planners", "greedy,a2c"),  # says which file and why
+     "(a2c-lenet-5uav.npz was trained for grid [5, 5, 20.0] (scenario has [7, 7, 20.0]) and no any-swarm"),
 ])
 def test_bad_input_is_one_line_on_stderr_and_nonzero(args, message):
     out = run_cli(*args)

@@ -243,6 +243,27 @@ def test_default_planner_is_ppo_only_where_a_bundled_policy_fits():
 TIMING_KEYS = {"decision_ms_per_slot", "decision_ms_per_layer", "polish_ms_per_slot"}
 
 
+def test_gaps_of_planners_run_apart_equal_those_of_one_run():
+    """benchmarks/planners.py runs each planner on its own and merges the rows (with_gaps): the
+    gaps must be the ones a single run of all of them gives."""
+    from planner.evaluation import evaluate_planners, with_gaps
+
+    s = resolve_scenario(overrides={"net": "lenet", "requests": 9, "slots": 3})
+    names, seeds = ["greedy", "greedy+search", "exact"], [0, 1]
+    kw = {"exact": {"search_moves": 300}}
+
+    def numbers(rows):
+        return [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in rows]
+
+    together, ref = evaluate_planners(s, names, seeds, planner_kwargs=kw)
+    apart = [evaluate_planners(s, [n], seeds, planner_kwargs=kw)[0][0] for n in names]
+    merged, ref_merged = with_gaps(apart)
+    assert ref_merged == ref and ref is not None
+    assert numbers(merged) == numbers(together)
+    assert all(r["gap_to_bound"] is not None and r["gap_to_bound"] >= 0 for r in together)
+    assert min(r["gap_to_best"] for r in together) == 0.0
+
+
 def test_plan_command_gives_the_same_numbers_on_a_slow_machine(capsys, monkeypatch):
     """Search budgets are counts: a clock running 1000x fast (a loaded machine) changes nothing
     but the timing columns."""

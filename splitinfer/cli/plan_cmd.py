@@ -63,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer.errors import UserError
 
     from planner.evaluation import evaluate_planners
-    from planner.registry import available, validate
+    from planner.policy_io import resolve
+    from planner.registry import LEARNED, available, validate
 
     scenario = scenario_from_args(args)
     writable_path(args.out)
@@ -78,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         names = [n for n in ORDER if n in available(scenario, policies)]
     seeds = list(range(scenario.seed, scenario.seed + args.runs))
+    used = {LEARNED[n]: resolve(LEARNED[n], scenario, policies[LEARNED[n]])[0].name for n in names if n in LEARNED}
 
     from rich.console import Console
     from rich.progress import Progress
@@ -88,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
                                                planner_kwargs=planner_kwargs(args))
     doc = {"scenario": scenario.to_json(), "seeds": seeds, "search_moves": args.search_moves,
            "milp_nodes": args.milp_nodes, "reference": reference, "results": results,
+           "policies": used,
            "command": "splitinfer " + " ".join(sys.argv[1:])}
     if args.out:
         from pathlib import Path

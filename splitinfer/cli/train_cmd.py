@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from splitinfer.cli.options import add_scenario_options
 
@@ -17,6 +18,7 @@ FLAGS = {
     "learning_rate": ("--lr", "learning rate"),
     "imitation_slots": ("--imitation-slots", "expert slots for the behaviour-cloning warm start (0 = pure RL)"),
     "bc_epochs": ("--bc-epochs", "behaviour-cloning epochs over the expert's steps"),
+    "hidden": ("--hidden", "width of the policy's two hidden layers"),
     "expert_search_moves": ("--expert-moves", "the imitation expert's queue-aware search per slot, in evaluated moves"),
     "eval_episodes": ("--eval-episodes", "fresh episodes for the constraint-respect check after training"),
 }
@@ -42,6 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        metavar=flag.lstrip("-").upper().replace("-", "_"))
     t.add_argument("--expert", choices=["search", "milp"], default=default["expert"],
                    help="imitation expert: greedy + queue-aware search, or also the flow MILP's placement (slower)")
+    t.add_argument("--expert-cache", type=Path, default=None, metavar="FILE.npz",
+                   help="keep the expert's steps in this file, and reuse them when it exists (same scenario and expert)")
     t.add_argument("--roster", metavar="LO-HI", help="train over rosters of LO..HI UAVs (joins/leaves)")
     t.add_argument("--out", default=str(TrainConfig.__dataclass_fields__["out"].default_factory()),
                    help="parent folder of the run folder")
@@ -54,6 +58,8 @@ def _check(args: argparse.Namespace):
 
     if args.steps < 1:
         raise UserError("--steps must be >= 1")
+    if args.hidden < 1:
+        raise UserError("--hidden must be >= 1")
     if args.bc_epochs < 0 or args.imitation_slots < 0 or args.eval_episodes < 1:
         raise UserError("--bc-epochs and --imitation-slots must be >= 0, --eval-episodes >= 1")
     if args.expert_search_moves < 0:
@@ -90,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(scenario, algo=args.planner, masked=args.masked, env=env, steps=args.steps,
                       seed=scenario.seed, learning_rate=args.learning_rate, imitation_slots=args.imitation_slots,
                       roster=roster, eval_episodes=args.eval_episodes, out=Path(args.out),
-                      expert_search_moves=args.expert_search_moves, bc_epochs=args.bc_epochs, expert=args.expert)
+                      expert_search_moves=args.expert_search_moves, bc_epochs=args.bc_epochs, expert=args.expert,
+                      hidden=args.hidden, expert_cache=args.expert_cache)
     tag = f"{args.planner}-{'masked' if args.masked else 'unmasked'}-{env}"
     run_dir = Path(args.out) / f"{time.strftime('%Y%m%d-%H%M%S')}-{tag}-{scenario.net}-{scenario.uavs}uav-s{scenario.seed}"
     try:
