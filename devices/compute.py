@@ -87,6 +87,13 @@ class Compute:
             layers.append(j)
             j += 1
         if not layers:
+            owner = route[job.first - 1] if job.first <= len(route) else None
+            if route != h.route and owner is not None:
+                # rerouted away while it waited here (its layers went to a living UAV that is not
+                # this one): the activation goes on to its new UAV, as a transfer in readiness order
+                out = h.chunk(0, route=route, dest=owner, sender=self.uav_id)
+                self._enqueue(self._radio, job.ready_t, Transfer(out, job.data, job.ready_t, job.hops))
+                return
             raise WireError(f"request {h.request}: layer {job.first} is not routed to UAV {self.uav_id}")
         missing = [j for j in layers if j not in self.units]
         if missing:

@@ -101,8 +101,8 @@ class Radio:
         if route != h.route:  # rerouted while it waited: the next hop may have changed
             h = h.chunk(0, route=route, dest=route[h.layer])
             tr = Transfer(h, tr.data, tr.ready_t, tr.hops)
-            if h.dest == self.uav_id:  # ... to this UAV itself
-                self._cpu.put(tr.ready_t, Job(h, tr.data, h.layer + 1, tr.ready_t, tr.hops))
+            if h.dest == self.uav_id:  # ... to this UAV itself (a new stage: in readiness order)
+                self._enqueue(self._cpu, tr.ready_t, Job(h, tr.data, h.layer + 1, tr.ready_t, tr.hops))
                 return
         dest = h.dest
         if dest not in self.rates:

@@ -304,12 +304,14 @@ class Uav(Compute, Radio):
             again = [(layer, tr) for (r, layer), tr in self.held.items() if r == request and route[layer] != tr.header.dest]
         for layer, tr in again:
             header = tr.header.chunk(0, route=route, dest=route[layer])
+            # through _enqueue: under the virtual clock a resumed stage waits its turn in the
+            # swarm's order of readiness like any other
             if route[layer] == self.uav_id:  # the next layers are this UAV's own now
                 with self._held_lock:
                     self.held.pop((request, layer), None)
-                self._cpu.put(tr.ready_t, Job(header, tr.data, layer + 1, tr.ready_t, tr.hops))
+                self._enqueue(self._cpu, tr.ready_t, Job(header, tr.data, layer + 1, tr.ready_t, tr.hops))
             else:
-                self._radio.put(tr.ready_t, Transfer(header, tr.data, tr.ready_t, tr.hops))
+                self._enqueue(self._radio, tr.ready_t, Transfer(header, tr.data, tr.ready_t, tr.hops))
 
     def _note(self, request: int, layer: int) -> None:
         with self._held_lock:

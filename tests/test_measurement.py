@@ -179,3 +179,56 @@ def test_a_worker_refuses_when_the_tensors_it_would_hold_exceed_its_budget():
     finally:
         uav.stop()
         uav.join()
+
+
+def test_a_rerouted_frame_waits_its_turn_under_the_virtual_clock():
+    """After a UAV is lost, the frame a worker held for it is sent on along the new route: under
+    the virtual clock that is a new stage, parked and announced like any other (the coordinator
+    releases it in the swarm's order of readiness), not queued straight to the radio."""
+    from devices.clock import VirtualClock
+    from devices.queues import Transfer
+    from devices.uav import Uav
+    from splitinfer.config import DEVICE_KINDS
+    from splitinfer.wire import FrameHeader, decode_msg
+
+    class Recorder:
+        def __init__(self):
+            self.up = []
+
+        def send_up(self, message, payload=None):
+            self.up.append(decode_msg(message))
+
+    uav = Uav(0, DEVICE_KINDS["rpi-560"], Recorder())  # not started: nothing drains its queues
+    uav.clock, uav.n_layers = VirtualClock(), 5
+    h = FrameHeader(run="r", request=7, source=0, route=(0, 0, 1, 1, 1), layer=2, dtype="float32",
+                    shape=(1, 4), length=16, sender=0, dest=1, capture_t=0.0, ready_t=0.25)
+    uav.held[(7, 2)] = Transfer(h, b"\0" * 16, 0.25, [])
+    uav.reroute(7, (0, 0, 2, 2, 2))  # UAV 1 is gone: layer 3 on goes to UAV 2
+    assert not uav._radio._heap and not uav._cpu._heap  # parked, not queued
+    ready = [m for m in uav.transport.up if m["type"] == "ready"]
+    assert ready == [dict(ready[0], request=7, uav=0, ready_t=0.25)]
+    uav._release(7)  # the coordinator's "go"
+    assert len(uav._radio._heap) == 1 and uav._radio._heap[0].item.header.dest == 2
+    uav.reroute(7, (0, 0, 0, 0, 0))  # ... and if the rest is this UAV's own: a parked compute job
+    assert 7 in uav._parked and uav._parked[7][0] is uav._cpu
+
+
+def test_a_uav_lost_under_the_virtual_clock_recovery_keeps_readiness_order():
+    """The virtual clock with a worker killed mid-slot: every request completes (resumed or
+    captured again through the coordinator's readiness order), and the next slot, planned
+    without the lost UAV, is modeled exactly as predicted."""
+    from splitinfer.config import resolve_scenario
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
+    from splitinfer.runtime.faults import parse_fault
+
+    scenario = resolve_scenario("paper", overrides={"net": "lenet", "uavs": 3, "requests": 40, "slots": 2,
+                                                    "seed": 5})
+    result = run_launch(LaunchConfig(scenario, planner="random", swarm="t-virtual-kill", slot_timeout_s=20.0,
+                                     faults=[parse_fault("kill:1@0.3", 3)]))
+    recs = result.records
+    assert all(r.status == "completed" for r in recs), [r.reason for r in recs if r.status != "completed"]
+    assert result.summary["recovery"]["rerouted"] >= 1, "the kill should land while slot 1's requests run"
+    after = [r for r in recs if r.slot == 1]
+    assert after and all(1 not in r.route for r in after)
+    for r in after:
+        assert r.measured_s == pytest.approx(r.predicted_s, rel=1e-9, abs=1e-12), r.id

@@ -58,6 +58,9 @@ class Failures:
         self.hooks.worker(uav, "gone", reason)
         self.faults.lost(uav, time.monotonic())
         self._losses.append((uav, reason, time.monotonic()))
+        # virtual clock: a stage parked on the lost UAV never runs; recovery parks its successor
+        for rid in [r for r, (_t, u) in self.ready_stage.items() if u == uav]:
+            del self.ready_stage[rid]
 
     def _recover_pending(self) -> None:
         if self._recovering:
@@ -159,7 +162,8 @@ class Failures:
                 self.recovery["restarted"] += 1
                 if source is None:
                     rec.source = route[0]
-                self._capture(rec)
+                # virtual clock: captured again at its modeled capture time (the loss takes none)
+                self._capture(rec, capture_t=rec.issued_s if self.s.clock == "virtual" else None)
 
     def _load(self, uavs: list[int], uses: dict[int, list[int]]) -> dict[int, str]:
         """Tell ``uavs`` their grown layer sets for the current slot (``uses``: each UAV's layers,
