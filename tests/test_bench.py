@@ -49,7 +49,8 @@ def test_bad_bench_input_is_one_line_and_exit_2(tmp_path, capsys):
 
     for args in (["--planners", "greedy,nosuch"], ["--scenario", "offline", "--rate", "3"],
                  ["--find-peak", "--scenario", "offline"], ["--repeats", "0"], ["--quick"],
-                 ["--suite", "paper", "--figures", "fig99"], ["--net", "vgg16", "--planners", "ppo", "--uavs", "4"]):  # LeNet has an any-swarm policy; VGG16 does not
+                 ["--suite", "paper", "--figures", "fig99"], ["--net", "vgg16", "--planners", "ppo", "--uavs", "4"],
+                 ["--loadgen", "--find-peak"], ["--loadgen", "--preset", "paper"]):  # LeNet has an any-swarm policy; VGG16 does not
         try:
             code = main(["bench", "--net", "lenet", "--out", str(tmp_path), *args])
         except SystemExit as exc:  # argparse's own refusals
@@ -58,6 +59,18 @@ def test_bad_bench_input_is_one_line_and_exit_2(tmp_path, capsys):
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, (args, err)
     assert not any(tmp_path.iterdir())  # refused before a run folder or a swarm
+
+
+def test_loadgen_missing_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    import sys
+
+    from splitinfer.cli import main
+
+    monkeypatch.setitem(sys.modules, "mlperf_loadgen", None)  # as if mlcommons-loadgen were not installed
+    assert main(["bench", "--net", "lenet", "--loadgen", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "pip install 'splitinfer[loadgen]'" in err
+    assert not any(tmp_path.iterdir())
 
 
 def test_confidence_interval_and_verdict():
@@ -130,6 +143,52 @@ def test_two_planners_share_one_swarm_and_the_json_parses(tmp_path):
     for name in ("command.txt", "config.json", "latency_cdf.png", "shared_bytes.png", "grid.png", "table.txt"):
         assert (run_dir / name).stat().st_size > 0, name
     assert "bench" in (run_dir / "command.txt").read_text()
+
+
+def test_online_placement_takes_the_reservation_the_live_queues_finish_first():
+    from splitinfer.costs import net_profile
+    from splitinfer.latency import QueueTracker
+    from splitinfer.runtime.online import forecast, soonest
+
+    s = _scenario()
+    prof = net_profile("lenet")
+    e = {0: 560e6, 1: 560e6, 2: 256e6}
+    rates = lambda i, k: 1e9  # noqa: E731  (a 12 kB input crosses in 0.1 ms; a LeNet takes 1.2 ms)
+    L = prof.n_layers
+    reservations = [(0,) * L, (1,) * L, (2,) * L]
+    q = QueueTracker(prof, [0, 1, 2])
+    assert soonest(q, reservations, range(3), 0, 0.0, rates, e) == 0  # idle swarm: stay on the camera UAV
+    holder, ready = 0, 0.0
+    for j in range(1, L + 1):  # a request placed before it keeps UAV 0 busy
+        ready = q.place(holder, ready, 0, j, rates, e[0])
+        holder = 0
+    assert soonest(q, reservations, range(3), 0, 0.0, rates, e) == 1  # the fast free UAV beats waiting
+    assert soonest(q, reservations, [0, 2], 0, 0.0, rates, e) in (0, 2)
+    ahead = forecast(3, [0, 2], 2.6, s.slot_s)
+    assert [r.source for r in ahead] == [0, 2, 0] and all(r.request_id < 0 and r.slot == 3 for r in ahead)
+
+
+def test_loadgen_issues_the_queries_and_its_logs_are_kept(tmp_path):
+    pytest.importorskip("mlperf_loadgen")
+    r = cli("bench", "--net", "lenet", "--uavs", "3", "--planners", "greedy", "--requests", "10", "--slots", "2",
+            "--slot-s", "0.02", "--seed", "1", "--scenario", "server", "--loadgen", "--json", "--out", str(tmp_path),
+            timeout=480)
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads(r.stdout)
+    run_dir = tmp_path / next(p.name for p in tmp_path.iterdir())
+    logs = run_dir / "loadgen" / "greedy-0"
+    summary = (logs / "mlperf_log_summary.txt").read_text()
+    detail = (logs / "mlperf_log_detail.txt").read_text()
+    assert "Scenario : Server" in summary and "Result is" in summary
+    issued = int(detail.split('"key": "result_query_count", "value": ')[1].split(",")[0].split("}")[0])
+    assert issued >= 10  # at least --requests queries: LoadGen, not our schedule, decided how many
+    row = doc["planners"][0]
+    assert row["completed"] == issued and row["failed"] == 0  # every query LoadGen issued became a request
+    assert len((run_dir / "requests.jsonl").read_text().splitlines()) == issued
+    lg = json.loads((logs / "loadgen.json").read_text())
+    assert lg["answered"] == {"completed": issued, "failed": 0} and lg["summary"]["Scenario"] == "Server"
+    session = json.loads((run_dir / "sessions.jsonl").read_text().splitlines()[0])
+    assert session["loadgen"]["log_dir"] == str(logs)
 
 
 def test_paper_suite_quick_makes_every_figure_from_runs(tmp_path):

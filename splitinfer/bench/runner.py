@@ -40,6 +40,8 @@ class BenchConfig:
     join_timeout_s: float = 180.0
     planner_kwargs: dict = field(default_factory=dict)
     hosts: HostsConfig = field(default_factory=HostsConfig)  # --hosts / --radio / --loss (runtime.hosts)
+    loadgen: bool = False  # LoadGen issues the queries; each is placed on arrival (bench.loadgen)
+    loadgen_dir: str | None = None  # where each session's LoadGen logs go (set with the run folder)
 
     def bound_s(self) -> float:
         return self.latency_bound_s if self.latency_bound_s is not None else float(self.scenario.slot_s)
@@ -122,12 +124,32 @@ class SwarmBench:
             self.hooks.begin(name, repeat)
         if extra_requests and hasattr(self.hooks, "grow"):
             self.hooks.grow(len(schedule.requests))
-        res = self.coordinator.session(planner, schedule.workload, issue=schedule.issue, scenario=scenario)
+        extra = {}
+        if self.conf.loadgen:
+            res, extra["loadgen"] = self._loadgen_session(name, planner, schedule, repeat)
+        else:
+            res = self.coordinator.session(planner, schedule.workload, issue=schedule.issue, scenario=scenario)
         workers = res.config["workers"]
         return Session(name, repeat, res.records, res.slots, res.summary, schedule.issue,
                        {"run_id": res.config["run_id"], "slot_ready": res.slot_ready,
                         "worker_pids": [workers[u]["pid"] for u in sorted(workers, key=int)],
-                        "run_s": res.summary["run_s"]})
+                        "run_s": res.summary["run_s"], **extra})
+
+    def _loadgen_session(self, name: str, planner, schedule: Schedule, repeat: int):
+        """One LoadGen test on the swarm: the queries it issues, each placed when it arrives."""
+        from pathlib import Path
+
+        from splitinfer.bench.loadgen import LoadGenArrivals, LoadGenPlan
+
+        conf, s = self.conf, self.conf.scenario
+        horizon = s.slots * s.slot_s
+        rate = schedule.rate if schedule.rate else s.requests / horizon
+        per_slot = rate * s.slot_s  # the forecast each slot's positions are planned on
+        plan = LoadGenPlan(conf.schedule, s.requests, horizon if conf.schedule == "server" else 0.0, rate,
+                           conf.bound_s(), s.seed)
+        arrivals = LoadGenArrivals(plan, self.n_images, Path(conf.loadgen_dir or "loadgen") / f"{name}-{repeat}")
+        res = self.coordinator.online_session(planner, schedule.workload, arrivals, per_slot)
+        return res, arrivals.close()
 
 
 def run_head_to_head(conf: BenchConfig, hooks=None, on_session=None) -> tuple[list[Session], dict]:
@@ -151,11 +173,22 @@ def run_head_to_head(conf: BenchConfig, hooks=None, on_session=None) -> tuple[li
             for name, planner in planners.items():
                 peaks[name] = find_peak(bench, conf, name, planner)
         facts = {"startups": bench.startups, "startup_s": bench.coordinator.startup_s,
-                 "workers": bench.coordinator.worker_facts(), "schedule": schedule.describe(),
+                 "workers": bench.coordinator.worker_facts(), "schedule": _describe(conf, schedule),
                  "hot_cells": list(schedule.workload.hot_cells), "images": bench.coordinator.images.source}
     if peaks:
         facts["peaks"] = peaks
     return sessions, facts
+
+
+def _describe(conf: BenchConfig, schedule: Schedule) -> str:
+    if not conf.loadgen:
+        return schedule.describe()
+    from splitinfer.bench.loadgen import LOADGEN_SCENARIOS
+
+    s = conf.scenario
+    rate = f" at {schedule.rate:g} requests/s" if conf.schedule == "server" else ""
+    return (f"LoadGen {LOADGEN_SCENARIOS[conf.schedule]}{rate} (at least {s.requests} queries), "
+            "each placed on arrival")
 
 
 def _fresh(planner, conf: BenchConfig, name: str):

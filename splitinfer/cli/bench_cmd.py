@@ -3,6 +3,7 @@ LoadGen's scenarios, with a run folder; or ``--suite paper``, the paper's evalua
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import signal
 import sys
@@ -29,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--images", metavar="DIR", help="capture these pictures instead of the built-in set")
     g.add_argument("--out", metavar="DIR", default="bench-runs",
                    help="parent folder of the run folder <time>-<net>/ (default: ./bench-runs)")
+    g.add_argument("--loadgen", action="store_true",
+                   help="MLPerf LoadGen issues the queries (pip install 'splitinfer[loadgen]'); each request is "
+                        "placed when it arrives, positions are planned per slot; its logs go to the run folder")
     g.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     g.add_argument("--suite", choices=("paper",), help="regenerate the paper's evaluation (Figures 4-19)")
     g.add_argument("--quick", action="store_true", help="with --suite: a small version in a few minutes")
@@ -58,12 +62,20 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--latency-bound must be positive")
     if args.rate is not None and args.scenario != "server":
         raise UserError(f"--rate sets the server scenario's arrivals, not {args.scenario}'s")
+    if args.loadgen:
+        from splitinfer.bench.loadgen import require_loadgen
+
+        require_loadgen()  # one line saying how to install it
+        if scenario.clock == "virtual":
+            raise UserError("--loadgen runs on the wall clock: it cannot use the virtual clock (--preset paper)")
+        if args.find_peak:
+            raise UserError("--find-peak searches with the built-in schedule: drop --loadgen")
     names = tuple(n.strip() for n in args.planners.split(",") if n.strip()) if args.planners else \
         default_planners(scenario)
     conf = BenchConfig(scenario, names, schedule=args.scenario,
                        rate=None if args.rate is None else args.rate * scenario.uavs, find_peak=args.find_peak,
                        latency_bound_s=args.latency_bound, repeats=args.repeats, policy=args.policy,
-                       images_dir=args.images, hosts=hosts)
+                       images_dir=args.images, hosts=hosts, loadgen=args.loadgen)
     return run_bench(conf, args.out, args.json)
 
 
@@ -76,6 +88,8 @@ def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = Non
 
     validate_planners(conf)  # every planner and policy, before the run folder or the swarm
     run_dir = make_run_dir(out_parent, conf.scenario.net)
+    if conf.loadgen:
+        conf = dataclasses.replace(conf, loadgen_dir=str(run_dir / "loadgen"))
     s = conf.scenario
     progress = BenchProgress(len(conf.planners) * conf.repeats * max(s.requests, 1))
 
@@ -95,7 +109,7 @@ def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = Non
     label = "modeled" if s.clock == "virtual" else "measured"
     config = {"scenario": s.to_json(), "planners": list(conf.planners), "schedule": facts["schedule"],
               "scenario_kind": conf.schedule, "rate_per_s": conf.rate, "repeats": conf.repeats,
-              "latency_bound_s": bound, "find_peak": conf.find_peak, "policy": conf.policy,
+              "latency_bound_s": bound, "find_peak": conf.find_peak, "policy": conf.policy, "loadgen": conf.loadgen,
               "figures": label, **facts}
     text = verdict(rows)
     command = command_line(argv)
@@ -111,6 +125,13 @@ def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = Non
         for name, peak in facts.get("peaks", {}).items():
             print(f"peak sustained rate, {name}: {peak['peak_rate']:.3g} requests/s "
                   f"(p99 within {peak['latency_bound_s']:.3g} s; first failing {peak['first_failing_rate']})")
+        for x in sessions:
+            if "loadgen" in x.extra:
+                lg = x.extra["loadgen"]
+                sm = lg["summary"]
+                print(f"LoadGen {x.planner} (repeat {x.repeat + 1}): {sm.get('Result is', '?')}, "
+                      f"{lg['answered']['completed']} completed / {lg['answered']['failed']} failed; logs in "
+                      f"{lg['log_dir']} (wall seconds at {lg['dilation']:g}x dilation)")
         print(f"swarm started {facts['startups']} time(s) ({facts['startup_s']:.1f} s) for "
               f"{len(conf.planners)} planner(s) x {conf.repeats} repeat(s); run folder: {run_dir}")
     return 0 if all(r["failed"] == 0 for r in rows) else 1

@@ -12,8 +12,9 @@ Every accepted request ends as a :class:`~splitinfer.runtime.records.RequestReco
 or failed with a reason.
 
 The jobs live in their own modules, each a part of :class:`Coordinator`: the start-up handshake
-(:mod:`~splitinfer.runtime.handshake`), the slot loop (:mod:`~splitinfer.runtime.slots`), one
-injector per clock (:mod:`~splitinfer.runtime.injectors`), the message handlers
+(:mod:`~splitinfer.runtime.handshake`), the slot loop (:mod:`~splitinfer.runtime.slots`), its
+online twin for requests not known ahead (:mod:`~splitinfer.runtime.online`), one injector per
+clock (:mod:`~splitinfer.runtime.injectors`), the message handlers
 (:mod:`~splitinfer.runtime.handlers`) and the reference check (:mod:`~splitinfer.runtime.reference`).
 
 Why one module of over 300 lines: it holds the coordinator's life cycle (open, session, close)
@@ -36,6 +37,7 @@ from splitinfer.runtime.handshake import Handshake
 from splitinfer.runtime.hooks import Hooks
 from splitinfer.runtime.hosts import HostsConfig
 from splitinfer.runtime.injectors import Injectors
+from splitinfer.runtime.online import OnlineSlots
 from splitinfer.runtime.prechecks import check_before_start
 from splitinfer.runtime.records import RequestRecord, summarize
 from splitinfer.runtime.reference import check_reference
@@ -78,7 +80,7 @@ class RunResult:
         return {"config": self.config, "requests": [r.to_json() for r in self.records], "summary": self.summary}
 
 
-class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilation):
+class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failures, AutoDilation):
     """The glue of the handshake, slot loop, injectors, handlers and failure handling.
 
     A launch is :meth:`run`: :meth:`open` the swarm, one :meth:`session`, :meth:`close`. A
@@ -252,6 +254,24 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         (one at a time: the next when the previous has ended). ``scenario`` may change anything
         but the roster (UAV count and device kinds), e.g. the slots and requests of a sweep.
         """
+        self._begin_session(planner, workload, issue, scenario)
+        t0 = time.monotonic()
+        self._run_slots()
+        return self._run_result(planner.name, time.monotonic() - t0, time.monotonic() - t0, {})
+
+    def online_session(self, planner, workload, arrivals, per_slot: float) -> RunResult:
+        """Like :meth:`session`, but requests come from ``arrivals`` as they are issued (e.g. by
+        LoadGen): positions per slot from a forecast of ``per_slot`` requests, each request placed
+        when it arrives (:mod:`splitinfer.runtime.online`). ``workload`` gives the hot and start cells."""
+        if self.s.clock == "virtual":
+            raise UserError("online requests arrive on the wall clock: they cannot run on the virtual clock")
+        self._begin_session(planner, workload, "at_offset", None)
+        t0 = time.monotonic()
+        self._run_online(arrivals, per_slot)
+        return self._run_result(planner.name, time.monotonic() - t0, time.monotonic() - t0, {})
+
+    def _begin_session(self, planner, workload, issue: str, scenario: Scenario | None) -> None:
+        """Workers reset (unless fresh from start-up), the session's planner and workload set."""
         if self.swarm is None:
             raise RuntimeError("session() needs an open swarm")
         if scenario is not None:
@@ -268,9 +288,6 @@ class Coordinator(Handshake, SlotLoop, Injectors, Handlers, Failures, AutoDilati
         self.running = True
         self.planner, self.workload, self.issue = planner, workload, issue
         self.hooks.phase(f"running {self.s.slots} slots with {planner.name}")
-        t0 = time.monotonic()
-        self._run_slots()
-        return self._run_result(planner.name, time.monotonic() - t0, time.monotonic() - t0, {})
 
     def _run_result(self, planner_name: str, run_s: float, wall_s: float, worker_stats: dict) -> RunResult:
         s = self.s

@@ -25,7 +25,7 @@ class Injectors:
         ordered = in_fifo_order(reqs)
         f = self.dilation  # arrivals stretch with every other modeled duration
         longest = max((self.records[r.request_id].predicted_s for r in ordered), default=0.0)
-        limit = self.conf.slot_timeout_s or (10.0 + 3.0 * longest * f)
+        limit = self._slot_limit_s(longest)
         start = time.monotonic()
         for r in ordered:
             rec = self.records[r.request_id]
@@ -45,6 +45,11 @@ class Injectors:
         for i in ids:
             if self.records[i].status == "pending":
                 self._fail(self.records[i], f"timeout: no decision within {limit:.1f} s after the slot's last capture")
+
+    def _slot_limit_s(self, longest_s: float) -> float:
+        """How long (wall seconds) a slot's requests may take after its last capture: the asked-for
+        timeout, or ten seconds plus three times its longest prediction, stretched by F."""
+        return self.conf.slot_timeout_s or (10.0 + 3.0 * longest_s * self.dilation)
 
     def _inject_virtual(self, reqs, one_at_a_time: bool = False) -> None:
         """Modeled time, one stage at a time in the swarm's order of readiness.
