@@ -109,7 +109,7 @@ class OnlineSlots:
                                forecast(t, alive, per_slot, s.slot_s))
             plan, _ = self._plan(ahead, t)
             if f0 is None:  # --time-dilation auto: from the first planned stages, before any query
-                self._choose_dilation(list(plan.routes.values()))
+                self._choose_dilation(ahead, plan)
             refused = self._enter_slot(t, plan, ahead.requests)
             if f0 is None:
                 f0 = self.dilation
