@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shlex
 import sys
 import time
@@ -100,8 +101,10 @@ def table_rows(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
 
 def title(config: dict) -> str:
     sc = config["scenario"]
+    load = config.get("host_load_1min")  # measured latencies depend on how busy the host was
+    busy = f", host load {load[0]:g}-{load[1]:g} (1-min average, {os.cpu_count()} cores)" if load else ""
     return (f"splitinfer bench: {sc['net']}, {sc['uavs']} UAVs, {config['schedule']}, {config['repeats']} repeat(s), "
-            f"preset {sc['preset']}, clock {sc['clock']} (figures {config['figures']}), seed {sc['seed']}")
+            f"preset {sc['preset']}, clock {sc['clock']} (figures {config['figures']}), seed {sc['seed']}{busy}")
 
 
 def table_text(rows: list[dict], config: dict, verdict: str) -> str:

@@ -124,6 +124,9 @@ class SwarmBench:
             self.hooks.begin(name, repeat)
         if extra_requests and hasattr(self.hooks, "grow"):
             self.hooks.grow(len(schedule.requests))
+        import os
+
+        load0 = os.getloadavg()[0]  # real latencies depend on what else the host runs: say how busy it was
         extra = {}
         if self.conf.loadgen:
             res, extra["loadgen"] = self._loadgen_session(name, planner, schedule, repeat)
@@ -133,7 +136,7 @@ class SwarmBench:
         return Session(name, repeat, res.records, res.slots, res.summary, schedule.issue,
                        {"run_id": res.config["run_id"], "slot_ready": res.slot_ready,
                         "worker_pids": [workers[u]["pid"] for u in sorted(workers, key=int)],
-                        "run_s": res.summary["run_s"], **extra})
+                        "run_s": res.summary["run_s"], "host_load_1min": [load0, os.getloadavg()[0]], **extra})
 
     def _loadgen_session(self, name: str, planner, schedule: Schedule, repeat: int):
         """One LoadGen test on the swarm: the queries it issues, each placed when it arrives."""

@@ -111,6 +111,9 @@ def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = Non
               "scenario_kind": conf.schedule, "rate_per_s": conf.rate, "repeats": conf.repeats,
               "latency_bound_s": bound, "find_peak": conf.find_peak, "policy": conf.policy, "loadgen": conf.loadgen,
               "figures": label, **facts}
+    loads = [v for x in sessions for v in x.extra.get("host_load_1min", [])]
+    if loads:
+        config["host_load_1min"] = [round(min(loads), 2), round(max(loads), 2)]
     text = verdict(rows)
     command = command_line(argv)
     note = "virtual clock: modeled times" if s.clock == "virtual" else ""
