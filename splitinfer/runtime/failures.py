@@ -168,18 +168,23 @@ class Failures:
     def _load(self, uavs: list[int], uses: dict[int, list[int]]) -> dict[int, str]:
         """Tell ``uavs`` their grown layer sets for the current slot (``uses``: each UAV's layers,
         one entry per request, the old routes and the new); the reasons of those refusing."""
-        self.slot_ready = {}
-        for u in uavs:
+        for u in uavs:  # only theirs: the slot's own answers may still be coming in (a loss mid-_enter_slot)
+            self.slot_ready.pop(u, None)
             self.swarm.send(u, encode_msg("slot", slot=self.current_slot, hold=sorted(self.slot_holds[u]),
                                           uses=sorted(uses[u]),
                                           positions={str(k): v for k, v in self.slot_positions.items()},
                                           roster=self._roster()))
-        self._pump_until(lambda: all(u in self.slot_ready or u in self.lost for u in uavs),
+
+        def answered(u: int) -> bool:  # to this load, not to the slot's first message
+            ready = self.slot_ready.get(u)
+            return ready is not None and (not ready.get("ok") or set(ready.get("hold", [])) >= self.slot_holds[u])
+
+        self._pump_until(lambda: all(answered(u) or u in self.lost for u in uavs),
                          time.monotonic() + self.RECOVERY_WAIT_S + 30.0, recovering=True)
         refused = {}
         for u in uavs:
             ready = self.slot_ready.get(u)
-            if ready is None or not ready.get("ok"):
+            if ready is None or not ready.get("ok") or not answered(u):
                 refused[u] = (ready or {}).get("reason", f"UAV {u} did not load its new layers")
         return refused
 

@@ -55,7 +55,8 @@ class SlotLoop:
             runnable = []
             for r in reqs:
                 rec = self.records[r.request_id]
-                blocked = [u for u in dict.fromkeys([r.source, *rec.route]) if u in refused or u in self.lost]
+                # rec, not r: a recovery while the slot was entered may have moved its camera or route
+                blocked = [u for u in dict.fromkeys([rec.source, *rec.route]) if u in refused or u in self.lost]
                 if blocked:
                     u = blocked[0]
                     self._fail(rec, refused.get(u, f"UAV {u} left the swarm before slot {t + 1}'s requests started"))
@@ -120,6 +121,8 @@ class SlotLoop:
             note_memory(self.memory, u, ready)
         for u in live:
             ready = self.slot_ready.get(u)
+            if u in self.lost:
+                continue  # lost while the slot was entered: its requests were recovered, or fail as left
             if ready is None:
                 refused[u] = f"UAV {u} did not confirm slot {t + 1}"
             elif not ready.get("ok"):
