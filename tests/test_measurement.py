@@ -232,3 +232,18 @@ def test_a_uav_lost_under_the_virtual_clock_recovery_keeps_readiness_order():
     assert after and all(1 not in r.route for r in after)
     for r in after:
         assert r.measured_s == pytest.approx(r.predicted_s, rel=1e-9, abs=1e-12), r.id
+
+
+def test_a_swarm_switches_dilation_between_sessions():
+    """benchmarks/fidelity.py runs auto and F = 1 on one swarm: the next session's F is set and checked."""
+    from splitinfer.config import resolve_scenario
+    from splitinfer.errors import UserError
+    from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
+
+    c = Coordinator(LaunchConfig(resolve_scenario("default", overrides={"net": "lenet", "uavs": 2})))
+    c.use_dilation(30.0)
+    assert c.dilation == 30.0 and "asked for" in c.dilation_why and c.figures_label() == "measured at 30x dilation"
+    c.use_dilation("auto")  # chosen again in the next session's first slot
+    assert c.dilation == 1.0 and c.dilation_why == "" and c.conf.time_dilation == "auto"
+    with pytest.raises(UserError):
+        c.use_dilation(0.5)

@@ -89,6 +89,13 @@ class AutoDilation:
                 rtts.append(got[0][2] - t0)
         return statistics.median(rtts) if rtts else 0.0
 
+    def use_dilation(self, f: float | str) -> None:
+        """The dilation of the sessions from now on, ``"auto"`` or a factor (a benchmark compares
+        them on one swarm); the next session's reset gives the workers its clock."""
+        self.conf.time_dilation = f
+        self.dilation_why = ""
+        self._check_backend()
+
     def _choose_dilation(self, state, plan) -> None:
         """``--time-dilation auto``: measure, pick F from the first planned slot, say which and why."""
         if self.conf.time_dilation != "auto" or self.s.clock == "virtual" or self.conf.backend == "native":
