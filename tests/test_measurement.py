@@ -105,6 +105,10 @@ def test_auto_dilation_picks_the_smallest_factor_that_keeps_n_hops_overhead_unde
     assert f == 5.0 and "0.100 ms" in why and "3 stages in 3.000 ms" in why
     f, why = choose(0.001, (0.000001, 1, 0.000001))
     assert f == MAX_AUTO and "cap" in why
+    # the tail: a p95 round trip of 1 ms against 3 stages of 1 ms needs n h95 / F < 10 %: F = 10
+    f, why = choose(0.0001, (0.001, 3, 0.003), tail_s=0.001)
+    assert f == 10.0 and "p95 1.000 ms" in why
+    assert choose(0.0001, (0.001, 3, 0.003), tail_s=0.0002)[0] == 5.0  # the median bound decides
 
 
 def test_auto_dilation_keys_on_time_per_stage_of_a_request_not_its_shortest_layer():

@@ -11,8 +11,9 @@ those costs be absorbed by the slack of the stage after it. ``auto`` measures h 
 the workers' control threads: a leg and a wake-up each way, so it over-counts one stage) and
 picks the smallest whole F that keeps that bound under 1 + ``SHARE`` for every request of the
 first planned slot, i.e. h / F under ``SHARE`` of the least modeled time per stage, L / n, of
-any of them. The rest of the target band (median 1.05, p95 1.15) is left to the host's jitter
-above its median cost. A net's shortest *layer* does not enter: a stage of microseconds
+any of them. The probe's p95 round trip bounds the tail the same way: n h_p95 / F under
+``TAIL_SHARE`` (10 %) of L; F is the larger of the two. The rest of the target band (median
+1.05, p95 1.15) is left to jitter the idle probe does not see. A net's shortest *layer* does not enter: a stage of microseconds
 (LeNet's fc3) after one of a millisecond costs the request one h, not a hundred-fold F.
 """
 from __future__ import annotations
@@ -20,8 +21,11 @@ from __future__ import annotations
 import math
 from typing import Iterable
 
-#: Per request, the host's per-stage cost times its stages must stay under this share of its modeled latency.
+#: Per request, the host's median per-stage cost times its stages must stay under this share of its
+#: modeled latency (the median target is 1.05) ...
 SHARE = 0.02
+#: ... and its p95 cost times its stages under this share (the p95 target is 1.15).
+TAIL_SHARE = 0.10
 #: The largest F auto picks: beyond it a run takes too long in wall time for what it buys.
 MAX_AUTO = 100
 
@@ -43,21 +47,26 @@ def time_per_stage(state, plan) -> tuple[float, int, float] | None:
 
 
 def choose(overhead_s: float, per_stage: tuple[float, int, float] | None, share: float = SHARE,
-           cap: int = MAX_AUTO) -> tuple[float, str]:
-    """(F, the sentence that says why); ``per_stage`` as :func:`time_per_stage` gives it."""
+           cap: int = MAX_AUTO, tail_s: float | None = None, tail_share: float = TAIL_SHARE) -> tuple[float, str]:
+    """(F, the sentence that says why); ``per_stage`` as :func:`time_per_stage` gives it;
+    ``overhead_s`` the probe's median round trip, ``tail_s`` its p95 (None: not bounded)."""
     if per_stage is None or per_stage[0] <= 0:
         return 1.0, "time dilation auto: F = 1 (no request planned)"
     t, n, total = per_stage
-    need = overhead_s / (share * t)
-    f = max(1, math.ceil(need - 1e-9))
-    head = (f"host per-hop overhead h = {overhead_s * 1e3:.3f} ms (measured at start-up); the planned "
-            f"request with the least modeled time per stage has {n} stage{'s' if n != 1 else ''} in "
+    f_med = max(1, math.ceil(overhead_s / (share * t) - 1e-9))
+    f_tail = max(1, math.ceil(tail_s / (tail_share * t) - 1e-9)) if tail_s is not None else 1
+    f = max(f_med, f_tail)
+    tail = f", p95 {tail_s * 1e3:.3f} ms" if tail_s is not None else ""
+    head = (f"host per-hop overhead h = {overhead_s * 1e3:.3f} ms median{tail} (measured at start-up); the "
+            f"planned request with the least modeled time per stage has {n} stage{'s' if n != 1 else ''} in "
             f"{total * 1e3:.3f} ms ({t * 1e3:.3f} ms each): ")
+    bound = f"n h / F under {share:.0%}" + (f" (n h_p95 / F under {tail_share:.0%})" if tail_s is not None else "")
     if f > cap:
-        why = (f"F = {cap}, the cap ({share:.0%} would need F = {f}; at F = {cap} n h / F is "
+        why = (f"F = {cap}, the cap (keeping {bound} would need F = {f}; at F = {cap} n h / F is "
                f"{overhead_s / cap / t:.1%} of its latency)")
     else:
-        why = f"F = {f} keeps n h / F under {share:.0%} of every planned request's modeled latency"
+        decides = "" if tail_s is None else (" (the p95 bound decides)" if f_tail > f_med else " (the median bound decides)")
+        why = f"F = {f} keeps {bound} of every planned request's modeled latency{decides}"
     return float(min(f, cap)), "time dilation auto: " + head + why
 
 
@@ -68,12 +77,13 @@ PROBE_ROUND_TRIPS = 40
 class AutoDilation:
     """The start-up probe and the choice; a part of :class:`splitinfer.runtime.coordinator.Coordinator`."""
 
-    def _probe_overhead(self, n: int = PROBE_ROUND_TRIPS) -> float:
-        """Median round trip coordinator -> worker (its control thread) -> coordinator, in seconds:
-        one transport leg and one thread wake-up each way, the same costs a hop pays."""
+    def _probe_overhead(self, n: int = PROBE_ROUND_TRIPS) -> tuple[float, float]:
+        """Median and p95 round trip coordinator -> worker (its control thread) -> coordinator, in
+        seconds: one transport leg and one thread wake-up each way, the same costs a hop pays."""
         import statistics
         import time
 
+        from splitinfer.runtime.records import percentile
         from splitinfer.wire import encode_msg
 
         live = [u for u in range(self.s.uavs) if u not in self.lost]
@@ -87,7 +97,9 @@ class AutoDilation:
             got = [p for p in self.pongs if p[1] == k]
             if got and k >= 5:
                 rtts.append(got[0][2] - t0)
-        return statistics.median(rtts) if rtts else 0.0
+        if not rtts:
+            return 0.0, 0.0
+        return statistics.median(rtts), percentile(rtts, 95)
 
     def use_dilation(self, f: float | str) -> None:
         """The dilation of the sessions from now on, ``"auto"`` or a factor (a benchmark compares
@@ -100,8 +112,8 @@ class AutoDilation:
         """``--time-dilation auto``: measure, pick F from the first planned slot, say which and why."""
         if self.conf.time_dilation != "auto" or self.s.clock == "virtual" or self.conf.backend == "native":
             return
-        overhead = self._probe_overhead()
-        self.dilation, self.dilation_why = choose(overhead, time_per_stage(state, plan))
+        median, p95 = self._probe_overhead()
+        self.dilation, self.dilation_why = choose(median, time_per_stage(state, plan), tail_s=p95)
         self.hooks.phase(self.dilation_why)
         from splitinfer.wire import encode_msg
 
