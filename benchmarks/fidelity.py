@@ -245,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     print("\n" + text)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # e.g. runs/, which .gitignore covers
-        Path(args.out).write_text(json.dumps({"runs": rows, "aggregates": aggs, "wall_s": wall}, indent=1))
+        Path(args.out).write_text(json.dumps({"runs": rows, "aggregates": aggs, "wall_s": wall, "markdown": text}, indent=1))
     if args.results:
         from benchmarks._results import update_section
 
