@@ -84,6 +84,7 @@ def main() -> int:
     f = s["faults"]
     kills = [x for x in f["faults"] if x["fault"].startswith("kill") and x["injected_s"] is not None]
     reasons = s.get("failure_reasons", {})
+    dropped = sum(int(w.get("duplicate_jobs", 0)) for w in (s.get("workers") or {}).values())
     ms = lambda v: "-" if v is None else f"{v * 1e3:.0f} ms"  # noqa: E731
     verdict = "VALID" if lost == 0 and duplicated == 0 and wrong == 0 else "INVALID"
     print("command:", " ".join(cmd[1:]), file=sys.stderr)
@@ -102,6 +103,10 @@ def main() -> int:
         f"{s['recovery']['rerouted']} / {s['recovery']['resumed']} / {s['recovery']['restarted']} |",
         "",
         f"Verdict: **{verdict}** (lost and duplicated must be 0; every completed decision equals the unsplit model's).",
+        "",
+        f"Second copies of a rerouted stage dropped by the UAV that got them (workers that said bye at the end; "
+        f"a killed worker's count is lost with it): {dropped}. Duplicated counts results for a request "
+        f"already completed (the coordinator keeps the first).",
     ]
     if reasons:
         lines += ["", "Failure reasons: " + "; ".join(f"{n} x {r[:120]}" for r, n in reasons.items())]

@@ -20,6 +20,9 @@ from devices.queues import Job, Task, Transfer
 from splitinfer.latency import compute_s
 from splitinfer.wire import FrameHeader, WireError, bytes_tensor, encode_msg, tensor_bytes
 
+#: how many (request, first layer, route) keys of jobs run a UAV remembers to drop a second copy
+RAN_KEPT = 4096
+
 
 def prime_torch() -> None:
     """Pay torch's one-time set-up (meta build, first conv / linear): 0.8 s in a fresh process.
@@ -76,6 +79,18 @@ class Compute:
                 self.log(traceback.format_exc())
                 self._fail(job.header, f"UAV {self.uav_id} failed computing: {type(exc).__name__}: {exc}")
 
+    def _first_run(self, key: tuple) -> bool:
+        """False for a second job of one request from one layer on one route: after a reroute two
+        living UAVs may both resume a request (the sender still held the frame its next hop had
+        already queued, and each sends it on to the new UAV), and only the first copy runs."""
+        if key in self.ran:
+            self.counters.duplicate_jobs += 1
+            return False
+        self.ran[key] = None
+        if len(self.ran) > RAN_KEPT:
+            del self.ran[next(iter(self.ran))]
+        return True
+
     def _run_job(self, job: Job) -> None:
         import torch
 
@@ -95,6 +110,8 @@ class Compute:
                 self._enqueue(self._radio, job.ready_t, Transfer(out, job.data, job.ready_t, job.hops))
                 return
             raise WireError(f"request {h.request}: layer {job.first} is not routed to UAV {self.uav_id}")
+        if not self._first_run((h.request, job.first, tuple(route))):
+            return
         missing = [j for j in layers if j not in self.units]
         if missing:
             self._fail(h, f"UAV {self.uav_id} does not hold layer(s) {missing}")

@@ -59,6 +59,7 @@ class Counters:
     frames_received: int = 0
     rejected_frames: int = 0
     stale_frames: int = 0
+    duplicate_jobs: int = 0  # a second copy of a rerouted request's stage, dropped (see Compute._first_run)
     paced_s: float = 0.0  # seconds the radio waited to release chunks at rho (0 when the kernel shapes)
 
     def to_json(self) -> dict:
@@ -86,6 +87,7 @@ class Uav(Compute, Radio):
         # computing, sending or held; what it answers when the coordinator locates a request
         self.progress: dict[int, int] = {}
         self.reroutes: dict[int, tuple[int, ...]] = {}  # request -> its route after a UAV was lost
+        self.ran: dict[tuple, None] = {}  # (request, first layer, route) of the jobs run, the latest RAN_KEPT
         self.inbox: Inbox | None = None  # made at configure, when the net's shapes are known
         self.rejections = None  # the process's splitinfer.auth.Rejections, set by the worker
         self._cpu = ReadyQueue()
@@ -195,6 +197,7 @@ class Uav(Compute, Radio):
             self.held.clear()
             self.progress.clear()
         self.reroutes.clear()
+        self.ran.clear()
         self._param_bytes = {int(j): int(b) for j, b in msg["weight_bytes"].items()}  # m_j, from the cost model
         self.memory_mode = msg["memory_mode"]
         self._cpu_free = self._tx_free = 0.0

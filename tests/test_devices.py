@@ -182,3 +182,19 @@ def test_a_worker_counts_memory_the_way_the_scenario_reads_it(monkeypatch, mode,
     (reply,) = sent.up
     assert (reply["ok"], reply["weight_bytes"]) == (ok, need)
     assert sorted(uav.units) == ([1, 2] if ok else [])
+
+
+def test_a_second_copy_of_a_rerouted_stage_is_dropped_a_stage_on_another_route_runs():
+    """After a reroute the sender (still holding the frame) and its next hop (which had queued it)
+    may both send it on to the new UAV: that UAV runs the first copy only. The stand-in holds no
+    layers, so a stage that runs says so in a ``failed`` message."""
+    from devices.queues import Job
+
+    uav, transport = _uav(StepClock())
+    header, data = _frame(4)
+    rerouted = header.chunk(0, route=(0, 0), layer=0)
+    uav._run_job(Job(rerouted, data, 1, 0.0, []))
+    uav._run_job(Job(rerouted, data, 1, 0.0, []))  # the other copy
+    assert [m["type"] for m in transport.up] == ["failed"] and uav.counters.duplicate_jobs == 1
+    uav._run_job(Job(header.chunk(0, route=(0, 0, 0), layer=0), data, 1, 0.0, []))  # another route: runs
+    assert [m["type"] for m in transport.up] == ["failed", "failed"]
