@@ -91,7 +91,8 @@ def main() -> int:
     lines = [
         f"{args.requests} LeNet requests on {args.uavs} UAVs ({args.slots} slots of {args.slot_s:g} s, random "
         f"planner, 500 kHz links, F = 1), a UAV killed every {args.every:g} s and restarted {args.restart_after:g} s "
-        f"later ({args.start_method}); lease {args.lease:g} s. Wall {wall:.0f} s on a shared machine.",
+        f"later ({args.start_method}); lease {args.lease:g} s. Wall {wall:.0f} s on a shared machine"
+        + (f", at nice {os.nice(0)}." if os.nice(0) else "."),
         "",
         "| completed | failed | lost | duplicated | wrong logits | kills (of a UAV in the roster; noticed) | "
         "median time to detect | restarts back in the roster (median time to it) | "
