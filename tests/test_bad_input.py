@@ -62,9 +62,10 @@ def _tree(pid: int) -> list[int]:
     return [int(p) for p in out]
 
 
-def _sigkill_launch_once(args: list[str], until: str, env: dict, settle_s: float = 0.0) -> None:
-    """Start ``launch ARGS``, SIGKILL it once its stderr says ``until``: within 8 s none of its
-    3 workers, their log folder or a Zenoh segment its processes mapped is left."""
+def _signal_launch_once(args: list[str], until: str, env: dict, settle_s: float = 0.0,
+                        sig: int = signal.SIGKILL) -> None:
+    """Start ``launch ARGS``, send it ``sig`` once its stderr says ``until``: within 8 s of its
+    end none of its 3 workers, their log folder or a Zenoh segment its processes mapped is left."""
     proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
                              "--planner", "random", "--time-dilation", "1", *args],
                             env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -87,8 +88,8 @@ def _sigkill_launch_once(args: list[str], until: str, env: dict, settle_s: float
         for pid in [proc.pid, *workers]:
             with open(f"/proc/{pid}/maps") as fh:
                 segments |= {ln.split()[-1] for ln in fh if ln.rstrip().endswith(".zenoh")}
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
+        os.kill(proc.pid, sig)
+        proc.wait(timeout=60)
         deadline = time.monotonic() + 8
         while time.monotonic() < deadline and ([p for p in workers if alive(p)] or os.path.isdir(logdir)
                                                or any(os.path.exists(s) for s in segments)):
@@ -101,18 +102,19 @@ def _sigkill_launch_once(args: list[str], until: str, env: dict, settle_s: float
 
 
 def test_sigkill_of_the_coordinator_leaves_no_worker_log_folder_or_segment():
-    _sigkill_launch_once(["--requests", "2000", "--slots", "100", "--slot-s", "1"], "slot 2/",
+    _signal_launch_once(["--requests", "2000", "--slots", "100", "--slot-s", "1"], "slot 2/",
                          {**os.environ, "PYTHONPATH": str(ROOT)})
 
 
-def test_sigkill_of_the_coordinator_while_its_workers_import_torch_leaves_nothing():
-    """Workers whose ``import torch`` takes 60 s (tests/slow_import, as on a host at load 30)
-    watch their parent from their first line: the launch killed mid-start leaves nothing after
-    a few seconds (before, each lived on through its import)."""
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["sigkill", "sigterm"])
+def test_a_coordinator_killed_while_its_workers_import_torch_leaves_nothing(sig):
+    """Workers whose ``import torch`` takes 60 s (tests/slow_import, as on a host at load 30):
+    SIGKILL of the launch mid-start (they watch their parent from their first line) or SIGTERM
+    (it stops them) leaves nothing after a few seconds (before, each lived on through its import)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "tests" / "slow_import"), str(ROOT)]),
            "SPLITINFER_TEST_SLOW_IMPORT_S": "60"}
-    _sigkill_launch_once(["--requests", "3", "--slots", "1", "--start-method", "spawn", "--uavs-per-process", "1"],
-                         "waiting for 3 UAV workers", env, settle_s=1.0)  # they are in their imports by then
+    _signal_launch_once(["--requests", "3", "--slots", "1", "--start-method", "spawn", "--uavs-per-process", "1"],
+                        "waiting for 3 UAV workers", env, settle_s=1.0, sig=sig)  # they are in their imports by then
 
 
 def test_a_crash_while_spawning_the_workers_leaves_no_worker_or_log_folder(monkeypatch):
