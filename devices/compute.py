@@ -25,15 +25,17 @@ RAN_KEPT = 4096
 
 
 def prime_torch() -> None:
-    """Pay torch's one-time set-up (meta build, first conv / linear): 0.8 s in a fresh process.
+    """Pay torch's one-time set-up (meta build, first conv / linear) before the first job.
 
     The fork server runs it once before forking (with one thread, so no pool thread starts);
     in a forked worker it then costs milliseconds."""
     import torch
     from torch import nn
 
+    from splitinfer.nets import materialize
+
     for module, shape in ((nn.Conv2d(3, 4, 3, device="meta"), (1, 3, 8, 8)), (nn.Linear(8, 4, device="meta"), (1, 8))):
-        m = module.to_empty(device="cpu")
+        m = materialize(module)
         with torch.inference_mode():
             nn.Sequential(m, nn.ReLU(), *( [nn.MaxPool2d(2)] if len(shape) == 4 else [])).eval()(torch.zeros(shape))
 

@@ -25,9 +25,7 @@ import torch
 from torch import nn
 
 from splitinfer.errors import UserError
-
-NET_NAMES = ("lenet", "alexnet", "vgg16")
-INPUT_SHAPES = {"lenet": (3, 32, 32), "alexnet": (3, 227, 227), "vgg16": (3, 224, 224)}
+from splitinfer.netnames import INPUT_SHAPES, NET_NAMES  # noqa: F401  (re-exported)
 #: Weights the package ships (LeNet trained on scikit-learn's digits; see splitinfer.lenet_training).
 BUNDLED_WEIGHTS = {"lenet": Path(__file__).parent / "data" / "lenet_digits.pt"}
 
@@ -247,10 +245,24 @@ def load_unit_weights(unit: nn.Sequential, spec: UnitSpec, state: dict[str, torc
                 param.copy_(tensor)
 
 
+def materialize(module: nn.Module) -> nn.Module:
+    """Give a module built on the meta device uninitialised CPU storage, in place; returns it.
+
+    What ``module.to_empty(device="cpu")`` does, but through ``torch.empty``: ``to_empty`` goes
+    through torch's Python reference ops, whose first call imports sympy and
+    ``torch.fx.experimental.symbolic_shapes`` (about 1 s in every fresh process)."""
+    for sub in module.modules():
+        for name, p in list(sub.named_parameters(recurse=False)):
+            setattr(sub, name, nn.Parameter(torch.empty(p.shape, dtype=p.dtype), requires_grad=p.requires_grad))
+        for name, b in list(sub.named_buffers(recurse=False)):
+            setattr(sub, name, torch.empty(b.shape, dtype=b.dtype))
+    return module
+
+
 def build_unit(spec: UnitSpec, net: str, seed: int, state: dict[str, torch.Tensor] | None = None,
                source: str = "") -> nn.Sequential:
     """One layer, ready to run: built on the meta device, then materialised once with its weights."""
-    unit = spec.build("meta").to_empty(device="cpu")
+    unit = materialize(spec.build("meta"))
     if state is None:
         init_unit(unit, seed, net, spec.index)
     else:
@@ -273,7 +285,7 @@ def build_split_net(name: str, seed: int = 0, weights: str | Path | None = None)
     path = default_weights(name) if weights is None else (None if weights == "seed" else Path(weights))
     state = read_state_dict(path) if path is not None else None
     units = [build_unit(s, name, seed, state, str(path)) for s in specs]
-    reference = _torch_model(name).to_empty(device="cpu")
+    reference = materialize(_torch_model(name))
     _share_modules(reference, specs, units)
     if state is not None:
         _check_no_extra_keys(reference, state, str(path))

@@ -145,3 +145,61 @@ def test_bad_weight_files_give_one_line_errors(tmp_path):
 def test_unknown_net_is_a_user_error():
     with pytest.raises(UserError, match="unknown net"):
         unit_specs("resnet50")
+
+
+def _meta_forward_shape(module: nn.Module, shape: tuple[int, ...]) -> tuple[int, ...]:
+    """The oracle: what torch itself computes for the shape (a forward on the meta device)."""
+    return tuple(module.to("meta")(torch.empty(shape, device="meta")).shape)
+
+
+@pytest.mark.parametrize("net", NET_NAMES)
+def test_profile_shapes_equal_torch_forward_shapes(net):
+    """The cost model's shapes come from formulas; torch's own forward must give the same ones."""
+    profile = net_profile(net)
+    shape = (1, *profile.input_shape)
+    for spec, layer in zip(unit_specs(net), profile.layers):
+        shape = _meta_forward_shape(spec.build("meta"), shape)
+        assert shape[1:] == layer.out_shape, (net, spec.name)
+
+
+@pytest.mark.parametrize("module, shape", [
+    (nn.Conv2d(3, 8, 3, stride=2, padding=1), (1, 3, 17, 16)),
+    (nn.Conv2d(4, 8, (3, 5), stride=(1, 2), padding=(2, 0), dilation=(2, 1), groups=2), (1, 4, 11, 13)),
+    (nn.MaxPool2d(3, stride=2), (1, 2, 13, 13)),
+    (nn.MaxPool2d(3, stride=2, ceil_mode=True), (1, 2, 14, 14)),
+    (nn.MaxPool2d(2, stride=2, padding=1, ceil_mode=True), (1, 2, 5, 5)),
+    (nn.MaxPool2d(2, dilation=2), (1, 1, 9, 8)),
+    (nn.AdaptiveAvgPool2d((6, None)), (1, 3, 9, 7)),
+    (nn.AdaptiveAvgPool2d(2), (1, 3, 9, 7)),
+    (nn.Flatten(), (1, 3, 4, 5)),
+    (nn.Flatten(2, 3), (1, 3, 4, 5)),
+    (nn.Linear(5, 7), (1, 5)),
+])
+def test_shape_formulas_equal_torch_on_awkward_arguments(module, shape):
+    from splitinfer.costs import out_shape
+
+    assert out_shape(module, shape) == _meta_forward_shape(module, shape)
+
+
+def test_profiling_and_building_layers_import_neither_dynamo_nor_sympy():
+    """Both cost a coordinator or a worker 1-2 s at start-up (a meta forward, Module.to_empty)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = ("import sys\n"
+            "from splitinfer.config import resolve_scenario\n"
+            "resolve_scenario('default', overrides={'net': 'lenet'})\n"
+            "assert 'torch' not in sys.modules, 'checking a scenario imported torch'\n"
+            "from splitinfer.costs import net_profile\n"
+            "from splitinfer.nets import build_split_net\n"
+            "net_profile('lenet'); build_split_net('lenet', seed=1)\n"
+            "from devices.compute import prime_torch\n"
+            "prime_torch()\n"
+            "bad = [m for m in ('torch._dynamo', 'sympy') if m in sys.modules]\n"
+            "assert not bad, bad\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=root,
+                         env={**os.environ, "PYTHONPATH": str(root)})
+    assert out.returncode == 0, out.stderr[-2000:]

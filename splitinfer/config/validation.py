@@ -14,7 +14,7 @@ from splitinfer.errors import UserError
 
 def validate(s: Scenario) -> Scenario:
     """One-line errors for settings that cannot run."""
-    from splitinfer.nets import NET_NAMES  # here, not at import: the CLI's parsers need config, not torch
+    from splitinfer.netnames import NET_NAMES  # not splitinfer.nets: the CLI's checks run before torch is imported
 
     if s.net not in NET_NAMES:
         raise UserError(f"unknown net {s.net!r}; choose one of {', '.join(NET_NAMES)}")
