@@ -39,7 +39,10 @@ STOP_GRACE_S = 5.0
 
 
 def _emit(event: dict) -> None:
-    os.write(1, (json.dumps(event) + "\n").encode())
+    try:
+        os.write(1, (json.dumps(event) + "\n").encode())
+    except OSError:  # BrokenPipeError: the launcher is gone; the clean-up that follows must still run
+        pass
 
 
 def _preload() -> float:
@@ -120,6 +123,7 @@ class Server:
         self.by_id: dict[int, int] = {}  # id -> pid
         self.buf = b""
         self.closing = False  # the launcher said it is closing us (a clean end)
+        self.terminated = False  # SIGTERM (the launcher died: PR_SET_PDEATHSIG) ends the loop like stdin's end
 
     def fork(self, cmd: dict) -> None:
         if _threads() > 1:  # forking a threaded process can copy a held lock: refuse, loudly
@@ -182,7 +186,7 @@ class Server:
     def serve(self) -> int:
         self.stdin_fd = sys.stdin.fileno()
         try:
-            while True:
+            while not self.terminated:
                 ready, _, _ = select.select([self.stdin_fd], [], [], 0.05)
                 self.reap()
                 if not ready:
@@ -219,11 +223,18 @@ def main() -> int:
         # the BLAS pool starts at import: it must see these before anything is imported
         os.execve(sys.executable, [sys.executable, "-m", "devices.forkserver"], {**os.environ, **THREAD_ENV})
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the launcher, which closes our stdin
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # finally: stop the children
+    server = Server()
+
+    def on_term(*_) -> None:
+        # a flag, not an exception: raised inside serve()'s clean-up (stdin's end and the launcher's
+        # death come together), an exception would cut it short and leave segments behind
+        server.terminated = True
+
+    signal.signal(signal.SIGTERM, on_term)
     _die_with_parent()
     import_s = _preload()
     _emit({"ev": "ready", "import_s": round(import_s, 3), "pid": os.getpid()})
-    return Server().serve()
+    return server.serve()
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from conftest import ROOT, alive, cli, kill_leftovers
+from conftest import ROOT, alive, cli, descendants, kill_leftovers
 
 
 def _port_in_use():
@@ -57,15 +57,13 @@ def test_bad_input_fails_in_one_line_before_any_worker_starts(case, tmp_path):
     assert len(lines) <= 2  # the error, at most after the planner notice
 
 
-def _tree(pid: int) -> list[int]:
-    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
-    return [int(p) for p in out]
-
-
 def _signal_launch_once(args: list[str], until: str, env: dict, settle_s: float = 0.0,
                         sig: int = signal.SIGKILL) -> None:
     """Start ``launch ARGS``, send it ``sig`` once its stderr says ``until``: within 8 s of its
-    end none of its 3 workers, their log folder or a Zenoh segment its processes mapped is left."""
+    end none of its 3 workers (nor the fork server, under fork), their log folder or a Zenoh
+    segment its processes mapped is left. Forked workers are the launch's grandchildren,
+    spawned ones its children."""
+    method = args[args.index("--start-method") + 1] if "--start-method" in args else "fork"  # the default
     proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
                              "--planner", "random", "--time-dilation", "1", *args],
                             env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -77,8 +75,8 @@ def _signal_launch_once(args: list[str], until: str, env: dict, settle_s: float 
             line = proc.stderr.readline()
             if until in line or not line:
                 break
-        workers = _tree(proc.pid)
-        assert len(workers) == 3, line
+        workers = descendants(proc.pid)
+        assert len(workers) == (4 if method == "fork" else 3), line  # the fork server, and a process per UAV
         logdir = dict(kv.split("=", 1) for kv in open(f"/proc/{workers[0]}/environ").read().split("\0")
                       if "=" in kv).get("SPLITINFER_LOGDIR")
         assert logdir and os.path.isdir(logdir)
@@ -101,9 +99,10 @@ def _signal_launch_once(args: list[str], until: str, env: dict, settle_s: float 
         kill_leftovers(proc, workers)
 
 
-def test_sigkill_of_the_coordinator_leaves_no_worker_log_folder_or_segment():
-    _signal_launch_once(["--requests", "2000", "--slots", "100", "--slot-s", "1"], "slot 2/",
-                         {**os.environ, "PYTHONPATH": str(ROOT)})
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_sigkill_of_the_coordinator_leaves_no_worker_log_folder_or_segment(method):
+    _signal_launch_once(["--requests", "2000", "--slots", "100", "--slot-s", "1", "--start-method", method],
+                        "slot 2/", {**os.environ, "PYTHONPATH": str(ROOT)})
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["sigkill", "sigterm"])
