@@ -4,7 +4,7 @@ A *group* is one worker process hosting one or more UAVs (:class:`devices.worker
 Two launchers start groups and hand back a :class:`WorkerProcess` (``pid``, ``poll``,
 ``signal``, ``wait``):
 
-- :class:`ForkLauncher` (the default): a fork server (:mod:`devices.forkserver`) imports torch
+- :class:`ForkLauncher` (``launch --start-method fork``): a fork server (:mod:`devices.forkserver`) imports torch
   and the runtime once and forks each group from it, so a group starts in milliseconds and
   shares those pages copy-on-write instead of paying 2.5 s and 0.65 GB for its own ``import
   torch``;
@@ -18,12 +18,14 @@ available, unless the caller fixes ``uavs_per_process``.
 """
 from __future__ import annotations
 
+import atexit
 import json
 import math
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -187,6 +189,7 @@ class ForkLauncher:
 
     def __init__(self, log: Path, on_event: Callable[[str], None] | None = None) -> None:
         self._on_event = on_event or (lambda _text: None)
+        self._told_ready = False
         self._spawn = SpawnLauncher()
         self._procs: dict[int, _Forked] = {}
         self._lock = threading.Lock()
@@ -223,6 +226,18 @@ class ForkLauncher:
             return f"fork server exited with status {self.server.returncode}"
         return f"fork server importing torch and the runtime ({time.monotonic() - self.started:.1f} s)"
 
+    def listen(self, on_event: Callable[[str], None]) -> None:
+        """Send progress to ``on_event`` from now on (the server may be ready already)."""
+        self._on_event = on_event
+        self._tell_ready()
+
+    def _tell_ready(self) -> None:
+        with self._lock:
+            tell = self.ready.is_set() and not self._told_ready
+            self._told_ready = self._told_ready or tell
+        if tell:
+            self._on_event(self.status())
+
     def _send(self, cmd: dict) -> None:
         try:
             with self._lock:
@@ -240,8 +255,9 @@ class ForkLauncher:
             kind = ev.get("ev")
             if kind == "ready":
                 self.import_s = float(ev.get("import_s", 0.0))
-                self.ready.set()
-                self._on_event(self.status())
+                with self._lock:
+                    self.ready.set()
+                self._tell_ready()
                 continue
             proc = self._procs.get(ev.get("id"))
             if proc is None:
@@ -275,7 +291,40 @@ class ForkLauncher:
 def make_launcher(method: str, logdir: Path, on_event: Callable[[str], None] | None = None) -> SpawnLauncher | ForkLauncher:
     """The launcher for ``method`` (``fork`` or ``spawn``); ``on_event`` hears its progress."""
     if method == "fork":
-        return ForkLauncher(logdir / "forkserver.log", on_event)
+        return ForkLauncher(Path(logdir) / "forkserver.log", on_event)
     if method == "spawn":
         return SpawnLauncher()
     raise ValueError(f"unknown start method {method!r}")
+
+
+# --- a fork server started early -----------------------------------------------------------------
+
+_early: tuple[tempfile.TemporaryDirectory, ForkLauncher] | None = None
+
+
+def start_fork_server_early() -> None:
+    """Start a fork server now, in a fresh worker log folder, so that it imports torch while this
+    process is still importing and preparing (on 2 cores the two imports run side by side
+    instead of one after the other). The next :func:`take_early_fork_server` hands it over; if
+    nobody takes it (bad input found later), it is stopped and its folder removed at exit."""
+    global _early
+    if _early is None:
+        logdir = tempfile.TemporaryDirectory(prefix="splitinfer-workers-")
+        _early = (logdir, ForkLauncher(Path(logdir.name) / "forkserver.log"))
+        atexit.register(_discard_early)
+
+
+def take_early_fork_server() -> tuple[tempfile.TemporaryDirectory, ForkLauncher] | None:
+    """The fork server :func:`start_fork_server_early` started and its log folder, once; else None."""
+    global _early
+    early, _early = _early, None
+    return early
+
+
+def _discard_early() -> None:
+    early = take_early_fork_server()
+    if early is not None:
+        logdir, launcher = early
+        launcher.server.kill()  # still importing, or idle: it has no children
+        launcher.close(2.0)
+        logdir.cleanup()

@@ -13,7 +13,7 @@ from collections import Counter
 
 import pytest
 
-from conftest import alive, descendants, launch_until_first_slot
+from conftest import ROOT, alive, descendants, launch_until_first_slot
 
 
 @pytest.fixture(scope="module")
@@ -96,6 +96,63 @@ def test_killing_the_launcher_takes_the_fork_server_and_its_workers_with_it():
         for p in below:
             if alive(p):
                 os.kill(p, signal.SIGKILL)
+
+
+def _processes_with_env(key: str, value: str) -> list[int]:
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/environ", "rb") as fh:
+                    if f"{key}={value}".encode() in fh.read().split(b"\0"):
+                        found.append(int(entry))
+            except OSError:
+                continue
+    return found
+
+
+def test_launch_starts_the_fork_server_first_and_stops_it_when_input_is_refused_later(tmp_path):
+    """launch starts the fork server before its own imports; a check that fails after that (a
+    policy for a planner that takes none) still leaves no server and no log folder behind."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    policy = tmp_path / "policy.zip"
+    policy.write_bytes(b"x")
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
+                          "--planner", "greedy", "--policy", str(policy)], capture_output=True, text=True,
+                         timeout=120, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp)})
+    assert out.returncode != 0 and "--policy is for" in out.stderr and "Traceback" not in out.stderr
+    assert not list(tmp.iterdir()), "the early fork server's log folder was left behind"
+    assert not _processes_with_env("TMPDIR", str(tmp)), "the early fork server outlived launch"
+
+
+def test_launch_starts_the_fork_server_before_its_later_checks(tmp_path, capsys):
+    """In-process: the refused launch above did start a fork server, which imports torch; taken
+    once, it is the server (and folder) a swarm adopts."""
+    import devices.launcher as launcher
+    from splitinfer.cli import main
+
+    policy = tmp_path / "policy.zip"
+    policy.write_bytes(b"x")
+    assert launcher.take_early_fork_server() is None
+    assert main(["launch", "--net", "lenet", "--uavs", "3", "--planner", "greedy", "--policy", str(policy)]) == 2
+    assert "--policy is for" in capsys.readouterr().err
+    started = launcher._early  # what main() started and left for a swarm (or for the exit) to take
+    launcher.start_fork_server_early()  # a second call starts no second server
+    early = launcher.take_early_fork_server()
+    try:
+        assert started is not None and early is started and launcher.take_early_fork_server() is None
+        logdir, server = early
+        assert server.logdir == logdir.name and server.ready.wait(120), server.status()
+        assert "imported torch" in server.status()
+    finally:
+        if early is not None:
+            early[1].close()
+            early[0].cleanup()
+    assert early[1].server.poll() is not None and not os.path.isdir(early[0].name)
 
 
 def test_plan_groups_follows_cores_memory_and_the_flag():

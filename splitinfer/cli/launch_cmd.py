@@ -36,10 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--uavs-per-process", type=int, metavar="N",
                    help="emulated UAVs hosted by each worker process (default: from the cores and memory, "
                         "one per process for small swarms)")
-    g.add_argument("--start-method", choices=("fork", "spawn"), default="spawn",
-                   help="fork: workers fork from a server that imported torch once (seconds faster; a SIGKILLed "
-                        "launch can still leave Zenoh shared memory behind); spawn: a fresh interpreter per "
-                        "worker process (default)")
+    g.add_argument("--start-method", choices=("fork", "spawn"), default="fork",
+                   help="fork (default): workers fork from a server that imported torch once, started before "
+                        "launch's own imports (seconds faster, shared pages); spawn: a fresh interpreter per "
+                        "worker process")
     g.add_argument("--secret-file", metavar="FILE",
                    help="the swarm secret (default: $SPLITINFER_SECRET; without --external, a fresh one)")
     g.add_argument("--lease", type=float, default=2.0, metavar="S",
@@ -55,7 +55,6 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer.cli.options import hosts_from_args, scenario_from_args, writable_path
     from splitinfer.cli.scenario_cmd import derived
     from splitinfer.errors import UserError
-    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.progress import RichProgress
 
     scenario = scenario_from_args(args)
@@ -81,6 +80,11 @@ def run(args: argparse.Namespace) -> int:
     faults = [parse_fault(f, scenario.uavs) for f in args.fault]
     if faults and args.external:
         raise UserError("--fault needs workers that launch starts (not --external)")
+    if args.start_method == "fork" and not args.external and hosts.hosts == "local":
+        from devices.launcher import start_fork_server_early
+
+        start_fork_server_early()  # it imports torch while this process imports and checks the rest
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch  # imports torch
     planner = args.planner or ("ppo" if args.policy else default_planner(scenario))
     if args.policy and planner not in ("ppo", "a2c"):
         raise UserError(f"--policy is for --planner ppo or a2c, not {planner}")

@@ -58,7 +58,7 @@ class LaunchConfig:
     swarm: str = "swarm"
     join_timeout_s: float = 120.0
     slot_timeout_s: float | None = None  # None: derived from the slot's predictions
-    start_method: str = "spawn"  # "fork": from a fork server that imported torch once; "spawn": fresh interpreters
+    start_method: str = "fork"  # "fork": from a fork server that imported torch once; "spawn": fresh interpreters
     uavs_per_process: int | None = None  # None: decided from the cores and memory (devices.launcher.plan_groups)
     secret: bytes | None = field(default=None, repr=False)  # None: $SPLITINFER_SECRET, or made up here
     lease_s: float = 2.0  # a worker frozen this long is dropped from the roster

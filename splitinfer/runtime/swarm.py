@@ -88,7 +88,15 @@ class Swarm:
         from devices.zconf import open_session
 
         if self.start_method is not None:  # first: a fork server imports while the session opens
-            self.launcher = make_launcher(self.start_method, Path(self._logdir.name), self._launcher_event)
+            from devices.launcher import take_early_fork_server
+
+            early = take_early_fork_server() if self.start_method == "fork" else None
+            if early is not None:  # started by the CLI before its own imports: adopt it and its folder
+                self._logdir.cleanup()
+                self._logdir, self.launcher = early
+                self.launcher.listen(self._launcher_event)
+            else:
+                self.launcher = make_launcher(self.start_method, Path(self._logdir.name), self._launcher_event)
         zenoh.init_log_from_env_or("error")  # Zenoh's own warnings only with RUST_LOG=warn
         try:
             self.session = open_session([self.listen], secret=self.secret, lease_s=self.lease_s,
