@@ -207,8 +207,8 @@ def test_signal_stops_launch_and_every_worker(sig):
                                    "--slot-s", "1")
     workers: list[int] = []
     try:
-        workers = descendants(proc.pid)  # the 3 workers
-        assert len(workers) == 3
+        workers = descendants(proc.pid)  # the fork server and its 3 workers
+        assert len(workers) == 4
         proc.send_signal(sig)
         proc.wait(timeout=60)  # a hang guard; how fast it stops is benchmarks' business
         assert proc.returncode != 0
