@@ -180,13 +180,61 @@ def _unit_name(modules: Sequence[tuple[str | None, nn.Module]], counts: dict[str
 
 
 def unit_specs(name: str) -> list[UnitSpec]:
-    """The paper layers of ``name`` as data (no weights are allocated)."""
+    """The paper layers of ``name`` as data (no weights are allocated).
+
+    For the torchvision nets they come from :data:`SPEC_CACHE` while the installed torchvision
+    is the version that file was derived from: ``import torchvision`` imports ``torch._dynamo``
+    (about 2 s, on the coordinator's start-up path). Otherwise, and always for
+    :func:`derive_unit_specs`, from torchvision's model itself."""
+    check_net_name(name)
+    cached = _cached_specs(name)
+    return cached if cached is not None else derive_unit_specs(name)
+
+
+def derive_unit_specs(name: str) -> list[UnitSpec]:
+    """The paper layers of ``name``, split from the library's model (see :func:`unit_specs`)."""
     check_net_name(name)
     counts: dict[str, int] = {}
     specs = []
     for j, group in enumerate(_group_units(_ordered_modules(_torch_model(name))), start=1):
         specs.append(UnitSpec(j, _unit_name(group, counts), tuple(_module_spec(m, k) for k, m in group)))
     return specs
+
+
+#: The torchvision nets' unit specs as :func:`derive_unit_specs` gives them, with the torchvision
+#: version they were derived from (``python -m splitinfer.nets`` rewrites it; a test checks it).
+SPEC_CACHE = Path(__file__).parent / "data" / "unit_specs.json"
+
+
+def _torchvision_version() -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("torchvision")
+    except PackageNotFoundError:
+        return None
+
+
+def _cached_specs(name: str) -> list[UnitSpec] | None:
+    if name == "lenet":
+        return None  # LeNet5 is defined here: deriving it imports nothing
+    import json
+
+    try:
+        doc = json.loads(SPEC_CACHE.read_text())
+    except (OSError, ValueError):
+        return None
+    if doc.get("torchvision") != _torchvision_version() or name not in doc.get("nets", {}):
+        return None
+    return [UnitSpec.from_json(u) for u in doc["nets"][name]]
+
+
+def write_spec_cache(path: Path = SPEC_CACHE) -> Path:
+    import json
+
+    nets = {n: [u.to_json() for u in derive_unit_specs(n)] for n in NET_NAMES if n != "lenet"}
+    path.write_text(json.dumps({"torchvision": _torchvision_version(), "nets": nets}, indent=1) + "\n")
+    return path
 
 
 def check_net_name(name: str) -> None:
@@ -322,3 +370,7 @@ class _MetaState(dict):
 
     def __init__(self, state: dict[str, torch.Tensor]) -> None:
         super().__init__({k: torch.empty(v.shape, device="meta") for k, v in state.items()})
+
+
+if __name__ == "__main__":
+    print(f"wrote {write_spec_cache()}")

@@ -182,7 +182,8 @@ def test_shape_formulas_equal_torch_on_awkward_arguments(module, shape):
 
 
 def test_profiling_and_building_layers_import_neither_dynamo_nor_sympy():
-    """Both cost a coordinator or a worker 1-2 s at start-up (a meta forward, Module.to_empty)."""
+    """Each costs a coordinator or a worker 1-2 s at start-up (a meta forward, Module.to_empty,
+    torchvision for the AlexNet / VGG16 specs)."""
     import os
     import subprocess
     import sys
@@ -198,8 +199,25 @@ def test_profiling_and_building_layers_import_neither_dynamo_nor_sympy():
             "net_profile('lenet'); build_split_net('lenet', seed=1)\n"
             "from devices.compute import prime_torch\n"
             "prime_torch()\n"
-            "bad = [m for m in ('torch._dynamo', 'sympy') if m in sys.modules]\n"
+            "net_profile('alexnet'); net_profile('vgg16')\n"
+            "bad = [m for m in ('torch._dynamo', 'sympy', 'torchvision') if m in sys.modules]\n"
             "assert not bad, bad\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=root,
                          env={**os.environ, "PYTHONPATH": str(root)})
     assert out.returncode == 0, out.stderr[-2000:]
+
+
+def test_the_spec_cache_is_what_torchvision_gives_now(monkeypatch):
+    """unit_specs reads the torchvision nets from a file (no torchvision import at start-up):
+    it must be torchvision's own split, for the torchvision installed (else it is not used)."""
+    import json
+
+    import splitinfer.nets as nets
+
+    doc = json.loads(nets.SPEC_CACHE.read_text())
+    assert doc["torchvision"] == nets._torchvision_version(), "stale: run python -m splitinfer.nets"
+    for name in ("alexnet", "vgg16"):
+        assert nets._cached_specs(name) == nets.derive_unit_specs(name) == unit_specs(name)
+    monkeypatch.setattr(nets, "_torchvision_version", lambda: "0.0-other")
+    assert nets._cached_specs("alexnet") is None  # another torchvision: derived from it instead
+    assert unit_specs("alexnet") == nets.derive_unit_specs("alexnet")
