@@ -113,7 +113,9 @@ class Radio:
         kernel = self.radio_mode == "tc"  # the kernel shapes this link: no pacing here
         start = clock.now() if kernel else clock.begin(max(tr.ready_t, self._tx_free))
         end = start + transfer_s(total, rate)
-        chunk = int(min(MAX_CHUNK, max(MIN_CHUNK, rate / 8 * CHUNK_AIRTIME_S)))
+        # chunks give the pacing its granularity; unpaced (native), the frame goes out whole: one
+        # seal, one put, one verification instead of one per 2-64 kB
+        chunk = int(min(MAX_CHUNK, max(MIN_CHUNK, rate / 8 * CHUNK_AIRTIME_S))) if clock.paced else max(total, 1)
         bounds = chunk_bounds(total, chunk)
         with self._held_lock:
             self.held[(h.request, h.layer)] = tr  # kept until the next hop acknowledges it
