@@ -1,19 +1,21 @@
 """Hop overhead and pipelining benchmark: what the runtime adds per hop, and what overlap buys.
 
-Per activation size a real swarm sent, measured in one run:
+Per activation size a real swarm sent (LeNet, AlexNet, VGG16), measured in one run:
 
 - **in-process**: ``tensor_bytes`` + ``bytes_tensor`` (the serialisation a hop needs at least);
-- **raw Zenoh**: a put of the payload to another process and a 1-byte reply (round trip), plain
-  peer sessions on loopback (shared memory on, as the runtime opens them);
+- **raw Zenoh**: a plain put of the payload to another process, one-way (receiver's
+  ``time.time()`` minus the sender's) and round trip (an 8-byte reply), peer sessions on
+  loopback with shared memory on, as the runtime opens them;
 - **runtime hop**: 5-UAV ``--backend native`` swarms (no throttle, no pacing; random planner: many
-  hops) of LeNet and AlexNet; per hop the receiver's "last byte here" minus the sender's radio
-  start: chunking, sealing, Zenoh, verification and reassembly (both ``time.time()``, one host).
+  hops; one request at a time, so hops do not queue behind other requests); per hop the receiver's "last byte here" minus the sender's radio start: chunking,
+  sealing, Zenoh, verification and reassembly (both ``time.time()``, one host).
 
 Pipelining: offline AlexNet (every request at once) over 5 native workers, requests per second
-against the unsplit model in one process with one thread, in the same run.
+from the first capture to the last decision, against the unsplit model in one process with one
+thread, in the same run.
 
-    python benchmarks/hop_overhead.py
-    python benchmarks/hop_overhead.py --nets lenet:40,alexnet:6,vgg16:2 --pipeline-requests 40
+    python benchmarks/hop_overhead.py                                  # about 3 minutes here
+    python benchmarks/hop_overhead.py --nets lenet:10 --repeats 5 --pipeline-requests 4 --no-results   # a smoke run
 
 Not a test: the times depend on the host and on what else runs on it.
 """
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -33,7 +36,7 @@ sys.path.insert(0, str(HERE))
 
 
 ECHO = r"""
-import sys, zenoh
+import struct, sys, time, zenoh
 from devices.zconf import peer_config
 with zenoh.open(peer_config([], [sys.argv[1]])) as s:
     pong = s.declare_publisher("bench/pong", congestion_control=zenoh.CongestionControl.BLOCK, express=True)
@@ -41,9 +44,10 @@ with zenoh.open(peer_config([], [sys.argv[1]])) as s:
     print("ready", flush=True)
     while True:
         sample = sub.recv()
+        got = time.time()  # when the last byte is here: the runtime hop's "arrived" is taken the same way
         if sample.payload.to_bytes()[:4] == b"stop":
             break
-        pong.put(b"x")
+        pong.put(struct.pack("d", got))
 """
 
 
@@ -62,7 +66,30 @@ def in_process(shape, repeats: int) -> float:
     return statistics.median(times)
 
 
+def mac_s(nbytes: int, repeats: int) -> float:
+    """Median of one frame's seal (sender) plus its verification (receiver): the HMAC-SHA256
+    over header and payload every hop carries (:mod:`splitinfer.auth`), in-process."""
+    from splitinfer.auth import Signer, Verifier
+
+    secret = b"s" * 32
+    signer, verifier = Signer(secret, 1, "bench"), Verifier(secret, run="bench")
+    payload, body = os.urandom(nbytes), b"h" * 200
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        verifier.open(signer.seal(body, payload), payload)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
 def raw_zenoh(sizes: dict, repeats: int) -> dict:
+    """Per size: (one-way, round trip) medians of a plain put to another process on loopback.
+
+    One-way is the receiver's ``time.time()`` at the sample minus the sender's before its put
+    (one host, one clock), as the runtime hop below is measured; the round trip adds the echo's
+    8-byte reply."""
+    import struct
+
     import torch
     import zenoh
 
@@ -83,14 +110,15 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
                 time.sleep(0.01)
             for name, shape in sizes.items():
                 payload = torch.randn(shape).numpy().tobytes()
-                times = []
+                one_way, rtt = [], []
                 for k in range(repeats + 3):
-                    t0 = time.perf_counter()
+                    t0, w0 = time.perf_counter(), time.time()
                     ping.put(payload)
-                    pong.recv()
+                    got = struct.unpack("d", pong.recv().payload.to_bytes())[0]
                     if k >= 3:  # warm-up
-                        times.append(time.perf_counter() - t0)
-                out[name] = statistics.median(times)
+                        rtt.append(time.perf_counter() - t0)
+                        one_way.append(got - w0)
+                out[name] = (statistics.median(one_way), statistics.median(rtt))
             ping.put(b"stop")
         finally:
             try:
@@ -102,25 +130,38 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
 
 
 def runtime_hops(net: str, requests: int, seed: int) -> dict:
-    """Per hop size: arrived - start on a native swarm (no throttle, no pacing), 5 UAVs, random routes."""
+    """Per hop size: arrived - start on a native swarm (no throttle, no pacing), 5 UAVs, random
+    routes, one request at a time (SingleStream: the next is captured when the previous is
+    decided), so no hop waits behind another request's compute."""
+    from planner.base import make_planner
     from splitinfer.config import resolve_scenario
-    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
+    from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
+    from splitinfer.workload import make_workload
 
     scenario = resolve_scenario("default", overrides={"net": net, "uavs": 5, "requests": requests, "slots": 1,
                                                       "seed": seed})
-    result = run_launch(LaunchConfig(scenario, planner="random", swarm=f"bench-hop-{net}", backend="native"))
+    coord = Coordinator(LaunchConfig(scenario, planner="random", swarm=f"bench-hop-{net}", backend="native")).open()
+    try:
+        result = coord.session(make_planner("random", scenario), make_workload(scenario, len(coord.images)),
+                               issue="on_completion")
+    finally:
+        coord.close()
     by_size: dict[int, list[float]] = {}
     for r in result.records:
         for h in r.hops:
             if h["k"] == "tx" and "arrived" in h:
                 by_size.setdefault(h["bytes_sent"], []).append(h["arrived"] - h["start"])
     return {"net": net, "by_size": {b: statistics.median(v) for b, v in sorted(by_size.items())},
+            "counts": {b: len(v) for b, v in sorted(by_size.items())},
             "hops": sum(len(v) for v in by_size.values()), "completed": result.summary["completed"],
             "matches_reference": result.summary["matches_reference"], "run_s": result.summary["run_s"]}
 
 
-def pipelining(requests: int, seed: int) -> dict:
-    """Offline AlexNet: every request at once over 5 native workers vs the unsplit model, one thread."""
+def pipelining(requests: int, seed: int, planner: str) -> dict:
+    """Offline AlexNet: every request at once over 5 native workers vs the unsplit model, one thread.
+
+    The swarm's throughput is completed requests over the span from the first capture sent to
+    the last decision (so the slot's set-up, loading every layer's weights, is not counted)."""
     import torch
 
     from splitinfer.config import resolve_scenario
@@ -130,9 +171,12 @@ def pipelining(requests: int, seed: int) -> dict:
 
     scenario = resolve_scenario("default", overrides={"net": "alexnet", "uavs": 5, "requests": requests, "slots": 1,
                                                       "slot_s": 1e-3, "seed": seed})
-    result = run_launch(LaunchConfig(scenario, planner="static", swarm="bench-pipe", backend="native"))
+    result = run_launch(LaunchConfig(scenario, planner=planner, swarm="bench-pipe", backend="native"))
     done = [r for r in result.records if r.status == "completed"]
-    swarm_tput = len(done) / result.summary["run_s"]
+    first = min(r.issued_s for r in done)
+    span = max(r.issued_s + r.e2e_s for r in done) - first
+    swarm_tput = len(done) / span
+    cpu_s = sum(h["end"] - h["start"] for r in done for h in r.hops if h["k"] == "cpu")
     images = image_set("alexnet", seed, None).images
     net = build_split_net("alexnet", seed, None)
     threads = torch.get_num_threads()
@@ -143,31 +187,55 @@ def pipelining(requests: int, seed: int) -> dict:
             t0 = time.perf_counter()
             for k in range(requests):
                 net.reference(images[k % len(images)])
-            single = requests / (time.perf_counter() - t0)
+            single_s = (time.perf_counter() - t0) / requests
     finally:
         torch.set_num_threads(threads)
-    return {"requests": requests, "completed": len(done), "swarm_per_s": swarm_tput, "unsplit_per_s": single,
-            "ratio": swarm_tput / single, "hops_per_request": statistics.median(len(r.bytes_sent) for r in done)}
+    cores = os.cpu_count() or 1
+    stages = {}
+    for r in done:
+        for h in r.hops:
+            if h["k"] == "cpu":
+                stages.setdefault(h["uav"], []).append(h["end"] - h["start"])
+    busiest = max(sum(v) for v in stages.values()) / span if stages else None
+    return {"requests": requests, "completed": len(done), "planner": planner, "span_s": span,
+            "swarm_per_s": swarm_tput, "unsplit_per_s": 1 / single_s, "ratio": swarm_tput * single_s,
+            "cores": cores, "compute_share": cpu_s / (cores * span), "busiest_uav_share": busiest,
+            "layer_s_per_request": cpu_s / len(done), "unsplit_s_per_request": single_s,
+            "uavs_used": len(stages),
+            "hops_per_request": statistics.median(len(r.bytes_sent) for r in done)}
 
 
 def markdown(ladder: list[dict], pipe: dict | None, load: str) -> str:
     from _results import table
 
     body = [[r["net"], f"{r['bytes']:,}", f"{r['in_process_s'] * 1e3:.3f} ms", f"{r['zenoh_s'] * 1e3:.3f} ms",
-             f"{r['runtime_s'] * 1e3:.3f} ms", f"{(r['runtime_s'] - r['zenoh_s']) * 1e3:+.3f} ms"] for r in ladder]
-    text = ("Per hop, median, for the activation sizes real swarms sent. in-process: serialise + deserialise; "
-            "raw Zenoh: put of the payload + 1-byte reply between two processes on loopback (round trip); "
-            "runtime hop: a 5-UAV `--backend native` swarm (no throttle, no pacing; random planner), the "
-            "receiver's last byte minus the sender's radio start: chunking, sealing, Zenoh, verification, "
-            "reassembly. \"added\" = runtime hop - raw Zenoh round trip. "
+             f"{r['zenoh_rtt_s'] * 1e3:.3f} ms", f"{r['runtime_s'] * 1e3:.3f} ms",
+             f"**{(r['runtime_s'] - r['zenoh_s']) * 1e3:+.3f} ms**", f"{r['mac_s'] * 1e3:.3f} ms", r["hops"]]
+            for r in ladder]
+    text = ("Per hop, median, for the activation sizes real swarms sent. in-process: serialise + deserialise "
+            "(`splitinfer.wire.tensor_bytes` / `bytes_tensor`), what a hop costs with no transport at all; "
+            "raw Zenoh: a plain put of the payload to another process on loopback (shared memory on, as the "
+            "runtime opens sessions), one-way = the receiver's `time.time()` at the sample minus the sender's "
+            "before its put, and the round trip with an 8-byte reply; runtime hop: 5-UAV `--backend native` "
+            "swarms (no throttle, no pacing; random planner: many hops; one request at a time), the receiver's "
+            "last byte minus the sender's radio start, measured the same way: chunking, sealing, Zenoh, verification, reassembly. "
+            "\"added\" = runtime hop - raw Zenoh one-way (target: at most 1 ms at 1 MB); \"seal + verify\": the "
+            "HMAC-SHA256 over header and payload that every frame carries (`splitinfer.auth`), timed in-process. "
             f"Shared 2-core machine ({load}): absolute times are inflated by other jobs.\n\n")
-    text += table(["net", "bytes", "in-process", "raw Zenoh RTT", "runtime hop", "added by the runtime"], body)
+    text += table(["net", "bytes", "in-process", "raw Zenoh one-way", "raw Zenoh RTT", "runtime hop",
+                   "added by the runtime", "of which seal + verify", "hops"], body)
     if pipe:
-        text += (f"\nPipelining, offline AlexNet ({pipe['requests']} requests at once, static planner, median "
-                 f"{pipe['hops_per_request']:.0f} hops a request) over 5 native workers: "
-                 f"{pipe['swarm_per_s']:.2f} requests/s vs the unsplit model in one process with one thread "
-                 f"{pipe['unsplit_per_s']:.2f}/s, ratio **{pipe['ratio']:.2f}x** (target 1.5x, 2.0x the limit on "
-                 f"2 cores; {pipe['completed']}/{pipe['requests']} completed).\n")
+        busiest = "-" if pipe["busiest_uav_share"] is None else f"{pipe['busiest_uav_share']:.0%}"
+        text += (f"\nPipelining, offline AlexNet ({pipe['requests']} requests at once, {pipe['planner']} planner, "
+                 f"median {pipe['hops_per_request']:.0f} hops a request, {pipe['uavs_used']} UAVs computing) over "
+                 f"5 native workers: **{pipe['swarm_per_s']:.2f} requests/s** (first capture to last decision, "
+                 f"{pipe['span_s']:.1f} s) vs the unsplit model in one process with one thread "
+                 f"{pipe['unsplit_per_s']:.2f}/s: ratio **{pipe['ratio']:.2f}x** (target 1.5x; {pipe['cores']} "
+                 f"cores make {pipe['cores']:.1f}x the limit; {pipe['completed']}/{pipe['requests']} completed). "
+                 f"Layer compute kept {pipe['compute_share']:.0%} of the {pipe['cores']} cores busy "
+                 f"({pipe['layer_s_per_request'] * 1e3:.0f} ms of layer compute per request in the swarm vs "
+                 f"{pipe['unsplit_s_per_request'] * 1e3:.0f} ms unsplit); the busiest UAV computed "
+                 f"{busiest} of the span.\n")
     return text
 
 
@@ -175,26 +243,37 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--seed", type=int, default=2)
-    ap.add_argument("--nets", default="lenet:40,alexnet:6", help="net:requests pairs for the native swarms")
-    ap.add_argument("--pipeline-requests", type=int, default=20, help="0: skip the pipelining run")
+    ap.add_argument("--nets", default="lenet:40,alexnet:6,vgg16:2", help="net:requests pairs for the native swarms")
+    ap.add_argument("--pipeline-requests", type=int, default=30, help="0: skip the pipelining run")
+    ap.add_argument("--pipeline-planner", default="static")
     ap.add_argument("--out", type=Path)
     ap.add_argument("--no-results", action="store_true")
     args = ap.parse_args()
     from _results import load_average, update_section
 
-    runs = [runtime_hops(n, int(k), args.seed) for n, k in (p.split(":") for p in args.nets.split(","))]
+    runs = [runtime_hops(n, int(k), args.seed) for n, k in (p.split(":") for p in args.nets.split(","))] \
+        if args.nets else []
     for r in runs:
-        print(json.dumps(r), flush=True)
+        print(json.dumps(r), file=sys.stderr, flush=True)
     sizes = {f"{r['net']}:{b}": (1, b // 4) for r in runs for b in r["by_size"]}
-    zen = raw_zenoh(sizes, args.repeats)
+    zen = raw_zenoh(sizes, args.repeats) if sizes else {}
     ladder = []
     for r in runs:
         for b, t in r["by_size"].items():
             key = f"{r['net']}:{b}"
-            ladder.append({"net": r["net"], "bytes": b, "runtime_s": t, "zenoh_s": zen[key],
+            ladder.append({"net": r["net"], "bytes": b, "runtime_s": t, "zenoh_s": zen[key][0],
+                           "zenoh_rtt_s": zen[key][1], "hops": r["counts"][b], "mac_s": mac_s(b, args.repeats),
                            "in_process_s": in_process(sizes[key], args.repeats)})
-    pipe = pipelining(args.pipeline_requests, args.seed) if args.pipeline_requests else None
-    print(json.dumps(pipe), flush=True)
+    for row in ladder:
+        print(f"{row['net']:7s} {row['bytes']:>10,} B: in-process {row['in_process_s'] * 1e3:.3f} ms, raw Zenoh "
+              f"one-way {row['zenoh_s'] * 1e3:.3f} ms (RTT {row['zenoh_rtt_s'] * 1e3:.3f}), runtime hop "
+              f"{row['runtime_s'] * 1e3:.3f} ms, added {(row['runtime_s'] - row['zenoh_s']) * 1e3:+.3f} ms "
+              f"(seal + verify {row['mac_s'] * 1e3:.3f} ms; {row['hops']} hops)", flush=True)
+    pipe = pipelining(args.pipeline_requests, args.seed, args.pipeline_planner) if args.pipeline_requests else None
+    if pipe:
+        print(json.dumps(pipe), flush=True)
+        print(f"pipelining: swarm {pipe['swarm_per_s']:.2f}/s vs unsplit {pipe['unsplit_per_s']:.2f}/s: "
+              f"{pipe['ratio']:.2f}x", flush=True)
     if args.out:
         args.out.write_text(json.dumps({"runs": runs, "ladder": ladder, "pipelining": pipe}, indent=1))
     if not args.no_results:

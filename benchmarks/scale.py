@@ -6,8 +6,10 @@ launch process and everything below it every half second, and reports wall time,
 requests completed, logits bitwise equal to the unsplit model, worker processes, peak memory
 per UAV (workers and fork server; and with the coordinator) and the measured/predicted ratio.
 
-    python benchmarks/scale.py                          # 20 UAVs on 7x7, 50 UAVs on 10x10, greedy
-    python benchmarks/scale.py --sizes 20:7 --planner ppo
+and runs ``splitinfer bench`` (offline, greedy) on a 20-UAV LeNet swarm the same way.
+
+    python benchmarks/scale.py                          # 20 UAVs on 7x7, 50 UAVs on 10x10, greedy; bench at 20
+    python benchmarks/scale.py --sizes 20:7 --planner ppo --bench none
 
 Not a test: the times depend on the host and on what else runs on it.
 """
@@ -59,7 +61,33 @@ def run_size(uavs: int, grid: int, planner: str, extra: list[str]) -> dict:
             "command": "python -m splitinfer " + " ".join(cmd[3:-2])}
 
 
-def markdown(rows: list[dict], load: str) -> str:
+def run_bench(uavs: int, grid: int, planner: str, requests: int) -> dict:
+    """``splitinfer bench`` (offline: every request of a slot at once) on a LeNet swarm of ``uavs``."""
+    from _memory import PeakSampler
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "splitinfer", "bench", "--net", "lenet", "--uavs", str(uavs),
+               "--grid", f"{grid}x{grid}", "--planners", planner, "--scenario", "offline",
+               "--requests", str(requests), "--slots", "5", "--out", tmp, "--json"]
+        t0 = time.monotonic()
+        proc = subprocess.Popen(cmd, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        with PeakSampler(proc.pid) as below:
+            stdout, stderr = proc.communicate()
+        wall = time.monotonic() - t0
+    row = {"uavs": uavs, "grid": grid, "planner": planner, "rc": proc.returncode, "wall_s": wall,
+           "workers_peak_pss": below.peak, "command": "python -m splitinfer " + " ".join(cmd[3:-3]) + " --json"}
+    try:
+        doc = json.loads(stdout)
+        p = doc["planners"][0]
+        row.update(completed=p["completed"], requests=p["requests"], failed=p["failed"],
+                   ratio_median=p.get("ratio_median"), startup_s=doc.get("startup_s"))
+    except (ValueError, KeyError, IndexError):
+        row["error"] = (stderr.strip().splitlines() or ["?"])[-1][:200]
+    return row
+
+
+def markdown(rows: list[dict], load: str, bench: dict | None = None) -> str:
     from _results import table
 
     body = []
@@ -82,6 +110,15 @@ def markdown(rows: list[dict], load: str) -> str:
     text += table(["UAVs", "grid", "planner", "worker processes", "wall", "start-up", "requests done",
                    "PSS per UAV (workers)", "with coordinator", "measured/predicted median"], body)
     text += "\nCommands: " + "; ".join(f"`{r['command']}`" for r in rows if "command" in r) + "\n"
+    if bench:
+        if "error" in bench:
+            text += f"\n`splitinfer bench` at {bench['uavs']} UAVs failed: {bench['error']}\n"
+        else:
+            ratio = "-" if bench["ratio_median"] is None else f"{bench['ratio_median']:.2f}"
+            text += (f"\n`splitinfer bench` (offline, {bench['planner']}) on {bench['uavs']} LeNet UAVs: "
+                     f"{bench['completed']}/{bench['requests']} requests completed, measured/predicted median {ratio}, "
+                     f"wall {bench['wall_s']:.1f} s, peak PSS {bench['workers_peak_pss'] / bench['uavs'] / 2**20:.0f} MB "
+                     f"per UAV: `{bench['command']}`\n")
     return text
 
 
@@ -89,6 +126,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="20:7,50:10", help="UAVs:grid side pairs (default 20:7,50:10)")
     ap.add_argument("--planner", default="greedy")
+    ap.add_argument("--bench", default="20:7", help="UAVs:grid of a splitinfer bench run, or none")
+    ap.add_argument("--bench-requests", type=int, default=100)
     ap.add_argument("--out", type=Path, help="write the rows as JSON")
     ap.add_argument("--no-results", action="store_true", help="do not rewrite benchmarks/RESULTS.md")
     args, extra = ap.parse_known_args()
@@ -100,11 +139,23 @@ def main() -> int:
         row = run_size(n, g, args.planner, extra)
         rows.append(row)
         print(json.dumps(row), flush=True)
+    bench = None
+    if args.bench != "none":
+        n, g = (int(x) for x in args.bench.split(":"))
+        bench = run_bench(n, g, args.planner, args.bench_requests)
+        print(json.dumps(bench), flush=True)
+    for r in rows:
+        if "error" in r:
+            print(f"{r['uavs']} UAVs: failed: {r['error']}")
+        else:
+            print(f"{r['uavs']} UAVs ({r['processes']} processes): wall {r['wall_s']:.1f} s, start-up "
+                  f"{r['startup_s']:.1f} s, {r['completed']}/{r['requests']} completed, workers' peak PSS "
+                  f"{r['workers_peak_pss'] / r['uavs'] / 2**20:.0f} MB/UAV")
     load = load_average()
     if args.out:
-        args.out.write_text(json.dumps(rows, indent=1))
+        args.out.write_text(json.dumps({"launch": rows, "bench": bench}, indent=1))
     if not args.no_results:
-        update_section("scale", markdown(rows, load))
+        update_section("scale", markdown(rows, load, bench))
     return 0
 
 
