@@ -133,7 +133,8 @@ def test_a_crash_while_spawning_the_workers_leaves_no_worker_or_log_folder(monke
 
     monkeypatch.setattr(launcher.SpawnLauncher, "start", start)
     scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 3, "requests": 3, "slots": 1})
-    coordinator = Coordinator(LaunchConfig(scenario, planner="greedy", uavs_per_process=1, time_dilation=1.0))
+    coordinator = Coordinator(LaunchConfig(scenario, planner="greedy", uavs_per_process=1, time_dilation=1.0,
+                                           start_method="spawn"))
     t0 = time.monotonic()
     with pytest.raises(OSError, match="stand-in"):
         coordinator.open()
