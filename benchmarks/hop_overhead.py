@@ -14,7 +14,7 @@ Pipelining: offline AlexNet (every request at once) over 5 native workers, reque
 from the first capture to the last decision, against the unsplit model in one process with one
 thread, in the same run.
 
-    python benchmarks/hop_overhead.py                                  # about 3 minutes here
+    python benchmarks/hop_overhead.py                                  # about 4 minutes here
     python benchmarks/hop_overhead.py --nets lenet:10 --repeats 5 --pipeline-requests 4 --no-results   # a smoke run
 
 Not a test: the times depend on the host and on what else runs on it.
@@ -132,7 +132,7 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
 def runtime_hops(net: str, requests: int, seed: int) -> dict:
     """Per hop size: arrived - start on a native swarm (no throttle, no pacing), 5 UAVs, random
     routes, one request at a time (SingleStream: the next is captured when the previous is
-    decided), so no hop waits behind another request's compute."""
+    decided), so no hop waits behind another request's compute; after a warm-up session."""
     from planner.base import make_planner
     from splitinfer.config import resolve_scenario
     from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
@@ -142,8 +142,11 @@ def runtime_hops(net: str, requests: int, seed: int) -> dict:
                                                       "seed": seed})
     coord = Coordinator(LaunchConfig(scenario, planner="random", swarm=f"bench-hop-{net}", backend="native")).open()
     try:
-        result = coord.session(make_planner("random", scenario), make_workload(scenario, len(coord.images)),
-                               issue="on_completion")
+        workload = make_workload(scenario, len(coord.images))
+        # a first session warms every link (Zenoh maps a peer's shared memory on first use, and
+        # the first frame on a pair took 5-10 ms); the same workload again is what is measured
+        coord.session(make_planner("random", scenario), workload, issue="on_completion")
+        result = coord.session(make_planner("random", scenario), workload, issue="on_completion")
     finally:
         coord.close()
     by_size: dict[int, list[float]] = {}
@@ -217,7 +220,8 @@ def markdown(ladder: list[dict], pipe: dict | None, load: str) -> str:
             "raw Zenoh: a plain put of the payload to another process on loopback (shared memory on, as the "
             "runtime opens sessions), one-way = the receiver's `time.time()` at the sample minus the sender's "
             "before its put, and the round trip with an 8-byte reply; runtime hop: 5-UAV `--backend native` "
-            "swarms (no throttle, no pacing; random planner: many hops; one request at a time), the receiver's "
+            "swarms (no throttle, no pacing; random planner: many hops; one request at a time; after a warm-up "
+            "session of the same requests on the same swarm), the receiver's "
             "last byte minus the sender's radio start, measured the same way: chunking, sealing, Zenoh, verification, reassembly. "
             "\"added\" = runtime hop - raw Zenoh one-way (target: at most 1 ms at 1 MB); \"seal + verify\": the "
             "HMAC-SHA256 over header and payload that every frame carries (`splitinfer.auth`), timed in-process. "
@@ -232,10 +236,10 @@ def markdown(ladder: list[dict], pipe: dict | None, load: str) -> str:
                  f"{pipe['span_s']:.1f} s) vs the unsplit model in one process with one thread "
                  f"{pipe['unsplit_per_s']:.2f}/s: ratio **{pipe['ratio']:.2f}x** (target 1.5x; {pipe['cores']} "
                  f"cores make {pipe['cores']:.1f}x the limit; {pipe['completed']}/{pipe['requests']} completed). "
-                 f"Layer compute kept {pipe['compute_share']:.0%} of the {pipe['cores']} cores busy "
-                 f"({pipe['layer_s_per_request'] * 1e3:.0f} ms of layer compute per request in the swarm vs "
-                 f"{pipe['unsplit_s_per_request'] * 1e3:.0f} ms unsplit); the busiest UAV computed "
-                 f"{busiest} of the span.\n")
+                 f"On average {pipe['compute_share'] * pipe['cores']:.2f} layers were computing at once; a request's "
+                 f"layers took {pipe['layer_s_per_request'] * 1e3:.0f} ms of wall time in the swarm (time-sliced "
+                 f"with the others) vs {pipe['unsplit_s_per_request'] * 1e3:.0f} ms unsplit; the busiest UAV "
+                 f"computed {busiest} of the span.\n")
     return text
 
 
@@ -243,7 +247,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--seed", type=int, default=2)
-    ap.add_argument("--nets", default="lenet:40,alexnet:6,vgg16:2", help="net:requests pairs for the native swarms")
+    ap.add_argument("--nets", default="lenet:40,alexnet:16,vgg16:2", help="net:requests pairs for the native swarms")
     ap.add_argument("--pipeline-requests", type=int, default=30, help="0: skip the pipelining run")
     ap.add_argument("--pipeline-planner", default="static")
     ap.add_argument("--out", type=Path)
