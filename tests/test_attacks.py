@@ -45,7 +45,9 @@ def _session(hub: str, password: bool):
 
     from devices.zconf import peer_config, zenoh_password
 
-    conf = peer_config(connect=[hub], password=zenoh_password(SECRET.encode()) if password else None)
+    # the insider listens too: of two peers only the greater id dials, so a worker may have to reach it
+    conf = peer_config(listen=["tcp/127.0.0.1:0"] if password else [], connect=[hub],
+                       password=zenoh_password(SECRET.encode()) if password else None)
     return zenoh.open(conf)
 
 
@@ -61,7 +63,7 @@ def attacked(tmp_path_factory):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop("SPLITINFER_SECRET", None)
     proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
-                             "--requests", "60", "--slots", "12", "--slot-s", "1", "--planner", "random", "--time-dilation", "1",
+                             "--requests", "60", "--slots", "30", "--slot-s", "1", "--planner", "random", "--time-dilation", "1",
                              "--seed", "4", "--secret-file", str(secret_file), "--out", str(out),
                              "--start-method", "spawn"],  # _hub_of reads the spawned workers' command lines
                             env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -87,6 +89,12 @@ def attacked(tmp_path_factory):
         # the insider: captures real samples, then forges, replays and fuzzes
         stolen: list[tuple[str, bytes, bytes]] = []
         insider = _session(hub, password=True)
+
+        def iput(key, payload, attachment=None):  # delivered, not dropped when queues fill on a busy host
+            import zenoh
+
+            insider.put(key, payload, attachment=attachment, congestion_control=zenoh.CongestionControl.BLOCK)
+
         insider.declare_subscriber("splitinfer/swarm/**", lambda s: stolen.append(
             (str(s.key_expr), s.payload.to_bytes(), s.attachment.to_bytes() if s.attachment else b"")))
         t0 = time.monotonic()
@@ -98,21 +106,28 @@ def attacked(tmp_path_factory):
         for r in range(60):  # forged results, sealed with the wrong key
             body = encode_msg("result", request=r, uav=2, capture_t=0.0, decision_t=0.001, decided=3,
                               dtype="float32", shape=[1, 10], hops=[])
-            insider.put(up, bytes(40), attachment=forger.seal(body, bytes(40)))
+            iput(up, bytes(40), attachment=forger.seal(body, bytes(40)))
             sent["forged"] += 1
         for u in range(3):
-            insider.put(ctl + str(u), b"", attachment=forger.seal(encode_msg("stop")))
-            insider.put(ctl + str(u), b"", attachment=encode_msg("stop"))  # the old, unsealed form
+            iput(ctl + str(u), b"", attachment=forger.seal(encode_msg("stop")))
+            iput(ctl + str(u), b"", attachment=encode_msg("stop"))  # the old, unsealed form
             sent["forged"] += 2
-        insider.put(up, b"", attachment=encode_msg("hello", uav="zero", device="rpi-560", pid=1))
-        insider.put(up, b"", attachment=b'{"v":1,"type":"failed"}')
+        iput(up, b"", attachment=encode_msg("hello", uav="zero", device="rpi-560", pid=1))
+        iput(up, b"", attachment=b'{"v":1,"type":"failed"}')
         sent["forged"] += 2
         snapshot = list(stolen)
         for key, payload, att in snapshot:  # replayed, exactly as captured
-            insider.put(key, payload, attachment=att)
+            iput(key, payload, attachment=att)
             sent["replayed"] += 1
         rng = random.Random(11)
         keys = [up] + [ctl + str(u) for u in range(3)] + [data + str(u) for u in range(3)]
+        pubs = [insider.declare_publisher(k) for k in keys]  # every receiver reachable before the fuzz
+        t1 = time.monotonic()
+        while time.monotonic() - t1 < 20 and not all(p.matching_status.matching for p in pubs):
+            time.sleep(0.1)
+        facts["reached"] = [k for k, p in zip(keys, pubs) if p.matching_status.matching]
+        for p in pubs:
+            p.undeclare()
         for n in range(3000):  # random and mutated samples
             if snapshot and n % 2:
                 key, payload, att = rng.choice(snapshot)
@@ -123,12 +138,12 @@ def attacked(tmp_path_factory):
                         target[rng.randrange(len(target))] ^= 1 << rng.randrange(8)
                 if rng.random() < 0.2:
                     att = att[: rng.randrange(len(att) + 1)]
-                insider.put(key, bytes(payload), attachment=bytes(att))
+                iput(key, bytes(payload), attachment=bytes(att))
             else:
-                insider.put(rng.choice(keys), rng.randbytes(rng.randint(0, 200)),
+                iput(rng.choice(keys), rng.randbytes(rng.randint(0, 200)),
                             attachment=rng.randbytes(rng.randint(0, 300)) if rng.random() < 0.9 else None)
             sent["fuzz"] += 1
-        facts.update(read=list(read), sent=sent, stolen=len(snapshot))
+        facts.update(read=list(read), sent=sent, stolen=len(snapshot), attack_s=time.monotonic() - t0)
         stdout, stderr = proc.communicate(timeout=240)
         facts.update(rc=proc.returncode, stderr=stderr, stdout=stdout)
         for s in (outsider_reader, outsider, insider):
@@ -152,6 +167,7 @@ def test_forged_replayed_and_fuzzed_samples_are_rejected_and_the_run_still_serve
     run = attacked["run"]
     assert run is not None, attacked["stderr"][-2000:]
     assert attacked["stolen"] > 0 and attacked["sent"]["fuzz"] == 3000
+    assert len(attacked["reached"]) == 7, attacked["reached"]  # the coordinator and every worker's keys
     reqs = run["requests"]
     assert [r["status"] for r in reqs] == ["completed"] * 60, [r["reason"] for r in reqs if r["status"] != "completed"]
     assert all(r["matches_reference"] for r in reqs)  # no forged result was counted
@@ -160,5 +176,7 @@ def test_forged_replayed_and_fuzzed_samples_are_rejected_and_the_run_still_serve
     assert rejected.get("bad-mac", 0) >= 60  # the forged results at least
     assert rejected.get("replay", 0) >= 1  # frames and messages replayed with their stolen headers
     assert rejected.get("unsealed", 0) >= 3
-    assert sum(rejected.values()) >= 3000
+    assert sum(rejected.values()) >= 3000, (rejected, f"attack took {attacked['attack_s']:.1f} s",
+                                             sorted(run['summary']['workers']),
+                                             {u: w.get('rejected') for u, w in run['summary']['workers'].items()})
     assert attacked["rc"] == 0
