@@ -18,10 +18,13 @@ SHM_GLOB = "/dev/shm/*.zenoh"
 YOUNG_SHM_S = 2.0
 
 
-def mapped_files() -> set[str]:
-    """Paths mapped by any process this user can see."""
+def mapped_files(skip_self: bool = False) -> set[str]:
+    """Paths mapped by any process this user can see (but this one, with ``skip_self``)."""
     seen: set[str] = set()
+    me = f"/proc/{os.getpid()}/maps"
     for maps in glob.glob("/proc/[0-9]*/maps"):
+        if skip_self and maps == me:
+            continue
         try:
             with open(maps) as fh:
                 for line in fh:
@@ -65,11 +68,13 @@ def own_segments(pid: int | str = "self") -> set[str]:
         return set()
 
 
-def remove_segments(paths, only_unmapped: bool) -> None:
-    """Unlink ``paths`` (all of them, or those no process maps any more)."""
+def remove_segments(paths, only_unmapped: bool, skip_self: bool = False) -> None:
+    """Unlink ``paths`` (all of them, or those no process maps any more; with ``skip_self``, this
+    process's own mappings do not count: a closed Zenoh session keeps its segment mapped until
+    the process exits)."""
     paths = set(paths)
     if only_unmapped:
-        paths -= mapped_files()
+        paths -= mapped_files(skip_self)
     for path in paths:
         try:
             os.unlink(path)

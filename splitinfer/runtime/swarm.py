@@ -287,7 +287,8 @@ class Swarm:
                     pass
                 self.session.close()
                 self.session = None
-                remove_segments(segments, only_unmapped=True)  # Zenoh leaves them behind at exit
+                # Zenoh leaves them behind at exit, and a closed session still maps its own until then
+                remove_segments(segments, only_unmapped=True, skip_self=True)
             for t in self._threads:
                 t.join(1.0)
             self._logdir.cleanup()
