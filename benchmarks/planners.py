@@ -27,20 +27,18 @@ from pathlib import Path
 
 ALL = ["greedy", "greedy+search", "random", "random+search", "static", "static+search",
        "ppo-raw", "ppo", "a2c-raw", "a2c", "search", "exact"]
-NO_SEARCH = [n for n in ALL if n != "search"]  # where exact is bounded, its plan is search's (same moves)
 
-#: name -> (plan arguments, planners, why fewer runs); runs are the issue's 10 where affordable
+#: name -> (plan arguments, planners, a note on the runs); 10 runs each, as the issue asks
 SCENARIOS = {
     "lenet": (["--net", "lenet", "--uavs", "5", "--runs", "10"], ALL, None),
     "alexnet": (["--net", "alexnet", "--uavs", "5", "--runs", "10"], ALL, None),
-    "vgg16": (["--net", "vgg16", "--uavs", "5", "--runs", "2", "--milp-nodes", "100"], NO_SEARCH,
-              "2 runs: exact takes about 140 s per VGG16 slot here"),
-    "unseen-lenet-8": (["--net", "lenet", "--uavs", "8", "--grid", "7x7", "--runs", "3"], NO_SEARCH,
-                       "3 runs of 25 slots"),
+    "vgg16": (["--net", "vgg16", "--uavs", "5", "--runs", "10", "--milp-nodes", "100"], ALL,
+              "MILP solves capped at 100 nodes, as the last session's table"),
+    "unseen-lenet-8": (["--net", "lenet", "--uavs", "8", "--grid", "7x7", "--runs", "10"], ALL, None),
     "unseen-lenet-12": (["--net", "lenet", "--uavs", "12", "--grid", "4x6", "--devices", "rpi-256,rpi-560",
-                         "--hot-cells", "3", "--runs", "3"], NO_SEARCH, "3 runs of 25 slots"),
+                         "--hot-cells", "3", "--runs", "10"], ALL, None),
     "unseen-alexnet-7": (["--net", "alexnet", "--uavs", "7", "--grid", "6x6", "--devices", "rpi-512,rpi-256",
-                          "--hot-cells", "0,35", "--runs", "3"], NO_SEARCH, "3 runs of 6 slots"),
+                          "--hot-cells", "0,35", "--runs", "10"], ALL, None),
 }
 
 #: issue 9, item 3: ppo-raw (no search) beats greedy+search and is within this of the best known plan
@@ -66,7 +64,8 @@ def plan_json(argv: list[str]) -> dict:
         except SystemExit as exc:
             rc = exc.code
     if rc:
-        raise SystemExit(f"splitinfer plan {' '.join(argv)}: {err.getvalue().strip().splitlines()[-1:]}")
+        last = (err.getvalue().strip().splitlines() or ["no message"])[-1]
+        raise SystemExit(last.removeprefix("splitinfer plan: error: "))
     return json.loads(out.getvalue())
 
 
@@ -88,7 +87,7 @@ def run_scenario(name: str, runs: int | None, json_dir: Path | None, reuse: bool
                 doc = plan_json([*argv, "--planners", planner])
                 doc["wall_s"] = time.perf_counter() - t0
             except SystemExit as exc:  # e.g. a2c: no policy for this scenario
-                doc = {"skipped": str(exc)}
+                doc = {"skipped": f"`{planner}`: {str(exc).split('; train one')[0]}"}
             doc["argv"] = argv
             doc["written"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
             doc["load"] = os.getloadavg()[0]
@@ -146,13 +145,29 @@ def table(doc: dict) -> str:
     if doc["policies"]:
         notes.append("Policies: " + ", ".join(f"{k} `{v}`" for k, v in sorted(doc["policies"].items())) + ".")
     names = {r["planner"] for r in doc["results"]}
-    if "exact" in names and "search" not in names:
-        notes.append("`search` left out: where `exact` is bounded, its plan is `search`'s (same budgets).")
-    notes += [f"Not run: {why}." for why in doc["skipped"]]
+    why_not: dict[str, list[str]] = {}  # one reason, the planners it stopped
+    for line in doc["skipped"]:
+        who, _, why = line.partition(": ")
+        why_not.setdefault(why, []).append(who)
+    notes += [f"Not run: {', '.join(who)}: {why}." for why, who in why_not.items()]
     v = verdict(doc)
     if v:
         notes.append(v)
     return "\n".join(lines + ([""] + [" ".join(notes)] if notes else [])) + "\n"
+
+
+def compact(docs: list[dict]) -> str:
+    """One table for the README: each planner's gap to the best known plan, per scenario."""
+    names = [n for n in ALL if any(r["planner"] == n for d in docs for r in d["results"])]
+    head = [d["name"] for d in docs]
+    lines = ["| planner | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
+    for n in names:
+        cells = []
+        for d in docs:
+            r = next((r for r in d["results"] if r["planner"] == n), None)
+            cells.append("-" if r is None else f"{100 * r['gap_to_best']:+.1f} %")
+        lines.append(f"| `{n}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 INTRO = ("Every planner beside its `+search` twin over the same seeded runs, scored on the cost model "
@@ -180,13 +195,16 @@ def main() -> int:
     unknown = set(a.only.split(",")) - set(SCENARIOS)
     if unknown:
         raise SystemExit(f"unknown scenario(s) {', '.join(sorted(unknown))}; choose from {', '.join(SCENARIOS)}")
-    parts, loads, wall = [], [], []
+    parts, loads, wall, docs = [], [], [], []
     for name in a.only.split(","):
         doc = run_scenario(name, a.runs, a.json_dir, a.reuse, set(filter(None, a.rerun.split(","))))
+        docs.append(doc)
         parts.append(table(doc))
         loads += doc["loads"]
         wall.append(f"{name} {doc['wall_s'] / 60:.0f} min")
         print(parts[-1], flush=True)
+    summary = "Gap to the best known plan, per scenario (the tables below):\n\n" + compact(docs)
+    print(summary, flush=True)
     if a.no_write:
         return 0
     from planner.budgets import SEARCH_MOVES
@@ -195,7 +213,7 @@ def main() -> int:
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from _results import update_section
 
-    update_section("planners", intro + "\n" + "\n".join(parts))
+    update_section("planners", intro + "\n" + summary + "\n" + "\n".join(parts))
     return 0
 
 
