@@ -7,7 +7,8 @@ Per activation size a real swarm sent (LeNet, AlexNet, VGG16), measured in one r
   ``time.time()`` minus the sender's) and round trip (an 8-byte reply), peer sessions on
   loopback with shared memory on, as the runtime opens them;
 - **runtime hop**: 5-UAV ``--backend native`` swarms (no throttle, no pacing; random planner: many
-  hops; one request at a time, so hops do not queue behind other requests); per hop the receiver's "last byte here" minus the sender's radio start: chunking,
+  hops; one request per slot, so hops do not queue behind other requests; the first slot a
+  warm-up); per hop the receiver's "last byte here" minus the sender's radio start: chunking,
   sealing, Zenoh, verification and reassembly (both ``time.time()``, one host).
 
 Pipelining: offline AlexNet (every request at once) over 5 native workers, requests per second
@@ -41,6 +42,9 @@ from devices.zconf import peer_config
 with zenoh.open(peer_config([], [sys.argv[1]])) as s:
     pong = s.declare_publisher("bench/pong", congestion_control=zenoh.CongestionControl.BLOCK, express=True)
     sub = s.declare_subscriber("bench/ping", zenoh.handlers.FifoChannel(8))
+    t0 = time.monotonic()
+    while not pong.matching_status.matching and time.monotonic() - t0 < 20:
+        time.sleep(0.01)  # a reply put before the bench's subscriber is known would be lost
     print("ready", flush=True)
     while True:
         sample = sub.recv()
@@ -82,6 +86,10 @@ def mac_s(nbytes: int, repeats: int) -> float:
     return statistics.median(times)
 
 
+#: a raw put whose reply has not come after this long is left out
+REPLY_TIMEOUT_S = 2.0
+
+
 def raw_zenoh(sizes: dict, repeats: int) -> dict:
     """Per size: (one-way, round trip) medians of a plain put to another process on loopback.
 
@@ -114,11 +122,18 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
                 for k in range(repeats + 3):
                     t0, w0 = time.perf_counter(), time.time()
                     ping.put(payload)
-                    got = struct.unpack("d", pong.recv().payload.to_bytes())[0]
+                    reply = None
+                    while reply is None and time.perf_counter() - t0 < REPLY_TIMEOUT_S:
+                        reply = pong.try_recv()
+                        if reply is None:
+                            time.sleep(0.0001)
+                    if reply is None:  # a reply that never came (counted in the table as missing)
+                        continue
+                    got = struct.unpack("d", reply.payload.to_bytes())[0]
                     if k >= 3:  # warm-up
                         rtt.append(time.perf_counter() - t0)
                         one_way.append(got - w0)
-                out[name] = (statistics.median(one_way), statistics.median(rtt))
+                out[name] = (statistics.median(one_way), statistics.median(rtt)) if rtt else (None, None)
             ping.put(b"stop")
         finally:
             try:
@@ -131,26 +146,19 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
 
 def runtime_hops(net: str, requests: int, seed: int) -> dict:
     """Per hop size: arrived - start on a native swarm (no throttle, no pacing), 5 UAVs, random
-    routes, one request at a time (SingleStream: the next is captured when the previous is
-    decided), so no hop waits behind another request's compute; after a warm-up session."""
-    from planner.base import make_planner
+    routes, one request per slot (so no hop waits behind another request's compute); the first
+    slot's hops are a warm-up and not counted (a pair's first frame took 5-10 ms: Zenoh maps the
+    peer's shared memory)."""
     from splitinfer.config import resolve_scenario
-    from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
-    from splitinfer.workload import make_workload
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
-    scenario = resolve_scenario("default", overrides={"net": net, "uavs": 5, "requests": requests, "slots": 1,
-                                                      "seed": seed})
-    coord = Coordinator(LaunchConfig(scenario, planner="random", swarm=f"bench-hop-{net}", backend="native")).open()
-    try:
-        workload = make_workload(scenario, len(coord.images))
-        # a first session warms every link (Zenoh maps a peer's shared memory on first use, and
-        # the first frame on a pair took 5-10 ms); the same workload again is what is measured
-        coord.session(make_planner("random", scenario), workload, issue="on_completion")
-        result = coord.session(make_planner("random", scenario), workload, issue="on_completion")
-    finally:
-        coord.close()
+    scenario = resolve_scenario("default", overrides={"net": net, "uavs": 5, "requests": requests,
+                                                      "slots": requests, "seed": seed})
+    result = run_launch(LaunchConfig(scenario, planner="random", swarm=f"bench-hop-{net}", backend="native"))
     by_size: dict[int, list[float]] = {}
     for r in result.records:
+        if r.slot == 0 and requests > 1:
+            continue
         for h in r.hops:
             if h["k"] == "tx" and "arrived" in h:
                 by_size.setdefault(h["bytes_sent"], []).append(h["arrived"] - h["start"])
@@ -211,17 +219,19 @@ def pipelining(requests: int, seed: int, planner: str) -> dict:
 def markdown(ladder: list[dict], pipe: dict | None, load: str) -> str:
     from _results import table
 
-    body = [[r["net"], f"{r['bytes']:,}", f"{r['in_process_s'] * 1e3:.3f} ms", f"{r['zenoh_s'] * 1e3:.3f} ms",
-             f"{r['zenoh_rtt_s'] * 1e3:.3f} ms", f"{r['runtime_s'] * 1e3:.3f} ms",
-             f"**{(r['runtime_s'] - r['zenoh_s']) * 1e3:+.3f} ms**", f"{r['mac_s'] * 1e3:.3f} ms", r["hops"]]
-            for r in ladder]
+    def ms(v, sign=""):
+        return "no reply" if v is None else f"{v * 1e3:{sign}.3f} ms"
+
+    body = [[r["net"], f"{r['bytes']:,}", ms(r["in_process_s"]), ms(r["zenoh_s"]), ms(r["zenoh_rtt_s"]),
+             ms(r["runtime_s"]), "-" if r["zenoh_s"] is None else f"**{ms(r['runtime_s'] - r['zenoh_s'], '+')}**",
+             ms(r["mac_s"]), r["hops"]] for r in ladder]
     text = ("Per hop, median, for the activation sizes real swarms sent. in-process: serialise + deserialise "
             "(`splitinfer.wire.tensor_bytes` / `bytes_tensor`), what a hop costs with no transport at all; "
             "raw Zenoh: a plain put of the payload to another process on loopback (shared memory on, as the "
             "runtime opens sessions), one-way = the receiver's `time.time()` at the sample minus the sender's "
             "before its put, and the round trip with an 8-byte reply; runtime hop: 5-UAV `--backend native` "
-            "swarms (no throttle, no pacing; random planner: many hops; one request at a time; after a warm-up "
-            "session of the same requests on the same swarm), the receiver's "
+            "swarms (no throttle, no pacing; random planner: many hops; one request per slot, the first slot a "
+            "warm-up not counted), the receiver's "
             "last byte minus the sender's radio start, measured the same way: chunking, sealing, Zenoh, verification, reassembly. "
             "\"added\" = runtime hop - raw Zenoh one-way (target: at most 1 ms at 1 MB); \"seal + verify\": the "
             "HMAC-SHA256 over header and payload that every frame carries (`splitinfer.auth`), timed in-process. "
@@ -247,7 +257,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--seed", type=int, default=2)
-    ap.add_argument("--nets", default="lenet:40,alexnet:16,vgg16:2", help="net:requests pairs for the native swarms")
+    ap.add_argument("--nets", default="lenet:30,alexnet:12", help="net:requests pairs for the native swarms")
     ap.add_argument("--pipeline-requests", type=int, default=30, help="0: skip the pipelining run")
     ap.add_argument("--pipeline-planner", default="static")
     ap.add_argument("--out", type=Path)
@@ -269,9 +279,11 @@ def main() -> int:
                            "zenoh_rtt_s": zen[key][1], "hops": r["counts"][b], "mac_s": mac_s(b, args.repeats),
                            "in_process_s": in_process(sizes[key], args.repeats)})
     for row in ladder:
+        raw = "not delivered" if row["zenoh_s"] is None else \
+            f"{row['zenoh_s'] * 1e3:.3f} ms (RTT {row['zenoh_rtt_s'] * 1e3:.3f})"
+        added = "-" if row["zenoh_s"] is None else f"{(row['runtime_s'] - row['zenoh_s']) * 1e3:+.3f} ms"
         print(f"{row['net']:7s} {row['bytes']:>10,} B: in-process {row['in_process_s'] * 1e3:.3f} ms, raw Zenoh "
-              f"one-way {row['zenoh_s'] * 1e3:.3f} ms (RTT {row['zenoh_rtt_s'] * 1e3:.3f}), runtime hop "
-              f"{row['runtime_s'] * 1e3:.3f} ms, added {(row['runtime_s'] - row['zenoh_s']) * 1e3:+.3f} ms "
+              f"one-way {raw}, runtime hop {row['runtime_s'] * 1e3:.3f} ms, added {added} "
               f"(seal + verify {row['mac_s'] * 1e3:.3f} ms; {row['hops']} hops)", flush=True)
     pipe = pipelining(args.pipeline_requests, args.seed, args.pipeline_planner) if args.pipeline_requests else None
     if pipe:

@@ -26,7 +26,7 @@ HERE = Path(__file__).resolve().parent
 #: script -> (arguments for the real run, arguments for a smoke run)
 PLAN = {
     "startup": (["--repeats", "3"], ["--sizes", "5", "--nets", "lenet", "--repeats", "1"]),
-    "hop_overhead": (["--nets", "lenet:40,alexnet:16,vgg16:2", "--pipeline-requests", "30"],
+    "hop_overhead": (["--nets", "lenet:30,alexnet:12", "--pipeline-requests", "30"],
                      ["--nets", "lenet:6", "--repeats", "3", "--pipeline-requests", "3"]),
     "scale": ([], ["--sizes", "6:3", "--bench", "6:3", "--bench-requests", "10", "--requests", "12", "--slots", "2"]),
     "training_speed": (["--seconds", "3", "--learn-steps", "4096"],
