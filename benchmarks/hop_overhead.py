@@ -127,8 +127,9 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
                         reply = pong.try_recv()
                         if reply is None:
                             time.sleep(0.0001)
-                    if reply is None:  # a reply that never came (counted in the table as missing)
-                        continue
+                    if reply is None:  # a reply that never came: this size is shown as "no reply"
+                        rtt = []
+                        break
                     got = struct.unpack("d", reply.payload.to_bytes())[0]
                     if k >= 3:  # warm-up
                         rtt.append(time.perf_counter() - t0)
