@@ -266,12 +266,17 @@ def main() -> int:
     args = ap.parse_args()
     from _results import load_average, update_section
 
-    runs = [runtime_hops(n, int(k), args.seed) for n, k in (p.split(":") for p in args.nets.split(","))] \
-        if args.nets else []
+    from splitinfer.costs import net_profile
+
+    pairs = [(n, int(k)) for n, k in (p.split(":") for p in args.nets.split(","))] if args.nets else []
+    # raw Zenoh first, in a process no swarm has run in yet (after one, the echo's replies stopped
+    # after the first size), for every activation size the nets can send
+    sizes = {f"{n}:{b}": (1, b // 4) for n, _ in pairs
+             for b in {net_profile(n).input_bytes, *(layer.out_bytes for layer in net_profile(n).layers)}}
+    zen = raw_zenoh(sizes, args.repeats) if sizes else {}
+    runs = [runtime_hops(n, k, args.seed) for n, k in pairs]
     for r in runs:
         print(json.dumps(r), file=sys.stderr, flush=True)
-    sizes = {f"{r['net']}:{b}": (1, b // 4) for r in runs for b in r["by_size"]}
-    zen = raw_zenoh(sizes, args.repeats) if sizes else {}
     ladder = []
     for r in runs:
         for b, t in r["by_size"].items():
