@@ -287,8 +287,26 @@ class Swarm:
                     pass
                 self.session.close()
                 self.session = None
-                # Zenoh leaves them behind at exit, and a closed session still maps its own until then
-                remove_segments(segments, only_unmapped=True, skip_self=True)
+                # Zenoh leaves them behind at exit. This process's own segment stays mapped until it
+                # exits and a later session in this process reuses it (a test run opens many), so it
+                # is removed only at exit: unlinked now, the next session's peers could not open it.
+                remove_segments(segments, only_unmapped=True)
+                _remove_own_segments_at_exit()
             for t in self._threads:
                 t.join(1.0)
             self._logdir.cleanup()
+
+
+_AT_EXIT: list[bool] = []
+
+
+def _remove_own_segments_at_exit() -> None:
+    """Once per process: at exit, unlink the Zenoh segments this process made (Zenoh leaves them)."""
+    if _AT_EXIT:
+        return
+    import atexit
+
+    from devices.cleanup import own_segments, remove_segments
+
+    _AT_EXIT.append(True)
+    atexit.register(lambda: remove_segments(own_segments(), only_unmapped=True, skip_self=True))
