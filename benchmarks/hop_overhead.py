@@ -254,6 +254,20 @@ def markdown(ladder: list[dict], pipe: dict | None, load: str) -> str:
     return text
 
 
+def _in_fresh_process(argv: list[str], seed: int) -> dict:
+    """Each swarm in a process of its own: a second swarm in one coordinator process timed out
+    most AlexNet requests here (LeNet then AlexNet, spawn and fork alike; not solved)."""
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), *argv, "--seed", str(seed)],
+                         capture_output=True, text=True, cwd=HERE.parent)
+    if out.returncode:
+        raise SystemExit(f"hop_overhead: {' '.join(argv)} failed: {out.stderr.strip()[-500:]}")
+    row = json.loads(out.stdout.strip().splitlines()[-1])
+    for key in ("by_size", "counts"):  # JSON made the byte counts strings
+        if key in row:
+            row[key] = {int(b): v for b, v in row[key].items()}
+    return row
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=30)
@@ -263,7 +277,16 @@ def main() -> int:
     ap.add_argument("--pipeline-planner", default="static")
     ap.add_argument("--out", type=Path)
     ap.add_argument("--no-results", action="store_true")
+    ap.add_argument("--one", help=argparse.SUPPRESS)  # internal: one native swarm's hops, as JSON on stdout
+    ap.add_argument("--pipe-only", type=int, help=argparse.SUPPRESS)  # internal: the pipelining run, as JSON
     args = ap.parse_args()
+    if args.one:
+        net, k = args.one.split(":")
+        print(json.dumps(runtime_hops(net, int(k), args.seed)))
+        return 0
+    if args.pipe_only:
+        print(json.dumps(pipelining(args.pipe_only, args.seed, args.pipeline_planner)))
+        return 0
     from _results import load_average, update_section
 
     from splitinfer.costs import net_profile
@@ -274,7 +297,7 @@ def main() -> int:
     sizes = {f"{n}:{b}": (1, b // 4) for n, _ in pairs
              for b in {net_profile(n).input_bytes, *(layer.out_bytes for layer in net_profile(n).layers)}}
     zen = raw_zenoh(sizes, args.repeats) if sizes else {}
-    runs = [runtime_hops(n, k, args.seed) for n, k in pairs]
+    runs = [_in_fresh_process(["--one", f"{n}:{k}"], args.seed) for n, k in pairs]
     for r in runs:
         print(json.dumps(r), file=sys.stderr, flush=True)
     ladder = []
@@ -291,7 +314,8 @@ def main() -> int:
         print(f"{row['net']:7s} {row['bytes']:>10,} B: in-process {row['in_process_s'] * 1e3:.3f} ms, raw Zenoh "
               f"one-way {raw}, runtime hop {row['runtime_s'] * 1e3:.3f} ms, added {added} "
               f"(seal + verify {row['mac_s'] * 1e3:.3f} ms; {row['hops']} hops)", flush=True)
-    pipe = pipelining(args.pipeline_requests, args.seed, args.pipeline_planner) if args.pipeline_requests else None
+    pipe = _in_fresh_process(["--pipe-only", str(args.pipeline_requests), "--pipeline-planner",
+                              args.pipeline_planner], args.seed) if args.pipeline_requests else None
     if pipe:
         print(json.dumps(pipe), flush=True)
         print(f"pipelining: swarm {pipe['swarm_per_s']:.2f}/s vs unsplit {pipe['unsplit_per_s']:.2f}/s: "

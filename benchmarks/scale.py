@@ -103,7 +103,7 @@ def markdown(rows: list[dict], load: str, bench: dict | None = None) -> str:
                      f"{r['startup_s']:.1f} s", f"{r['completed']}/{r['requests']} ({r['matches_reference']} bitwise)",
                      f"{per:.0f} MB ({verdict} {TARGET_MB_PER_UAV} MB)", f"{total:.0f} MB",
                      "-" if r["median_ratio"] is None else f"{r['median_ratio']:.2f}"])
-    text = ("`splitinfer launch --net lenet` at scale (LeNet's launch defaults: 200 requests over 20 slots), "
+    text = ("`splitinfer launch --net lenet` at scale (LeNet's launch defaults for requests and slots), "
             "worker grouping chosen automatically. Memory: peak PSS sampled every 0.5 s, per UAV, of the worker "
             "processes and the fork server, and with the coordinator added. Shared machine: other jobs were "
             f"running ({load}).\n\n")
