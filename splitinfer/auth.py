@@ -143,6 +143,7 @@ class Verifier:
         self.run = run
         self.roster: dict[int, str] = {}
         self._windows: dict[tuple[int, str], _Window] = {}
+        self._admitted: set[tuple[int, str]] = set()  # (sender, session) pairs known() accepted
         self._lock = threading.Lock()
 
     def open(self, attachment: bytes, payload=b"") -> Sealed:
@@ -183,10 +184,20 @@ class Verifier:
         return sealed
 
     def known(self, sealed: Sealed) -> bool:
-        """Whether the sample comes from a roster member's live session (counted if not)."""
+        """Whether the sample comes from a roster member's live session (counted if not).
+
+        A session this process once accepted and the roster has dropped since (a UAV declared
+        lost, a frozen one that thawed before its fresh hello) is counted as ``former-member``:
+        its late frames are refused like any other, but they are not an outsider's.
+        """
+        pair = (sealed.sender, sealed.sid)
         ok = self.roster.get(sealed.sender) == sealed.sid
-        if not ok:
-            self.rejections.count("unknown-sender")
+        with self._lock:
+            if ok:
+                if len(self._admitted) < self.MAX_WINDOWS:
+                    self._admitted.add(pair)
+            else:
+                self.rejections.count("former-member" if pair in self._admitted else "unknown-sender")
         return ok
 
     def reject(self, reason: str) -> None:

@@ -56,6 +56,9 @@ def test_only_the_rosters_live_session_is_known():
     assert v.known(v.open(new.seal(b"{}")))
     assert not v.known(v.open(old.seal(b"{}")))  # a previous process of UAV 0
     assert v.rejections.to_json() == {"unknown-sender": 1}
+    v.roster.pop(0)  # UAV 0 declared lost: its late samples are a former member's, not an outsider's
+    assert not v.known(v.open(new.seal(b"{}")))
+    assert v.rejections.to_json() == {"unknown-sender": 1, "former-member": 1}
 
 
 def test_rejections_count_per_reason():

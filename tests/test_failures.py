@@ -47,7 +47,9 @@ def test_killed_worker_in_flight_requests_complete_elsewhere(kill_and_freeze):
     rec = r.summary["recovery"]
     assert rec.get("duplicate_results", 0) == 0  # completed once each
     assert rec["resumed"] >= 1  # at least one went on from an activation a living UAV held
-    assert not r.summary["rejected"]  # no outsider here: every message of the recovery was well-formed
+    # no outsider here: every message of the recovery was well-formed; only the lost or frozen
+    # UAVs' late samples may be refused, counted as a former member's
+    assert set(r.summary["rejected"]) <= {"former-member"}, r.summary["rejected"]
     moved = [x for x in recs if x.rerouted]
     assert moved and all(1 not in x.route for x in moved)
     kill = r.summary["faults"]["faults"][0]
@@ -98,7 +100,8 @@ def test_killed_worker_restarted_mid_run_is_used_again_from_a_later_slot(join_an
     gone, back = slot_at(r, kill["detected_s"]), slot_at(r, restart["detected_s"])
     recs = r.records
     assert len({x.id for x in recs}) == 60 and all(x.status == "completed" and x.matches_reference for x in recs)
-    assert r.summary["recovery"].get("duplicate_results", 0) == 0 and not r.summary["rejected"]
+    assert r.summary["recovery"].get("duplicate_results", 0) == 0
+    assert set(r.summary["rejected"]) <= {"former-member"}, r.summary["rejected"]
     assert all(1 not in x.route for x in recs if gone < x.slot < back)  # out of the roster while away
     assert any(1 in x.route for x in recs if x.slot >= back)  # and planned again once back
 
