@@ -19,6 +19,9 @@ thread, in the same run.
     python benchmarks/hop_overhead.py --nets lenet:10 --repeats 5 --pipeline-requests 4 --no-results   # a smoke run
 
 Not a test: the times depend on the host and on what else runs on it.
+
+Why one script of over 300 lines: the three rungs of the ladder and the pipelining run must be
+measured in one process order (raw Zenoh first) to be comparable; a benchmark is read whole.
 """
 from __future__ import annotations
 

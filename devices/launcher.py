@@ -15,6 +15,9 @@ Two launchers start groups and hand back a :class:`WorkerProcess` (``pid``, ``po
 
 :func:`plan_groups` decides how many UAVs share a process from the core count and the memory
 available, unless the caller fixes ``uavs_per_process``.
+
+Why one module of over 300 lines: both launchers hand back the same process interface, and the
+grouping rule decides which one a group needs; apart, the rule and the launchers would drift.
 """
 from __future__ import annotations
 

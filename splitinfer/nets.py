@@ -11,7 +11,7 @@ rebuild exactly its own units with ``torch.nn`` alone, without importing torchvi
 them with the same weights: either from a per-unit seed (:func:`init_unit`) or from a state-dict
 file in torchvision's key format (:func:`load_unit_weights`).
 
-Why one module of about 300 lines: the three nets' cuts and their plain-data specs are one
+Why one module of over 300 lines: the three nets' cuts and their plain-data specs are one
 contract (a spec must rebuild exactly the unit it was cut from); apart, they would drift.
 """
 from __future__ import annotations

@@ -9,6 +9,9 @@ the run from it and exit when it stays away), one control publisher per UAV (BLO
 before use) and one subscriber for everything the workers report. What it sends is sealed;
 what it receives is opened, schema-checked and dropped (counted) unless it comes from the UAV
 it names, in the session the roster admitted (:attr:`Swarm.verifier`).
+
+Why one module of over 300 lines: the hub session, the processes it started and the event
+stream share one close path, which must end all three in order on every exit.
 """
 from __future__ import annotations
 
