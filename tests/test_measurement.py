@@ -225,15 +225,21 @@ def test_a_uav_lost_under_the_virtual_clock_recovery_keeps_readiness_order():
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.faults import parse_fault
 
-    scenario = resolve_scenario("paper", overrides={"net": "lenet", "uavs": 3, "requests": 40, "slots": 2,
+    import bisect
+
+    scenario = resolve_scenario("paper", overrides={"net": "lenet", "uavs": 3, "requests": 80, "slots": 4,
                                                     "seed": 5})
     result = run_launch(LaunchConfig(scenario, planner="random", swarm="t-virtual-kill", slot_timeout_s=20.0,
                                      faults=[parse_fault("kill:1@0.3", 3)]))
     recs = result.records
     assert all(r.status == "completed" for r in recs), [r.reason for r in recs if r.status != "completed"]
-    assert result.summary["recovery"]["rerouted"] >= 1, "the kill should land while slot 1's requests run"
-    after = [r for r in recs if r.slot == 1]
-    assert after and all(1 not in r.route for r in after)
+    assert result.summary["recovery"]["rerouted"] >= 1, "the kill should land while a slot's requests run"
+    # which slot the kill hit depends on the host's speed (a virtual slot takes ~0.1-0.3 s of wall
+    # time): the slots after the one it was detected in are planned without UAV 1
+    kill = result.summary["faults"]["faults"][0]
+    hit = bisect.bisect_right(result.summary["slot_starts_s"], kill["detected_s"]) - 1
+    after = [r for r in recs if r.slot > hit]
+    assert after and all(1 not in r.route for r in after), hit
     for r in after:
         assert r.measured_s == pytest.approx(r.predicted_s, rel=1e-9, abs=1e-12), r.id
 
