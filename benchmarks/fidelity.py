@@ -15,6 +15,9 @@ and the dilation used. Targets: median 1.00-1.05 and p95 <= 1.15 with the dilati
     python benchmarks/fidelity.py --quick                         # a check that it runs (about 2 min)
     python benchmarks/fidelity.py --nets lenet --planners greedy --runs 2 --dilations auto
     python benchmarks/fidelity.py --out runs/fidelity.json        # every run's row as JSON
+    python benchmarks/fidelity.py --from runs/a.json,runs/b.json --results   # one table from earlier --out files
+
+With several nets, each net runs in a process of its own (see main()).
 
 Not a test: timings depend on the host (2 cores here, 5 workers + coordinator).
 """
@@ -200,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0, help="first seed; run k uses seed + k")
     p.add_argument("--out", help="write every run's row and the aggregates as JSON")
     p.add_argument("--results", action="store_true", help="rewrite this script's section of benchmarks/RESULTS.md")
+    p.add_argument("--from", dest="from_", metavar="JSON,...",
+                   help="render the table from earlier --out files instead of running")
     args = p.parse_args(argv)
     nets = _split(args.nets or ("lenet,alexnet" if args.quick else "lenet,alexnet,vgg16"))
     runs = args.runs or (1 if args.quick else 5)
@@ -213,17 +218,60 @@ def main(argv: list[str] | None = None) -> int:
     def log(line: str) -> None:
         print(f"[{time.monotonic() - t0:6.0f} s] {line}", flush=True)
 
-    for net in nets:
-        workload = (QUICK if args.quick else WORKLOADS)[net]
-        r, a, _ = run_net(net, _split(args.planners), _split(args.dilations), runs, args.seed, workload, log)
+    walls = []
+    if args.from_:
+        for f in _split(args.from_):
+            d = json.loads(Path(f).read_text())
+            rows += d["runs"]
+            aggs += d["aggregates"]
+            walls.append(d["wall_s"])
+    elif len(nets) > 1:
+        # each net in a process of its own: in one process, a second swarm after a first had
+        # closed lost 7-8 of every 8 AlexNet requests (large activations) here, while the same
+        # sessions passed in a fresh process
+        import subprocess
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            for net in nets:
+                out = Path(tmp) / f"{net}.json"
+                cmd = [sys.executable, str(Path(__file__).resolve()), "--nets", net, "--planners", args.planners,
+                       "--dilations", args.dilations, "--runs", str(runs), "--seed", str(args.seed),
+                       "--out", str(out)] + (["--quick"] if args.quick else [])
+                subprocess.run(cmd, check=False)
+                if not out.exists():
+                    print(f"error: the {net} runs wrote no results", file=sys.stderr)
+                    return 1
+                d = json.loads(out.read_text())
+                rows += d["runs"]
+                aggs += d["aggregates"]
+    else:
+        net = nets[0]
+        r, a, _ = run_net(net, _split(args.planners), _split(args.dilations), runs, args.seed,
+                          (QUICK if args.quick else WORKLOADS)[net], log)
         rows += r
         aggs += a
-    wall = time.monotonic() - t0
-    work = ", ".join(f"{n} {(QUICK if args.quick else WORKLOADS)[n]['requests']} requests over "
-                     f"{(QUICK if args.quick else WORKLOADS)[n]['slots']} slots" for n in nets)
+    wall = sum(walls) if args.from_ else time.monotonic() - t0
+    text = render(rows, aggs, wall)
+    print("\n" + text)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # e.g. runs/, which .gitignore covers
+        Path(args.out).write_text(json.dumps({"runs": rows, "aggregates": aggs, "wall_s": wall, "markdown": text}, indent=1))
+    if args.results:
+        from benchmarks._results import update_section
+
+        update_section("fidelity", text)
+    return 0 if all(verdict(a) == "PASS" for a in aggs if a["dilation_asked"] == "auto") else 1
+
+
+def render(rows: list[dict], aggs: list[dict], wall: float) -> str:
+    nets = list(dict.fromkeys(r["net"] for r in rows))
+    first = {n: next(r for r in rows if r["net"] == n) for n in nets}
+    work = ", ".join(f"{n} {first[n]['requests']} request{'s' if first[n]['requests'] != 1 else ''} over "
+                     f"{first[n]['slots']} slot{'s' if first[n]['slots'] != 1 else ''}" for n in nets)
+    took = f"{wall / 60:.1f} min in all"
     note = (f"5 UAVs, default preset, {work} a run{' (VGG16: issued at once)' if 'vgg16' in nets else ''}; "
-            "one swarm per net for every "
-            f"run; {wall / 60:.1f} min in all. Per row the median over runs of each run's median and "
+            f"one swarm per net for every run; {took}. Per row the median over runs of each run's median and "
             "p95 of measured/predicted per request (range over runs in brackets). Targets: median "
             f"{MEDIAN_BAND[0]:.2f}-{MEDIAN_BAND[1]:.2f}, p95 <= {P95_MAX:.2f}, with the dilation auto picks.")
     auto = [a for a in aggs if a["dilation_asked"] == "auto"]
@@ -236,21 +284,15 @@ def main(argv: list[str] | None = None) -> int:
             b["net"] == a["net"] and b["planner"] == a["planner"] and b["dilations"] == a["dilations"] for b in auto)]
         tail = (f" ({', '.join(same)}: auto chose F = 1 in every run, so these rows are those runs)" if same else "")
         parts += ["", markdown(fixed, f"**At a fixed F** (what dilation buys){tail}:")]
-    whys = sorted({(r["net"], r["planner"], r["dilation_why"]) for r in rows if r["dilation_asked"] == "auto"
-                   and r["seed"] == args.seed})
-    if whys:
+    firsts = {}
+    for r in rows:
+        key = (r["net"], r["planner"])
+        if r["dilation_asked"] == "auto" and (key not in firsts or r["seed"] < firsts[key]["seed"]):
+            firsts[key] = r
+    if firsts:
         parts += ["", "auto's reason in each row's first run:", ""]
-        parts += [f"- {n} {pl}: {why}" for n, pl, why in whys]
-    text = "\n".join(parts)
-    print("\n" + text)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # e.g. runs/, which .gitignore covers
-        Path(args.out).write_text(json.dumps({"runs": rows, "aggregates": aggs, "wall_s": wall, "markdown": text}, indent=1))
-    if args.results:
-        from benchmarks._results import update_section
-
-        update_section("fidelity", text)
-    return 0 if all(verdict(a) == "PASS" for a in auto) else 1
+        parts += [f"- {n} {pl}: {r['dilation_why']}" for (n, pl), r in firsts.items()]
+    return "\n".join(parts)
 
 
 if __name__ == "__main__":
