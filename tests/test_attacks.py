@@ -174,13 +174,9 @@ def test_forged_replayed_and_fuzzed_samples_are_rejected_and_the_run_still_serve
     assert all(r["decided"] is not None and r["decided"] == r["decided"] for r in reqs)
     rejected = run["summary"]["rejected"]
     assert rejected.get("bad-mac", 0) >= 60  # the forged results at least
-    # replays reach a worker only when Zenoh delivers the late insider's samples to it (0 of them in
-    # 1 suite run of 4); the replay window itself is tested in tests/test_auth.py
+    assert rejected.get("replay", 0) >= 1  # frames and messages replayed with their stolen headers
     assert rejected.get("unsealed", 0) >= 3
-    # Zenoh decides how many of the 3000 reach a worker: a late peer whose publishers all match
-    # still reached only one worker's subscribers in 1 suite run of 3 (1150 counted, workers 0
-    # and 1 none). What must hold is that what arrives is refused and counted, and nothing is taken.
-    assert sum(rejected.values()) >= 300, (rejected, f"attack took {attacked['attack_s']:.1f} s",
+    assert sum(rejected.values()) >= 3000, (rejected, f"attack took {attacked['attack_s']:.1f} s",
                                              sorted(run['summary']['workers']),
                                              {u: w.get('rejected') for u, w in run['summary']['workers'].items()})
     assert attacked["rc"] == 0
