@@ -218,3 +218,46 @@ def test_paper_suite_quick_makes_every_figure_from_runs(tmp_path):
     assert figs["fig15"]["data"]["episodes"] >= 1 and figs["fig15"]["data"]["covered"][1] is not None
     with open(run_dir / "fig09_10_requests.csv") as fh:
         assert len(list(csv.DictReader(fh))) == 6  # 3 request counts x 2 planners, each a session on the swarm
+
+
+def test_find_peak_reports_the_fidelity_of_every_probe_and_of_the_peak():
+    """Each probe of the peak search says how far measured strayed from predicted (median, p95 of
+    the per-request ratio), the predicted p99 beside the measured one and the dilation it ran at;
+    ``at_peak`` is the probe of the rate the search settled on. A fake swarm whose measured latency
+    grows with the rate stands in for the runtime."""
+    from splitinfer.bench.metrics import Session
+    from splitinfer.bench.runner import BenchConfig, find_peak, validate_planners
+    from splitinfer.runtime.records import RequestRecord, summarize
+
+    s = _scenario(requests=8, slots=2, slot_s=0.01, seed=3)
+    conf = BenchConfig(s, ("greedy",), schedule="server", find_peak=True)
+
+    class FakeBench:
+        n_images = 10
+
+        def __init__(self):
+            self.rates = []
+
+        def session(self, name, planner, schedule, repeat=0, extra_requests=False, scenario=None):
+            rate = schedule.rate
+            self.rates.append(rate)
+            stretch = 1.0 + rate / 20000.0  # measured/predicted grows with load
+            recs = []
+            for k, req in enumerate(schedule.requests):
+                pred = 0.002 + 0.004 * (k % 5) / 4 * rate / 1000.0  # queueing grows with the rate
+                recs.append(RequestRecord(req.request_id, req.slot, req.source, req.image, [0], {}, pred, 0.002, 0,
+                                          status="completed", measured_s=pred * (stretch if k % 4 else 1.0)))
+            return Session(name, repeat, recs, [], summarize(recs, "measured", {}, 0.0, 0.0, 7.0), "at_offset")
+
+    bench = FakeBench()
+    peak = find_peak(bench, conf, "greedy", validate_planners(conf)["greedy"])
+    assert peak["first_failing_rate"] is not None and 0 < peak["peak_rate"] < peak["first_failing_rate"]
+    for p in peak["probes"]:
+        assert p["dilation"] == 7.0
+        stretch = 1.0 + p["rate"] / 20000.0
+        assert p["ratio_median"] == pytest.approx(stretch) and p["ratio_p95"] == pytest.approx(stretch)  # 3 in 4 stretched
+        assert p["predicted_p99_s"] <= p["p99_s"] <= p["predicted_p99_s"] * stretch + 1e-12
+        assert p["late_jobs"] == 0 and p["late_transfers"] == 0
+    at = peak["at_peak"]
+    assert at["rate"] == peak["peak_rate"] and at["sustained"] and at in peak["probes"]
+    assert at["ratio_p95"] == pytest.approx(1.0 + peak["peak_rate"] / 20000.0)

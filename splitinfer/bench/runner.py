@@ -216,7 +216,7 @@ def find_peak(bench: SwarmBench, conf: BenchConfig, name: str, planner, doubling
         sess = bench.session(name, _fresh(planner, conf, name), sched, extra_requests=True)
         row = planner_row(name, [sess], s.slot_s, bound)
         probes.append({"rate": rate, "requests": row["requests"], "sustained": row["sustained"],
-                       "p99_s": row["measured_p99_s"], "failed": row["failed"]})
+                       "p99_s": row["measured_p99_s"], "failed": row["failed"], **probe_fidelity(sess)})
         return row["sustained"]
 
     rate = conf.rate or max(s.requests / (s.slots * s.slot_s), 1e-3)
@@ -234,5 +234,24 @@ def find_peak(bench: SwarmBench, conf: BenchConfig, name: str, planner, doubling
                 lo = mid
             else:
                 hi = mid
+    at_peak = next((p for p in reversed(probes) if p["rate"] == lo and p["requests"]), None)
     return {"peak_rate": lo, "first_failing_rate": hi, "latency_bound_s": bound, "probes": probes,
-            "capped": hi is None}
+            "capped": hi is None, "at_peak": at_peak}
+
+
+def probe_fidelity(sess: Session) -> dict:
+    """How faithful one probe of the peak search was: measured/predicted per request (median, p95),
+    the predicted p99 beside the measured one, the dilation the session ran at, the host lag its
+    emulated timeline absorbed (share of the measured time), the coordinator's own stopwatch
+    against the prediction, and the hops that ran past their modeled end."""
+    from splitinfer.runtime.records import percentile
+
+    sm = sess.summary
+    done = [r for r in sess.records if r.status == "completed"]
+    hops = [h for r in done for h in r.hops if h.get("late")]
+    return {"ratio_median": sm.get("median_ratio"), "ratio_p95": sm.get("ratio_p95"),
+            "predicted_p99_s": percentile([sess.predicted(r) for r in done], 99),
+            "dilation": sm.get("dilation"), "lag_share": (sm.get("absorbed_lag") or {}).get("share"),
+            "e2e_ratio_p50": sm.get("e2e_ratio_p50"),
+            "late_jobs": sum(1 for h in hops if h.get("k") == "cpu"),
+            "late_transfers": sum(1 for h in hops if h.get("k") == "tx")}

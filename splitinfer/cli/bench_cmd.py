@@ -128,6 +128,10 @@ def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = Non
         for name, peak in facts.get("peaks", {}).items():
             print(f"peak sustained rate, {name}: {peak['peak_rate']:.3g} requests/s "
                   f"(p99 within {peak['latency_bound_s']:.3g} s; first failing {peak['first_failing_rate']})")
+            at = peak.get("at_peak")
+            if at and at.get("ratio_median") is not None:
+                print(f"  at the peak: measured/predicted median {at['ratio_median']:.3f}, p95 {at['ratio_p95']:.3f} "
+                      f"over {at['requests']} requests (dilation F = {at['dilation']:g})")
         for x in sessions:
             if "loadgen" in x.extra:
                 lg = x.extra["loadgen"]

@@ -1,0 +1,268 @@
+"""Fidelity under load: measured/predicted latency at the Server scenario's highest sustained rate.
+
+Per net, one 5-UAV swarm (default preset, real clock, ``--time-dilation auto`` as ``bench`` runs
+it): the peak search of ``splitinfer bench --find-peak`` (:func:`splitinfer.bench.runner.find_peak`:
+Poisson arrivals, the rate doubled until the measured p99 leaves the latency bound of one slot,
+then bisected), then ``--repeats`` more sessions of the identical schedule at the peak rate. Per
+session: measured/predicted per request (median, p95; the prediction is the shared cost model's
+FIFO-queued latency, :func:`splitinfer.plan.evaluate`), measured and predicted p99, the dilation F
+auto chose, the host lag the emulated timeline absorbed (share of the measured time), the
+coordinator's own stopwatch against the prediction (e2e/predicted), hops that ran past their
+modeled end, and how busy the host's cores were during the session (``/proc/stat``: every process
+of the machine, not only the swarm's). Target: median 1.00-1.05 at the peak (the fidelity
+benchmark's band).
+
+    python benchmarks/peak_fidelity.py --results                 # lenet and alexnet, about 8 min here
+    python benchmarks/peak_fidelity.py --nets lenet --slots 4 --repeats 1   # a check that it runs
+    python benchmarks/peak_fidelity.py --out runs/peak.json      # every session's row as JSON
+    python benchmarks/peak_fidelity.py --from runs/peak-lenet.json,runs/peak-alexnet.json --results
+
+With several nets, each net runs in a process of its own (as benchmarks/fidelity.py does: a second
+swarm in one process lost AlexNet requests). Not a test: timings depend on the host.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks.fidelity import MEDIAN_BAND, P95_MAX  # noqa: E402  one band for both benchmarks
+
+NETS = ("lenet", "alexnet")
+
+
+def cpu_ticks() -> tuple[int, int]:
+    """(busy, total) jiffies of all cores since boot, from /proc/stat's first line (guest time is
+    in user time already)."""
+    with open("/proc/stat") as fh:
+        vals = [int(x) for x in fh.readline().split()[1:9]]
+    idle = vals[3] + vals[4]  # idle + iowait
+    return sum(vals) - idle, sum(vals)
+
+
+def proc_ticks(pids) -> int:
+    """utime + stime jiffies of these processes (all their threads); a gone process counts 0."""
+    total = 0
+    for pid in set(pids):
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            total += int(fields[11]) + int(fields[12])
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
+
+
+class Metered:
+    """Wraps a SwarmBench's ``session`` so that each session keeps how busy both cores were (every
+    process of the host), how much of that the swarm itself (coordinator and workers) used, and
+    the load average at its end."""
+
+    def __init__(self, bench) -> None:
+        self.bench, self.inner, self.seen = bench, bench.session, []
+        bench.session = self
+
+    def _pids(self) -> list[int]:
+        return [os.getpid()] + [h["pid"] for h in self.bench.coordinator.hello.values() if h.get("pid")]
+
+    def __call__(self, *a, **kw):
+        pids = self._pids()
+        b0, t0 = cpu_ticks()
+        s0 = proc_ticks(pids)
+        sess = self.inner(*a, **kw)
+        b1, t1 = cpu_ticks()
+        s1 = proc_ticks(pids)
+        self.seen.append({"cpu_busy": (b1 - b0) / max(t1 - t0, 1), "swarm_cpu": (s1 - s0) / max(t1 - t0, 1),
+                          "load_1min": os.getloadavg()[0]})
+        return sess
+
+
+def scenario_for(net: str, seed: int, slots: int | None):
+    from splitinfer.defaults import resolve
+
+    return resolve("default", overrides={"net": net, "uavs": 5, "seed": seed, **({"slots": slots} if slots else {})})
+
+
+def run_net(net: str, planner: str, repeats: int, seed: int, slots: int | None, log) -> dict:
+    """The peak search and the repeats at the peak, on one swarm."""
+    from splitinfer.bench.metrics import planner_row
+    from splitinfer.bench.runner import (BenchConfig, SwarmBench, _fresh, find_peak, probe_fidelity,
+                                         schedule_for, validate_planners)
+
+    scenario = scenario_for(net, seed, slots)
+    conf = BenchConfig(scenario, (planner,), schedule="server", find_peak=True)
+    made = validate_planners(conf)
+    t0 = time.monotonic()
+    with SwarmBench(conf) as bench:
+        startup = time.monotonic() - t0
+        log(f"{net}: swarm of 5 UAVs ready in {startup:.1f} s; searching {planner}'s peak")
+        meter = Metered(bench)
+        peak = find_peak(bench, conf, planner, made[planner])
+        run = iter(meter.seen)
+        for p in peak["probes"]:
+            if p["requests"]:
+                p.update(next(run))
+            log(f"{net} probe {p['rate']:g}/s: {_probe_line(p)}")
+        at = []
+        if peak["peak_rate"] > 0:
+            sched = schedule_for(conf, bench.n_images, peak["peak_rate"])
+            for k in range(repeats):
+                sess = bench.session(planner, _fresh(made[planner], conf, planner), sched, k, extra_requests=True)
+                row = planner_row(planner, [sess], scenario.slot_s, conf.bound_s())
+                p = {"rate": peak["peak_rate"], "requests": row["requests"], "sustained": row["sustained"],
+                     "p99_s": row["measured_p99_s"], "failed": row["failed"], **probe_fidelity(sess),
+                     **meter.seen[-1], "dilation_why": sess.summary.get("dilation_why", "")}
+                at.append(p)
+                log(f"{net} at the peak, repeat {k + 1}: {_probe_line(p)}")
+    return {"net": net, "planner": planner, "seed": seed, "slots": scenario.slots, "slot_s": scenario.slot_s,
+            "base_rate": scenario.requests / (scenario.slots * scenario.slot_s), "startup_s": startup,
+            "peak": peak, "at_peak": at, "wall_s": time.monotonic() - t0}
+
+
+def _f(v, d: int = 3) -> str:
+    return "-" if v is None else f"{v:.{d}f}"
+
+
+def _ms(v) -> str:
+    return "-" if v is None else f"{v * 1e3:.2f}" if v < 10 else f"{v:.1f} s"
+
+
+def _probe_line(p: dict) -> str:
+    return (f"{p['requests']} requests, p99 {_ms(p['p99_s'])} ms (predicted {_ms(p.get('predicted_p99_s'))}), "
+            f"sustained {p['sustained']}, measured/predicted median {_f(p.get('ratio_median'))} p95 "
+            f"{_f(p.get('ratio_p95'))}, F {p.get('dilation')}, e2e/pred {_f(p.get('e2e_ratio_p50'))}, "
+            f"host CPU {100 * p.get('cpu_busy', 0):.0f} % (swarm {100 * p.get('swarm_cpu', 0):.0f} %)")
+
+
+def summary(res: dict) -> dict:
+    """The at-peak figures over the repeats: median of the per-session medians and p95s, ranges."""
+    at = [p for p in res["at_peak"] if p.get("ratio_median") is not None]
+    med = [p["ratio_median"] for p in at]
+    p95 = [p["ratio_p95"] for p in at]
+    out = {"runs": len(at), "median": statistics.median(med) if med else None,
+           "median_range": (min(med), max(med)) if med else None,
+           "p95": statistics.median(p95) if p95 else None, "p95_range": (min(p95), max(p95)) if p95 else None}
+    out["verdict"] = ("NO DATA" if out["median"] is None else
+                      "PASS" if MEDIAN_BAND[0] - 1e-3 <= out["median"] <= MEDIAN_BAND[1] else "FAIL")
+    return out
+
+
+def render(results: list[dict], wall: float) -> str:
+    lines = [f"`splitinfer bench --scenario server --find-peak` (the runner's `find_peak`), 5 UAVs, default preset, "
+             "greedy unless the row says otherwise, `--time-dilation auto`; latency bound one slot (p99). Then the "
+             "identical schedule again at the peak rate. measured/predicted per request against the cost model's "
+             "FIFO-queued prediction; e2e/predicted is the coordinator's stopwatch (capture sent to decision "
+             "received); host CPU: share of both cores busy during the session (every process on the machine; in "
+             "brackets the swarm's own processes, coordinator and workers). "
+             f"Target: median {MEDIAN_BAND[0]:.2f}-{MEDIAN_BAND[1]:.2f} at the peak (p95 shown beside the "
+             f"fidelity benchmark's {P95_MAX:.2f}). {wall / 60:.1f} min in all.", "",
+             "**At the peak** (median over the repeats of each session's figure, range in brackets):", "",
+             "| net | planner | slots | base rate | peak rate (first failing) | runs x requests | median measured/predicted | "
+             "p95 | dilation F | p99 measured / predicted | absorbed lag share | e2e/predicted | host CPU | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        s, pk, at = summary(r), r["peak"], r["at_peak"]
+        first = pk["first_failing_rate"]
+        mr, pr = s["median_range"] or (None, None), s["p95_range"] or (None, None)
+        med = lambda k: statistics.median([p[k] for p in at if p.get(k) is not None]) if any(  # noqa: E731
+            p.get(k) is not None for p in at) else None
+        dil = ", ".join(sorted({f"{p['dilation']:g}" for p in at if p.get("dilation")}))
+        lag = med("lag_share")
+        lines.append(
+            f"| {r['net']} | {r['planner']} | {r['slots']} x {r['slot_s']:g} s | {r['base_rate']:g}/s | "
+            f"**{pk['peak_rate']:g}/s** ({'capped' if first is None else f'{first:g}/s'}) | "
+            f"{len(at)} x {at[0]['requests'] if at else 0} | {_f(s['median'])} ({_f(mr[0])}-{_f(mr[1])}) | "
+            f"{_f(s['p95'])} ({_f(pr[0])}-{_f(pr[1])}) | {dil or '-'} | {_ms(med('p99_s'))} / "
+            f"{_ms(med('predicted_p99_s'))} ms | {'-' if lag is None else f'{100 * lag:.1f} %'} | "
+            f"{_f(med('e2e_ratio_p50'))} | {_pct(med('cpu_busy'))} ({_pct(med('swarm_cpu'))}) | {s['verdict']} |")
+    for r in results:
+        lines += ["", f"Peak search, {r['net']} {r['planner']} (in the order probed):", "",
+                  "| rate | requests | sustained | p99 measured / predicted (ms) | median measured/predicted | p95 | F | "
+                  "absorbed lag share | e2e/predicted | late jobs / transfers | host CPU | load (1 min) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for p in r["peak"]["probes"]:
+            lag = p.get("lag_share")
+            lines.append(f"| {p['rate']:g}/s | {p['requests']} | {'yes' if p['sustained'] else 'no'} | "
+                         f"{_ms(p['p99_s'])} / {_ms(p.get('predicted_p99_s'))} | {_f(p.get('ratio_median'))} | "
+                         f"{_f(p.get('ratio_p95'))} | {p.get('dilation') or '-'} | "
+                         f"{'-' if lag is None else f'{100 * lag:.1f} %'} | {_f(p.get('e2e_ratio_p50'))} | "
+                         f"{p.get('late_jobs', '-')} / {p.get('late_transfers', '-')} | {_pct(p.get('cpu_busy'))} "
+                         f"({_pct(p.get('swarm_cpu'))}) | "
+                         f"{_f(p.get('load_1min'), 1)} |")
+    why = [(r["net"], r["at_peak"][0]["dilation_why"]) for r in results if r["at_peak"]]
+    if why:
+        lines += ["", "auto's reason at the peak (first repeat):", ""] + [f"- {n}: {w}" for n, w in why]
+    return "\n".join(lines)
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{100 * v:.0f} %"
+
+
+def _split(text: str) -> list[str]:
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
+def main(argv: list[str] | None = None) -> int:
+    from splitinfer.cli import DefaultsFormatter
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=DefaultsFormatter)
+    p.add_argument("--nets", default=",".join(NETS))
+    p.add_argument("--planner", default="greedy")
+    p.add_argument("--repeats", type=int, default=3, help="sessions at the peak rate after the search")
+    p.add_argument("--slots", type=int, help="slots per session (default: the net's, as bench runs it)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="write every session's row as JSON")
+    p.add_argument("--results", action="store_true", help="rewrite this script's section of benchmarks/RESULTS.md")
+    p.add_argument("--from", dest="from_", metavar="JSON,...", help="render earlier --out files instead of running")
+    args = p.parse_args(argv)
+    nets = _split(args.nets)
+    if any(n not in ("lenet", "alexnet", "vgg16") for n in nets) or args.repeats < 0 or (args.slots or 1) < 1:
+        print("error: nets are lenet, alexnet, vgg16; --repeats >= 0; --slots >= 1", file=sys.stderr)
+        return 2
+    t0 = time.monotonic()
+
+    def log(line: str) -> None:
+        print(f"[{time.monotonic() - t0:6.0f} s] {line}", flush=True)
+
+    results: list[dict] = []
+    if args.from_:
+        for f in _split(args.from_):
+            results += json.loads(Path(f).read_text())["results"]
+    elif len(nets) > 1:
+        import subprocess
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            for net in nets:
+                out = Path(tmp) / f"{net}.json"
+                cmd = [sys.executable, str(Path(__file__).resolve()), "--nets", net, "--planner", args.planner,
+                       "--repeats", str(args.repeats), "--seed", str(args.seed), "--out", str(out)]
+                subprocess.run(cmd + (["--slots", str(args.slots)] if args.slots else []), check=False)
+                if not out.exists():
+                    print(f"error: the {net} runs wrote no results", file=sys.stderr)
+                    return 1
+                results += json.loads(out.read_text())["results"]
+    else:
+        results.append(run_net(nets[0], args.planner, args.repeats, args.seed, args.slots, log))
+    wall = sum(r["wall_s"] for r in results)
+    text = render(results, wall)
+    print("\n" + text)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps({"results": results, "markdown": text}, indent=1))
+    if args.results:
+        from benchmarks._results import update_section
+
+        update_section("peak_fidelity", text)
+    return 0 if all(summary(r)["verdict"] == "PASS" for r in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
