@@ -7,7 +7,7 @@ compute took longer than c_j / e_i is an *overrun* (counted, and the timeline sl
 
 :class:`Compute` is a part of :class:`devices.uav.Uav`: it uses the UAV's ``_cpu`` queue,
 ``_cpu_free``, ``units``, ``mults``, ``in_shapes``, ``kind``, ``clock``, ``counters``,
-``transport``, ``_radio`` (where finished activations go) and ``_fail``.
+``transport``, ``_transmit`` (where finished activations go) and ``_fail``.
 """
 from __future__ import annotations
 
@@ -80,6 +80,22 @@ class Compute:
             except Exception as exc:  # a failing layer fails its request, never the worker
                 self.log(traceback.format_exc())
                 self._fail(job.header, f"UAV {self.uav_id} failed computing: {type(exc).__name__}: {exc}")
+            finally:
+                self._ack(job)
+
+    def _ack(self, job: Job) -> None:
+        """Tell the sender of the job's frame that it was served here: it drops the copy it held
+        for a resend. Once per job: after its output left (off both hops' paths), before its
+        decision (so every sender has its ack before the run can end), or when it ends otherwise."""
+        if not job.ack:
+            return
+        job.ack = False
+        h = job.header
+        try:
+            self.transport.send_ctl(h.sender, encode_msg("ack", run=h.run, request=h.request, layer=h.layer,
+                                                         uav=self.uav_id))
+        except Exception as exc:  # the sender keeps its copy; nothing else depends on it
+            self.log(f"ack to UAV {h.sender} not sent: {type(exc).__name__}: {exc}")
 
     def _first_run(self, key: tuple) -> bool:
         """False for a second job of one request from one layer on one route: after a reroute two
@@ -158,6 +174,7 @@ class Compute:
                             "overruns": overruns}]
         last = layers[-1]
         if last == len(route):
+            self._ack(job)
             self._decide(h, x, t, hops)
             self._done(h.request)
             return
@@ -166,7 +183,8 @@ class Compute:
         out = FrameHeader(run=h.run, request=h.request, source=h.source, route=route, layer=last,
                           dtype=dtype, shape=shape, length=len(data), sender=self.uav_id,
                           dest=route[last], capture_t=h.capture_t)
-        self._enqueue(self._radio, t, Transfer(out, data, t, hops))
+        self._transmit(Transfer(out, data, t, hops))
+        self._ack(job)
 
     def _decide(self, h: FrameHeader, logits, end_t: float, hops: list) -> None:
         decision_t = self.clock.now() if not self.clock.virtual else end_t

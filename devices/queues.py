@@ -59,6 +59,10 @@ class ReadyQueue:
                 return None
             return heapq.heappop(self._heap).item
 
+    def __len__(self) -> int:
+        with self._cond:
+            return len(self._heap)
+
     def clear(self) -> int:
         """Drop everything waiting (a reset between sessions); returns how many items were dropped."""
         with self._cond:
@@ -81,6 +85,7 @@ class Job:
     first: int
     ready_t: float
     hops: list
+    ack: bool = False  # it came from another UAV, which holds a copy until this one acknowledges it
 
 
 @dataclass

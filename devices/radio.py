@@ -10,7 +10,7 @@ bounded :class:`~splitinfer.wire.Inbox` (shapes the net really produces, a few f
 timeout) and the whole activation is queued for the compute thread at its modeled arrival.
 
 :class:`Radio` is a part of :class:`devices.uav.Uav`: it uses the UAV's ``_radio`` and ``_cpu``
-queues, ``_tx_free``, ``rates``, ``held``, ``inbox``, ``run``, ``clock``, ``counters``,
+queues, ``_tx_lock``, ``_tx_free``, ``rates``, ``held``, ``inbox``, ``run``, ``clock``, ``counters``,
 ``rejections``, ``transport``, ``radio_mode`` and ``_fail``.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ import traceback
 
 from devices.queues import Job, Transfer
 from splitinfer.channel import transfer_s
-from splitinfer.wire import FrameHeader, WireError, chunk_bounds, encode_msg
+from splitinfer.wire import FrameHeader, WireError, chunk_bounds
 
 #: A frame goes out in chunks that each take about this long on the emulated radio ...
 CHUNK_AIRTIME_S = 0.004
@@ -73,9 +73,10 @@ class Radio:
                 # how late the bytes really arrived against the emulated radio: the timeline
                 # absorbs it (the frame is ready at its modeled end), the record counts it
                 hop["lag_s"] = max(0.0, arrived - hop["end"]) if clock.paced else 0.0
-        self.transport.send_ctl(last.sender, encode_msg("ack", run=last.run, request=last.request,
-                                                        layer=last.layer, uav=self.uav_id))
-        self._enqueue(self._cpu, ready, Job(last, asm.buffer, last.layer + 1, ready, hops))
+        # the compute thread acknowledges it once it has served the job (Compute._ack): not here,
+        # in Zenoh's receiving thread, which a put blocked by back-pressure must never hold (two
+        # UAVs sending each other frames would each wait for the other's reader)
+        self._enqueue(self._cpu, ready, Job(last, asm.buffer, last.layer + 1, ready, hops, ack=True))
 
     def _reject(self, reason: str, detail: str = "") -> None:
         self.counters.rejected_frames += 1
@@ -89,11 +90,30 @@ class Radio:
             tr = self._radio.get()
             if tr is None:
                 return
+            with self._tx_lock:
+                self._send_logged(tr)
+
+    def _send_logged(self, tr: Transfer) -> None:
+        try:
+            self._send(tr)
+        except Exception as exc:
+            self.log(traceback.format_exc())
+            self._fail(tr.header, f"UAV {self.uav_id} failed sending: {type(exc).__name__}: {exc}")
+
+    def _transmit(self, tr: Transfer) -> None:
+        """A finished activation goes out: with the native backend (no pacing) the compute thread
+        sends it itself when the radio is idle, saving a thread hand-off (0.1-0.9 ms on 2 cores);
+        otherwise (or when the radio is busy) it queues for the radio thread in readiness order.
+        Inline, a frame may leave just before one the radio thread has taken but not begun."""
+        clock = self.clock
+        if not clock.paced and not clock.virtual and self._tx_lock.acquire(blocking=False):
             try:
-                self._send(tr)
-            except Exception as exc:
-                self.log(traceback.format_exc())
-                self._fail(tr.header, f"UAV {self.uav_id} failed sending: {type(exc).__name__}: {exc}")
+                if not len(self._radio):
+                    self._send_logged(tr)
+                    return
+            finally:
+                self._tx_lock.release()
+        self._enqueue(self._radio, tr.ready_t, tr)
 
     def _send(self, tr: Transfer) -> None:
         h = tr.header
@@ -143,7 +163,8 @@ class Radio:
                 att = h.chunk(a, ready_t=end, sent_bytes=sent + (b - a), hops=tuple(tr.hops + [hop]))
             else:
                 att = h.chunk(a)
-            self.transport.send_chunk(dest, att.to_bytes(), view[a:b])
+            # a frame sent whole goes as the bytes it is (a memoryview would be copied to bytes)
+            self.transport.send_chunk(dest, att.to_bytes(), tr.data if (a, b) == (0, total) else view[a:b])
             sent += b - a
         self._tx_free = end
         self.counters.bytes_sent += sent

@@ -1,10 +1,10 @@
 """A UAV's Zenoh side: its publishers (one per peer, BLOCK congestion control) and subscribers.
 
 Data and control use ``CongestionControl.BLOCK`` and reliable delivery, so a slow receiver
-slows its sender instead of losing messages; subscribers use small explicit FIFO channels.
+slows its sender instead of losing messages; the control subscriber uses a small explicit FIFO.
 Every publisher waits (bounded) for a matching subscriber before anything is put on it: a put
 made before the receiver is known is lost. Everything put is sealed by the UAV's
-:class:`~splitinfer.auth.Signer` (HMAC over attachment and payload, session, sequence, run).
+:class:`~splitinfer.auth.Signer` (a MAC over attachment and payload, session, sequence, run).
 """
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from typing import Iterable
 
 from splitinfer.wire import key_ctl, key_data, key_up
 
-#: Subscriber queue depths: small, so BLOCK back-pressure reaches the sender early.
-DATA_FIFO = 32
+#: The control subscriber's queue depth: small, so BLOCK back-pressure reaches the sender early
+#: (data chunks are handled in a callback, see devices.worker.HostedUav).
 CTL_FIFO = 64
 
 

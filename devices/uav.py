@@ -92,6 +92,7 @@ class Uav(Compute, Radio):
         self.rejections = None  # the process's splitinfer.auth.Rejections, set by the worker
         self._cpu = ReadyQueue()
         self._radio = ReadyQueue()
+        self._tx_lock = threading.Lock()  # one transfer at a time: the radio thread's, or an inline one
         self._cpu_free = 0.0
         self._tx_free = 0.0
         self._threads: list[threading.Thread] = []

@@ -109,7 +109,7 @@ class HostedUav:
     def __init__(self, session, conf: WorkerConfig, spec: UavSpec, transport_cls=None) -> None:
         import zenoh
 
-        from devices.transport import CTL_FIFO, DATA_FIFO, ZenohTransport
+        from devices.transport import CTL_FIFO, ZenohTransport
         from devices.uav import Uav
 
         self.spec = spec
@@ -124,8 +124,11 @@ class HostedUav:
         self.uav.rejections = self.rejections
         self.ctl_sub = session.declare_subscriber(key_ctl(conf.swarm, spec.uav_id),
                                                   zenoh.handlers.FifoChannel(CTL_FIFO))
-        self.data_sub = session.declare_subscriber(key_data(conf.swarm, spec.uav_id),
-                                                   zenoh.handlers.FifoChannel(DATA_FIFO))
+        # activation chunks are opened, checked and reassembled in Zenoh's own receiving thread
+        # (a callback): a FIFO and a thread of ours to drain it cost one more wake-up per hop
+        # (0.1-0.5 ms on 2 cores); a slow callback holds Zenoh's reader, so BLOCK back-pressure
+        # still reaches the sender
+        self.data_sub = session.declare_subscriber(key_data(conf.swarm, spec.uav_id), self._on_data)
         self.token = session.liveliness().declare_token(key_alive(conf.swarm, spec.uav_id))
         self.leave_requested = threading.Event()
         self.why = ""
@@ -136,8 +139,7 @@ class HostedUav:
     # --- life cycle ----------------------------------------------------------------------------
 
     def start(self) -> None:
-        for f in (self._ctl_loop, self._data_loop):
-            threading.Thread(target=f, name=f"uav{self.uid}-{f.__name__}", daemon=True).start()
+        threading.Thread(target=self._ctl_loop, name=f"uav{self.uid}-ctl", daemon=True).start()
         self.uav.start()
 
     def joined(self, run: str) -> None:
@@ -256,27 +258,21 @@ class HostedUav:
             except Exception as exc:  # nothing from the wire ends this loop
                 self.log(f"control sample dropped: {type(exc).__name__}: {exc}")
 
-    def _data_loop(self) -> None:
-        import zenoh
-
-        while True:
-            try:
-                sample = self.data_sub.recv()
-            except zenoh.ZError:
-                return
-            if self.left:
-                continue
-            try:
-                got = self._opened(sample, (), ())
-                if got is not None:
-                    sealed, _allowed, payload = got
-                    if sealed.sender == COORD:
-                        self.verifier.reject("unexpected")
-                        continue
-                    self.uav.on_chunk(sealed.body, payload, sealed.sender)
-            except Exception as exc:
-                self.verifier.reject("malformed")
-                self.log(f"data sample dropped: {type(exc).__name__}: {exc}")
+    def _on_data(self, sample) -> None:
+        """One activation chunk, in Zenoh's receiving thread; nothing in it may raise."""
+        if self.left:
+            return
+        try:
+            got = self._opened(sample, (), ())
+            if got is not None:
+                sealed, _allowed, payload = got
+                if sealed.sender == COORD:
+                    self.verifier.reject("unexpected")
+                    return
+                self.uav.on_chunk(sealed.body, payload, sealed.sender)
+        except Exception as exc:
+            self.verifier.reject("malformed")
+            self.log(f"data sample dropped: {type(exc).__name__}: {exc}")
 
 
 def main(conf: WorkerConfig, transport_cls=None) -> int:

@@ -1,10 +1,16 @@
-"""Who may speak on the swarm: every attachment is sealed with an HMAC and checked on arrival.
+"""Who may speak on the swarm: every attachment is sealed with a MAC and checked on arrival.
 
 A sealed attachment is ``tag | head | body``: ``head`` is fixed binary (magic and version, the
 sender's UAV id (:data:`COORD` for the coordinator), the sender's session id, its sequence
-number, the run id), ``body`` the frame header or message JSON. ``tag`` is HMAC-SHA256, keyed
-from the swarm secret, over ``head``, ``body`` and the sample's payload, so nothing in a frame or
-message (header, route, activation bytes, logits) can be changed or made up without the key.
+number, the run id, the body's length), ``body`` the frame header or message JSON. ``tag`` is a
+Poly1305 tag over ``head``, ``body`` and the sample's payload under a one-time key that
+HMAC-SHA256 derives from the swarm's frame key and ``head`` (the construction of
+ChaCha20-Poly1305, RFC 8439, with HMAC as the key generator): nothing in a frame or message
+(header, route, activation bytes, logits) can be changed or made up without the secret. A head
+is never sealed twice (a random session id per signer, a counter per session), so no one-time
+key is used twice; a head that comes again is a replay and refused. Poly1305 runs at about
+0.15 ms per MB here against 0.65 ms for HMAC-SHA256 over the payload (seal and verify each pass
+over every byte of an activation).
 
 Against replay, each receiver keeps a window of sequence numbers per (sender, session): a
 sample seen before, or older than the window, is rejected; samples of another run are rejected.
@@ -24,10 +30,12 @@ import threading
 from collections import Counter
 from dataclasses import dataclass
 
+from cryptography.hazmat.primitives.poly1305 import Poly1305
+
 #: The coordinator's sender id (UAVs are 0 .. N-1).
 COORD = -1
-MAGIC = b"SI1"
-TAG_BYTES = 32
+MAGIC = b"SI2"  # SI1: HMAC-SHA256 tags (refused now, as "unsealed")
+TAG_BYTES = 16
 _HEAD = struct.Struct("<3si8sQ16sI")  # magic, sender, session id, sequence, run id, body length
 #: How far behind the newest sequence number a sender's sample may arrive (threads reorder).
 WINDOW = 4096
@@ -75,10 +83,14 @@ def _run_bytes(run: str | None) -> bytes:
 
 
 def _tag(key: bytes, head: bytes, body: bytes, payload) -> bytes:
-    h = hmac.new(key, head, hashlib.sha256)
-    h.update(body)
-    h.update(payload)
-    return h.digest()
+    """Poly1305 over head, body and payload under the one-time key HMAC(key, head); ``head``
+    fixes the body's length, so the three parts cannot be re-cut."""
+    mac = Poly1305(hmac.new(key, head, hashlib.sha256).digest())
+    mac.update(head)
+    mac.update(body)
+    if payload:
+        mac.update(payload)
+    return mac.finalize()
 
 
 class Signer:
@@ -155,7 +167,7 @@ class Verifier:
             raise
 
     def _open(self, attachment: bytes, payload) -> Sealed:
-        attachment = bytes(attachment or b"")
+        attachment = attachment if isinstance(attachment, bytes) else bytes(attachment or b"")
         if len(attachment) < TAG_BYTES + _HEAD.size or attachment[TAG_BYTES:TAG_BYTES + 3] != MAGIC:
             raise Rejected("unsealed", "no seal on the attachment")
         tag = attachment[:TAG_BYTES]

@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -86,7 +86,9 @@ def tensor_bytes(tensor) -> tuple[str, tuple[int, ...], bytes]:
 
 
 def bytes_tensor(dtype: str, shape: tuple[int, ...], data: bytes | bytearray | memoryview):
-    """The tensor back from a frame's bytes (a writable copy, so torch does not warn)."""
+    """The tensor back from a frame's bytes: over a ``bytearray``'s own memory (a reassembled
+    frame, writable: no copy; the tensor keeps it alive), else a writable copy (so torch does
+    not warn about read-only memory)."""
     import torch
 
     if dtype not in _DTYPES:
@@ -95,7 +97,7 @@ def bytes_tensor(dtype: str, shape: tuple[int, ...], data: bytes | bytearray | m
     if len(data) != expected:
         raise WireError(f"{len(data)} bytes do not make a {dtype} tensor of shape {tuple(shape)}")
     arr = np.frombuffer(data, dtype=_DTYPES[dtype]).reshape(shape)
-    return torch.from_numpy(arr.copy())
+    return torch.from_numpy(arr if isinstance(data, bytearray) else arr.copy())
 
 
 # --- frames ------------------------------------------------------------------------------------
@@ -150,7 +152,8 @@ class FrameHeader:
     v: int = WIRE_VERSION
 
     def to_bytes(self) -> bytes:
-        d = asdict(self)
+        # not dataclasses.asdict: it deep-copies every hop record, 0.2 ms of a LeNet hop's 1.3
+        d = {name: getattr(self, name) for name in _HEADER_FIELDS}
         return json.dumps(d, separators=(",", ":")).encode()
 
     @classmethod
@@ -204,6 +207,9 @@ class FrameHeader:
         return replace(self, offset=offset, **changes)
 
 
+_HEADER_FIELDS = tuple(f.name for f in fields(FrameHeader))
+
+
 @dataclass
 class Reassembly:
     """Chunks of one frame coming together; complete when every byte has arrived, in order."""
@@ -213,7 +219,7 @@ class Reassembly:
     received: int = 0
 
     def __post_init__(self) -> None:
-        self.buffer = bytearray(self.header.length)
+        self.buffer = bytearray()  # sized by the first chunk (a whole frame in one: a copy of it)
 
     def add(self, header: FrameHeader, payload: bytes) -> bool:
         if header.offset != self.received:
@@ -222,7 +228,12 @@ class Reassembly:
         end = header.offset + len(payload)
         if end > self.header.length:
             raise WireError(f"request {header.request}: chunk overruns frame of {self.header.length} bytes")
-        self.buffer[header.offset:end] = payload
+        if end == self.header.length and not self.received:
+            self.buffer = bytearray(payload)  # one copy, no zero-filled buffer first
+        else:
+            if not self.buffer:
+                self.buffer = bytearray(self.header.length)
+            self.buffer[header.offset:end] = payload
         self.received = end
         if end == self.header.length:
             self.header = header  # the last chunk carries the sender's count and ready time

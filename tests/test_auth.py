@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from splitinfer.auth import COORD, WINDOW, Rejected, Rejections, Signer, Verifier
+from splitinfer.auth import COORD, TAG_BYTES, WINDOW, Rejected, Rejections, Signer, Verifier
 from splitinfer.wire import FrameHeader, Inbox, WireError, check_msg, decode_msg, encode_msg
 
 SECRET = b"0123456789abcdef-test-secret"
@@ -21,7 +21,7 @@ def test_sealed_messages_open_and_any_change_is_rejected():
     att = signer.seal(body, payload)
     for bad_att, bad_payload in ((att, payload + b"x"),  # activation bytes changed
                                  (att[:-3] + b"99}", payload),  # header / message changed
-                                 (bytes(32) + att[32:], payload)):  # made-up tag
+                                 (bytes(TAG_BYTES) + att[TAG_BYTES:], payload)):  # made-up tag
         with pytest.raises(Rejected) as exc:
             v.open(bad_att, bad_payload)
         assert exc.value.reason == "bad-mac"
