@@ -2,15 +2,21 @@
 
 One slot of the default preset (seeded workload, all requests in the slot) is planned by each
 planner while one dimension grows from a base of 5 UAVs, 25 cells, 8 requests: UAVs (5 to 50,
-on 100 cells), cells (25 to 100) and requests per slot (2 to 32). Per point it reports the
-median ``plan()`` time over ``--repeats`` calls and, for the reference, the MILP bound's solve
-time and whether HiGHS proved it or stopped at its branch-and-bound node limit
-(``planner.budgets.MILP_NODES``; the reference's "time limit" is that count, so the result is
-the same on any machine). Writes a figure (``benchmarks/figures/planner_cost.png``) and the
-``planner_cost`` section of RESULTS.md.
+on 100 cells), cells (25 to 100) and requests per slot (2 to 32). Every planner of the registry
+runs: each heuristic beside its ``+search`` twin (the shared queue-aware search,
+``planner.budgets.SEARCH_MOVES`` evaluated moves), the learned ones where a policy fits (LeNet
+and AlexNet have any-swarm PPO policies, so ``ppo`` runs at every size), ``search`` and the
+reference ``exact`` (exact by enumeration where the slot is small enough, else the best known
+plan with a MILP lower bound: "bounded"). Per point it reports the median ``plan()`` time over
+``--repeats`` calls; for the reference's MILP bound alone its solve time, its branch-and-bound
+nodes and whether HiGHS proved it or stopped at its node limit (``planner.budgets.MILP_NODES``;
+a 60 s time limit is only a safety net); and the cost of one evaluated move on this host (one
+FIFO-queued score of the slot, what every search budget counts). Writes a figure
+(``benchmarks/figures/planner_cost_<net>.png``) and the ``planner_cost_<net>`` section of RESULTS.md.
 
-    python benchmarks/planner_cost.py                     # LeNet, about 5 minutes here
+    python benchmarks/planner_cost.py                     # LeNet, about 8 minutes here
     python benchmarks/planner_cost.py --net alexnet --planners greedy,exact
+    python benchmarks/planner_cost.py --rows rows.jsonl   # render the rows an earlier run printed
 
 Not a test: the times depend on the host and on what else runs on it.
 """
@@ -29,7 +35,10 @@ sys.path.insert(0, str(HERE))
 
 BASE = {"uavs": 5, "cells": 25, "requests": 8}
 SWEEPS = {"uavs": [5, 10, 20, 50], "cells": [25, 49, 100], "requests": [2, 4, 8, 16, 32]}
-PLANNERS = ["greedy", "random", "static", "search", "exact", "ppo"]
+PLANNERS = ["greedy", "greedy+search", "random", "random+search", "static", "static+search", "ppo-raw", "ppo",
+            "search", "exact"]
+REFERENCE = "exact"
+BOUND = "reference MILP bound"
 
 
 def state_for(net: str, uavs: int, cells: int, requests: int, seed: int):
@@ -69,13 +78,39 @@ def time_planner(name: str, scenario, state, repeats: int) -> dict:
             "status": info.get("status"), "gap": info.get("gap")}
 
 
+#: the reference MILP's safety net (seconds); its budget is MILP_NODES
+MILP_TIME_LIMIT_S = 60.0
+
+
 def reference_solve(state) -> dict:
     from planner.budgets import MILP_NODES
     from planner.exact import best_rate_fn, solve_placement
 
     t0 = time.perf_counter()
-    res = solve_placement(state, state.positions(), time_limit_s=60.0, node_limit=MILP_NODES, rate=best_rate_fn(state))
-    return {"solve_s": time.perf_counter() - t0, "milp_status": res.status}
+    res = solve_placement(state, state.positions(), time_limit_s=MILP_TIME_LIMIT_S, node_limit=MILP_NODES,
+                          rate=best_rate_fn(state))
+    seconds = time.perf_counter() - t0
+    limit = None
+    if res.status == "time_limit":
+        limit = "time" if seconds >= MILP_TIME_LIMIT_S * 0.99 else "nodes"
+    return {"solve_s": seconds, "milp_status": res.status, "nodes": res.nodes, "limit": limit,
+            "node_limit": MILP_NODES, "gap": res.gap if res.routes is not None else None}
+
+
+def move_cost(state, repeats: int = 20) -> float:
+    """Seconds one evaluated move costs here: a FIFO-queued score of the whole slot
+    (:class:`planner.search.QueuedScorer`), what the searches' budgets count."""
+    from planner.greedy import GreedyPlanner
+    from planner.search import QueuedScorer
+
+    plan = GreedyPlanner(state.scenario).plan(state)
+    scorer = QueuedScorer(state, plan.positions)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        scorer.total(plan.routes)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
 
 def sweep(net: str, planners: list[str], repeats: int, seed: int, budget_s: float) -> list[dict]:
@@ -94,14 +129,17 @@ def sweep(net: str, planners: list[str], repeats: int, seed: int, budget_s: floa
                     rows.append({**point, "planner": name, "skipped": f"over {budget_s:.0f} s at a smaller size"})
                     print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
                     continue
-                r = time_planner(name, scenario, state, 1 if name in ("exact", "search") else repeats)
+                slow_one = name in ("exact", "search") or name.endswith("+search") or name == "ppo"
+                r = time_planner(name, scenario, state, 1 if slow_one else repeats)
                 rows.append({**point, **r})
                 if r.get("median_s", 0) > budget_s:
                     slow.add(name)
                 print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
             ref = reference_solve(state)
-            rows.append({**point, "planner": "reference MILP bound", "median_s": ref["solve_s"],
-                         "status": ref["milp_status"]})
+            rows.append({**point, "planner": BOUND, "median_s": ref["solve_s"], "status": ref["milp_status"],
+                         **{k: ref[k] for k in ("nodes", "limit", "node_limit", "gap")}})
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+            rows.append({**point, "planner": "one move", "median_s": move_cost(state)})
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return rows
 
@@ -119,50 +157,76 @@ def figure(rows: list[dict], path: Path, net: str) -> None:
             pts = [(r[dim], r["median_s"]) for r in rows if r["sweep"] == dim and r["planner"] == name and
                    "median_s" in r]
             if pts:
-                ax.plot(*zip(*pts), marker="o", label=name)
+                style = {BOUND: ":", "one move": "--"}.get(name, "-")
+                ax.plot(*zip(*pts), marker="o", markersize=3, linestyle=style, label=name)
         ax.set_xlabel({"uavs": "UAVs (100 cells)", "cells": "cells (5 UAVs)", "requests": "requests in the slot"}[dim])
         ax.set_yscale("log")
         ax.grid(True, alpha=0.3)
     axes[0].set_ylabel("decision time per slot (s)")
-    axes[-1].legend(fontsize=7)
-    fig.suptitle(f"planner cost vs size, {net} (median; shared 2-core machine)", fontsize=10)
+    full = max(axes, key=lambda a: len(a.get_lines()))  # the legend where the most planners were drawn
+    if full.get_lines():
+        full.legend(fontsize=6, ncol=2)
+    fig.suptitle(f"planner cost vs size, {net} (median; 2-core machine; budgets in moves and nodes)", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
 
 
+def _fmt_s(t: float) -> str:
+    return f"{t * 1e3:.2f} ms" if t < 0.01 else f"{t * 1e3:.1f} ms" if t < 1 else f"{t:.1f} s"
+
+
+def _nodes(n) -> str:
+    return "? nodes" if n is None else f"{n} node{'s' if n != 1 else ''}"
+
+
 def markdown(rows: list[dict], net: str, fig_rel: str, load: str) -> str:
     from _results import table
 
-    planners = list(dict.fromkeys(r["planner"] for r in rows))
+    from planner.budgets import MILP_NODES, SEARCH_MOVES
+
+    planners = [p for p in dict.fromkeys(r["planner"] for r in rows) if p not in (BOUND, "one move")]
     points = list(dict.fromkeys((r["sweep"], r["uavs"], r["cells"], r["requests"]) for r in rows))
+    key = lambda r: (r["sweep"], r["uavs"], r["cells"], r["requests"])  # noqa: E731
     body = []
     for p in points:
         cells = []
+        at = {r["planner"]: r for r in rows if key(r) == p}
         for name in planners:
-            r = next((r for r in rows if (r["sweep"], r["uavs"], r["cells"], r["requests"]) == p and
-                      r["planner"] == name), None)
+            r = at.get(name)
             if r is None or "median_s" not in r:
-                cells.append("-" if r is None else "n/a")
+                cells.append("-" if r is None or r.get("skipped", "").startswith("over") else "n/a")
                 continue
-            t = r["median_s"]
-            text = f"{t * 1e3:.1f} ms" if t < 1 else f"{t:.1f} s"
-            if r.get("status") in ("bounded", "time_limit"):
+            text = _fmt_s(r["median_s"])
+            if name == REFERENCE and r.get("status"):
                 text += f" ({r['status']})"
             cells.append(text)
-        body.append([p[0], p[1], p[2], p[3], *cells])
-    limited = [r for r in rows if r["planner"] == "reference MILP bound" and r.get("status") == "time_limit"]
-    first = min(limited, key=lambda r: (r["uavs"], r["cells"], r["requests"])) if limited else None
-    skipped = sorted({f"{r['planner']}: {r['skipped']}" for r in rows if "skipped" in r})
+        b = at.get(BOUND)
+        cells.append("-" if b is None else f"{_fmt_s(b['median_s'])}, {_nodes(b.get('nodes'))}" +
+                     (f" (**{b['limit']} limit**)" if b.get("limit") else " (proven)" if b.get("status") == "optimal"
+                      else f" ({b.get('status')})"))
+        m = at.get("one move")
+        cells.append("-" if m is None else _fmt_s(m["median_s"]))
+        n = next((r["requests_in_slot"] for r in at.values() if "requests_in_slot" in r), p[3])
+        body.append([p[0], p[1], p[2], n, *cells])
     text = (f"Decision time per slot, {net}, default preset, one seeded slot per point; base 5 UAVs / 25 cells / "
-            "8 requests, one dimension grown at a time (the UAV sweep on 100 cells). `exact` is the reference "
-            "planner (exact by enumeration where small, else the best known plan with a MILP bound: "
-            "\"bounded\"); \"reference MILP bound\" is that bound's HiGHS solve alone (\"time_limit\": it stopped at "
-            f"its node limit). Shared machine ({load}): medians, compare within a row.\n\n")
-    text += table(["sweep", "UAVs", "cells", "requests", *planners], body)
-    text += ("\nThe reference first needs its limit at " +
-             (f"{first['uavs']} UAVs, {first['cells']} cells, {first['requests']} requests."
-              if first else "no size measured here (every MILP bound was proven).") + "\n")
+            "8 requests, one dimension grown at a time (the UAV sweep on 100 cells; \"requests\" is what the "
+            "seeded slot holds). Every planner of the registry; `exact` is the reference (exact by enumeration "
+            "where small, else the best known plan with a MILP lower bound: \"bounded\"); \"reference MILP bound\" "
+            f"is that bound's HiGHS solve alone, with its branch-and-bound nodes (limit {MILP_NODES}; "
+            f"{MILP_TIME_LIMIT_S:.0f} s is only a safety net). \"one move\": one FIFO-queued score of the slot "
+            "(`planner.search.QueuedScorer.total`), the unit of every search budget.\n\n"
+            f"What the times mean: every search is budgeted in work, not seconds ({SEARCH_MOVES} evaluated moves "
+            f"per search, {MILP_NODES} MILP nodes per solve), so each planner's plan at a point is the same on any "
+            "machine and at any load; only the time it takes is this host's: one Python thread on a 2-core "
+            f"Intel Xeon VM ({load}). A `+search` twin costs its planner's time plus up to {SEARCH_MOVES} moves "
+            "(fewer when the search converges) at the \"one move\" price, so on a k-times faster core every time "
+            "here shrinks about k-fold; medians, one call for the searching planners, "
+            "`--repeats` for the others.\n\n")
+    text += table(["sweep", "UAVs", "cells", "requests", *planners, BOUND, "one move"], body)
+    text += "\n" + reference_limits(rows) + "\n"
+    skipped = sorted({f"{r['planner']}: {r['skipped']}" for r in rows if "skipped" in r and
+                      not r["skipped"].startswith("over")})
     if skipped:
         text += "\nNot run: " + "; ".join(skipped) + ".\n"
     text += ("\n\"-\": not measured (the planner took over the run's budget at a smaller size of that sweep, or the "
@@ -171,15 +235,38 @@ def markdown(rows: list[dict], net: str, fig_rel: str, load: str) -> str:
     return text
 
 
+def reference_limits(rows: list[dict]) -> str:
+    """Per sweep: the first size where the reference could not enumerate (bounded), and the first
+    where its MILP bound stopped at its node (or time) limit instead of being proven."""
+    out = []
+    for dim in SWEEPS:
+        ex = [r for r in rows if r["sweep"] == dim and r["planner"] == REFERENCE and "median_s" in r]
+        bd = [r for r in rows if r["sweep"] == dim and r["planner"] == BOUND]
+        bounded = next((r for r in ex if r.get("status") == "bounded"), None)
+        limited = next((r for r in bd if r.get("limit")), None)
+        size = lambda r: f"{r[dim]} {dim}"  # noqa: E731
+        part = f"{dim} sweep: `exact` "
+        part += (f"enumerates up to {size(ex[-1])}" if ex and bounded is None else
+                 f"needs its MILP bound from {size(bounded)} on" if bounded else "not measured")
+        part += "; the MILP bound " + (f"first stops at its {limited['limit']} limit at {size(limited)} "
+                                        f"({_nodes(limited['nodes'])}, {_fmt_s(limited['median_s'])})" if limited else
+                                        f"is proven within its limit at every size measured (largest {size(bd[-1])}: "
+                                        f"{_nodes(bd[-1].get('nodes'))}, {_fmt_s(bd[-1]['median_s'])})" if bd else
+                                        "was not solved")
+        out.append(f"- {part}.")
+    return "The reference's limits:\n\n" + "\n".join(out)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--net", default="lenet")
     ap.add_argument("--planners", default=",".join(PLANNERS))
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--budget", type=float, default=60.0, help="stop growing a planner past this many seconds")
+    ap.add_argument("--budget", type=float, default=20.0, help="stop growing a planner past this many seconds")
     ap.add_argument("--max-requests", type=int, default=max(SWEEPS["requests"]),
                     help="largest requests-per-slot point of the requests sweep")
+    ap.add_argument("--sweeps", default=",".join(SWEEPS), help="which dimensions to grow")
     ap.add_argument("--rows", type=Path, help="render from rows an earlier run printed (JSON lines) instead of running")
     ap.add_argument("--out", type=Path, help="write the rows as JSON")
     ap.add_argument("--no-results", action="store_true")
@@ -187,6 +274,8 @@ def main() -> int:
     from _results import load_average, update_section
 
     SWEEPS["requests"] = [r for r in SWEEPS["requests"] if r <= args.max_requests]
+    for dim in [d for d in SWEEPS if d not in args.sweeps.split(",")]:
+        del SWEEPS[dim]
     if args.rows:
         rows = [json.loads(line) for line in args.rows.read_text().splitlines() if line.startswith("{")]
     else:
