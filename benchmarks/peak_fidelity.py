@@ -12,7 +12,7 @@ modeled end, and how busy the host's cores were during the session (``/proc/stat
 of the machine, not only the swarm's). Target: median 1.00-1.05 at the peak (the fidelity
 benchmark's band).
 
-    python benchmarks/peak_fidelity.py --results                 # lenet and alexnet, about 8 min here
+    python benchmarks/peak_fidelity.py --results                 # lenet and alexnet, about 6 min here
     python benchmarks/peak_fidelity.py --nets lenet --slots 4 --repeats 1   # a check that it runs
     python benchmarks/peak_fidelity.py --out runs/peak.json      # every session's row as JSON
     python benchmarks/peak_fidelity.py --from runs/peak-lenet.json,runs/peak-alexnet.json --results
@@ -35,6 +35,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.fidelity import MEDIAN_BAND, P95_MAX  # noqa: E402  one band for both benchmarks
 
 NETS = ("lenet", "alexnet")
+#: Slots per session (each a server run of Poisson arrivals): fewer than bench's defaults (LeNet 25,
+#: AlexNet 6) so that a search of about ten sessions plus the repeats takes minutes on 2 cores;
+#: at LeNet's peak auto dilates 50-100-fold, so 10 slots of 10 ms last 5-10 s of wall time and hold
+#: about 300 requests; AlexNet's 3 slots of 4 s run at F = 1 and hold 20-30.
+PEAK_SLOTS = {"lenet": 10, "alexnet": 3, "vgg16": 1}
 
 
 def cpu_ticks() -> tuple[int, int]:
@@ -86,43 +91,63 @@ class Metered:
 def scenario_for(net: str, seed: int, slots: int | None):
     from splitinfer.defaults import resolve
 
-    return resolve("default", overrides={"net": net, "uavs": 5, "seed": seed, **({"slots": slots} if slots else {})})
+    return resolve("default", overrides={"net": net, "uavs": 5, "seed": seed, "slots": slots or PEAK_SLOTS[net]})
 
 
-def run_net(net: str, planner: str, repeats: int, seed: int, slots: int | None, log) -> dict:
-    """The peak search and the repeats at the peak, on one swarm."""
-    from splitinfer.bench.metrics import planner_row
-    from splitinfer.bench.runner import (BenchConfig, SwarmBench, _fresh, find_peak, probe_fidelity,
-                                         schedule_for, validate_planners)
+def run_net(net: str, planner: str, repeats: int, seed: int, slots: int | None, dilations: list[str], log) -> list[dict]:
+    """Per dilation (``auto`` or a factor): the peak search and the repeats at the peak, all on one swarm."""
+    from splitinfer.bench.runner import BenchConfig, SwarmBench, find_peak, validate_planners
 
     scenario = scenario_for(net, seed, slots)
     conf = BenchConfig(scenario, (planner,), schedule="server", find_peak=True)
     made = validate_planners(conf)
+    out = []
     t0 = time.monotonic()
     with SwarmBench(conf) as bench:
         startup = time.monotonic() - t0
-        log(f"{net}: swarm of 5 UAVs ready in {startup:.1f} s; searching {planner}'s peak")
+        log(f"{net}: swarm of 5 UAVs ready in {startup:.1f} s")
         meter = Metered(bench)
-        peak = find_peak(bench, conf, planner, made[planner])
-        run = iter(meter.seen)
-        for p in peak["probes"]:
-            if p["requests"]:
-                p.update(next(run))
-            log(f"{net} probe {p['rate']:g}/s: {_probe_line(p)}")
-        at = []
-        if peak["peak_rate"] > 0:
-            sched = schedule_for(conf, bench.n_images, peak["peak_rate"])
-            for k in range(repeats):
-                sess = bench.session(planner, _fresh(made[planner], conf, planner), sched, k, extra_requests=True)
-                row = planner_row(planner, [sess], scenario.slot_s, conf.bound_s())
-                p = {"rate": peak["peak_rate"], "requests": row["requests"], "sustained": row["sustained"],
-                     "p99_s": row["measured_p99_s"], "failed": row["failed"], **probe_fidelity(sess),
-                     **meter.seen[-1], "dilation_why": sess.summary.get("dilation_why", "")}
-                at.append(p)
-                log(f"{net} at the peak, repeat {k + 1}: {_probe_line(p)}")
-    return {"net": net, "planner": planner, "seed": seed, "slots": scenario.slots, "slot_s": scenario.slot_s,
-            "base_rate": scenario.requests / (scenario.slots * scenario.slot_s), "startup_s": startup,
-            "peak": peak, "at_peak": at, "wall_s": time.monotonic() - t0}
+        for dil in dilations:
+            if dil != "auto" and out and all(p["dilation"] == float(dil) for p in out[0]["at_peak"] + out[0]["peak"]["probes"]
+                                                if p.get("dilation") is not None):
+                log(f"{net}: auto chose F = {dil} in every session: no separate F = {dil} search")
+                continue
+            t1 = time.monotonic()
+            bench.coordinator.use_dilation(dil if dil == "auto" else float(dil))
+            log(f"{net}: searching {planner}'s peak at dilation {dil}")
+            seen = len(meter.seen)
+            peak = find_peak(bench, conf, planner, made[planner])
+            run = iter(meter.seen[seen:])
+            for p in peak["probes"]:
+                if p["requests"]:
+                    p.update(next(run))
+                log(f"{net} F {dil} probe {p['rate']:g}/s: {_probe_line(p)}")
+            at = [] if peak["peak_rate"] <= 0 else repeat_at(bench, conf, planner, made[planner], peak["peak_rate"],
+                                                              repeats, meter, lambda k, p: log(
+                                                                  f"{net} F {dil} at the peak, repeat {k + 1}: {_probe_line(p)}"))
+            out.append({"net": net, "planner": planner, "seed": seed, "slots": scenario.slots,
+                        "slot_s": scenario.slot_s, "dilation_asked": dil,
+                        "base_rate": scenario.requests / (scenario.slots * scenario.slot_s), "startup_s": startup,
+                        "peak": peak, "at_peak": at, "wall_s": time.monotonic() - t1 + (startup if not out else 0.0)})
+    return out
+
+
+def repeat_at(bench, conf, planner: str, made, rate: float, repeats: int, meter: Metered, log) -> list[dict]:
+    """``repeats`` sessions of the identical server schedule at ``rate``; a probe-like row each."""
+    from splitinfer.bench.metrics import planner_row
+    from splitinfer.bench.runner import _fresh, probe_fidelity, schedule_for
+
+    sched = schedule_for(conf, bench.n_images, rate)
+    rows = []
+    for k in range(repeats):
+        sess = bench.session(planner, _fresh(made, conf, planner), sched, k, extra_requests=True)
+        row = planner_row(planner, [sess], conf.scenario.slot_s, conf.bound_s())
+        p = {"rate": rate, "requests": row["requests"], "sustained": row["sustained"], "p99_s": row["measured_p99_s"],
+             "failed": row["failed"], **probe_fidelity(sess), **meter.seen[-1],
+             "dilation_why": sess.summary.get("dilation_why", "")}
+        rows.append(p)
+        log(k, p)
+    return rows
 
 
 def _f(v, d: int = 3) -> str:
@@ -130,7 +155,7 @@ def _f(v, d: int = 3) -> str:
 
 
 def _ms(v) -> str:
-    return "-" if v is None else f"{v * 1e3:.2f}" if v < 10 else f"{v:.1f} s"
+    return "-" if v is None else f"{v * 1e3:.2f}" if v < 1 else f"{v * 1e3:.0f}"
 
 
 def _probe_line(p: dict) -> str:
@@ -141,31 +166,37 @@ def _probe_line(p: dict) -> str:
 
 
 def summary(res: dict) -> dict:
-    """The at-peak figures over the repeats: median of the per-session medians and p95s, ranges."""
+    """The at-peak figures over the repeats: median of the per-session medians and p95s, ranges;
+    the verdict (the target is for ``auto``; a fixed F's row says what it shows)."""
     at = [p for p in res["at_peak"] if p.get("ratio_median") is not None]
     med = [p["ratio_median"] for p in at]
     p95 = [p["ratio_p95"] for p in at]
     out = {"runs": len(at), "median": statistics.median(med) if med else None,
            "median_range": (min(med), max(med)) if med else None,
            "p95": statistics.median(p95) if p95 else None, "p95_range": (min(p95), max(p95)) if p95 else None}
-    out["verdict"] = ("NO DATA" if out["median"] is None else
-                      "PASS" if MEDIAN_BAND[0] - 1e-3 <= out["median"] <= MEDIAN_BAND[1] else "FAIL")
+    ok = out["median"] is not None and MEDIAN_BAND[0] - 1e-3 <= out["median"] <= MEDIAN_BAND[1]
+    out["verdict"] = "NO DATA" if out["median"] is None else ("PASS" if ok else "FAIL") if \
+        res.get("dilation_asked", "auto") == "auto" else ("within band" if ok else "outside band")
     return out
 
 
 def render(results: list[dict], wall: float) -> str:
+    slots = ", ".join(f"{r['slots']} for {r['net']}" for r in results if _asked(r) == "auto")
     lines = [f"`splitinfer bench --scenario server --find-peak` (the runner's `find_peak`), 5 UAVs, default preset, "
-             "greedy unless the row says otherwise, `--time-dilation auto`; latency bound one slot (p99). Then the "
-             "identical schedule again at the peak rate. measured/predicted per request against the cost model's "
+             "greedy; latency bound one slot (p99). One search with `--time-dilation auto` (as bench runs), one "
+             "at F = 1 (no dilation: what the host itself sustains) where auto chose another F; each followed by "
+             "the identical schedule again at its peak rate. measured/predicted per request against the cost model's "
              "FIFO-queued prediction; e2e/predicted is the coordinator's stopwatch (capture sent to decision "
              "received); host CPU: share of both cores busy during the session (every process on the machine; in "
              "brackets the swarm's own processes, coordinator and workers). "
-             f"Target: median {MEDIAN_BAND[0]:.2f}-{MEDIAN_BAND[1]:.2f} at the peak (p95 shown beside the "
-             f"fidelity benchmark's {P95_MAX:.2f}). {wall / 60:.1f} min in all.", "",
+             f"Target (auto): median {MEDIAN_BAND[0]:.2f}-{MEDIAN_BAND[1]:.2f} at the peak (p95 shown beside the "
+             f"fidelity benchmark's {P95_MAX:.2f}). {wall / 60:.1f} min in all. The auto search is the one "
+             "`splitinfer bench --net NET --slots N --planners greedy --find-peak` runs "
+             f"(N = {slots}).", "",
              "**At the peak** (median over the repeats of each session's figure, range in brackets):", "",
-             "| net | planner | slots | base rate | peak rate (first failing) | runs x requests | median measured/predicted | "
+             "| net | planner | dilation | slots | base rate | peak rate (first failing) | runs x requests | median measured/predicted | "
              "p95 | dilation F | p99 measured / predicted | absorbed lag share | e2e/predicted | host CPU | verdict |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         s, pk, at = summary(r), r["peak"], r["at_peak"]
         first = pk["first_failing_rate"]
@@ -175,14 +206,14 @@ def render(results: list[dict], wall: float) -> str:
         dil = ", ".join(sorted({f"{p['dilation']:g}" for p in at if p.get("dilation")}))
         lag = med("lag_share")
         lines.append(
-            f"| {r['net']} | {r['planner']} | {r['slots']} x {r['slot_s']:g} s | {r['base_rate']:g}/s | "
+            f"| {r['net']} | {r['planner']} | {_asked(r)} | {r['slots']} x {r['slot_s']:g} s | {r['base_rate']:g}/s | "
             f"**{pk['peak_rate']:g}/s** ({'capped' if first is None else f'{first:g}/s'}) | "
             f"{len(at)} x {at[0]['requests'] if at else 0} | {_f(s['median'])} ({_f(mr[0])}-{_f(mr[1])}) | "
             f"{_f(s['p95'])} ({_f(pr[0])}-{_f(pr[1])}) | {dil or '-'} | {_ms(med('p99_s'))} / "
             f"{_ms(med('predicted_p99_s'))} ms | {'-' if lag is None else f'{100 * lag:.1f} %'} | "
             f"{_f(med('e2e_ratio_p50'))} | {_pct(med('cpu_busy'))} ({_pct(med('swarm_cpu'))}) | {s['verdict']} |")
     for r in results:
-        lines += ["", f"Peak search, {r['net']} {r['planner']} (in the order probed):", "",
+        lines += ["", f"Peak search, {r['net']} {r['planner']}, {_asked(r)} (in the order probed):", "",
                   "| rate | requests | sustained | p99 measured / predicted (ms) | median measured/predicted | p95 | F | "
                   "absorbed lag share | e2e/predicted | late jobs / transfers | host CPU | load (1 min) |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -195,10 +226,15 @@ def render(results: list[dict], wall: float) -> str:
                          f"{p.get('late_jobs', '-')} / {p.get('late_transfers', '-')} | {_pct(p.get('cpu_busy'))} "
                          f"({_pct(p.get('swarm_cpu'))}) | "
                          f"{_f(p.get('load_1min'), 1)} |")
-    why = [(r["net"], r["at_peak"][0]["dilation_why"]) for r in results if r["at_peak"]]
+    why = [(r["net"], r["at_peak"][0]["dilation_why"]) for r in results if r["at_peak"] and _asked(r) == "auto"]
     if why:
         lines += ["", "auto's reason at the peak (first repeat):", ""] + [f"- {n}: {w}" for n, w in why]
     return "\n".join(lines)
+
+
+def _asked(r: dict) -> str:
+    d = r.get("dilation_asked", "auto")
+    return "auto" if d == "auto" else f"F = {d}"
 
 
 def _pct(v) -> str:
@@ -216,8 +252,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--nets", default=",".join(NETS))
     p.add_argument("--planner", default="greedy")
     p.add_argument("--repeats", type=int, default=3, help="sessions at the peak rate after the search")
-    p.add_argument("--slots", type=int, help="slots per session (default: the net's, as bench runs it)")
+    p.add_argument("--slots", type=int, help=f"slots per session (default: {PEAK_SLOTS})")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dilations", default="auto,1",
+                   help="auto and/or factors: one peak search each (a factor auto chose everywhere is not searched again)")
     p.add_argument("--out", help="write every session's row as JSON")
     p.add_argument("--results", action="store_true", help="rewrite this script's section of benchmarks/RESULTS.md")
     p.add_argument("--from", dest="from_", metavar="JSON,...", help="render earlier --out files instead of running")
@@ -243,14 +281,15 @@ def main(argv: list[str] | None = None) -> int:
             for net in nets:
                 out = Path(tmp) / f"{net}.json"
                 cmd = [sys.executable, str(Path(__file__).resolve()), "--nets", net, "--planner", args.planner,
-                       "--repeats", str(args.repeats), "--seed", str(args.seed), "--out", str(out)]
+                       "--repeats", str(args.repeats), "--seed", str(args.seed), "--dilations", args.dilations,
+                       "--out", str(out)]
                 subprocess.run(cmd + (["--slots", str(args.slots)] if args.slots else []), check=False)
                 if not out.exists():
                     print(f"error: the {net} runs wrote no results", file=sys.stderr)
                     return 1
                 results += json.loads(out.read_text())["results"]
     else:
-        results.append(run_net(nets[0], args.planner, args.repeats, args.seed, args.slots, log))
+        results += run_net(nets[0], args.planner, args.repeats, args.seed, args.slots, _split(args.dilations), log)
     wall = sum(r["wall_s"] for r in results)
     text = render(results, wall)
     print("\n" + text)
@@ -261,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
         from benchmarks._results import update_section
 
         update_section("peak_fidelity", text)
-    return 0 if all(summary(r)["verdict"] == "PASS" for r in results) else 1
+    return 0 if all(summary(r)["verdict"] == "PASS" for r in results if _asked(r) == "auto") else 1
 
 
 if __name__ == "__main__":
