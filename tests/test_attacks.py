@@ -41,14 +41,13 @@ def _hub_of(pid: int, timeout: float = 120.0) -> str:
 
 
 def _session(hub: str, password: bool):
-    import zenoh
+    """A peer like the swarm's own (same link lease, credentials to accept links), with or without
+    the Zenoh link password; the frame key is never used. The insider listens too: of two peers
+    only the greater id dials, so a worker may have to reach it."""
+    from devices.zconf import open_session
 
-    from devices.zconf import peer_config, zenoh_password
-
-    # the insider listens too: of two peers only the greater id dials, so a worker may have to reach it
-    conf = peer_config(listen=["tcp/127.0.0.1:0"] if password else [], connect=[hub],
-                       password=zenoh_password(SECRET.encode()) if password else None)
-    return zenoh.open(conf)
+    return open_session(listen=["tcp/127.0.0.1:0"] if password else [], connect=[hub],
+                        secret=SECRET.encode() if password else None)
 
 
 @pytest.fixture(scope="module")
@@ -76,6 +75,8 @@ def attacked(tmp_path_factory):
             line = proc.stderr.readline()
             if "slot 1/" in line or not line:
                 break
+        import zenoh
+
         # the outsider: reads, and writes, with no secret
         read: list[str] = []
         outsider_reader = _session(hub, password=False)
@@ -89,19 +90,28 @@ def attacked(tmp_path_factory):
         # the insider: captures real samples, then forges, replays and fuzzes
         stolen: list[tuple[str, bytes, bytes]] = []
         insider = _session(hub, password=True)
+        up, ctl, data = "splitinfer/swarm/up", "splitinfer/swarm/ctl/", "splitinfer/swarm/data/"
+        keys = [up] + [ctl + str(u) for u in range(3)] + [data + str(u) for u in range(3)]
+        # REMOTE: the insider's own capture subscriber below matches every key, so a publisher that
+        # may deliver locally reports "matching" before any link to a worker exists (under load the
+        # gossip links come seconds later, and samples put before then reach nobody)
+        pubs = {k: insider.declare_publisher(k, congestion_control=zenoh.CongestionControl.BLOCK,
+                                             allowed_destination=zenoh.Locality.REMOTE) for k in keys}
 
-        def iput(key, payload, attachment=None):  # delivered, not dropped when queues fill on a busy host
-            import zenoh
-
-            insider.put(key, payload, attachment=attachment, congestion_control=zenoh.CongestionControl.BLOCK)
+        def iput(key, payload, attachment=None):  # blocks, not drops, when queues fill on a busy host
+            pubs[key].put(payload, attachment=attachment)
 
         insider.declare_subscriber("splitinfer/swarm/**", lambda s: stolen.append(
             (str(s.key_expr), s.payload.to_bytes(), s.attachment.to_bytes() if s.attachment else b"")))
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 8 and len([k for k, _p, _a in stolen if "/data/" in k]) < 5:
+        while time.monotonic() - t0 < 60 and not all(p.matching_status.matching for p in pubs.values()):
+            time.sleep(0.1)
+        facts["reached"] = [k for k, p in pubs.items() if p.matching_status.matching]
+        facts["reach_s"] = time.monotonic() - t0
+        facts["peers"] = len(list(insider.info.peers_zid()))  # links the insider holds, for the message below
+        while time.monotonic() - t0 < 60 and len([k for k, _p, _a in stolen if "/data/" in k]) < 5:
             time.sleep(0.1)
         forger = Signer(b"not the swarm secret, a guess", 0)
-        up, ctl, data = "splitinfer/swarm/up", "splitinfer/swarm/ctl/", "splitinfer/swarm/data/"
         sent = {"forged": 0, "replayed": 0, "fuzz": 0}
         for r in range(60):  # forged results, sealed with the wrong key
             body = encode_msg("result", request=r, uav=2, capture_t=0.0, decision_t=0.001, decided=3,
@@ -115,19 +125,11 @@ def attacked(tmp_path_factory):
         iput(up, b"", attachment=encode_msg("hello", uav="zero", device="rpi-560", pid=1))
         iput(up, b"", attachment=b'{"v":1,"type":"failed"}')
         sent["forged"] += 2
-        snapshot = list(stolen)
+        snapshot = [x for x in stolen if x[0] in pubs]
         for key, payload, att in snapshot:  # replayed, exactly as captured
             iput(key, payload, attachment=att)
             sent["replayed"] += 1
         rng = random.Random(11)
-        keys = [up] + [ctl + str(u) for u in range(3)] + [data + str(u) for u in range(3)]
-        pubs = [insider.declare_publisher(k) for k in keys]  # every receiver reachable before the fuzz
-        t1 = time.monotonic()
-        while time.monotonic() - t1 < 20 and not all(p.matching_status.matching for p in pubs):
-            time.sleep(0.1)
-        facts["reached"] = [k for k, p in zip(keys, pubs) if p.matching_status.matching]
-        for p in pubs:
-            p.undeclare()
         for n in range(3000):  # random and mutated samples
             if snapshot and n % 2:
                 key, payload, att = rng.choice(snapshot)
@@ -143,6 +145,8 @@ def attacked(tmp_path_factory):
                 iput(rng.choice(keys), rng.randbytes(rng.randint(0, 200)),
                             attachment=rng.randbytes(rng.randint(0, 300)) if rng.random() < 0.9 else None)
             sent["fuzz"] += 1
+        for p in pubs.values():
+            p.undeclare()
         facts.update(read=list(read), sent=sent, stolen=len(snapshot), attack_s=time.monotonic() - t0)
         stdout, stderr = proc.communicate(timeout=240)
         facts.update(rc=proc.returncode, stderr=stderr, stdout=stdout)
@@ -167,7 +171,7 @@ def test_forged_replayed_and_fuzzed_samples_are_rejected_and_the_run_still_serve
     run = attacked["run"]
     assert run is not None, attacked["stderr"][-2000:]
     assert attacked["stolen"] > 0 and attacked["sent"]["fuzz"] == 3000
-    assert len(attacked["reached"]) == 7, attacked["reached"]  # the coordinator and every worker's keys
+    assert len(attacked["reached"]) == 7, (attacked["reached"], attacked["reach_s"], attacked["peers"])  # the coordinator and every worker's keys, remotely
     reqs = run["requests"]
     assert [r["status"] for r in reqs] == ["completed"] * 60, [r["reason"] for r in reqs if r["status"] != "completed"]
     assert all(r["matches_reference"] for r in reqs)  # no forged result was counted
