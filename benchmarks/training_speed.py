@@ -241,12 +241,14 @@ def main() -> int:
     ap.add_argument("--max-seconds", type=float, default=150.0, help="plateau run: most wall seconds")
     ap.add_argument("--no-plateau", action="store_true", help="only the steps per second")
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--from", dest="from_", type=Path, help="render the rows of an earlier --out file instead of running")
     ap.add_argument("--no-results", action="store_true")
     args = ap.parse_args()
     from _results import load_average, update_section
 
-    rows = []
-    for net in args.nets.split(","):
+    saved = json.loads(args.from_.read_text()) if args.from_ else {"rows": []}
+    rows = saved["rows"]
+    for net in [] if args.from_ else args.nets.split(","):
         raw = {f"{k} x{n}": raw_steps_per_s(net, k, n, args.seconds, args.seed) for k, n in RAW}
         print(json.dumps({"net": net, "raw": raw}), file=sys.stderr, flush=True)
         lr = {f"{k} x{n}": learn(net, k, n, args.learn_steps, args.seed) for k, n in LEARN}
@@ -259,10 +261,12 @@ def main() -> int:
             row["plateau"] = {"vec": name, **learn(net, kind, n, args.max_steps, args.seed, until_plateau=u)}
             print(json.dumps({"net": net, "plateau": row["plateau"]}), file=sys.stderr, flush=True)
         rows.append(row)
+    load = saved.get("load") or load_average()  # the load when the rows were measured
+    steps = saved.get("learn_steps", args.learn_steps)
     if args.out:
-        args.out.write_text(json.dumps(rows, indent=1))
+        args.out.write_text(json.dumps({"rows": rows, "load": load, "learn_steps": steps}, indent=1))
     if not args.no_results:
-        update_section("training_speed", markdown(rows, load_average(), args.learn_steps))
+        update_section("training_speed", markdown(rows, load, steps))
     for r in rows:
         print(r["net"], {k: round(v) for k, v in r["raw"].items()},
               {k: round(v["steps_per_s"]) for k, v in r["learn"].items()})
