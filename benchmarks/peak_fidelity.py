@@ -226,10 +226,25 @@ def render(results: list[dict], wall: float) -> str:
                          f"{p.get('late_jobs', '-')} / {p.get('late_transfers', '-')} | {_pct(p.get('cpu_busy'))} "
                          f"({_pct(p.get('swarm_cpu'))}) | "
                          f"{_f(p.get('load_1min'), 1)} |")
+        lines += ["", agreement(r)]
     why = [(r["net"], r["at_peak"][0]["dilation_why"]) for r in results if r["at_peak"] and _asked(r) == "auto"]
     if why:
         lines += ["", "auto's reason at the peak (first repeat):", ""] + [f"- {n}: {w}" for n, w in why]
     return "\n".join(lines)
+
+
+def agreement(r: dict) -> str:
+    """Whether the runtime's sustained verdict of each probe is the cost model's (its predicted p99
+    within the bound, every request completed): where they differ, the runtime, not the model, set the peak."""
+    bound = r["peak"]["latency_bound_s"]
+    probes = [p for p in r["peak"]["probes"] if p["requests"] and p.get("predicted_p99_s") is not None]
+    differ = [p for p in probes if p["sustained"] != (p["predicted_p99_s"] <= bound and not p["failed"])]
+    if not differ:
+        return (f"The model agrees with every one of the {len(probes)} probes (sustained where its predicted p99 is "
+                "within the bound, not where it is not): the measured peak is the model's.")
+    return (f"The model disagrees at {len(differ)} of {len(probes)} probes: " + ", ".join(
+        f"{p['rate']:g}/s (measured p99 {_ms(p['p99_s'])} ms, predicted {_ms(p['predicted_p99_s'])} ms)" for p in differ)
+        + ": there the runtime and the host, not the model, set the limit.")
 
 
 def _asked(r: dict) -> str:
