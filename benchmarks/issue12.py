@@ -3,9 +3,10 @@
 Runs, one after another (never two at once: they time the machine), with budgets that fit about
 20 minutes on 2 cores: ``startup.py`` (5/20/50 LeNet UAVs and 5 AlexNet UAVs, fork vs spawn),
 ``hop_overhead.py`` (per-hop ladder for LeNet, AlexNet, VGG16 sizes; AlexNet pipelining),
-``scale.py`` (launch at 20 and 50 UAVs, bench at 20) and ``training_speed.py``, in that order
-of priority; ``planner_cost.py`` (its section is already in RESULTS.md, about 5 minutes) only
-when named; ``--only`` picks some.
+``scale.py`` (launch at 20 and 50 UAVs, bench at 20), ``training_speed.py`` (steps/s and time
+to plateau, about 2 minutes a net) and ``peak_fidelity.py`` (fidelity at ``bench --find-peak``,
+about 6 minutes), in that order of priority; ``planner_cost.py`` (about 5 minutes) only when
+named; ``--only`` picks some.
 
     python benchmarks/issue12.py                         # everything, results into RESULTS.md
     python benchmarks/issue12.py --only startup,hop_overhead
@@ -29,9 +30,10 @@ PLAN = {
     "hop_overhead": (["--nets", "lenet:30,alexnet:12", "--pipeline-requests", "30"],
                      ["--nets", "lenet:6", "--repeats", "3", "--pipeline-requests", "3"]),
     "scale": ([], ["--sizes", "6:3", "--bench", "6:3", "--bench-requests", "10", "--requests", "12", "--slots", "2"]),
-    "training_speed": (["--seconds", "3", "--learn-steps", "4096"],
-                       ["--nets", "lenet", "--seconds", "0.5", "--learn-steps", "256"]),
-    "planner_cost": (["--repeats", "3"], ["--planners", "greedy", "--repeats", "1"]),
+    "training_speed": (["--seconds", "2", "--learn-steps", "4096", "--max-seconds", "90"],
+                       ["--nets", "lenet", "--seconds", "0.5", "--learn-steps", "256", "--max-steps", "4096"]),
+    "peak_fidelity": ([], ["--nets", "lenet", "--slots", "2", "--repeats", "1", "--dilations", "auto"]),
+    "planner_cost": (["--budget", "10", "--repeats", "3"], ["--planners", "greedy", "--repeats", "1"]),
 }
 
 

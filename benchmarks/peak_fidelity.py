@@ -12,10 +12,10 @@ modeled end, and how busy the host's cores were during the session (``/proc/stat
 of the machine, not only the swarm's). Target: median 1.00-1.05 at the peak (the fidelity
 benchmark's band).
 
-    python benchmarks/peak_fidelity.py --results                 # lenet and alexnet, about 6 min here
-    python benchmarks/peak_fidelity.py --nets lenet --slots 4 --repeats 1   # a check that it runs
-    python benchmarks/peak_fidelity.py --out runs/peak.json      # every session's row as JSON
-    python benchmarks/peak_fidelity.py --from runs/peak-lenet.json,runs/peak-alexnet.json --results
+    python benchmarks/peak_fidelity.py                           # lenet and alexnet, about 6 min here
+    python benchmarks/peak_fidelity.py --nets lenet --slots 4 --repeats 1 --no-results   # a check that it runs
+    python benchmarks/peak_fidelity.py --out runs/peak.json      # every session's row as JSON too
+    python benchmarks/peak_fidelity.py --from runs/peak-lenet.json,runs/peak-alexnet.json
 
 With several nets, each net runs in a process of its own (as benchmarks/fidelity.py does: a second
 swarm in one process lost AlexNet requests). Not a test: timings depend on the host.
@@ -272,7 +272,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dilations", default="auto,1",
                    help="auto and/or factors: one peak search each (a factor auto chose everywhere is not searched again)")
     p.add_argument("--out", help="write every session's row as JSON")
-    p.add_argument("--results", action="store_true", help="rewrite this script's section of benchmarks/RESULTS.md")
+    p.add_argument("--results", action="store_true", help="(the default) rewrite this script's section of RESULTS.md")
+    p.add_argument("--no-results", action="store_true", help="leave benchmarks/RESULTS.md alone")
     p.add_argument("--from", dest="from_", metavar="JSON,...", help="render earlier --out files instead of running")
     args = p.parse_args(argv)
     nets = _split(args.nets)
@@ -297,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
                 out = Path(tmp) / f"{net}.json"
                 cmd = [sys.executable, str(Path(__file__).resolve()), "--nets", net, "--planner", args.planner,
                        "--repeats", str(args.repeats), "--seed", str(args.seed), "--dilations", args.dilations,
-                       "--out", str(out)]
+                       "--out", str(out), "--no-results"]  # the parent writes the one section
                 subprocess.run(cmd + (["--slots", str(args.slots)] if args.slots else []), check=False)
                 if not out.exists():
                     print(f"error: the {net} runs wrote no results", file=sys.stderr)
@@ -311,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps({"results": results, "markdown": text}, indent=1))
-    if args.results:
+    if not args.no_results:
         from benchmarks._results import update_section
 
         update_section("peak_fidelity", text)
