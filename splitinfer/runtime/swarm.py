@@ -15,6 +15,7 @@ stream share one close path, which must end all three in order on every exit.
 """
 from __future__ import annotations
 
+import functools
 import queue
 import signal
 import tempfile
@@ -300,16 +301,11 @@ class Swarm:
             self._logdir.cleanup()
 
 
-_AT_EXIT: list[bool] = []
-
-
+@functools.cache  # once per process
 def _remove_own_segments_at_exit() -> None:
-    """Once per process: at exit, unlink the Zenoh segments this process made (Zenoh leaves them)."""
-    if _AT_EXIT:
-        return
+    """At exit, unlink the Zenoh segments this process made (Zenoh leaves them)."""
     import atexit
 
     from devices.cleanup import own_segments, remove_segments
 
-    _AT_EXIT.append(True)
     atexit.register(lambda: remove_segments(own_segments(), only_unmapped=True, skip_self=True))
