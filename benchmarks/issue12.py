@@ -2,11 +2,11 @@
 
 Runs, one after another (never two at once: they time the machine), with budgets that fit about
 20 minutes on 2 cores: ``startup.py`` (5/20/50 LeNet UAVs and 5 AlexNet UAVs, fork vs spawn),
-``hop_overhead.py`` (per-hop ladder for LeNet, AlexNet, VGG16 sizes; AlexNet pipelining),
-``scale.py`` (launch at 20 and 50 UAVs, bench at 20), ``training_speed.py`` (steps/s and time
-to plateau, about 2 minutes a net) and ``peak_fidelity.py`` (fidelity at ``bench --find-peak``,
-about 6 minutes), in that order of priority; ``planner_cost.py`` (about 5 minutes) only when
-named; ``--only`` picks some.
+``hop_overhead.py`` (per-hop ladder for LeNet, AlexNet, VGG16 sizes), ``pipelining.py`` (offline
+AlexNet over 5 native workers against the unsplit model), ``scale.py`` (launch at 20 and 50
+UAVs, bench at 20), ``training_speed.py`` (steps/s and time to plateau, about 2 minutes a net)
+and ``peak_fidelity.py`` (fidelity at ``bench --find-peak``, about 6 minutes), in that order of
+priority; ``planner_cost.py`` (about 5 minutes) only when named; ``--only`` picks some.
 
     python benchmarks/issue12.py                         # everything, results into RESULTS.md
     python benchmarks/issue12.py --only startup,hop_overhead
@@ -27,8 +27,8 @@ HERE = Path(__file__).resolve().parent
 #: script -> (arguments for the real run, arguments for a smoke run)
 PLAN = {
     "startup": (["--repeats", "3"], ["--sizes", "5", "--nets", "lenet", "--repeats", "1"]),
-    "hop_overhead": (["--nets", "lenet:30,alexnet:12", "--pipeline-requests", "30"],
-                     ["--nets", "lenet:6", "--repeats", "3", "--pipeline-requests", "3"]),
+    "hop_overhead": (["--nets", "lenet:60,alexnet:18,vgg16:10"], ["--nets", "lenet:6", "--repeats", "3"]),
+    "pipelining": (["--requests", "60", "--repeats", "3"], ["--requests", "6", "--repeats", "1", "--stages", "2"]),
     "scale": ([], ["--sizes", "6:3", "--bench", "6:3", "--bench-requests", "10", "--requests", "12", "--slots", "2"]),
     "training_speed": (["--seconds", "2", "--learn-steps", "4096", "--max-seconds", "90"],
                        ["--nets", "lenet", "--seconds", "0.5", "--learn-steps", "256", "--max-steps", "4096"]),

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable
 
 import numpy as np
+import orjson
 
 #: Bumped on any incompatible change; a frame or message with another version is rejected.
 WIRE_VERSION = 1
@@ -152,14 +153,15 @@ class FrameHeader:
     v: int = WIRE_VERSION
 
     def to_bytes(self) -> bytes:
-        # not dataclasses.asdict: it deep-copies every hop record, 0.2 ms of a LeNet hop's 1.3
-        d = {name: getattr(self, name) for name in _HEADER_FIELDS}
-        return json.dumps(d, separators=(",", ":")).encode()
+        # not dataclasses.asdict: it deep-copies every hop record (0.2 ms of a LeNet hop's 1.3);
+        # orjson, not json: a header late in a VGG16 route carries ~30 hop records, 0.15 ms a hop
+        # with json, 0.02 ms with orjson
+        return orjson.dumps({name: getattr(self, name) for name in _HEADER_FIELDS})
 
     @classmethod
     def from_bytes(cls, raw: bytes) -> "FrameHeader":
         try:
-            d = json.loads(raw)
+            d = orjson.loads(raw)
         except (ValueError, UnicodeDecodeError) as exc:
             raise WireError(f"frame header is not JSON: {exc}") from None
         if not isinstance(d, dict):

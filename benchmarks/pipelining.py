@@ -1,0 +1,283 @@
+"""Pipelining: offline AlexNet over 5 native workers against the unsplit model, in one run.
+
+Every request of the slot is issued at once (Offline) to a 5-UAV ``--backend native`` swarm (no
+throttle, no pacing: the host's own speed); throughput is completed requests over the span
+from the first capture sent to the last decision (the slot's set-up, loading every layer's
+weights, is not counted). Measured side by side, each in a process of its own, ``--repeats``
+times in turn, medians quoted:
+
+- **unsplit**: the whole model in one process with one torch thread, request after request;
+- **two unsplit processes at once**: what the two cores give for independent work (the ceiling
+  a split can approach; memory bandwidth and caches are shared);
+- **the planner's plan** (``--planner``, default ``static``): the cost model balances the
+  emulated devices' multiplications, where AlexNet's fully connected layers are 8 % of the work;
+- **host-balanced pipeline**: the layers cut into ``k`` consecutive stages whose single-thread
+  times *on this host* (measured first, in this run) are as equal as they can be, one UAV per
+  stage, every request along the same route: while one stage computes request n, the next
+  computes request n-1. Here fc1-fc3 are about half of the host time (their 234 MB of weights
+  are read from memory for every request).
+
+    python benchmarks/pipelining.py                              # about 3 minutes here
+    python benchmarks/pipelining.py --requests 8 --repeats 1 --no-results   # a smoke run
+
+Not a test: the times depend on the host and on what else runs on it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
+
+NET = "alexnet"
+UAVS = 5
+TARGET = 1.5
+
+
+def layer_times(seed: int, passes: int) -> list[float]:
+    """Median single-thread seconds of each paper layer of the net on this host."""
+    import torch
+
+    from splitinfer.images import image_set
+    from splitinfer.nets import build_split_net
+
+    net = build_split_net(NET, seed, None)
+    x0 = image_set(NET, seed, None).images[0]
+    x0 = x0.unsqueeze(0) if x0.dim() == 3 else x0
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    per: list[list[float]] = [[] for _ in net.units]
+    try:
+        with torch.inference_mode():
+            for k in range(passes + 2):
+                x = x0
+                for j, unit in enumerate(net.units):
+                    t0 = time.perf_counter()
+                    x = unit(x)
+                    if k >= 2:  # warm-up
+                        per[j].append(time.perf_counter() - t0)
+    finally:
+        torch.set_num_threads(threads)
+    return [statistics.median(p) for p in per]
+
+
+def balanced_stages(times: list[float], k: int) -> list[list[int]]:
+    """Paper layers (1-based) cut into ``k`` consecutive stages, minimising the slowest stage."""
+    n = len(times)
+    best: tuple[float, list[list[int]]] | None = None
+
+    def cuts(start: int, left: int):
+        if left == 1:
+            yield [list(range(start, n))]
+            return
+        for end in range(start + 1, n - left + 2):
+            for rest in cuts(end, left - 1):
+                yield [list(range(start, end)), *rest]
+
+    for stages in cuts(0, k):
+        worst = max(sum(times[j] for j in s) for s in stages)
+        if best is None or worst < best[0]:
+            best = (worst, stages)
+    return [[j + 1 for j in s] for s in best[1]]
+
+
+class PipelinePlanner:
+    """Every request along one route: stage ``s`` (its layers) on UAV ``STAGE_UAVS[s]``.
+
+    Registered for the benchmark's own swarm run only (:func:`swarm`); it is a fixed plan, not
+    a planner anyone should launch with."""
+
+    name = "pipeline"
+    STAGES: list[list[int]] = []
+    STAGE_UAVS: list[int] = []
+
+    def __init__(self, scenario, seed=None, **_kw) -> None:
+        self.scenario = scenario
+
+    def plan(self, state):
+        from splitinfer.plan import SlotPlan
+
+        route = [0] * sum(len(s) for s in self.STAGES)
+        for stage, uav in zip(self.STAGES, self.STAGE_UAVS):
+            for j in stage:
+                route[j - 1] = uav
+        return SlotPlan(state.positions(), {r.request_id: tuple(route) for r in state.requests}, planner=self.name)
+
+
+def swarm(requests: int, seed: int, planner: str, stages: list[list[int]] | None) -> dict:
+    """One offline slot of ``requests`` on a native 5-UAV swarm; throughput and what limited it."""
+    from splitinfer.config import resolve_scenario
+    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
+
+    if stages:
+        import pipelining
+        from planner import registry
+
+        # the UAVs with the most memory hold the stages (the last holds fc1-fc3: 234 MB)
+        kinds = resolve_scenario("default", overrides={"net": NET, "uavs": UAVS, "seed": seed}).device_kinds()
+        order = sorted(range(UAVS), key=lambda u: (-kinds[u].memory_bytes, u))
+        pipelining.PipelinePlanner.STAGES = stages
+        pipelining.PipelinePlanner.STAGE_UAVS = order[:len(stages)]
+        registry.PLANNERS["pipeline"] = "pipelining:PipelinePlanner"
+        planner = "pipeline"
+    # one slot of 1 ms: every request is issued at its start (offset i * slot / n), as Offline does
+    scenario = resolve_scenario("default", overrides={"net": NET, "uavs": UAVS, "requests": requests, "slots": 1,
+                                                      "slot_s": 1e-3, "seed": seed})
+    result = run_launch(LaunchConfig(scenario, planner=planner, swarm=f"bench-pipe-{os.getpid()}",
+                                     backend="native"))
+    done = [r for r in result.records if r.status == "completed"]
+    first = min(r.issued_s for r in done)
+    span = max(r.issued_s + r.e2e_s for r in done) - first
+    busy: dict[int, float] = {}
+    real: dict[int, float] = {}
+    for r in done:
+        for h in r.hops:
+            if h["k"] == "cpu":
+                busy[h["uav"]] = busy.get(h["uav"], 0.0) + h["end"] - h["start"]
+                real[h["uav"]] = real.get(h["uav"], 0.0) + h.get("real_s", 0.0)
+    hops = [sum(1 for h in r.hops if h["k"] == "tx") for r in done]
+    return {"planner": planner, "requests": requests, "completed": len(done), "span_s": span,
+            "per_s": len(done) / span, "matches_reference": result.summary["matches_reference"],
+            "uavs_computing": len(busy), "busiest_share": max(busy.values()) / span if busy else None,
+            "layers_at_once": sum(busy.values()) / span, "layer_s_per_request": sum(real.values()) / len(done),
+            "hops_per_request": statistics.median(hops) if hops else 0}
+
+
+def unsplit(requests: int, seed: int, wait: bool = False) -> dict:
+    """The whole model, one process, one thread: requests one after another (``wait``: after
+    the warm-up, say ``ready`` and start on the next line of stdin, so two such loops overlap)."""
+    import torch
+
+    from splitinfer.images import image_set
+    from splitinfer.nets import build_split_net
+
+    torch.set_num_threads(1)
+    images = image_set(NET, seed, None).images
+    net = build_split_net(NET, seed, None)
+    with torch.inference_mode():
+        net.reference(images[0])
+        if wait:
+            print("ready", flush=True)
+            sys.stdin.readline()
+        t0 = time.perf_counter()
+        for k in range(requests):
+            net.reference(images[k % len(images)])
+        s = (time.perf_counter() - t0) / requests
+    return {"per_s": 1 / s, "s_per_request": s}
+
+
+def pair(requests: int, seed: int) -> dict:
+    """Two unsplit processes started together; their throughputs summed (each times its own loop)."""
+    procs = [subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--unsplit", str(requests),
+                               "--seed", str(seed), "--wait"], stdout=subprocess.PIPE, stdin=subprocess.PIPE,
+                              text=True, cwd=HERE.parent)
+             for _ in range(2)]
+    for p in procs:  # both loaded and warm before either starts its loop
+        p.stdout.readline()
+    for p in procs:
+        p.stdin.write("go\n")
+        p.stdin.flush()
+    rows = [json.loads(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
+    if any(p.returncode for p in procs):
+        raise SystemExit("pipelining: an unsplit process failed")
+    return {"per_s": sum(r["per_s"] for r in rows)}
+
+
+def _fresh(argv: list[str]) -> dict:
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), *argv], capture_output=True, text=True,
+                         cwd=HERE.parent)
+    if out.returncode:
+        raise SystemExit(f"pipelining: {' '.join(argv)} failed: {out.stderr.strip()[-600:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def markdown(res: dict, load: str) -> str:
+    from _results import table
+
+    base = res["unsplit"]
+    rows = [["unsplit, 1 process, 1 thread", f"{base:.1f}", "1.00x", "-", "-", "-", "-"],
+            ["2 unsplit processes at once (the cores' ceiling)", f"{res['pair']:.1f}", f"{res['pair'] / base:.2f}x",
+             "-", "-", "-", "-"]]
+    for name, runs in res["swarms"].items():
+        r = runs[0]
+        per = statistics.median(x["per_s"] for x in runs)
+        rows.append([name, f"{per:.1f}", f"**{per / base:.2f}x**", f"{r['completed']}/{r['requests']}",
+                     r["uavs_computing"], f"{statistics.median(x['layers_at_once'] for x in runs):.2f}",
+                     f"{r['hops_per_request']:.0f}"])
+    times = ", ".join(f"{t * 1e3:.1f}" for t in res["layer_times"])
+    text = (f"Offline AlexNet, {res['requests']} requests at once over {UAVS} `--backend native` workers, "
+            f"requests per second (first capture to last decision), median of {res['repeats']} runs taken in turn, "
+            f"each in a fresh process, against the unsplit model in one process with one thread measured in the "
+            f"same run. Single-thread time per paper layer on this host (ms): {times}. Host: {load}.\n\n")
+    text += table(["configuration", "requests/s", "vs unsplit (target 1.5x)", "completed", "UAVs computing",
+                   "layers computing at once", "hops a request"], rows)
+    best = max(res["swarms"], key=lambda n: statistics.median(x["per_s"] for x in res["swarms"][n]))
+    ratio = statistics.median(x["per_s"] for x in res["swarms"][best]) / base
+    text += (f"\nBest: {best}, **{ratio:.2f}x** the unsplit model "
+             f"({'meets' if ratio >= TARGET else 'misses'} the {TARGET}x target; two independent unsplit "
+             f"processes reach {res['pair'] / base:.2f}x on these cores).\n")
+    return text
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--requests", type=int, default=60)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=2)
+    ap.add_argument("--planner", default="static", help="the planner whose plan is measured beside the pipeline")
+    ap.add_argument("--stages", default="2,3", help="pipeline stage counts to measure")
+    ap.add_argument("--out", type=Path)
+    ap.add_argument("--no-results", action="store_true")
+    ap.add_argument("--unsplit", type=int, help=argparse.SUPPRESS)  # internal: the unsplit run, as JSON
+    ap.add_argument("--wait", action="store_true", help=argparse.SUPPRESS)  # internal: --unsplit waits for "go"
+    ap.add_argument("--swarm", help=argparse.SUPPRESS)  # internal: planner name or stages JSON, as JSON
+    args = ap.parse_args()
+    if args.unsplit:
+        print(json.dumps(unsplit(args.unsplit, args.seed, args.wait)))
+        return 0
+    if args.swarm:
+        stages = json.loads(args.swarm) if args.swarm.startswith("[") else None
+        print(json.dumps(swarm(args.requests, args.seed, args.swarm if stages is None else "", stages)))
+        return 0
+    from _results import load_average, update_section
+
+    times = layer_times(args.seed, 10)
+    configs = {f"{args.planner} planner's plan": args.planner}
+    for k in (int(x) for x in args.stages.split(",") if x):
+        stages = balanced_stages(times, k)
+        label = " | ".join(f"{s[0]}-{s[-1]}" if len(s) > 1 else str(s[0]) for s in stages)
+        configs[f"host-balanced pipeline, {k} stages (layers {label})"] = json.dumps(stages)
+    common = ["--requests", str(args.requests), "--seed", str(args.seed)]
+    base, pairs, swarms = [], [], {name: [] for name in configs}
+    for rep in range(args.repeats):
+        base.append(_fresh(["--unsplit", str(args.requests), "--seed", str(args.seed)])["per_s"])
+        pairs.append(pair(args.requests, args.seed)["per_s"])
+        for name, spec in configs.items():
+            row = _fresh(["--swarm", spec, *common])
+            swarms[name].append(row)
+            print(f"[{rep + 1}/{args.repeats}] {name}: {row['per_s']:.1f}/s ({row['completed']}/{row['requests']}, "
+                  f"{row['layers_at_once']:.2f} layers at once, busiest UAV {row['busiest_share']:.0%})", flush=True)
+        print(f"[{rep + 1}/{args.repeats}] unsplit {base[-1]:.1f}/s, two at once {pairs[-1]:.1f}/s", flush=True)
+    res = {"requests": args.requests, "repeats": args.repeats, "layer_times": times, "unsplit": statistics.median(base),
+           "pair": statistics.median(pairs), "swarms": swarms, "unsplit_runs": base, "pair_runs": pairs}
+    for name, runs in swarms.items():
+        per = statistics.median(x["per_s"] for x in runs)
+        print(f"{name}: {per:.1f}/s = {per / res['unsplit']:.2f}x unsplit ({res['unsplit']:.1f}/s); "
+              f"two unsplit at once {res['pair'] / res['unsplit']:.2f}x", flush=True)
+    if args.out:
+        args.out.write_text(json.dumps(res, indent=1))
+    if not args.no_results:
+        update_section("pipelining", markdown(res, load_average()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
