@@ -59,6 +59,22 @@ def remove_orphan_shm(min_age_s: float = YOUNG_SHM_S) -> list[str]:
     return removed
 
 
+def remove_orphan_shm_settled() -> None:
+    """After a kill: the orphans now, and once more when the young ones are old enough to tell
+    (the dead launch wrote or grew its segments until it died, so they look young for a while)."""
+    remove_orphan_shm()
+    now = time.time()
+    young = False
+    for path in glob.glob(SHM_GLOB):
+        try:
+            young |= now - os.stat(path).st_mtime < YOUNG_SHM_S
+        except OSError:
+            continue
+    if young:
+        time.sleep(YOUNG_SHM_S)
+        remove_orphan_shm()
+
+
 def own_segments(pid: int | str = "self") -> set[str]:
     """Zenoh segments a process maps (its own, and peers' it read from)."""
     try:

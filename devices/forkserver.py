@@ -212,10 +212,10 @@ class Server:
                 segments = set().union(*(own_segments(pid) for pid in self.children))  # theirs and the launcher's
             self.stop_all(0.5 if killed else STOP_GRACE_S)  # killed: nobody is left to say goodbye to
             if killed:
-                from devices.cleanup import remove_orphan_shm, remove_segments
+                from devices.cleanup import remove_orphan_shm_settled, remove_segments
 
                 remove_segments(segments, only_unmapped=False)  # the whole swarm is down
-                remove_orphan_shm()
+                remove_orphan_shm_settled()
 
 
 def main() -> int:

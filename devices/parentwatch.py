@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import threading
-import time
 from typing import Callable
 
 from devices import cleanup  # imported now: the watch never imports while torch is being imported
@@ -51,9 +50,7 @@ class ParentWatch:
             return
         try:  # still starting: nothing of ours to close, only the dead launch's leftovers
             cleanup.remove_logdir(self.log_dir)
-            cleanup.remove_orphan_shm()
-            time.sleep(cleanup.YOUNG_SHM_S)  # the hub's segments may have been too young to tell
-            cleanup.remove_orphan_shm()
+            cleanup.remove_orphan_shm_settled()
         finally:
             os._exit(1)
 

@@ -286,11 +286,11 @@ def main(conf: WorkerConfig, transport_cls=None) -> int:
         return _main(conf, transport_cls)
     finally:
         if conf.parent_pid is not None and os.getppid() != conf.parent_pid:
-            from devices.cleanup import own_segments, remove_logdir, remove_orphan_shm, remove_segments
+            from devices.cleanup import own_segments, remove_logdir, remove_orphan_shm_settled, remove_segments
 
             remove_logdir(conf.log_dir)  # nobody else is left to clean up after the launch
             remove_segments(own_segments(), only_unmapped=False)  # the whole swarm is going down
-            remove_orphan_shm()
+            remove_orphan_shm_settled()  # the launch's own, which a closed session maps no more
 
 
 def _main(conf: WorkerConfig, transport_cls=None) -> int:
