@@ -72,12 +72,12 @@ def in_process(shape, repeats: int) -> float:
 
     x = torch.randn(shape)
     times = []
-    for _ in range(repeats):
+    for _ in range(repeats + 1):
         t0 = time.perf_counter()
         dtype, shp, data = tensor_bytes(x)
         bytes_tensor(dtype, shp, bytearray(data))  # a reassembled frame is a bytearray
         times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return statistics.median(times[1:])  # the first is a warm-up
 
 
 def mac_s(nbytes: int, repeats: int) -> tuple[float, float]:
@@ -92,6 +92,7 @@ def mac_s(nbytes: int, repeats: int) -> tuple[float, float]:
     secret = b"s" * 32
     signer, verifier = Signer(secret, 1, "bench"), Verifier(secret, run="bench")
     payload, body = os.urandom(nbytes), b"h" * 200
+    verifier.open(signer.seal(body, payload), payload)  # warm-up
     ours, sha = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -234,7 +235,7 @@ def ms(v: float | None, sign: str = "") -> str:
     return "-" if v is None else f"{v * 1e3:{sign}.3f} ms"
 
 
-def markdown(ladder: list[dict], load: str, before: str | None) -> str:
+def markdown(ladder: list[dict], load: str, before: str | None, runs: list[dict]) -> str:
     from _results import table
 
     head = ["net", "bytes", "in-process", "raw Zenoh one-way", "raw Zenoh RTT", "runtime hop", "wire part",
@@ -267,6 +268,8 @@ def markdown(ladder: list[dict], load: str, before: str | None) -> str:
             + (f"\"before\": the same swarms run from the source tree of `{before}` in this run. " if before else "")
             + f"Host: {load}.\n\n")
     text += table(head, body)
+    text += "\nSwarms: " + "; ".join(f"{r['net']} {r['completed']} requests completed, {r['matches_reference']} equal to "
+                                     f"the unsplit model's logits" for r in runs) + ".\n"
     mb = [r for r in ladder if r["zenoh_s"] is not None and 0.5e6 <= r["bytes"] <= 2e6]
     if mb:
         worst = max(mb, key=lambda r: r["runtime_s"] - r["zenoh_s"])
@@ -310,7 +313,9 @@ def main() -> int:
                                             for n, k in pairs)}
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
-    for r in [*runs, *before.values()]:
+    for tag, r in [*(("now", r) for r in runs), *(("before", r) for r in before.values())]:
+        print(f"{r['net']} ({tag}): {r['completed']} completed, {r['matches_reference']} equal to the unsplit model, "
+              f"{sum(r['counts'].values())} hops counted", flush=True)
         print(json.dumps(r), file=sys.stderr, flush=True)
     ladder = []
     for r in runs:
@@ -331,7 +336,7 @@ def main() -> int:
     if args.out:
         args.out.write_text(json.dumps({"runs": runs, "before": before, "ladder": ladder}, indent=1))
     if not args.no_results:
-        update_section("hop_overhead", markdown(ladder, load_average(), args.before))
+        update_section("hop_overhead", markdown(ladder, load_average(), args.before, runs))
     return 0
 
 

@@ -12,7 +12,7 @@ import threading
 import time
 from typing import Iterable
 
-from splitinfer.wire import key_ctl, key_data, key_up
+from splitinfer.wire import WARM_BYTES, encode_msg, key_ctl, key_data, key_up
 
 #: The control subscriber's queue depth: small, so BLOCK back-pressure reaches the sender early
 #: (data chunks are handled in a callback, see devices.worker.HostedUav).
@@ -74,6 +74,14 @@ class ZenohTransport:
                 self.ctl[k] = _Pub(self.session, key_ctl(self.swarm, k), express=True)
         wait = set(peers if wait_for is None else wait_for) - {self.uav_id}
         return wait_matching([p for k, p in (*self.data.items(), *self.ctl.items()) if k in wait], timeout_s)
+
+    def warm(self, peers: Iterable[int]) -> None:
+        """One ``warm`` message with a shared-memory-sized payload to every matched peer: each
+        maps this session's shared memory now, not at the first activation (3-8 ms a pair)."""
+        blank = bytes(WARM_BYTES)
+        for k in peers:
+            if k != self.uav_id and k in self.ctl and self.ctl[k].matching:
+                self.send_ctl(k, encode_msg("warm", uav=self.uav_id), blank)
 
     def send_chunk(self, dest: int, header: bytes, payload) -> None:
         payload = bytes(payload)

@@ -138,6 +138,8 @@ class Uav(Compute, Radio):
             self.transport.send_up(encode_msg("located", uav=self.uav_id, has=has))
         elif kind == "reroute":
             self.reroute(int(msg["request"]), tuple(int(u) for u in msg["route"]))
+        elif kind == "warm":  # a peer's first shared-memory sample: Zenoh mapped its segment, nothing to do
+            pass
         elif kind == "ping":  # the coordinator measures the host's per-hop overhead
             self.transport.send_up(encode_msg("pong", uav=self.uav_id, n=msg.get("n")))
         elif kind == "dilation":  # chosen at start-up (--time-dilation auto), before the first slot
@@ -269,7 +271,7 @@ class Uav(Compute, Radio):
         if route[0] == self.uav_id:
             self._enqueue(self._cpu, capture_t, Job(header, image, 1, capture_t, []))
         else:
-            self._enqueue(self._radio, capture_t, Transfer(header, image, capture_t, []))
+            self._transmit(Transfer(header, image, capture_t, []))
 
     def _enqueue(self, q: ReadyQueue, ready_t: float, item: Job | Transfer) -> None:
         """A request's next stage, ready at ``ready_t``: queued here at once, or, under the

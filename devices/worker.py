@@ -39,7 +39,7 @@ from splitinfer.wire import (WireError, check_msg, decode_msg, encode_msg, key_a
 
 #: control messages each kind of sender may send a worker
 FROM_COORD = ("configure", "slot", "capture", "stop", "reroute", "locate", "ping", "dilation", "go")
-FROM_PEER = ("ack",)
+FROM_PEER = ("ack", "warm")
 
 
 @dataclass(frozen=True)
@@ -214,6 +214,8 @@ class HostedUav:
                                                   wait_for=list(roster))
                 if missing:
                     self.log(f"no subscriber matched on {missing} within {msg.get('match_timeout_s', 20)} s")
+                if msg.get("warm"):
+                    transport.warm(roster)
                 transport.send_up(encode_msg("configured", uav=uid, ok=not missing, unmatched=missing,
                                              pid=os.getpid()))
             elif msg["type"] == "stop":

@@ -23,6 +23,12 @@ from typing import Sequence
 ZENOH_USER = "splitinfer"
 #: Default link lease: a frozen peer is noticed within about this long.
 LEASE_S = 2.0
+#: Payloads from this size on go through shared memory between processes of one host (Zenoh's
+#: default is 3 kB). Smaller ones stay on the TCP link: LeNet's 4.7 and 12 kB frames took
+#: 2.5-3 ms a hop through shared memory in a native 5-UAV swarm here and 0.85-1.0 ms over TCP,
+#: while AlexNet's 16-37 kB frames were the same either way and 130 kB and more were faster
+#: through shared memory (benchmarks/hop_overhead.py).
+SHM_THRESHOLD = 65536
 
 
 def zenoh_password(secret: bytes) -> str:
@@ -35,7 +41,8 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_
                 dictionary_file: str | None = None, password: str | None = None, lease_s: float | None = None,
                 autoconnect: bool = True):
     """``shared_memory=False`` keeps every payload on the TCP link; otherwise Zenoh moves payloads
-    of 3 kB and more between processes of one host through /dev/shm, whatever the endpoint.
+    of :data:`SHM_THRESHOLD` and more between processes of one host through /dev/shm, whatever
+    the endpoint.
 
     Of two peers that learn of each other by gossip only the one with the greater id opens the
     link, and the hub (``autoconnect=False``) opens none: with user/password authentication,
@@ -54,6 +61,8 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_
         conf.insert_json5("scouting/gossip/autoconnect", '{ peer: [] }')
     if not shared_memory:
         conf.insert_json5("transport/shared_memory/enabled", "false")
+    else:
+        conf.insert_json5("transport/shared_memory/transport_optimization/message_size_threshold", str(SHM_THRESHOLD))
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if password is not None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 
 from splitinfer.errors import UserError
-from splitinfer.wire import encode_msg
+from splitinfer.wire import WARM_BYTES, encode_msg
 
 
 # How long a worker waits for every peer's subscriber to match. On a quiet host the mesh forms in
@@ -62,9 +62,9 @@ class Handshake:
         s = self.s
         self._specs = specs
         expected = [u for u in range(s.uavs) if u not in self.lost]
-        msg = self._configure_msg()
-        for uav in expected:
-            self.swarm.send(uav, msg)
+        msg = self._configure_msg(warm=True)
+        for uav in expected:  # the blank payload maps the coordinator's shared memory in the worker now
+            self.swarm.send(uav, msg, bytes(WARM_BYTES))
         self._pump_until(lambda: all(u in self.configured for u in expected), deadline)
         bad = {u: c for u, c in self.configured.items() if not c.get("ok")}
         reasons = [c["reason"] for c in bad.values() if c.get("reason")]
@@ -80,8 +80,11 @@ class Handshake:
         for uav in expected:
             self.hooks.worker(uav, "ready")
 
-    def _configure_msg(self, match_timeout_s: float = PEER_MATCH_TIMEOUT_S) -> bytes:
-        """The ``configure`` message (net, weights, costs, channel, grid, the roster now)."""
+    def _configure_msg(self, match_timeout_s: float = PEER_MATCH_TIMEOUT_S, warm: bool = False) -> bytes:
+        """The ``configure`` message (net, weights, costs, channel, grid, the roster now). ``warm``
+        (the swarm's first configure, when every worker's roster names every peer): each worker
+        sends each peer a ``warm`` message, so no pair maps shared memory during a request; a
+        joiner does not (its peers learn its session at the next slot and would refuse it)."""
         import dataclasses
 
         s, specs = self.s, self._specs
@@ -94,6 +97,7 @@ class Handshake:
                                           self.profile.layers[l.index - 2].out_shape) for l in self.profile.layers},
             channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=self._roster(),
             peers=list(range(s.uavs)), memory_mode=s.memory_mode, match_timeout_s=match_timeout_s, radio=self.conf.hosts.radio,
+            warm=warm,
         )
 
     def _roster(self) -> dict[str, str]:
