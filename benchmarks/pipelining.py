@@ -15,7 +15,9 @@ times in turn, medians quoted:
   times *on this host* (measured first, in this run) are as equal as they can be, one UAV per
   stage, every request along the same route: while one stage computes request n, the next
   computes request n-1. Here fc1-fc3 are about half of the host time (their 234 MB of weights
-  are read from memory for every request).
+  are read from memory for every request). ``2c``: the first stage on each request's camera
+  UAV, so no 618 kB image crosses between UAVs (about 3 ms of CPU a request: seal, put, open,
+  copy, on each side).
 
     python benchmarks/pipelining.py                              # about 3 minutes here
     python benchmarks/pipelining.py --requests 8 --repeats 1 --no-results   # a smoke run
@@ -90,7 +92,9 @@ def balanced_stages(times: list[float], k: int) -> list[list[int]]:
 
 
 class PipelinePlanner:
-    """Every request along one route: stage ``s`` (its layers) on UAV ``STAGE_UAVS[s]``.
+    """Stage ``s`` (its layers) of every request on UAV ``STAGE_UAVS[s]``; with ``AT_CAMERA``
+    the first stage runs on the request's own camera UAV (no image hop), or on the next UAV
+    when the camera is a later stage's.
 
     Registered for the benchmark's own swarm run only (:func:`swarm`); it is a fixed plan, not
     a planner anyone should launch with."""
@@ -98,21 +102,32 @@ class PipelinePlanner:
     name = "pipeline"
     STAGES: list[list[int]] = []
     STAGE_UAVS: list[int] = []
+    AT_CAMERA = False
 
     def __init__(self, scenario, seed=None, **_kw) -> None:
         self.scenario = scenario
 
+    def route(self, source: int, uavs: int) -> tuple[int, ...]:
+        owners = list(self.STAGE_UAVS)
+        if self.AT_CAMERA:
+            first = source
+            while first in owners[1:]:
+                first = (first + 1) % uavs
+            owners[0] = first
+        route = [0] * sum(len(s) for s in self.STAGES)
+        for stage, uav in zip(self.STAGES, owners):
+            for j in stage:
+                route[j - 1] = uav
+        return tuple(route)
+
     def plan(self, state):
         from splitinfer.plan import SlotPlan
 
-        route = [0] * sum(len(s) for s in self.STAGES)
-        for stage, uav in zip(self.STAGES, self.STAGE_UAVS):
-            for j in stage:
-                route[j - 1] = uav
-        return SlotPlan(state.positions(), {r.request_id: tuple(route) for r in state.requests}, planner=self.name)
+        routes = {r.request_id: self.route(r.source, len(state.uavs)) for r in state.requests}
+        return SlotPlan(state.positions(), routes, planner=self.name)
 
 
-def swarm(requests: int, seed: int, planner: str, stages: list[list[int]] | None) -> dict:
+def swarm(requests: int, seed: int, planner: str, stages: list[list[int]] | None, at_camera: bool = False) -> dict:
     """One offline slot of ``requests`` on a native 5-UAV swarm; throughput and what limited it."""
     from splitinfer.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
@@ -125,7 +140,9 @@ def swarm(requests: int, seed: int, planner: str, stages: list[list[int]] | None
         kinds = resolve_scenario("default", overrides={"net": NET, "uavs": UAVS, "seed": seed}).device_kinds()
         order = sorted(range(UAVS), key=lambda u: (-kinds[u].memory_bytes, u))
         pipelining.PipelinePlanner.STAGES = stages
-        pipelining.PipelinePlanner.STAGE_UAVS = order[:len(stages)]
+        # the last stages on the UAVs with the most memory, the first (when at the camera) anywhere
+        pipelining.PipelinePlanner.STAGE_UAVS = order[:len(stages)][::-1]
+        pipelining.PipelinePlanner.AT_CAMERA = at_camera
         registry.PLANNERS["pipeline"] = "pipelining:PipelinePlanner"
         planner = "pipeline"
     # one slot of 1 ms: every request is issued at its start (offset i * slot / n), as Offline does
@@ -233,7 +250,8 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--planner", default="static", help="the planner whose plan is measured beside the pipeline")
-    ap.add_argument("--stages", default="2,3", help="pipeline stage counts to measure")
+    ap.add_argument("--stages", default="2,3,2c", help="pipeline stage counts to measure; a 'c': the first "
+                    "stage on each request's camera UAV")
     ap.add_argument("--out", type=Path)
     ap.add_argument("--no-results", action="store_true")
     ap.add_argument("--unsplit", type=int, help=argparse.SUPPRESS)  # internal: the unsplit run, as JSON
@@ -244,17 +262,21 @@ def main() -> int:
         print(json.dumps(unsplit(args.unsplit, args.seed, args.wait)))
         return 0
     if args.swarm:
-        stages = json.loads(args.swarm) if args.swarm.startswith("[") else None
-        print(json.dumps(swarm(args.requests, args.seed, args.swarm if stages is None else "", stages)))
+        spec = json.loads(args.swarm) if args.swarm.startswith("{") else None
+        print(json.dumps(swarm(args.requests, args.seed, args.swarm if spec is None else "",
+                               spec and spec["stages"], bool(spec and spec["at_camera"]))))
         return 0
     from _results import load_average, update_section
 
     times = layer_times(args.seed, 10)
     configs = {f"{args.planner} planner's plan": args.planner}
-    for k in (int(x) for x in args.stages.split(",") if x):
-        stages = balanced_stages(times, k)
+    for spec in (x for x in args.stages.split(",") if x):
+        at_camera = spec.endswith("c")
+        stages = balanced_stages(times, int(spec.rstrip("c")))
         label = " | ".join(f"{s[0]}-{s[-1]}" if len(s) > 1 else str(s[0]) for s in stages)
-        configs[f"host-balanced pipeline, {k} stages (layers {label})"] = json.dumps(stages)
+        name = f"host-balanced pipeline, {len(stages)} stages (layers {label})" + \
+            (", the first on each request's camera UAV" if at_camera else "")
+        configs[name] = json.dumps({"stages": stages, "at_camera": at_camera})
     common = ["--requests", str(args.requests), "--seed", str(args.seed)]
     base, pairs, swarms = [], [], {name: [] for name in configs}
     for rep in range(args.repeats):
