@@ -14,6 +14,8 @@ from planner import agnostic
 from planner.episodes import sample_slot
 from planner.registry import make_planner, validate
 
+from policy_dummies import FirstAllowed, MaskedRandom, served_mean
+
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
@@ -93,34 +95,6 @@ def test_sampled_training_swarms_span_the_covered_range():
                        requests=base.requests) == base for s in drawn)
 
 
-class _FirstAllowed:
-    def act(self, obs, mask):
-        return int(np.flatnonzero(mask)[0])
-
-
-class _MaskedRandom:
-    def __init__(self):
-        self.rng = np.random.default_rng(5)
-
-    def act(self, obs, mask):
-        return int(self.rng.choice(np.flatnonzero(mask)))
-
-
-def _mean(s, seeds, policy=None):
-    from planner.episodes import run_planner
-
-    lat = []
-    for seed in seeds:
-        ss = replace(s, seed=seed)
-        planner = make_planner("ppo-raw", ss)
-        if policy is not None:
-            policy.view = planner.policy.view
-            planner.policy = policy
-        for _, _, cost in run_planner(planner, ss):
-            lat += [r.predicted_s for r in cost.requests.values()]
-    return float(np.mean(lat))
-
-
 @pytest.mark.parametrize("net,over", [("lenet", {"uavs": 8, "grid.rows": 7, "grid.cols": 7}),
                                       ("alexnet", {"uavs": 7, "grid.rows": 6, "grid.cols": 6,
                                                    "devices": "rpi-512,rpi-256"})])
@@ -131,6 +105,6 @@ def test_bundled_any_swarm_policy_beats_dummies_on_a_swarm_it_never_saw(net, ove
     planner = make_planner("ppo-raw", s)
     assert planner.path.name == f"ppo-{net}-any.npz"
     seeds = (2000, 2001)
-    trained = _mean(s, seeds)
-    for dummy in (_FirstAllowed(), _MaskedRandom()):
-        assert trained * 1.2 < _mean(s, seeds, dummy), type(dummy).__name__
+    trained = served_mean(s, seeds)
+    for dummy in (FirstAllowed(), MaskedRandom()):
+        assert trained * 1.2 < served_mean(s, seeds, dummy), type(dummy).__name__

@@ -16,6 +16,8 @@ from planner.base import make_planner
 from planner.episodes import run_planner, sample_slot
 from planner.exact import solve_placement
 
+from policy_dummies import FirstAllowed, MaskedRandom, served_mean
+
 
 def tiny_state(net="lenet", n_uavs=2, rows=2, cols=2, requests=((0, 0.0), (1, 0.0005)), slot_s=None,
                hot=(0,), memory_mode="resident"):
@@ -231,6 +233,34 @@ def test_ppo_polish_is_an_option_and_raw_is_the_policys_own_plan():
         make_planner("ppo", s, polish_moves=-1)
 
 
+def test_dagger_expert_keeps_what_was_decided_and_never_does_worse():
+    from splitinfer.plan import in_fifo_order
+
+    from planner.dagger import expert_from, label_slot
+    from planner.learned import run_policy
+    from planner.session import SessionView
+
+    s = resolve_scenario(overrides={"net": "lenet"})
+    policy = make_planner("ppo-raw", s).policy
+    rng = np.random.default_rng(21)
+    L = net_profile("lenet").n_layers
+    for _ in range(4):
+        state = sample_slot(s, rng)
+        plan = run_policy(policy, state).plan()
+        order = in_fifo_order(state.requests)
+        n = len(order) * L
+        for decided in (0, n // 2, n):
+            out = expert_from(state, plan, decided, moves=500)
+            flat = [u for r in order for u in out.routes[r.request_id]]
+            mine = [u for r in order for u in plan.routes[r.request_id]]
+            assert flat[:decided] == mine[:decided]  # the decided layers stay
+            assert out.positions == plan.positions and violations(state, out) == []
+            assert _total(state, out) <= _total(state, plan) * (1 + 1e-12)
+        assert _total(state, expert_from(state, plan, n, moves=500)) == pytest.approx(_total(state, plan))
+        rows = label_slot(policy, state, rng, branches=3, moves=500, view=SessionView)
+        assert len(rows) >= len(state.uavs) + L and all(r[1][r[2]] for r in rows)  # labels the masks allow
+
+
 def test_default_planner_is_ppo_only_where_a_bundled_policy_fits():
     from planner.base import default_planner
 
@@ -286,38 +316,8 @@ def test_plan_command_gives_the_same_numbers_on_a_slow_machine(capsys, monkeypat
     assert numbers() == first
 
 
-class _FirstAllowed:
-    """Dummy policy: always the first action the masks allow."""
-
-    def act(self, obs, mask):
-        return int(np.flatnonzero(mask)[0])
-
-
-class _MaskedRandom:
-    """Dummy policy: a uniformly random allowed action."""
-
-    def __init__(self, seed=5):
-        self.rng = np.random.default_rng(seed)
-
-    def act(self, obs, mask):
-        return int(self.rng.choice(np.flatnonzero(mask)))
-
-
 UNSEEN_SEEDS = (1000, 1001, 1002)  # workloads no policy was trained or tuned on
 DUMMY_MARGIN = 0.20  # the trained policy's mean queued latency is at least 20 % below each dummy's
-
-
-def _served_mean(s, policy=None, name="ppo-raw"):
-    lat = []
-    for seed in UNSEEN_SEEDS:
-        ss = replace(s, seed=seed)
-        planner = make_planner(name, ss)
-        if policy is not None:  # same observation and masks, another choice
-            policy.view = planner.policy.view
-            planner.policy = policy
-        for _, _, cost in run_planner(planner, ss):
-            lat += [r.predicted_s for r in cost.requests.values()]
-    return float(np.mean(lat))
 
 
 @pytest.mark.parametrize("net", ["lenet", "alexnet", "vgg16"])
@@ -325,6 +325,6 @@ def test_trained_policy_beats_dummy_policies_without_any_search(net):
     """ppo-raw (no search) against the same planner with its policy replaced by a dummy: measured
     margins 72-224 %; a policy that learned nothing useful cannot pass."""
     s = resolve_scenario(overrides={"net": net})
-    trained = _served_mean(s)
-    for dummy in (_FirstAllowed(), _MaskedRandom()):
-        assert trained * (1 + DUMMY_MARGIN) < _served_mean(s, dummy), type(dummy).__name__
+    trained = served_mean(s, UNSEEN_SEEDS)
+    for dummy in (FirstAllowed(), MaskedRandom()):
+        assert trained * (1 + DUMMY_MARGIN) < served_mean(s, UNSEEN_SEEDS, dummy), type(dummy).__name__
