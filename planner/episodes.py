@@ -25,19 +25,33 @@ def scenario_or_default(scenario: Scenario | None, net: str, uavs: int) -> Scena
 
 def run_planner(planner, scenario: Scenario) -> list[tuple[SwarmState, SlotPlan, PlanCost]]:
     """Every slot of the scenario's seeded workload, planned by ``planner`` and scored."""
-    profile = net_profile(scenario.net)
     w = make_workload(scenario, 1)
-    kinds = scenario.device_kinds()
     cells = dict(w.start_cells)
     out = []
     for slot in range(scenario.slots):
-        state = SwarmState(scenario, profile, slot,
-                           tuple(UavState(u, kinds[u], cells[u]) for u in range(scenario.uavs)),
-                           w.hot_cells, w.slot_requests(slot))
+        state = workload_state(scenario, w, slot, cells)
         plan = planner.plan(state)
         out.append((state, plan, evaluate(state, plan)))
         cells = {u: plan.positions.get(u, cells[u]) for u in cells}
     return out
+
+
+def workload_state(scenario: Scenario, w, slot: int, cells: dict[int, int]) -> SwarmState:
+    """Slot ``slot`` of workload ``w`` with the UAVs in ``cells``."""
+    kinds = scenario.device_kinds()
+    return SwarmState(scenario, net_profile(scenario.net), slot,
+                      tuple(UavState(u, kinds[u], cells[u]) for u in range(scenario.uavs)),
+                      w.hot_cells, w.slot_requests(slot))
+
+
+def workload_slot(scenario: Scenario, rng: np.random.Generator, seeds: tuple[int, int] = (10_000, 10**9)) -> SwarmState:
+    """One slot as ``splitinfer plan`` plays them, from a workload seed drawn from ``seeds``
+    (lo..hi-1; by default far from the seeds the tables and tests report), UAVs at the start cells."""
+    from dataclasses import replace
+
+    s = replace(scenario, seed=int(rng.integers(*seeds)))
+    w = make_workload(s, 1)
+    return workload_state(s, w, int(rng.integers(0, s.slots)), dict(w.start_cells))
 
 
 def sample_slot(scenario: Scenario, rng: np.random.Generator, max_requests: int | None = None,

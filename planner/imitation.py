@@ -39,20 +39,32 @@ def expert_plan(state: SwarmState, search_moves: int = SEARCH_MOVES, expert: str
     return SlotPlan(pos, routes)
 
 
-def replay(state: SwarmState, plan: SlotPlan, view=SessionView):
-    """(obs, mask, action, reward) for every step of ``plan`` in the per-layer formulation."""
+def replay(state: SwarmState, plan: SlotPlan, view=SessionView, start: int = 0, stop: int | None = None):
+    """(obs, mask, action, reward) for every step of ``plan`` in the per-layer formulation, from
+    step ``start`` on (the steps before it are taken, not recorded) and before step ``stop``."""
     s = view.new_session(state)
     out = []
     order = in_fifo_order(state.requests)
     actions = [plan.positions[u] for u in s.ids]
     actions += [s.slot_of[u] for r in order for u in plan.routes[r.request_id]]
-    for a in actions:
+    for k, a in enumerate(actions[:stop]):
         mask = view.mask(s)
         if not mask[a]:  # expert step the masks forbid (look-ahead is stricter): take the policy-safe one
             a = int(np.flatnonzero(mask)[0])
+        if k < start:
+            s.step(a)
+            continue
         obs = view.observe(s, mask)
         out.append((obs, mask, a, s.step(a)))
     return out
+
+
+def returns_to_go(rewards, gamma: float = 0.99) -> list[float]:
+    g, ret = 0.0, []
+    for r in reversed(rewards):
+        g = r + gamma * g
+        ret.append(g)
+    return ret[::-1]
 
 
 def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, search_moves: int = SEARCH_MOVES,
@@ -66,12 +78,7 @@ def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, searc
         state = sample(rng)
         plan = expert_plan(state, search_moves, expert, formation_rounds=formation_rounds(state))
         steps = replay(state, plan, view)
-        g, ret = 0.0, []
-        for *_, r in reversed(steps):
-            g = r + 0.99 * g
-            ret.append(g)
-        ret.reverse()
-        for (o, m, a, _), G in zip(steps, ret):
+        for (o, m, a, _), G in zip(steps, returns_to_go([st[3] for st in steps])):
             obs.append(o)
             masks.append(m)
             acts.append(a)

@@ -2,7 +2,7 @@
 
 The planner runs a :class:`~planner.session.SlotSession` on the runtime's state: one cell per
 UAV, then one UAV per layer of every request, each chosen by the trained actor (numpy forward
-of the 2x64 MLP, argmax over the actions the masks allow; :mod:`planner.policy_io`). The policy
+of the two-layer tanh MLP, argmax over the actions the masks allow; :mod:`planner.policy_io`). The policy
 comes from ``policy=PATH`` (a run folder or ``.npz``) or from the bundled policies; one trained
 for another scenario is refused with a one-line error saying what differs.
 

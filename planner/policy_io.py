@@ -1,6 +1,6 @@
 """Trained policies as small numpy files, and the scenario signature that says where they apply.
 
-A policy file (``.npz``) holds the 2x64 tanh MLP of the actor (SB3's ``mlp_extractor.policy_net``
+A policy file (``.npz``) holds the two-layer tanh MLP (2x64 or 2x128) of the actor (SB3's ``mlp_extractor.policy_net``
 and ``action_net``) and a JSON signature of the scenario it was trained for. Serving needs only
 numpy: a forward pass is a few microseconds, far below SB3's ``predict``.
 """
@@ -47,9 +47,11 @@ class NumpyPolicy:
 
     @property
     def view(self):
-        from planner.session import SessionView
+        """The observation it was trained on: :class:`~planner.session.SessionView`, or
+        :class:`~planner.session.FutureView` where its meta says ``"view": "future"``."""
+        from planner.session import FutureView, SessionView
 
-        return SessionView
+        return FutureView if self.meta.get("view") == "future" else SessionView
 
     def act(self, obs: np.ndarray, mask: np.ndarray) -> int:
         z = self.logits(obs)
@@ -111,6 +113,18 @@ def find_bundled(algo: str, scenario: Scenario) -> Path | None:
         return None
 
 
+def _checked(path: Path, scenario: Scenario):
+    """The policy in ``path`` (either format: this module's MLP or :mod:`planner.agnostic`'s
+    scorer, which a per-scenario file may also hold) and why it does not fit ``scenario``."""
+    from planner import agnostic
+
+    if path.is_file() and agnostic.is_agnostic(path):
+        loaded = agnostic.load(path)
+        return loaded, agnostic.uncovered(loaded.header, scenario)
+    loaded = load(path)
+    return loaded, mismatch(loaded.signature, signature(scenario))
+
+
 def resolve(algo: str, scenario: Scenario, policy: str | Path | None = None):
     """The policy ``algo`` serves ``scenario`` with, loaded and checked: the one given, else the
     bundled policy trained for exactly this scenario, else the bundled any-swarm policy of the net
@@ -122,20 +136,14 @@ def resolve(algo: str, scenario: Scenario, policy: str | Path | None = None):
         path = Path(policy)
         if path.is_dir():
             path = path / "policy.npz"
-        if path.is_file() and agnostic.is_agnostic(path):
-            loaded = agnostic.load(path)
-            diff = agnostic.uncovered(loaded.header, scenario)
-        else:
-            loaded = load(path)
-            diff = mismatch(loaded.signature, signature(scenario))
+        loaded, diff = _checked(path, scenario)
         if diff:
             raise UserError(f"policy {path.name} was trained for another scenario: " + "; ".join(diff))
         return path, loaded
     why = []  # per bundled file: why it does not serve this scenario
     path = POLICY_DIR / bundled_name(algo, signature(scenario))
     if path.is_file():
-        loaded = load(path)
-        diff = mismatch(loaded.signature, signature(scenario))
+        loaded, diff = _checked(path, scenario)
         if not diff:
             return path, loaded
         why.append(f"{path.name} was trained for {', '.join(diff)}")

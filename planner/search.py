@@ -46,15 +46,16 @@ class QueuedScorer:
         return all(mem[u] <= self.mem[u] and within_cap(cpu[u], self.cap[u]) for u in self.state.uav_ids)
 
 
-def _moves(routes: dict[int, tuple[int, ...]], ids: list[int], L: int):
-    """Move any contiguous block of a request's layers (i..k) to one UAV, longest blocks first.
+def _moves(routes: dict[int, tuple[int, ...]], ids: list[int], L: int, frozen: Mapping[int, int] | None = None):
+    """Move any contiguous block of a request's layers (i..k) to one UAV, longest blocks first;
+    the first ``frozen[rid]`` layers of a request stay where they are.
 
     Blocks include single layers, tails and whole requests. Moving blocks rather than only
     single layers and tails lets the search leave minima where one layer alone cannot move
     without an extra hop (on VGG16 it lowered both ``static``'s and ``ppo``'s latency ~1.5 %).
     """
     for rid, route in routes.items():
-        for i in range(L):
+        for i in range((frozen or {}).get(rid, 0), L):
             for k in range(L - 1, i - 1, -1):
                 for u in ids:
                     if any(v != u for v in route[i:k + 1]):
@@ -62,8 +63,11 @@ def _moves(routes: dict[int, tuple[int, ...]], ids: list[int], L: int):
 
 
 def improve(scorer: QueuedScorer, routes: Mapping[int, tuple[int, ...]], moves: int = SEARCH_MOVES,
-            max_passes: int = 20) -> tuple[dict[int, tuple[int, ...]], float]:
+            max_passes: int = 20, frozen: Mapping[int, int] | None = None) -> tuple[dict[int, tuple[int, ...]], float]:
     """First-improvement local search on the queued total, at most ``moves`` evaluated moves.
+
+    ``frozen`` (request id -> layer count): layers already decided that no move may change (the
+    imitation expert completing a partly made plan, :mod:`planner.dagger`).
 
     A move is evaluated when it is scored (moves that would break a cap of a feasible start are
     skipped unscored). Keeps feasibility if it starts feasible. Deterministic: no clock involved.
@@ -76,7 +80,7 @@ def improve(scorer: QueuedScorer, routes: Mapping[int, tuple[int, ...]], moves: 
     left = moves
     for _ in range(max_passes):
         improved = False
-        for rid, route in _moves(best, ids, L):
+        for rid, route in _moves(best, ids, L, frozen):
             if left <= 0:
                 return best, best_total
             cand = {**best, rid: route}

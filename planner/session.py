@@ -257,7 +257,8 @@ class SlotSession:
 
 class SessionView:
     """How a policy sees a session: this module's fixed-size observation and mask (at most
-    :data:`MAX_UAVS` UAVs); :mod:`planner.agnostic` offers the same three functions for any swarm."""
+    :data:`MAX_UAVS` UAVs); :mod:`planner.agnostic` offers the same three functions for any swarm,
+    :class:`FutureView` this one with the slot's coming requests in view."""
 
     @staticmethod
     def new_session(state: SwarmState, masked: bool = True) -> SlotSession:
@@ -270,3 +271,45 @@ class SessionView:
     @staticmethod
     def observe(session: SlotSession, mask: np.ndarray) -> np.ndarray:
         return session.observation(mask)
+
+
+#: what :class:`FutureView` appends: 4 globals, then one value per UAV slot
+N_FUTURE = 4 + MAX_UAVS
+
+
+def future_features(session: SlotSession) -> np.ndarray:
+    """The requests still to come, seen from the layer being placed (zeros while positioning).
+
+    Why: the expert splits a request's layers over two UAVs when the next requests would
+    otherwise queue behind it (VGG16 slots of 5-8 requests); whether they will is not in
+    :meth:`SlotSession.observation`, which shows only the request at hand. Times are in units of
+    ``scale`` from the moment the current layer's input is ready: the next request's arrival
+    (clipped to -10..10; 10 when none), later requests already waiting / 5, later requests
+    arriving within 2 x scale / 5, requests left after this one / 10; per UAV slot, later requests
+    from that UAV arriving within 2 x scale / 3.
+    """
+    out = np.zeros(N_FUTURE, dtype=np.float32)
+    if session.done or session.positioning:
+        return out
+    _, _, _, ready = session._holder_ready()
+    later = session.reqs[session.look.pos // session.L + 1:]
+    if later:
+        gap = (np.array([r.offset_s for r in later]) - ready) / session.scale
+        out[0] = np.clip(gap[0], -10.0, 10.0)
+        out[1] = (gap <= 0).sum() / 5.0
+        out[2] = ((gap > 0) & (gap <= 2.0)).sum() / 5.0
+        for r, g in zip(later, gap):
+            if g <= 2.0:
+                out[4 + session.slot_of[r.source]] += 1.0 / 3.0
+    else:
+        out[0] = 10.0
+    out[3] = len(later) / 10.0
+    return out
+
+
+class FutureView(SessionView):
+    """:class:`SessionView`'s observation followed by :func:`future_features` (``obs_size + N_FUTURE`` values)."""
+
+    @staticmethod
+    def observe(session: SlotSession, mask: np.ndarray) -> np.ndarray:
+        return np.concatenate([session.observation(mask), future_features(session)])

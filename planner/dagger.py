@@ -1,0 +1,302 @@
+"""DAgger for the learned planners: the policy drives, the expert says what it should have done.
+
+Plain behaviour cloning (:mod:`planner.imitation`) shows the policy only the expert's own
+states; one wrong layer early in a slot puts the policy where it never saw a label, and the
+errors compound (VGG16: 86 % of the expert's actions copied, its own plans +17.5 % over the
+best known). DAgger (Ross, Gordon and Bagnell, AISTATS 2011) trains on the states the policy
+itself reaches:
+
+1. roll the current policy out on a random slot (:func:`~planner.episodes.sample_slot`);
+2. at ``branches`` of its layer decisions, let the expert finish the slot from there: the
+   layers already decided stay (``frozen``), the rest is the policy's own completion improved by
+   the queue-aware search (:func:`planner.search.improve`, ``moves`` evaluated moves), and every
+   step from the branch on is labelled with the expert's choice;
+3. add those labels to everything gathered so far, fit the actor again (masked cross-entropy,
+   :func:`planner.imitation.clone`), and repeat.
+
+Positions: the policy's own cells are its labels (its formation, polished, is within 0.4 % of
+the best known on VGG16; the error is in the layers). The policy kept is the round with the
+lowest mean queued total on held-out slots (:func:`planner.training.validation_slots`), never
+on the seeds ``splitinfer plan`` reports. Each round's labels are written to ``cache_dir`` as
+they come, so a stopped run loses at most one chunk.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from splitinfer.plan import SlotPlan, in_fifo_order
+
+from planner.budgets import SEARCH_MOVES
+from planner.episodes import sample_slot, workload_slot
+from planner.imitation import clone, replay, returns_to_go
+from planner.search import QueuedScorer, improve
+
+CHUNK = 25  # slots per cache file
+
+
+def expert_from(state, plan: SlotPlan, decided: int, moves: int = SEARCH_MOVES) -> SlotPlan:
+    """``plan`` with its first ``decided`` layer decisions (FIFO order) kept and the rest searched."""
+    L = state.profile.n_layers
+    frozen = {r.request_id: min(max(decided - i * L, 0), L) for i, r in enumerate(in_fifo_order(state.requests))}
+    routes, _ = improve(QueuedScorer(state, plan.positions), plan.routes, moves=moves, frozen=frozen)
+    return SlotPlan(plan.positions, routes)
+
+
+def label_slot(policy, state, rng, branches: int, moves: int, view):
+    """DAgger labels of one slot, as ``view`` observes it: (obs, mask, action, return-to-go) rows."""
+    from planner.learned import run_policy
+
+    plan = run_policy(policy, state).plan()
+    n_pos = len(state.uavs)
+    n_layers = len(state.requests) * state.profile.n_layers
+    picks = [0]
+    if n_layers > 1:
+        picks += sorted(rng.choice(np.arange(1, n_layers), size=min(branches - 1, n_layers - 1), replace=False).tolist())
+    out = []
+    for b in picks:
+        got = replay(state, expert_from(state, plan, b, moves), view, start=n_pos + b)
+        out += [(o, m, a, g) for (o, m, a, _), g in zip(got, returns_to_go([s[3] for s in got]))]
+    # the policy's own cells; their return-to-go is the expert's from the first layer on (cells cost nothing)
+    g0 = out[0][3] if out else 0.0
+    own = replay(state, plan, view, stop=n_pos)
+    out += [(o, m, a, g0 * 0.99 ** (n_pos - k)) for k, (o, m, a, _) in enumerate(own)]
+    return out
+
+
+def _arrays(rows):
+    return (np.array([r[0] for r in rows], np.float32), np.array([r[1] for r in rows], bool),
+            np.array([r[2] for r in rows], np.int64), np.array([r[3] for r in rows], np.float32))
+
+
+def collect_round(policy, scenario, n_slots: int, seed: int, round_no: int, cache_dir: Path,
+                  branches: int = 6, moves: int = SEARCH_MOVES, view=None, log=print, sample=sample_slot):
+    """Labels for ``n_slots`` slots (``sample(scenario, rng)``) rolled out by ``policy``, cached in
+    chunks under ``cache_dir``."""
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    parts = []
+    for c0 in range(0, n_slots, CHUNK):
+        path = cache_dir / f"round{round_no}-{c0:05d}.npz"
+        if path.is_file():
+            with np.load(path) as z:
+                parts.append(tuple(z[k] for k in ("obs", "masks", "acts", "rtg")))
+            continue
+        rng = np.random.default_rng([seed, 77, round_no, c0])
+        t0 = time.perf_counter()
+        rows = []
+        for _ in range(min(CHUNK, n_slots - c0)):
+            rows += label_slot(policy, sample(scenario, rng), rng, branches, moves, view or policy.view)
+        data = _arrays(rows)
+        np.savez(path, obs=data[0], masks=data[1], acts=data[2], rtg=data[3])
+        parts.append(data)
+        log(f"round {round_no}: slots {c0 + CHUNK}/{n_slots}, {len(rows)} labels, {time.perf_counter() - t0:.0f} s")
+    return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
+
+
+def mean_total(policy, slots) -> float:
+    from planner.learned import served_total
+
+    return float(np.mean([served_total(policy, st) for st in slots]))
+
+
+def load_labels(dirs) -> tuple | None:
+    """Every label cached under ``dirs`` (chunk files of :func:`collect_round`), or None."""
+    parts = []
+    for d in dirs:
+        for path in sorted(Path(d).glob("round*.npz")):
+            with np.load(path) as z:
+                parts.append(tuple(z[k] for k in ("obs", "masks", "acts", "rtg")))
+    return tuple(np.concatenate([p[k] for p in parts]) for k in range(4)) if parts else None
+
+
+def held_out(scenario, slots_from: str, seed: int, n: int):
+    """(held-out slots, the training sampler) for ``slots_from`` (see :func:`train`)."""
+    from planner.training import TrainConfig, validation_slots
+
+    if slots_from == "random":
+        return validation_slots(TrainConfig(scenario=scenario, seed=seed, val_slots=n)), sample_slot
+    rng = np.random.default_rng([seed, 31])
+    return ([workload_slot(scenario, rng, seeds=(5000 + k, 5001 + k)) for k in range(n)],
+            lambda s, g: workload_slot(s, g))
+
+
+class Student:
+    """The network DAgger fits: ``"mlp"`` (the 5-UAV policies' 2-layer MLP over
+    :class:`~planner.session.SessionView`) or ``"scorer"`` (the shared per-candidate scorer of
+    :mod:`planner.agnostic`, here trained on one scenario and saved as covering only it)."""
+
+    def __init__(self, arch: str, scenario, hidden: int, seed: int) -> None:
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        self.arch, self.scenario = arch, scenario
+        if arch in ("mlp", "mlp-future"):
+            import gymnasium as gym
+
+            from planner.session import N_FUTURE, FutureView, SessionView
+            from planner.training import TrainConfig, _model, make_env
+
+            cfg = TrainConfig(scenario=scenario, hidden=hidden, seed=seed, n_envs=1)
+            env = make_env(cfg)
+            if arch == "mlp-future":  # the layer env's spaces, N_FUTURE values wider (fitted here, not stepped)
+                n = env.observation_space.shape[0] + N_FUTURE
+                env.observation_space = gym.spaces.Box(-10.0, 10.0, shape=(n,), dtype=np.float32)
+            self.model = _model(cfg, DummyVecEnv([lambda: env]))
+            self.view = FutureView if arch == "mlp-future" else SessionView
+        elif arch == "scorer":
+            from sb3_contrib import MaskablePPO
+
+            from planner import agnostic
+            from planner.agnostic_training import AgnosticEnv, _policy_class
+
+            self.model = MaskablePPO(_policy_class(), DummyVecEnv([lambda: AgnosticEnv(scenario)]), n_steps=128,
+                                     batch_size=128, seed=seed, policy_kwargs={"ortho_init": False}, device="cpu")
+            self.view = agnostic
+        else:
+            raise ValueError(f"unknown student {arch!r}")
+
+    def groups(self, obs):
+        if self.arch != "scorer":
+            return None
+        from planner import agnostic
+
+        return np.ceil(obs[:, agnostic.N_GLOBAL::agnostic.N_CAND].sum(1) / 10)  # like-sized batches
+
+    def policy(self, meta: dict):
+        from planner import policy_io
+
+        if self.arch != "scorer":
+            meta = {**meta, **({"view": "future"} if self.arch == "mlp-future" else {})}
+            return policy_io.from_sb3(self.model, policy_io.signature(self.scenario), meta)
+        from planner import agnostic
+        from planner.agnostic_training import to_numpy
+
+        s = self.scenario
+        hot = len(s.hot_cells) or s.n_hot_cells
+        cover = {"uavs": [s.uavs, s.uavs], "rows": [s.grid.rows] * 2, "cols": [s.grid.cols] * 2, "hot": [hot, hot]}
+        return to_numpy(self.model, {"signature": agnostic.signature(s), "cover": cover,
+                                     "devices": sorted(set(s.devices)), "algo": "ppo", "meta": meta})
+
+    def save(self, policy, path: Path) -> None:
+        from planner import agnostic, policy_io
+
+        if self.arch != "scorer":
+            policy_io.save(policy, path)
+        else:
+            agnostic.save(policy, path)
+
+
+def train(scenario, start_policy, rounds: int, slots_per_round: int, cache_dir: Path, out: Path,
+          hidden: int = 128, epochs: int = 20, first_epochs: int = 40, branches: int = 6,
+          moves: int = SEARCH_MOVES, seed: int = 0, val_slots: int = 60, arch: str = "mlp", slots_from: str = "random",
+          prior: tuple[Path, ...] = (), log=print) -> dict:
+    """``rounds`` of DAgger from ``start_policy``; writes the best round's policy to ``out``.
+
+    ``slots_from``: ``"random"`` slots (:func:`~planner.episodes.sample_slot`, held-out slots
+    :func:`planner.training.validation_slots`) or ``"workload"`` slots as ``splitinfer plan``
+    plays them (:func:`~planner.episodes.workload_slot`: training seeds from 10,000 up, held-out
+    seeds 5000-5000+val_slots; the tables report 0-9, the tests 1000-2001). ``prior``: caches of
+    earlier runs whose labels start the aggregate."""
+    import torch
+
+    torch.set_num_threads(1)
+    student = Student(arch, scenario, hidden, seed)
+    val, sample = held_out(scenario, slots_from, seed, val_slots)
+    t0 = time.perf_counter()
+    best = (mean_total(start_policy, val), start_policy, -1)
+    log(f"start policy: held-out mean total {best[0]:.6g} s")
+    policy, data, history = start_policy, load_labels(prior), []
+    for k in range(rounds):
+        new = collect_round(policy, scenario, slots_per_round, seed, k, cache_dir, branches, moves, student.view, log,
+                            sample)
+        data = new if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, new))
+        acc = clone(student.model, data, epochs=first_epochs if k == 0 else epochs, seed=seed + k,
+                    groups=student.groups(data[0]))
+        meta = {"algo": "ppo", "trainer": "dagger", "student": arch, "rounds": k + 1, "slots_from": slots_from,
+                "slots_per_round": slots_per_round, "branches": branches, "expert_moves": moves,
+                "hidden": None if arch == "scorer" else hidden, "labels": int(len(data[2])), "bc_accuracy": acc,
+                "seed": seed, "train_s": time.perf_counter() - t0}
+        policy = student.policy(meta)
+        score = mean_total(policy, val)
+        history.append({"round": k, "labels": int(len(data[2])), "accuracy": acc, "val_mean_total_s": score,
+                        "elapsed_s": time.perf_counter() - t0})
+        student.save(policy, out.parent / f"{out.stem}-round{k}.npz")
+        log(f"round {k}: {len(data[2])} labels, {100 * acc:.1f} % copied, held-out mean total {score:.6g} s "
+            f"(best {best[0]:.6g}), {time.perf_counter() - t0:.0f} s")
+        if score < best[0]:
+            best = (score, policy, k)
+    score, chosen, k = best
+    if k >= 0:
+        meta = chosen.header["meta"] if arch == "scorer" else chosen.meta
+        meta.update({"kept_round": k, "val_slots": val_slots, "val_mean_total_s": score})
+        student.save(chosen, out)
+    (out.parent / (out.stem + "-history.json")).write_text(json.dumps(history, indent=1))
+    return {"kept_round": k, "history": history}
+
+
+def refit(scenario, cache_dirs, out: Path, arch: str = "mlp-future", hidden: int = 256, epochs: int = 40,
+          seed: int = 0, val_slots: int = 60, slots_from: str = "random", log=print) -> dict:
+    """A fresh network fitted to every label a DAgger run cached (all rounds at once), written
+    beside ``out`` as ``<stem>-refit.npz`` with its held-out score, to set against the run's rounds."""
+    import torch
+
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    data = load_labels(cache_dirs)
+    student = Student(arch, scenario, hidden, seed)
+    acc = clone(student.model, data, epochs=epochs, seed=seed)
+    meta = {"algo": "ppo", "trainer": "dagger-refit", "student": arch, "hidden": hidden, "labels": int(len(data[2])),
+            "bc_accuracy": acc, "epochs": epochs, "seed": seed,
+            "refit_s": time.perf_counter() - t0}
+    policy = student.policy(meta)
+    score = mean_total(policy, held_out(scenario, slots_from, seed, val_slots)[0])
+    meta["val_mean_total_s"] = score
+    student.save(policy, out.parent / f"{out.stem}-refit.npz")
+    log(f"refit: {len(data[2])} labels, {100 * acc:.1f} % copied, held-out mean total {score:.6g} s, "
+        f"{time.perf_counter() - t0:.0f} s")
+    return meta
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    from splitinfer.cli.options import add_scenario_options, scenario_from_args
+
+    from planner import policy_io
+
+    p = argparse.ArgumentParser(description="DAgger rounds for one scenario (the scenario options of splitinfer plan)")
+    add_scenario_options(p)
+    p.add_argument("--start", type=Path, help="policy the first round rolls out (default: the bundled one)")
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--round-slots", type=int, default=200, help="slots per round")
+    p.add_argument("--branches", type=int, default=6)
+    p.add_argument("--moves", type=int, default=SEARCH_MOVES)
+    p.add_argument("--hidden", type=int, default=128)
+    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--first-epochs", type=int, default=40)
+    p.add_argument("--student", choices=["mlp", "mlp-future", "scorer"], default="mlp")
+    p.add_argument("--refit", action="store_true", help="only fit a fresh network to every cached label")
+    p.add_argument("--slots-from", choices=["random", "workload"], default="random")
+    p.add_argument("--val-slots", type=int, default=60)
+    p.add_argument("--prior", type=Path, action="append", default=[], help="cache of an earlier run to start from")
+    p.add_argument("--cache", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    a = p.parse_args(argv)
+    scenario = scenario_from_args(a)
+    log = lambda s: print(time.strftime("%H:%M:%S"), s, flush=True)  # noqa: E731
+    if a.refit:
+        print(json.dumps(refit(scenario, [a.cache, *a.prior], a.out, a.student, a.hidden, a.epochs,
+                               val_slots=a.val_slots, slots_from=a.slots_from, log=log)))
+        return 0
+    start = policy_io.load(a.start) if a.start else policy_io.resolve("ppo", scenario)[1]
+    r = train(scenario, start, a.rounds, a.round_slots, a.cache, a.out, a.hidden, a.epochs, a.first_epochs,
+              a.branches, a.moves, val_slots=a.val_slots, arch=a.student, slots_from=a.slots_from,
+              prior=tuple(a.prior), log=log)
+    print(json.dumps(r))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
