@@ -20,6 +20,7 @@ with ``git archive`` into a temporary folder), in the same run, for a before/aft
     python benchmarks/hop_overhead.py                                    # about 3 minutes here
     python benchmarks/hop_overhead.py --before b4c9eb2                   # and the ladder before the cut
     python benchmarks/hop_overhead.py --nets lenet:8 --repeats 5 --no-results   # a smoke run
+    python benchmarks/hop_overhead.py --from a.json b.json               # the section from earlier --out files
 
 Pipelining is measured by ``benchmarks/pipelining.py``. Not a test: the times depend on the host
 and on what else runs on it.
@@ -29,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import shutil
 import statistics
 import subprocess
@@ -239,21 +241,18 @@ def markdown(ladder: list[dict], load: str, before: str | None, runs: list[dict]
     from _results import table
 
     head = ["net", "bytes", "in-process", "raw Zenoh one-way", "raw Zenoh RTT", "runtime hop", "wire part",
-            "**added by the runtime**", "seal + verify (Poly1305)", "HMAC-SHA256 instead", "hops"]
-    if before:
-        head[5:5] = [f"runtime hop before ({before})"]
-        head[-2:-2] = ["added before"]
+            "**added by the runtime**"]
+    head += [f"runtime hop before ({before})", "added before"] if before else []
+    head += ["seal + verify (Poly1305)", "HMAC-SHA256 instead", "hops"]
     body = []
     for r in ladder:
-        added = None if r["zenoh_s"] is None else r["runtime_s"] - r["zenoh_s"]
-        row = [r["net"], f"{r['bytes']:,}", ms(r["in_process_s"]), ms(r["zenoh_s"]) if r["zenoh_s"] else "no reply",
-               ms(r["zenoh_rtt_s"]), ms(r["runtime_s"]), ms(r["wire_s"]), f"**{ms(added, '+')}**",
-               ms(r["mac_s"]), ms(r["hmac_s"]), r["hops"]]
+        zen = r["zenoh_s"]
+        row = [r["net"], f"{r['bytes']:,}", ms(r["in_process_s"]), ms(zen) if zen else "no reply", ms(r["zenoh_rtt_s"]),
+               ms(r["runtime_s"]), ms(r["wire_s"]), f"**{ms(None if zen is None else r['runtime_s'] - zen, '+')}**"]
         if before:
             b = r.get("before_s")
-            row[5:5] = [ms(b)]
-            row[-2:-2] = [ms(None if b is None or r["zenoh_s"] is None else b - r["zenoh_s"], "+")]
-        body.append(row)
+            row += [ms(b), ms(None if b is None or zen is None else b - zen, "+")]
+        body.append(row + [ms(r["mac_s"]), ms(r["hmac_s"]), r["hops"]])
     text = ("Per hop, median, for the activation sizes real swarms sent. in-process: serialise + deserialise "
             "(`splitinfer.wire.tensor_bytes` / `bytes_tensor`); raw Zenoh: a plain put of the payload to another "
             "process on loopback (shared memory on, as the runtime opens sessions), one-way = the receiving "
@@ -272,11 +271,10 @@ def markdown(ladder: list[dict], load: str, before: str | None, runs: list[dict]
                                      f"the unsplit model's logits" for r in runs) + ".\n"
     mb = [r for r in ladder if r["zenoh_s"] is not None and 0.5e6 <= r["bytes"] <= 2e6]
     if mb:
-        worst = max(mb, key=lambda r: r["runtime_s"] - r["zenoh_s"])
-        added = worst["runtime_s"] - worst["zenoh_s"]
-        text += (f"\nAround 1 MB (0.5-2 MB rows) the runtime adds at most **{added * 1e3:.2f} ms** per hop "
-                 f"({worst['net']}, {worst['bytes']:,} bytes): "
-                 f"{'meets' if added <= TARGET_S else 'misses'} the {TARGET_S * 1e3:.0f} ms target.\n")
+        worst = max(r["runtime_s"] - r["zenoh_s"] for r in mb)
+        rows = ", ".join(f"{r['net']} {r['bytes']:,} B {ms(r['runtime_s'] - r['zenoh_s'], '+')}" for r in mb)
+        text += (f"\nAround 1 MB (the 0.5-2 MB rows: {rows}) the runtime adds up to **{worst * 1e3:.2f} ms** a hop: "
+                 f"{'meets' if worst <= TARGET_S else 'misses'} the {TARGET_S * 1e3:.0f} ms target.\n")
     return text
 
 
@@ -287,6 +285,8 @@ def main() -> int:
     ap.add_argument("--nets", default="lenet:60,alexnet:18,vgg16:10", help="net:requests pairs for the native swarms")
     ap.add_argument("--before", metavar="REF", help="also run the swarms from git revision REF's source tree")
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--from", dest="from_files", type=Path, nargs="+",
+                    help="render the section from earlier --out files (their ladders one after another)")
     ap.add_argument("--no-results", action="store_true")
     ap.add_argument("--one", help=argparse.SUPPRESS)  # internal: one native swarm's hops, as JSON on stdout
     args = ap.parse_args()
@@ -296,6 +296,16 @@ def main() -> int:
         return 0
     from _results import load_average, update_section
 
+    if args.from_files:  # earlier runs' figures, each with the load it was measured at
+        done = [json.loads(f.read_text()) for f in args.from_files]
+        befores = {d.get("before_ref") for d in done if d.get("before")}
+        loads = "; ".join(sorted({d.get("load") or "load not recorded" for d in done}))
+        cmds = [d["command"] for d in done if d.get("command")]
+        loads += f". Measured by {', '.join(f'`{c}`' for c in cmds)}" if cmds else ""
+        update_section("hop_overhead", markdown([row for d in done for row in d["ladder"]], loads,
+                                                 befores.pop() if len(befores) == 1 else None,
+                                                 [r for d in done for r in d["runs"]]))
+        return 0
     from splitinfer.costs import net_profile
 
     pairs = [(n, int(k)) for n, k in (p.split(":") for p in args.nets.split(","))] if args.nets else []
@@ -334,7 +344,9 @@ def main() -> int:
               f"(wire {ms(row['wire_s'])}), added {added} (seal + verify {ms(row['mac_s'])}, HMAC-SHA256 "
               f"{ms(row['hmac_s'])}; {row['hops']} hops)", flush=True)
     if args.out:
-        args.out.write_text(json.dumps({"runs": runs, "before": before, "ladder": ladder}, indent=1))
+        args.out.write_text(json.dumps({"runs": runs, "before": before, "before_ref": args.before, "ladder": ladder,
+                                        "load": load_average(), "command": shlex.join(["python", *sys.argv])},
+                                       indent=1))
     if not args.no_results:
         update_section("hop_overhead", markdown(ladder, load_average(), args.before, runs))
     return 0

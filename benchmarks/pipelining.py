@@ -21,6 +21,7 @@ times in turn, medians quoted:
 
     python benchmarks/pipelining.py                              # about 3 minutes here
     python benchmarks/pipelining.py --requests 8 --repeats 1 --no-results   # a smoke run
+    python benchmarks/pipelining.py --from run.json              # the section from an earlier --out
 
 Not a test: the times depend on the host and on what else runs on it.
 """
@@ -29,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import statistics
 import subprocess
 import sys
@@ -233,7 +235,8 @@ def markdown(res: dict, load: str) -> str:
     text = (f"Offline AlexNet, {res['requests']} requests at once over {UAVS} `--backend native` workers, "
             f"requests per second (first capture to last decision), median of {res['repeats']} runs taken in turn, "
             f"each in a fresh process, against the unsplit model in one process with one thread measured in the "
-            f"same run. Single-thread time per paper layer on this host (ms): {times}. Host: {load}.\n\n")
+            f"same run. Single-thread time per paper layer on this host (ms): {times}. Host: {load}."
+            + (f" Measured by `{res['command']}`." if res.get("command") else "") + "\n\n")
     text += table(["configuration", "requests/s", "vs unsplit (target 1.5x)", "completed", "UAVs computing",
                    "layers computing at once", "hops a request"], rows)
     best = max(res["swarms"], key=lambda n: statistics.median(x["per_s"] for x in res["swarms"][n]))
@@ -253,6 +256,7 @@ def main() -> int:
     ap.add_argument("--stages", default="2,3,2c", help="pipeline stage counts to measure; a 'c': the first "
                     "stage on each request's camera UAV")
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--from", dest="from_file", type=Path, help="render the section from an earlier --out file")
     ap.add_argument("--no-results", action="store_true")
     ap.add_argument("--unsplit", type=int, help=argparse.SUPPRESS)  # internal: the unsplit run, as JSON
     ap.add_argument("--wait", action="store_true", help=argparse.SUPPRESS)  # internal: --unsplit waits for "go"
@@ -268,12 +272,17 @@ def main() -> int:
         return 0
     from _results import load_average, update_section
 
+    if args.from_file:  # the figures of that run, its load included; labels as this version writes them
+        res = json.loads(args.from_file.read_text())
+        res["swarms"] = {name.replace(" | ", " / "): runs for name, runs in res["swarms"].items()}
+        update_section("pipelining", markdown(res, res.get("load") or "load not recorded"))
+        return 0
     times = layer_times(args.seed, 10)
     configs = {f"{args.planner} planner's plan": args.planner}
     for spec in (x for x in args.stages.split(",") if x):
         at_camera = spec.endswith("c")
         stages = balanced_stages(times, int(spec.rstrip("c")))
-        label = " | ".join(f"{s[0]}-{s[-1]}" if len(s) > 1 else str(s[0]) for s in stages)
+        label = " / ".join(f"{s[0]}-{s[-1]}" if len(s) > 1 else str(s[0]) for s in stages)
         name = f"host-balanced pipeline, {len(stages)} stages (layers {label})" + \
             (", the first on each request's camera UAV" if at_camera else "")
         configs[name] = json.dumps({"stages": stages, "at_camera": at_camera})
@@ -288,7 +297,8 @@ def main() -> int:
             print(f"[{rep + 1}/{args.repeats}] {name}: {row['per_s']:.1f}/s ({row['completed']}/{row['requests']}, "
                   f"{row['layers_at_once']:.2f} layers at once, busiest UAV {row['busiest_share']:.0%})", flush=True)
         print(f"[{rep + 1}/{args.repeats}] unsplit {base[-1]:.1f}/s, two at once {pairs[-1]:.1f}/s", flush=True)
-    res = {"requests": args.requests, "repeats": args.repeats, "layer_times": times, "unsplit": statistics.median(base),
+    res = {"load": load_average(), "command": shlex.join(["python", *sys.argv]), "requests": args.requests, "repeats": args.repeats, "layer_times": times,
+           "unsplit": statistics.median(base),
            "pair": statistics.median(pairs), "swarms": swarms, "unsplit_runs": base, "pair_runs": pairs}
     for name, runs in swarms.items():
         per = statistics.median(x["per_s"] for x in runs)
