@@ -267,8 +267,8 @@ def markdown(ladder: list[dict], load: str, before: str | None, runs: list[dict]
             + (f"\"before\": the same swarms run from the source tree of `{before}` in this run. " if before else "")
             + f"Host: {load}.\n\n")
     text += table(head, body)
-    text += "\nSwarms: " + "; ".join(f"{r['net']} {r['completed']} requests completed, {r['matches_reference']} equal to "
-                                     f"the unsplit model's logits" for r in runs) + ".\n"
+    text += "\nSwarms: " + "; ".join(f"{r['net']} {r['completed']} requests completed, {r['matches_reference']} "
+                                     f"equal to the unsplit model's logits" for r in runs) + ".\n"
     mb = [r for r in ladder if r["zenoh_s"] is not None and 0.5e6 <= r["bytes"] <= 2e6]
     if mb:
         worst = max(r["runtime_s"] - r["zenoh_s"] for r in mb)
@@ -302,9 +302,12 @@ def main() -> int:
         loads = "; ".join(sorted({d.get("load") or "load not recorded" for d in done}))
         cmds = [d["command"] for d in done if d.get("command")]
         loads += f". Measured by {', '.join(f'`{c}`' for c in cmds)}" if cmds else ""
-        update_section("hop_overhead", markdown([row for d in done for row in d["ladder"]], loads,
-                                                 befores.pop() if len(befores) == 1 else None,
-                                                 [r for d in done for r in d["runs"]]))
+        text = markdown([row for d in done for row in d["ladder"]], loads, befores.pop() if len(befores) == 1 else None,
+                        [r for d in done for r in d["runs"]])
+        if args.no_results:
+            print(text)
+        else:
+            update_section("hop_overhead", text)
         return 0
     from splitinfer.costs import net_profile
 

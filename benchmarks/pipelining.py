@@ -275,7 +275,11 @@ def main() -> int:
     if args.from_file:  # the figures of that run, its load included; labels as this version writes them
         res = json.loads(args.from_file.read_text())
         res["swarms"] = {name.replace(" | ", " / "): runs for name, runs in res["swarms"].items()}
-        update_section("pipelining", markdown(res, res.get("load") or "load not recorded"))
+        text = markdown(res, res.get("load") or "load not recorded")
+        if args.no_results:
+            print(text)
+        else:
+            update_section("pipelining", text)
         return 0
     times = layer_times(args.seed, 10)
     configs = {f"{args.planner} planner's plan": args.planner}
@@ -297,7 +301,8 @@ def main() -> int:
             print(f"[{rep + 1}/{args.repeats}] {name}: {row['per_s']:.1f}/s ({row['completed']}/{row['requests']}, "
                   f"{row['layers_at_once']:.2f} layers at once, busiest UAV {row['busiest_share']:.0%})", flush=True)
         print(f"[{rep + 1}/{args.repeats}] unsplit {base[-1]:.1f}/s, two at once {pairs[-1]:.1f}/s", flush=True)
-    res = {"load": load_average(), "command": shlex.join(["python", *sys.argv]), "requests": args.requests, "repeats": args.repeats, "layer_times": times,
+    res = {"load": load_average(), "command": shlex.join(["python", *sys.argv]), "requests": args.requests,
+           "repeats": args.repeats, "layer_times": times,
            "unsplit": statistics.median(base),
            "pair": statistics.median(pairs), "swarms": swarms, "unsplit_runs": base, "pair_runs": pairs}
     for name, runs in swarms.items():

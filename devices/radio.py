@@ -101,10 +101,11 @@ class Radio:
             self._fail(tr.header, f"UAV {self.uav_id} failed sending: {type(exc).__name__}: {exc}")
 
     def _transmit(self, tr: Transfer) -> None:
-        """A finished activation (or a captured image) goes out: with the native backend (no pacing) the compute thread
-        sends it itself when the radio is idle, saving a thread hand-off (0.1-0.9 ms on 2 cores);
-        otherwise (or when the radio is busy) it queues for the radio thread in readiness order.
-        Inline, a frame may leave just before one the radio thread has taken but not begun."""
+        """A finished activation (or a captured image) goes out: with the native backend (no
+        pacing) the calling thread sends it itself when the radio is idle, saving a thread
+        hand-off (0.1-0.9 ms on 2 cores); otherwise (or when the radio is busy) it queues for the
+        radio thread in readiness order. Inline, a frame may leave just before one the radio
+        thread has taken but not begun."""
         clock = self.clock
         if not clock.paced and not clock.virtual and self._tx_lock.acquire(blocking=False):
             try:
