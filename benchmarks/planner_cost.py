@@ -152,6 +152,7 @@ def figure(rows: list[dict], path: Path, net: str) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharey=True)
     for ax, dim in zip(axes, SWEEPS):
+        ax.set_prop_cycle(color=plt.cm.tab20.colors)  # a colour per planner (there are more than ten)
         names = list(dict.fromkeys(r["planner"] for r in rows if r["sweep"] == dim))
         for name in names:
             pts = [(r[dim], r["median_s"]) for r in rows if r["sweep"] == dim and r["planner"] == name and

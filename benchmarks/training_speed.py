@@ -78,9 +78,9 @@ def raw_steps_per_s(net: str, kind: str, n: int, seconds: float, seed: int) -> f
 #: Time to plateau: the moving mean over this many episodes ...
 WINDOW_EPISODES = 200
 #: ... has gained less than this share of itself ...
-TOL = 0.01
+TOL = 0.005
 #: ... over this many env steps.
-SPAN_STEPS = 16_384
+SPAN_STEPS = 32_768
 
 
 def moving_mean_at(curve: list, step: int, window: int) -> float | None:
