@@ -12,7 +12,8 @@ import threading
 import time
 from typing import Iterable
 
-from splitinfer.wire import WARM_BYTES, encode_msg, key_ctl, key_data, key_up
+from devices.zconf import WARM_BYTES
+from splitinfer.wire import encode_msg, key_ctl, key_data, key_up
 
 #: The control subscriber's queue depth: small, so BLOCK back-pressure reaches the sender early
 #: (data chunks are handled in a callback, see devices.worker.HostedUav).

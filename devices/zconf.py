@@ -29,6 +29,10 @@ LEASE_S = 2.0
 #: while AlexNet's 16-37 kB frames were the same either way and 130 kB and more were faster
 #: through shared memory (benchmarks/hop_overhead.py).
 SHM_THRESHOLD = 65536
+#: A ``warm`` message (and the first ``configure``) carries a payload this large, so it goes
+#: through shared memory and a pair's first frame does not pay for mapping the sender's
+#: segment (3-8 ms here) in the middle of a request.
+WARM_BYTES = SHM_THRESHOLD
 
 
 def zenoh_password(secret: bytes) -> str:

@@ -31,10 +31,6 @@ from typing import Any, Callable
 import numpy as np
 import orjson
 
-#: A payload this large goes through Zenoh's shared memory (devices.zconf.SHM_THRESHOLD): a
-#: ``warm`` message (and the ``configure`` message) carries one, so that a pair's first frame
-#: does not pay for mapping the sender's segment (3-8 ms here) in the middle of a request.
-WARM_BYTES = 65536
 #: Bumped on any incompatible change; a frame or message with another version is rejected.
 WIRE_VERSION = 1
 _DTYPES = {"float32": np.float32, "float64": np.float64, "float16": np.float16, "int64": np.int64}
@@ -392,7 +388,7 @@ SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
     "go": {"run": _str(16), "request": _REQ},  # virtual clock: release a parked stage
     # worker -> worker
     "ack": {"request": _REQ, "layer": _int(0, MAX_LAYERS), "uav": _ID},
-    "warm": {"uav": _ID},  # its payload (WARM_BYTES) makes Zenoh map the sender's shared memory now
+    "warm": {"uav": _ID},  # its payload (devices.zconf.WARM_BYTES) makes Zenoh map the sender's shared memory now
     # worker -> coordinator
     "hello": {"uav": _ID, "device": _str(64), "pid": _int(), "memory_bytes": _int(), "mults_per_s": _NUM},
     "configured": {"uav": _ID, "ok": _bool},

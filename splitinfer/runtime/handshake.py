@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import time
 
+from devices.zconf import WARM_BYTES
 from splitinfer.errors import UserError
-from splitinfer.wire import WARM_BYTES, encode_msg
+from splitinfer.wire import encode_msg
 
 
 # How long a worker waits for every peer's subscriber to match. On a quiet host the mesh forms in
