@@ -261,3 +261,22 @@ def test_find_peak_reports_the_fidelity_of_every_probe_and_of_the_peak():
     at = peak["at_peak"]
     assert at["rate"] == peak["peak_rate"] and at["sustained"] and at in peak["probes"]
     assert at["ratio_p95"] == pytest.approx(1.0 + peak["peak_rate"] / 20000.0)
+
+
+def test_a_long_figure_note_is_wrapped_inside_the_figure(tmp_path):
+    from types import SimpleNamespace
+
+    from splitinfer.bench.figures import _plt
+    from splitinfer.bench.paper.common import _save
+
+    fig, ax = _plt().subplots(figsize=(6, 3.6))
+    ax.plot([0, 1], [0, 1])
+    note = "AlexNet, 5 UAVs, 20000 steps per run, 64 fresh slots; " * 3
+    _save(fig, SimpleNamespace(out=tmp_path), "note.png", note)
+    text = fig.texts[-1]
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    box = text.get_window_extent(renderer=FigureCanvasAgg(fig).get_renderer())
+    assert box.x1 <= fig.bbox.x1 and box.y0 >= fig.bbox.y0  # nothing cut off at the edges
+    assert text.get_text().count("\n") >= 1 and ax.get_position().y0 > box.y1 / fig.bbox.height
+    assert (tmp_path / "note.png").stat().st_size > 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,10 +48,24 @@ def _csv(ctx: Ctx, name: str, header: list[str], rows: list[list]) -> str:
     return name
 
 
+_NOTE_PT = 7
+
+
 def _save(fig, ctx: Ctx, name: str, note: str = "") -> str:
+    bottom = 0.0
     if note:
-        fig.text(0.01, 0.005, note, fontsize=7, color="dimgray", va="bottom")
-    fig.tight_layout(rect=(0, 0.03 if note else 0, 1, 1))
+        # Wrapped until it fits the figure's width, so a long note is never cut off at the right
+        # edge; the axes give up one line's height per line of the note.
+        width_chars = int(fig.get_figwidth() * 72 / (_NOTE_PT * 0.5))
+        text = fig.text(0.01, 0.005, note, fontsize=_NOTE_PT, color="dimgray", va="bottom")
+        while True:
+            lines = textwrap.wrap(note, width_chars)
+            text.set_text("\n".join(lines))
+            if text.get_window_extent().x1 <= 0.99 * fig.bbox.x1 or width_chars <= 20:
+                break
+            width_chars = int(width_chars * 0.9)
+        bottom = len(lines) * _NOTE_PT * 1.25 / 72 / fig.get_figheight() + 0.01
+    fig.tight_layout(rect=(0, bottom, 1, 1))
     fig.savefig(ctx.out / name, dpi=110)
     _plt().close(fig)
     return name
