@@ -92,7 +92,7 @@ def collect_round(policy, scenario, n_slots: int, seed: int, round_no: int, cach
         data = _arrays(rows)
         np.savez(path, obs=data[0], masks=data[1], acts=data[2], rtg=data[3])
         parts.append(data)
-        log(f"round {round_no}: slots {c0 + CHUNK}/{n_slots}, {len(rows)} labels, {time.perf_counter() - t0:.0f} s")
+        log(f"round {round_no}: slots {min(c0 + CHUNK, n_slots)}/{n_slots}, {len(rows)} labels, {time.perf_counter() - t0:.0f} s")
     return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
 
 

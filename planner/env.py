@@ -16,9 +16,9 @@ from gymnasium import spaces
 from splitinfer.config import Scenario
 from splitinfer.plan import SlotPlan
 
-from planner.episodes import sample_slot, scenario_or_default
+from planner.episodes import sample_slot, scenario_or_default, workload_slot
 from planner.paper_env import PaperEnv
-from planner.session import MAX_UAVS, SlotSession, n_actions, obs_size
+from planner.session import MAX_UAVS, N_FUTURE, FutureView, SessionView, SlotSession, n_actions, obs_size
 
 __all__ = ["LayerEnv", "PaperEnv", "register"]
 
@@ -48,7 +48,10 @@ class LayerEnv(gym.Env):
     | per cell (C x 5) | hot, taken, allowed, distance to the hot cells' centroid, distance to the placed UAVs' centroid (positioning only) |
 
     UAVs beyond the roster read as absent (zeros), so a policy serves rosters of 1..8 UAVs
-    (UAVs joining and leaving, as in the paper's Fig. 19).
+    (UAVs joining and leaving, as in the paper's Fig. 19). ``view="future"`` appends
+    :func:`planner.session.future_features` (the observation of the ``mlp-future`` policies);
+    ``slots="workload"`` draws slots as ``splitinfer plan`` plays them
+    (:func:`~planner.episodes.workload_slot`, seeds far from the tables') instead of random ones.
 
     **Reward**: minus the latency each step adds (FIFO queues as in
     :func:`splitinfer.latency.simulate`, requests in arrival order), in units of ``scale`` = one
@@ -69,7 +72,7 @@ class LayerEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, scenario: Scenario | None = None, net: str = "lenet", uavs: int = 5, masked: bool = True,
-                 roster: tuple[int, int] | None = None) -> None:
+                 roster: tuple[int, int] | None = None, view: str = "session", slots: str = "random") -> None:
         self.scenario = scenario_or_default(scenario, net, uavs)
         if max(self.scenario.uavs, (roster or (0, 0))[1]) > MAX_UAVS:
             from splitinfer.errors import UserError
@@ -77,17 +80,24 @@ class LayerEnv(gym.Env):
             raise UserError(f"the learned formulation holds at most {MAX_UAVS} UAVs")
         self.masked = masked
         self.roster = roster
+        self.view = FutureView if view == "future" else SessionView
+        self.slots = slots
         n_cells = self.scenario.grid.rows * self.scenario.grid.cols
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(obs_size(n_cells),), dtype=np.float32)
+        n_obs = obs_size(n_cells) + (N_FUTURE if view == "future" else 0)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n_obs,), dtype=np.float32)
         self.action_space = spaces.Discrete(n_actions(n_cells))
         self.session: SlotSession | None = None
 
     def _obs(self) -> np.ndarray:
-        return np.clip(self.session.observation(), -OBS_BOUND, OBS_BOUND).astype(np.float32)
+        obs = self.view.observe(self.session, self.session.mask())
+        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        state = sample_slot(self.scenario, self.np_random, roster=self.roster)
+        if self.slots == "workload":
+            state = workload_slot(self.scenario, self.np_random)
+        else:
+            state = sample_slot(self.scenario, self.np_random, roster=self.roster)
         self.session = SlotSession(state, masked=self.masked)
         return self._obs(), {}
 

@@ -68,6 +68,9 @@ def test_profile_table_lists_every_layer_and_totals():
      "no bundled ppo policy fits this scenario (no any-swarm ppo policy ppo-vgg16-any.npz is bundled)"),
     (("plan", "--net", "lenet", "--uavs", "5", "--grid", "7x7", "--planners", "greedy,a2c"),  # says which file and why
      "(a2c-lenet-5uav.npz was trained for grid [5, 5, 20.0] (scenario has [7, 7, 20.0]) and no any-swarm"),
+    (("train", "--method", "dagger", "--rounds", "0"), "--rounds and --round-slots must be >= 1, got 0 and 200"),
+    (("train", "--method", "dagger", "--planner", "a2c"), "--method dagger trains masked ppo policies"),
+    (("train", "--method", "dagger", "--start", "/no/such.npz"), "policy file not found: /no/such.npz"),
 ])
 def test_bad_input_is_one_line_on_stderr_and_nonzero(args, message):
     out = run_cli(*args)

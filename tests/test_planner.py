@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -149,6 +150,32 @@ def test_tiny_training_run_completes_and_its_policy_loads(tmp_path):
     assert violations(state, planner.plan(state)) == []
     with pytest.raises(UserError, match="another scenario"):
         make_planner("ppo", replace(s, net="alexnet", slot_s=2.0), policy=run)
+
+
+def test_train_method_dagger_runs_rounds_then_ppo_and_its_policy_serves(tmp_path, capsys):
+    """`splitinfer train --method dagger`, tiny: one round of labels from the bundled policy's own
+    plans, a network fitted to them, PPO steps tried, the kept policy served by `--policy RUN_DIR`."""
+    import json
+
+    from splitinfer.cli import main
+    from planner import policy_io
+
+    assert main(["train", "--net", "lenet", "--uavs", "5", "--method", "dagger", "--rounds", "1", "--round-slots", "2",
+                 "--val-slots", "2", "--expert-moves", "20", "--hidden", "16", "--bc-epochs", "1", "--steps", "256",
+                 "--eval-episodes", "2", "--out", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    run = Path(out["run_dir"])
+    history = json.loads((run / "history.json").read_text())
+    assert [h["round"] for h in history] == [0] and history[0]["labels"] > 0
+    assert sorted(p.name for p in (run / "cache").glob("round0-*.npz")) == ["round0-00000.npz"]
+    round0 = policy_io.load(run / "policy-round0.npz")
+    assert round0.meta["trainer"] == "dagger" and [w.shape[0] for w, _ in round0.layers] == [16, 16]
+    kept = policy_io.load(run / "policy.npz")
+    assert kept.meta["ppo_tried"]["steps"] == 256 and kept.meta["ppo_steps"] in (0, 256)
+    assert out["respect"]["respect_requests"] == 1.0
+    s = resolve_scenario(overrides={"net": "lenet"})
+    state = sample_slot(s, np.random.default_rng(3))
+    assert violations(state, make_planner("ppo-raw", s, policy=run).plan(state)) == []
 
 
 def test_bundled_policies_fit_the_default_scenarios_and_refuse_others():

@@ -1,5 +1,6 @@
 """``splitinfer train``: train a PPO/A2C planner and save a run folder (policy, config, curve, eval).
 
+``--method dagger`` (:mod:`splitinfer.cli.train_dagger`) trains by DAgger instead, then PPO.
 Every training default is written once, in :class:`planner.training.TrainConfig`; the flags
 below read theirs from it. Progress: one bar per phase (imitation, cloning, PPO, evaluation) on
 stderr. Ctrl-C removes the unfinished run folder.
@@ -10,6 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
+from splitinfer.cli import train_dagger
 from splitinfer.cli.options import add_scenario_options
 
 #: TrainConfig field -> (flag, help); each flag's default is the field's.
@@ -21,6 +23,7 @@ FLAGS = {
     "hidden": ("--hidden", "width of the policy's two hidden layers"),
     "expert_search_moves": ("--expert-moves", "the imitation expert's queue-aware search per slot, in evaluated moves"),
     "eval_episodes": ("--eval-episodes", "fresh episodes for the constraint-respect check after training"),
+    "val_slots": ("--val-slots", "held-out slots deciding which checkpoint is kept"),
 }
 
 
@@ -33,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_options(parser)
     t = parser.add_argument_group("training (defaults: the paper's Table 2; a default LeNet run is about 2 minutes of CPU)")
     t.add_argument("--planner", choices=["ppo", "a2c"], default=default["algo"], help="algorithm")
+    t.add_argument("--method", choices=["rl", "dagger"], default="rl",
+                   help="rl: imitation warm start, then --steps of PPO/A2C; dagger: DAgger rounds from a start "
+                        "policy, then --steps of MaskablePPO (each kept only if it helps on held-out slots)")
     m = t.add_mutually_exclusive_group()
     m.add_argument("--masked", dest="masked", action="store_true", default=default["masked"],
                    help="MaskablePPO with action masks (the default)")
@@ -50,6 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--out", default=str(TrainConfig.__dataclass_fields__["out"].default_factory()),
                    help="parent folder of the run folder")
     t.add_argument("--bundle", action="store_true", help="also install the policy among the bundled ones")
+    train_dagger.add_arguments(t)
     parser.add_argument("--json", action="store_true", help="print the evaluation as JSON")
 
 
@@ -83,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer.errors import UserError
 
     scenario = scenario_from_args(args)
+    if args.method == "dagger":
+        return train_dagger.run(args, scenario)
     env = args.env or ("layer" if args.masked or args.planner == "a2c" else "paper")
     if args.planner == "a2c" and args.masked:
         args.masked = False  # SB3's A2C has no masks: trained unmasked, served with masks

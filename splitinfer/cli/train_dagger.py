@@ -1,0 +1,122 @@
+"""``splitinfer train --method dagger``: DAgger rounds from a start policy, then PPO steps.
+
+The rounds are :func:`planner.dagger.train` (the policy plans, the expert finishes the slot from
+its decisions, labels aggregate, the network is refitted; the round with the lowest mean queued
+total on held-out slots is kept); then ``--steps`` MaskablePPO steps on the kept policy
+(:func:`planner.finetune.finetune`, kept only where they lower the held-out total; ``--steps 0``
+skips them). One run folder: ``policy.npz`` (``--policy RUN_DIR`` serves it), each round's
+policy, the labels (``cache/``), ``history.json``, ``args.json`` and ``eval.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+
+def add_arguments(t) -> None:
+    """The DAgger flags, in the ``train`` command's training group."""
+    t.add_argument("--rounds", type=int, default=3, help="--method dagger: DAgger rounds")
+    t.add_argument("--round-slots", type=int, default=200, help="--method dagger: slots the policy plans per round")
+    t.add_argument("--start", type=Path, default=None, metavar="POLICY",
+                   help="--method dagger: policy the first round rolls out (a .npz or run folder; default: the bundled one)")
+    t.add_argument("--student", choices=["mlp", "mlp-future"], default="mlp-future",
+                   help="--method dagger: the network fitted (mlp-future also sees the slot's coming requests)")
+    t.add_argument("--slots-from", choices=["random", "workload"], default="random",
+                   help="--method dagger: random slots, or slots as `splitinfer plan` plays them (other seeds)")
+
+
+def check(args: argparse.Namespace) -> None:
+    from splitinfer.errors import UserError
+
+    if args.planner != "ppo" or not args.masked or (args.env or "layer") != "layer":
+        raise UserError("--method dagger trains masked ppo policies on the layer env (no --planner a2c, --unmasked, --env paper)")
+    if args.roster:
+        raise UserError("--method dagger trains one roster; --roster is for --method rl")
+    if args.rounds < 1 or args.round_slots < 1:
+        raise UserError(f"--rounds and --round-slots must be >= 1, got {args.rounds} and {args.round_slots}")
+    if args.steps < 0 or args.hidden < 1 or args.bc_epochs < 1 or args.val_slots < 1 or args.expert_search_moves < 0:
+        raise UserError("--method dagger needs --steps >= 0, --hidden, --bc-epochs and --val-slots >= 1, "
+                        "--expert-moves >= 0")
+
+
+def run(args: argparse.Namespace, scenario) -> int:
+    from splitinfer.errors import UserError
+
+    from planner import dagger, policy_io
+    from planner.finetune import finetune
+
+    check(args)
+    start = (policy_io.resolve("ppo", scenario, args.start) if args.start else policy_io.resolve("ppo", scenario))[1]
+    if not isinstance(start, policy_io.NumpyPolicy):
+        raise UserError("--method dagger starts from a 5-UAV policy file (.npz of splitinfer train), not an any-swarm one")
+    run_dir = Path(args.out) / (f"{time.strftime('%Y%m%d-%H%M%S')}-ppo-dagger-{scenario.net}-{scenario.uavs}uav"
+                                f"-s{scenario.seed}")
+    log = lambda s: print(time.strftime("%H:%M:%S"), s, file=sys.stderr, flush=True)  # noqa: E731
+    t0 = time.perf_counter()
+    try:
+        run_dir.mkdir(parents=True)
+        out = run_dir / "policy.npz"
+        res = dagger.train(scenario, start, args.rounds, args.round_slots, run_dir / "cache", out, args.hidden,
+                           epochs=args.bc_epochs, first_epochs=args.bc_epochs, moves=args.expert_search_moves,
+                           seed=scenario.seed, val_slots=args.val_slots, arch=args.student,
+                           slots_from=args.slots_from, log=log)
+        (run_dir / "policy-history.json").rename(run_dir / "history.json")
+        kept = policy_io.load(out) if out.is_file() else start
+        dagger_s = time.perf_counter() - t0
+        val = dagger.held_out(scenario, args.slots_from, scenario.seed, args.val_slots)[0]
+        if args.steps:
+            kept = finetune(scenario, kept, args.steps, val, slots=args.slots_from, chunk=min(args.steps, 16_384),
+                            seed=scenario.seed, log=log)
+        policy_io.save(kept, out)
+        (run_dir / "args.json").write_text(json.dumps({k: v for k, v in vars(args).items() if not k.startswith("_")},
+                                                      indent=2, default=str))
+        result = {"run_dir": str(run_dir), "train_s": time.perf_counter() - t0, "dagger_s": dagger_s,
+                  "kept_round": res["kept_round"], "ppo_steps": kept.meta.get("ppo_steps", 0),
+                  "val_slots": args.val_slots, "val_mean_total_s": dagger.mean_total(kept, val),
+                  "respect": respect(kept, scenario, args.eval_episodes)}
+        (run_dir / "eval.json").write_text(json.dumps(result, indent=2))
+        if args.bundle:
+            dest = policy_io.POLICY_DIR / policy_io.bundled_name("ppo", policy_io.signature(scenario))
+            shutil.copy(out, dest)
+            result["bundled"] = str(dest)
+    except KeyboardInterrupt:
+        shutil.rmtree(run_dir, ignore_errors=True)
+        print(f"splitinfer train: removed the unfinished run folder {run_dir}", file=sys.stderr)
+        raise
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    from splitinfer.report import print_table
+
+    r = result["respect"]
+    kept_round = "none beat the start policy (kept it)" if res["kept_round"] < 0 else f"round {res['kept_round']}"
+    print_table(f"train ppo by DAgger on {scenario.net}, {scenario.uavs} UAVs", ["", "value"], [
+        ["run folder", result["run_dir"]],
+        ["wall time", f"{result['train_s']:.0f} s ({dagger_s:.0f} s DAgger)"],
+        ["DAgger", f"{args.rounds} rounds x {args.round_slots} slots, kept {kept_round}"],
+        ["PPO steps after DAgger", f"{result['ppo_steps']:,} kept of {args.steps:,}"],
+        [f"held-out mean queued total ({args.val_slots} slots)", f"{result['val_mean_total_s']:.6g} s"],
+        ["requests respecting constraints", f"{100 * r['respect_requests']:.2f} % of {r['requests']} "
+                                            f"({r['episodes']} episodes)"]])
+    return 0
+
+
+def respect(policy, scenario, episodes: int, seed: int = 10_000) -> dict:
+    """Constraint respect of ``policy``'s served plans (numpy, masked) over fresh random slots."""
+    import numpy as np
+
+    from planner.episodes import sample_slot
+    from planner.learned import run_policy
+    from planner.metrics import respect as slot_respect
+
+    total = None
+    for ep in range(episodes):
+        state = sample_slot(scenario, np.random.default_rng([seed, ep]))
+        r = slot_respect(state, run_policy(policy, state).plan())
+        total = r if total is None else total + r
+    return {"episodes": episodes, "requests": total.requests, "respect_requests": total.requests_ok / max(total.requests, 1),
+            "respect_steps": total.steps_ok / max(total.steps, 1)}
