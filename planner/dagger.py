@@ -123,28 +123,28 @@ def held_out(scenario, slots_from: str, seed: int, n: int):
             lambda s, g: workload_slot(s, g))
 
 
+#: the observation each MLP student is fitted on (:class:`planner.env.LayerEnv`'s ``view``)
+VIEWS = {"mlp": "session", "mlp-future": "future", "mlp-sim": "sim"}
+
+
 class Student:
     """The network DAgger fits: ``"mlp"`` (the 5-UAV policies' 2-layer MLP over
-    :class:`~planner.session.SessionView`) or ``"scorer"`` (the shared per-candidate scorer of
+    :class:`~planner.session.SessionView`; ``"mlp-future"``/``"mlp-sim"`` over
+    :class:`~planner.session.FutureView`/:class:`~planner.sim_view.SimView`) or ``"scorer"`` (the shared per-candidate scorer of
     :mod:`planner.agnostic`, here trained on one scenario and saved as covering only it)."""
 
     def __init__(self, arch: str, scenario, hidden: int, seed: int) -> None:
         from stable_baselines3.common.vec_env import DummyVecEnv
 
         self.arch, self.scenario = arch, scenario
-        if arch in ("mlp", "mlp-future"):
-            import gymnasium as gym
-
-            from planner.session import N_FUTURE, FutureView, SessionView
-            from planner.training import TrainConfig, _model, make_env
+        if arch in ("mlp", "mlp-future", "mlp-sim"):
+            from planner.env import LayerEnv
+            from planner.training import TrainConfig, _model
 
             cfg = TrainConfig(scenario=scenario, hidden=hidden, seed=seed, n_envs=1)
-            env = make_env(cfg)
-            if arch == "mlp-future":  # the layer env's spaces, N_FUTURE values wider (fitted here, not stepped)
-                n = env.observation_space.shape[0] + N_FUTURE
-                env.observation_space = gym.spaces.Box(-10.0, 10.0, shape=(n,), dtype=np.float32)
+            env = LayerEnv(scenario, view=VIEWS[arch])  # its spaces only: fitted here, not stepped
             self.model = _model(cfg, DummyVecEnv([lambda: env]))
-            self.view = FutureView if arch == "mlp-future" else SessionView
+            self.view = env.view
         elif arch == "scorer":
             from sb3_contrib import MaskablePPO
 
@@ -168,7 +168,7 @@ class Student:
         from planner import policy_io
 
         if self.arch != "scorer":
-            meta = {**meta, **({"view": "future"} if self.arch == "mlp-future" else {})}
+            meta = {**meta, **({"view": VIEWS[self.arch]} if VIEWS[self.arch] != "session" else {})}
             return policy_io.from_sb3(self.model, policy_io.signature(self.scenario), meta)
         from planner import agnostic
         from planner.agnostic_training import to_numpy
@@ -276,7 +276,7 @@ def main(argv=None) -> int:
     p.add_argument("--hidden", type=int, default=128)
     p.add_argument("--epochs", type=int, default=20)
     p.add_argument("--first-epochs", type=int, default=40)
-    p.add_argument("--student", choices=["mlp", "mlp-future", "scorer"], default="mlp")
+    p.add_argument("--student", choices=[*VIEWS, "scorer"], default="mlp")
     p.add_argument("--refit", action="store_true", help="only fit a fresh network to every cached label")
     p.add_argument("--slots-from", choices=["random", "workload"], default="random")
     p.add_argument("--val-slots", type=int, default=60)

@@ -25,6 +25,16 @@ __all__ = ["LayerEnv", "PaperEnv", "register"]
 OBS_BOUND = 10.0
 
 
+def _sim():
+    from planner.sim_view import N_EXTRA, SimView
+
+    return SimView, N_EXTRA
+
+
+#: observation name -> (view, values it appends to obs_size)
+VIEWS = {"session": lambda: (SessionView, 0), "future": lambda: (FutureView, N_FUTURE), "sim": _sim}
+
+
 class LayerEnv(gym.Env):
     """One decision per UAV cell, then one per layer: the cleaner formulation (``splitinfer/Layer-v0``).
 
@@ -49,7 +59,8 @@ class LayerEnv(gym.Env):
 
     UAVs beyond the roster read as absent (zeros), so a policy serves rosters of 1..8 UAVs
     (UAVs joining and leaving, as in the paper's Fig. 19). ``view="future"`` appends
-    :func:`planner.session.future_features` (the observation of the ``mlp-future`` policies);
+    :func:`planner.session.future_features` (the observation of the ``mlp-future`` policies),
+    ``view="sim"`` also :func:`planner.sim_view.sim_features`;
     ``slots="workload"`` draws slots as ``splitinfer plan`` plays them
     (:func:`~planner.episodes.workload_slot`, seeds far from the tables') instead of random ones.
 
@@ -80,10 +91,10 @@ class LayerEnv(gym.Env):
             raise UserError(f"the learned formulation holds at most {MAX_UAVS} UAVs")
         self.masked = masked
         self.roster = roster
-        self.view = FutureView if view == "future" else SessionView
+        self.view, extra = VIEWS[view]()
         self.slots = slots
         n_cells = self.scenario.grid.rows * self.scenario.grid.cols
-        n_obs = obs_size(n_cells) + (N_FUTURE if view == "future" else 0)
+        n_obs = obs_size(n_cells) + extra
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n_obs,), dtype=np.float32)
         self.action_space = spaces.Discrete(n_actions(n_cells))
         self.session: SlotSession | None = None

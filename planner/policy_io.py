@@ -48,9 +48,14 @@ class NumpyPolicy:
     @property
     def view(self):
         """The observation it was trained on: :class:`~planner.session.SessionView`, or
-        :class:`~planner.session.FutureView` where its meta says ``"view": "future"``."""
+        :class:`~planner.session.FutureView` where its meta says ``"view": "future"``,
+        :class:`~planner.sim_view.SimView` where it says ``"sim"``."""
         from planner.session import FutureView, SessionView
 
+        if self.meta.get("view") == "sim":
+            from planner.sim_view import SimView
+
+            return SimView
         return FutureView if self.meta.get("view") == "future" else SessionView
 
     def act(self, obs: np.ndarray, mask: np.ndarray) -> int:

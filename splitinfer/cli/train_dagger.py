@@ -23,8 +23,9 @@ def add_arguments(t) -> None:
     t.add_argument("--round-slots", type=int, default=200, help="--method dagger: slots the policy plans per round")
     t.add_argument("--start", type=Path, default=None, metavar="POLICY",
                    help="--method dagger: policy the first round rolls out (a .npz or run folder; default: the bundled one)")
-    t.add_argument("--student", choices=["mlp", "mlp-future"], default="mlp-future",
-                   help="--method dagger: the network fitted (mlp-future also sees the slot's coming requests)")
+    t.add_argument("--student", choices=["mlp", "mlp-future", "mlp-sim"], default="mlp-future",
+                   help="--method dagger: the network fitted (mlp-future also sees the slot's coming requests, "
+                        "mlp-sim also each UAV's cost under the cost model's queues)")
     t.add_argument("--slots-from", choices=["random", "workload"], default="random",
                    help="--method dagger: random slots, or slots as `splitinfer plan` plays them (other seeds)")
 
