@@ -143,7 +143,10 @@ def table(doc: dict) -> str:
                      f"{pct(r['gap_to_bound'])} | {ms(r['decision_ms_per_slot'])} |")
     notes = []
     if doc["policies"]:
-        notes.append("Policies: " + ", ".join(f"{k} `{v}`" for k, v in sorted(doc["policies"].items())) + ".")
+        from planner.policy_io import trained_by_file
+
+        notes.append("Policies: " + ", ".join(f"{k} `{v}` ({trained_by_file(v)})"
+                                              for k, v in sorted(doc["policies"].items())) + ".")
     names = {r["planner"] for r in doc["results"]}
     why_not: dict[str, list[str]] = {}  # one reason, the planners it stopped
     for line in doc["skipped"]:

@@ -64,6 +64,39 @@ class NumpyPolicy:
         return int(np.argmax(z))
 
 
+def trained_by(meta: dict) -> str:
+    """How a policy file's network was trained, from its meta, as ``plan`` prints it: e.g.
+    "DAgger imitation (2 rounds), then 32,768 PPO steps" or "behaviour cloning, no PPO steps".
+    (The planner is named ``ppo`` for its MaskablePPO policy; this says what trained the weights.)"""
+    algo = str(meta.get("algo", "ppo")).upper()
+    trainer = str(meta.get("trainer", ""))
+    if trainer.startswith("dagger"):
+        rounds = meta.get("rounds")
+        how = "DAgger imitation" + (f" ({rounds} rounds)" if rounds else "")
+    elif meta.get("imitation_slots") or meta.get("bc_accuracy") is not None:
+        how = "behaviour cloning"
+    else:
+        how = ""
+    if "ppo_steps" in meta:
+        steps = int(meta["ppo_steps"] or 0)
+    else:
+        steps = 0 if meta.get("kept") == "imitation" or trainer.startswith("dagger") else int(meta.get("steps") or 0)
+    rl = f"{steps:,} {algo} steps" if steps else f"no {algo} steps"
+    return f"{how}, then {rl}" if how and steps else f"{how}, {rl}" if how else rl
+
+
+def trained_by_file(path: str | Path) -> str:
+    """:func:`trained_by` of the policy in ``path`` (either format; a bare name is a bundled file)."""
+    from planner import agnostic
+
+    path = Path(path)
+    if not path.is_file() and (POLICY_DIR / path.name).is_file():
+        path = POLICY_DIR / path.name
+    if agnostic.is_agnostic(path):
+        return trained_by(agnostic.load(path).header.get("meta", {}))
+    return trained_by(load(path).meta)
+
+
 def from_sb3(model, sig: dict, meta: dict) -> NumpyPolicy:
     import torch
 

@@ -178,6 +178,25 @@ def test_train_method_dagger_runs_rounds_then_ppo_and_its_policy_serves(tmp_path
     assert violations(state, make_planner("ppo-raw", s, policy=run).plan(state)) == []
 
 
+def test_plan_says_what_trained_each_policy(capsys):
+    """The planner is named for its MaskablePPO policy; `plan` says what trained the weights."""
+    import json
+
+    from splitinfer.cli import main
+    from planner.policy_io import trained_by, trained_by_file
+
+    assert trained_by({"trainer": "dagger+ppo", "rounds": 2, "ppo_steps": 32768}) == \
+        "DAgger imitation (2 rounds), then 32,768 PPO steps"
+    assert trained_by({"trainer": "dagger", "rounds": 4}) == "DAgger imitation (4 rounds), no PPO steps"
+    assert trained_by({"steps": 60000, "kept": "imitation", "bc_accuracy": 0.9}) == "behaviour cloning, no PPO steps"
+    assert trained_by({"algo": "a2c", "steps": 60000, "bc_accuracy": 0.9}) == "behaviour cloning, then 60,000 A2C steps"
+    assert main(["plan", "--net", "lenet", "--planners", "ppo-raw", "--runs", "1"]) == 0
+    told = trained_by_file("ppo-lenet-5uav.npz")
+    assert f"ppo: policy ppo-lenet-5uav.npz, trained by {told}" in capsys.readouterr().out
+    assert main(["plan", "--net", "lenet", "--planners", "ppo-raw", "--runs", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["trained"] == {"ppo": told}
+
+
 def test_bundled_policies_fit_the_default_scenarios_and_refuse_others():
     from planner.policy_io import find_bundled
 

@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer.errors import UserError
 
     from planner.evaluation import evaluate_planners
-    from planner.policy_io import resolve
+    from planner.policy_io import resolve, trained_by_file
     from planner.registry import LEARNED, available, validate
 
     scenario = scenario_from_args(args)
@@ -79,7 +79,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         names = [n for n in ORDER if n in available(scenario, policies)]
     seeds = list(range(scenario.seed, scenario.seed + args.runs))
-    used = {LEARNED[n]: resolve(LEARNED[n], scenario, policies[LEARNED[n]])[0].name for n in names if n in LEARNED}
+    paths = {LEARNED[n]: resolve(LEARNED[n], scenario, policies[LEARNED[n]])[0] for n in names if n in LEARNED}
+    used = {k: p.name for k, p in paths.items()}
+    trained = {k: trained_by_file(p) for k, p in paths.items()}
 
     from rich.console import Console
     from rich.progress import Progress
@@ -90,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
                                                planner_kwargs=planner_kwargs(args))
     doc = {"scenario": scenario.to_json(), "seeds": seeds, "search_moves": args.search_moves,
            "milp_nodes": args.milp_nodes, "reference": reference, "results": results,
-           "policies": used,
+           "policies": used, "trained": trained,
            "command": "splitinfer " + " ".join(sys.argv[1:])}
     if args.out:
         from pathlib import Path
@@ -100,6 +102,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(doc, indent=2))
         return 0
     print_results(scenario, seeds, results, reference, args.search_moves)
+    for algo in sorted(used):  # what the learned planners' networks are: the name alone does not say
+        print(f"{algo}: policy {used[algo]}, trained by {trained[algo]}")
     return 0
 
 
