@@ -8,6 +8,7 @@ garbage; young ones are left alone in case their creator has not mapped them yet
 """
 from __future__ import annotations
 
+import functools
 import glob
 import os
 import shutil
@@ -102,3 +103,12 @@ def remove_logdir(path: str | None) -> None:
     """The launch's worker log folder (only a ``splitinfer-workers-*`` folder in the temp dir)."""
     if path and os.path.basename(os.path.normpath(path)).startswith("splitinfer-workers-"):
         shutil.rmtree(path, ignore_errors=True)
+
+
+@functools.cache  # once per process
+def remove_own_segments_at_exit() -> None:
+    """At exit, unlink the Zenoh segments this process maps that no other process maps (Zenoh
+    leaves them behind; before exit a later session of this process may still need its own)."""
+    import atexit
+
+    atexit.register(lambda: remove_segments(own_segments(), only_unmapped=True, skip_self=True))

@@ -3,6 +3,8 @@
 The cost model's m_j is bookkeeping (parameters x 4 bytes); this is what the process holds. PSS
 (``/proc/self/smaps_rollup``) counts a page shared by k processes as 1/k, so workers forked
 from one parent are not charged k times for the same copy-on-write pages; RSS charges each.
+
+:func:`one_malloc_arena` keeps a worker's freed buffers' pages warm for the next frame.
 """
 from __future__ import annotations
 
@@ -36,3 +38,25 @@ def process_memory() -> dict[str, int | None]:
     except (OSError, ValueError, IndexError):
         pass
     return out
+
+
+#: glibc's mallopt parameter for the number of malloc arenas
+_M_ARENA_MAX = -8
+
+
+def one_malloc_arena() -> bool:
+    """Make every thread of this process allocate from one malloc arena (glibc; elsewhere a no-op,
+    False).
+
+    A received activation is copied out of shared memory by whichever Zenoh thread serves the
+    sender's link, and freed by the compute thread once its layer ran. With glibc's default of an
+    arena per thread, the next frame's buffer comes from another arena than the one the last was
+    returned to, so each 0.6 MB frame faulted in ~150 fresh pages (about 0.3 ms here); from one
+    arena it reuses the freed one. A worker's few threads hardly contend for it. Call it before
+    threads start: a thread keeps the arena it first allocated from."""
+    import ctypes
+
+    try:
+        return bool(ctypes.CDLL(None).mallopt(_M_ARENA_MAX, 1))
+    except (OSError, AttributeError):
+        return False

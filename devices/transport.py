@@ -5,6 +5,8 @@ slows its sender instead of losing messages; the control subscriber uses a small
 Every publisher waits (bounded) for a matching subscriber before anything is put on it: a put
 made before the receiver is known is lost. Everything put is sealed by the UAV's
 :class:`~splitinfer.auth.Signer` (a MAC over attachment and payload, session, sequence, run).
+Payloads of :data:`devices.zconf.SHM_THRESHOLD` bytes and more are written into the process's
+shared-memory pool (:class:`devices.shm.ShmPool`) and put from there.
 """
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import threading
 import time
 from typing import Iterable
 
+from devices.shm import ShmPool
 from devices.zconf import WARM_BYTES
 from splitinfer.wire import encode_msg, key_ctl, key_data, key_up
 
@@ -54,11 +57,12 @@ def wait_matching(pubs: Iterable[_Pub], timeout_s: float) -> list[str]:
 class ZenohTransport:
     """What :class:`devices.uav.Uav` sends through, for one UAV in one session."""
 
-    def __init__(self, session, swarm: str, uav_id: int, signer) -> None:
+    def __init__(self, session, swarm: str, uav_id: int, signer, pool: ShmPool | None = None) -> None:
         self.session = session
         self.swarm = swarm
         self.uav_id = uav_id
         self.signer = signer
+        self.pool = pool if pool is not None else ShmPool()
         self.up = _Pub(session, key_up(swarm), express=True)
         self.data: dict[int, _Pub] = {}
         self.ctl: dict[int, _Pub] = {}
@@ -76,9 +80,13 @@ class ZenohTransport:
         wait = set(peers if wait_for is None else wait_for) - {self.uav_id}
         return wait_matching([p for k, p in (*self.data.items(), *self.ctl.items()) if k in wait], timeout_s)
 
+    def reserve(self, largest: int) -> None:
+        """Frames of up to ``largest`` bytes will be sent: size the shared-memory pool for them."""
+        self.pool.reserve(largest)
+
     def warm(self, peers: Iterable[int]) -> None:
         """One ``warm`` message with a shared-memory-sized payload to every matched peer: each
-        maps this session's shared memory now, not at the first activation (3-8 ms a pair)."""
+        maps this process's shared-memory pool now, not at the first activation (3-8 ms a pair)."""
         blank = bytes(WARM_BYTES)
         for k in peers:
             if k != self.uav_id and k in self.ctl and self.ctl[k].matching:
@@ -86,11 +94,13 @@ class ZenohTransport:
 
     def send_chunk(self, dest: int, header: bytes, payload) -> None:
         payload = bytes(payload)
-        self.data[dest].put(payload, self.signer.seal(header, payload))
+        seal = self.signer.seal(header, payload)
+        self.data[dest].put(self.pool.payload(payload), seal)
 
     def send_ctl(self, dest: int, message: bytes, payload: bytes | None = None) -> None:
         payload = payload if payload is not None else b""
-        self.ctl[dest].put(payload, self.signer.seal(message, payload))
+        seal = self.signer.seal(message, payload)
+        self.ctl[dest].put(self.pool.payload(payload), seal)
 
     def send_up(self, message: bytes, payload: bytes | None = None) -> None:
         payload = payload if payload is not None else b""

@@ -175,6 +175,9 @@ class Uav(Compute, Radio):
         shapes = {j - 1: (1, *shape) for j, shape in self.in_shapes.items()}
         largest = max(4 * math.prod(sh) for sh in shapes.values())
         self.inbox = Inbox(shapes.get, INBOX_FRAMES, INBOX_ACTIVATIONS * largest)
+        reserve = getattr(self.transport, "reserve", None)
+        if reserve is not None:  # a transport with a shared-memory pool: sized for this net's frames
+            reserve(largest)
         self.clock_name = msg["clock"]
         from devices.clock import make_clock
 

@@ -106,7 +106,7 @@ def _logger(uav_id: int):
 class HostedUav:
     """One UAV of the group: its Uav, transport, seals, subscribers, token and receive threads."""
 
-    def __init__(self, session, conf: WorkerConfig, spec: UavSpec, transport_cls=None) -> None:
+    def __init__(self, session, conf: WorkerConfig, spec: UavSpec, transport_cls=None, pool=None) -> None:
         import zenoh
 
         from devices.transport import CTL_FIFO, ZenohTransport
@@ -119,7 +119,7 @@ class HostedUav:
         self.rejections = Rejections()
         self.signer = Signer(conf.secret, spec.uav_id)
         self.verifier = Verifier(conf.secret, self.rejections)
-        self.transport = (transport_cls or ZenohTransport)(session, conf.swarm, spec.uav_id, self.signer)
+        self.transport = (transport_cls or ZenohTransport)(session, conf.swarm, spec.uav_id, self.signer, pool)
         self.uav = Uav(spec.uav_id, self.kind, self.transport, spec.memory_bytes, self.log)
         self.uav.rejections = self.rejections
         self.ctl_sub = session.declare_subscriber(key_ctl(conf.swarm, spec.uav_id),
@@ -280,6 +280,9 @@ class HostedUav:
 def main(conf: WorkerConfig, transport_cls=None) -> int:
     """Serve until told to stop; ``transport_cls`` (default :class:`devices.transport.ZenohTransport`)
     is what each UAV sends through."""
+    from devices.memory import one_malloc_arena
+
+    one_malloc_arena()  # before any thread of ours or Zenoh's allocates
     if conf.parent_pid is not None:  # before torch's import: a worker still starting is no orphan either
         from devices import parentwatch
 
@@ -299,6 +302,7 @@ def _main(conf: WorkerConfig, transport_cls=None) -> int:
     import torch
     import zenoh
 
+    from devices.shm import ShmPool
     from devices.zconf import open_session
 
     torch.set_num_threads(1)
@@ -326,7 +330,8 @@ def _main(conf: WorkerConfig, transport_cls=None) -> int:
     with open_session(conf.listen, conf.connect, conf.secret, conf.lease_s, conf.shared_memory) as session:
         coord_sub = session.liveliness().declare_subscriber(key_coord(conf.swarm), zenoh.handlers.FifoChannel(8),
                                                             history=True)
-        group = [HostedUav(session, conf, spec, transport_cls) for spec in conf.uavs]
+        pool = ShmPool(conf.shared_memory)  # one per process: its UAVs' large payloads
+        group = [HostedUav(session, conf, spec, transport_cls, pool) for spec in conf.uavs]
 
         def coord_loop() -> None:
             """The coordinator's token names the run; a gone token starts the grace period."""

@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
+import warnings
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable
 
@@ -87,9 +89,13 @@ def tensor_bytes(tensor) -> tuple[str, tuple[int, ...], bytes]:
 
 
 def bytes_tensor(dtype: str, shape: tuple[int, ...], data: bytes | bytearray | memoryview):
-    """The tensor back from a frame's bytes: over a ``bytearray``'s own memory (a reassembled
-    frame, writable: no copy; the tensor keeps it alive), else a writable copy (so torch does
-    not warn about read-only memory)."""
+    """The tensor back from a frame's bytes, over their own memory (no copy; the tensor keeps them
+    alive).
+
+    Over ``bytes`` the tensor is read-only memory torch does not know to be read-only: nothing may
+    write into it. Nothing does: a layer's input is never written in place (the first module of
+    every paper layer is a conv, linear, pool, flatten or dropout, checked by tests/test_nets.py),
+    and a received frame's bytes belong to its job alone."""
     import torch
 
     if dtype not in _DTYPES:
@@ -97,8 +103,23 @@ def bytes_tensor(dtype: str, shape: tuple[int, ...], data: bytes | bytearray | m
     expected = int(np.prod(shape, dtype=np.int64)) * np.dtype(_DTYPES[dtype]).itemsize
     if len(data) != expected:
         raise WireError(f"{len(data)} bytes do not make a {dtype} tensor of shape {tuple(shape)}")
-    arr = np.frombuffer(data, dtype=_DTYPES[dtype]).reshape(shape)
-    return torch.from_numpy(arr if isinstance(data, bytearray) else arr.copy())
+    if not _quiet[0]:
+        _quiet_read_only_warning(torch)
+    return torch.from_numpy(np.frombuffer(data, dtype=_DTYPES[dtype]).reshape(shape))
+
+
+_quiet = [False, threading.Lock()]
+
+
+def _quiet_read_only_warning(torch) -> None:
+    """torch warns, once a process, that a tensor over read-only memory could be written (see
+    :func:`bytes_tensor`): that once is spent here, unseen."""
+    with _quiet[1]:
+        if not _quiet[0]:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                torch.from_numpy(np.frombuffer(bytes(4), dtype=np.float32))
+            _quiet[0] = True
 
 
 # --- frames ------------------------------------------------------------------------------------
@@ -217,11 +238,11 @@ class Reassembly:
     """Chunks of one frame coming together; complete when every byte has arrived, in order."""
 
     header: FrameHeader
-    buffer: bytearray = field(init=False)
+    buffer: bytes | bytearray = field(init=False)
     received: int = 0
 
     def __post_init__(self) -> None:
-        self.buffer = bytearray()  # sized by the first chunk (a whole frame in one: a copy of it)
+        self.buffer = bytearray()  # sized by the first chunk (a whole frame in one: that chunk itself)
 
     def add(self, header: FrameHeader, payload: bytes) -> bool:
         if header.offset != self.received:
@@ -231,7 +252,7 @@ class Reassembly:
         if end > self.header.length:
             raise WireError(f"request {header.request}: chunk overruns frame of {self.header.length} bytes")
         if end == self.header.length and not self.received:
-            self.buffer = bytearray(payload)  # one copy, no zero-filled buffer first
+            self.buffer = payload  # the frame in one chunk: its bytes, no copy
         else:
             if not self.buffer:
                 self.buffer = bytearray(self.header.length)

@@ -12,6 +12,15 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _no_zenoh_segment_left():
+    """Sessions the tests open in this process leave Zenoh segments behind: removed at exit."""
+    from devices.cleanup import remove_own_segments_at_exit
+
+    remove_own_segments_at_exit()
+    yield
+
+
 def alive(pid: int) -> bool:
     """True if ``pid`` is still a running (non-zombie) process."""
     try:

@@ -86,6 +86,22 @@ def test_split_chain_with_byte_round_trips_equals_unsplit_model_bitwise(net):
     assert expected.abs().sum() > 0  # not a degenerate all-zero output
 
 
+@pytest.mark.parametrize("net", NET_NAMES)
+def test_no_layer_writes_into_its_input(net):
+    """A worker runs a layer on a tensor over the received frame's own bytes
+    (splitinfer.wire.bytes_tensor): memory no layer may write."""
+    from splitinfer.wire import bytes_tensor, tensor_bytes
+
+    split = build_split_net(net, seed=3)
+    y = torch.randn((1, *split.input_shape), generator=torch.Generator().manual_seed(1))
+    with torch.inference_mode():
+        for unit in split.units:
+            dtype, shape, raw = tensor_bytes(y)
+            kept = bytes(bytearray(raw))
+            y = unit(bytes_tensor(dtype, shape, raw))
+            assert raw == kept, f"{net} layer {unit} wrote into its input"
+
+
 def test_workers_rebuild_identical_layers_from_data_alone():
     """A worker gets UnitSpec JSON and a seed; it must build the very same weights."""
     split = build_split_net("alexnet", seed=5)

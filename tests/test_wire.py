@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import warnings
 
+import numpy as np
 import pytest
 import torch
 from hypothesis import given, settings
@@ -79,6 +81,19 @@ def test_tensor_bytes_round_trip_is_bitwise():
     assert torch.equal(x, y) and y.dtype == torch.float32
     with pytest.raises(WireError):
         bytes_tensor(dtype, (1, 16, 5, 4), raw)
+
+
+def test_a_frame_in_one_chunk_becomes_a_tensor_over_the_received_bytes_without_a_copy():
+    x = torch.randn(1, 64, 27, 27)
+    dtype, shape, raw = tensor_bytes(x)
+    h = dataclasses.replace(header(), dtype=dtype, shape=shape, length=len(raw))
+    asm = Reassembly(h)
+    assert asm.add(h.chunk(0, sent_bytes=len(raw)), raw) and asm.buffer is raw
+    with warnings.catch_warnings(record=True) as seen:  # torch's warning about read-only memory is expected
+        y = bytes_tensor(dtype, shape, asm.buffer)
+    assert not seen
+    start = np.frombuffer(raw, dtype=np.uint8).ctypes.data
+    assert y.data_ptr() == start and torch.equal(x, y)
 
 
 def test_header_is_frozen_and_versioned():

@@ -15,7 +15,6 @@ stream share one close path, which must end all three in order on every exit.
 """
 from __future__ import annotations
 
-import functools
 import queue
 import signal
 import tempfile
@@ -81,6 +80,7 @@ class Swarm:
         self.session = None
         self._pubs: dict[int, object] = {}
         self._pub_lock = threading.Lock()
+        self._pool = None  # large payloads (the captured images) go out of a shared-memory pool of ours
         self._threads: list[threading.Thread] = []
 
     # --- session -------------------------------------------------------------------------------
@@ -108,6 +108,9 @@ class Swarm:
         except zenoh.ZError as exc:
             raise UserError(f"cannot listen on {self.listen}: {_first_line(exc)}") from None
         s = self.session
+        from devices.shm import ShmPool
+
+        self._pool = ShmPool(self.shared_memory)
         self._token = s.liveliness().declare_token(key_coord(self.swarm, self.run))
         self._up = s.declare_subscriber(key_up(self.swarm), zenoh.handlers.FifoChannel(1024))
         self._alive = s.liveliness().declare_subscriber(key_alive(self.swarm), zenoh.handlers.FifoChannel(256),
@@ -171,7 +174,8 @@ class Swarm:
 
     def send(self, uav: int, message: bytes, payload: bytes = b"") -> None:
         with self._pub_lock:
-            self._pubs[uav].put(payload, attachment=self.signer.seal(message, payload))
+            seal = self.signer.seal(message, payload)
+            self._pubs[uav].put(self._pool.payload(payload), attachment=seal)
 
     def matched(self, uav: int) -> bool:
         return bool(self._pubs[uav].matching_status.matching)
@@ -282,7 +286,7 @@ class Swarm:
                 self.launcher.close()
         finally:
             if self.session is not None:
-                from devices.cleanup import own_segments, remove_segments
+                from devices.cleanup import own_segments, remove_own_segments_at_exit, remove_segments
 
                 segments = own_segments()
                 try:
@@ -291,21 +295,12 @@ class Swarm:
                     pass
                 self.session.close()
                 self.session = None
+                self._pool = None  # its segment goes with it
                 # Zenoh leaves them behind at exit. This process's own segment stays mapped until it
                 # exits and a later session in this process reuses it (a test run opens many), so it
                 # is removed only at exit: unlinked now, the next session's peers could not open it.
                 remove_segments(segments, only_unmapped=True)
-                _remove_own_segments_at_exit()
+                remove_own_segments_at_exit()
             for t in self._threads:
                 t.join(1.0)
             self._logdir.cleanup()
-
-
-@functools.cache  # once per process
-def _remove_own_segments_at_exit() -> None:
-    """At exit, unlink the Zenoh segments this process made (Zenoh leaves them)."""
-    import atexit
-
-    from devices.cleanup import own_segments, remove_segments
-
-    atexit.register(lambda: remove_segments(own_segments(), only_unmapped=True, skip_self=True))
