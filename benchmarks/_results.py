@@ -7,6 +7,15 @@ a section that does not exist yet is appended.
 
     from _results import update_section        # benchmarks/ is the script's own directory
     update_section("startup", "| UAVs | ... |\\n|---|...|\\n")
+
+A script that measures for a while records when and at what load with a :class:`Measurement`
+and passes its record (``measured=[m.stop()]``) to :func:`update_section`; a section rendered
+later from saved figures (a ``--from`` option) passes the records those runs saved, so the stamp
+always shows the load the measuring runs saw, taken by the runs themselves.
+
+    m = Measurement()
+    ...                                        # the measurements
+    update_section("hop_overhead", text, measured=[m.stop()])
 """
 from __future__ import annotations
 
@@ -16,6 +25,8 @@ import platform
 import re
 import shlex
 import sys
+import threading
+import time
 from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
@@ -67,26 +78,78 @@ def load_average() -> str:
         return ""
 
 
-def stamp(command: str | None = None) -> str:
+class Measurement:
+    """When a benchmark measured and the host's load meanwhile: the 1-minute load average sampled
+    every ``every_s`` seconds from construction to :meth:`stop`, which returns the record (plain
+    JSON, for ``--out`` files) that :func:`update_section` stamps."""
+
+    def __init__(self, command: str | None = None, every_s: float = 5.0) -> None:
+        self.command = command if command is not None else shlex.join(["python", *sys.argv])
+        self.start = time.time()
+        self.loads: list[float] = []
+        self._stop = threading.Event()
+        self._sample()
+        self._thread = threading.Thread(target=self._watch, args=(every_s,), daemon=True, name="load-watch")
+        self._thread.start()
+
+    def _sample(self) -> None:
+        try:
+            self.loads.append(os.getloadavg()[0])
+        except OSError:
+            pass
+
+    def _watch(self, every_s: float) -> None:
+        while not self._stop.wait(every_s):
+            self._sample()
+
+    def stop(self) -> dict:
+        self._stop.set()
+        self._thread.join(1.0)
+        self._sample()
+        try:
+            five = os.getloadavg()[1]
+        except OSError:
+            five = None
+        return {"command": self.command, "start": self.start, "end": time.time(),
+                "load_1min": [min(self.loads), max(self.loads)] if self.loads else None, "load_5min_end": five}
+
+
+def measured_line(rec: dict) -> str:
+    """One stamp line for a :meth:`Measurement.stop` record."""
+    def hm(t: float) -> str:
+        return _dt.datetime.fromtimestamp(t, _dt.timezone.utc).strftime("%H:%M")
+
+    day = _dt.datetime.fromtimestamp(rec["start"], _dt.timezone.utc).strftime("%Y-%m-%d")
+    lo_hi = rec.get("load_1min")
+    load = "load not readable" if not lo_hi else (
+        f"load average (1 min) {lo_hi[0]:.1f}-{lo_hi[1]:.1f} while it ran"
+        + (f", {rec['load_5min_end']:.1f} (5 min) at its end" if rec.get("load_5min_end") is not None else ""))
+    return f"_Measured {day} {hm(rec['start'])}-{hm(rec['end'])} UTC, {load}, by `{rec['command']}`._\n"
+
+
+def stamp(command: str | None = None, measured: list[dict] | None = None) -> str:
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     cmd = command if command is not None else shlex.join(["python", *sys.argv])
     load = load_average()
     return (f"_{now}; {machine()}" + (f"; {load}" if load else "") + "._\n"
-            f"_Command: `{cmd}`_\n")
+            f"_Command: `{cmd}`_\n" + "".join(measured_line(r) for r in measured or ()))
 
 
-def render(name: str, markdown: str, command: str | None = None) -> str:
-    return f"<!-- BEGIN {name} -->\n{stamp(command)}\n{markdown.rstrip()}\n<!-- END {name} -->"
+def render(name: str, markdown: str, command: str | None = None, measured: list[dict] | None = None) -> str:
+    return f"<!-- BEGIN {name} -->\n{stamp(command, measured)}\n{markdown.rstrip()}\n<!-- END {name} -->"
 
 
-def update_section(name: str, markdown: str, command: str | None = None, path: Path | str = RESULTS) -> Path:
-    """Replace section ``name`` of ``path`` (RESULTS.md) with ``markdown``, stamped; keep the rest."""
+def update_section(name: str, markdown: str, command: str | None = None, path: Path | str = RESULTS,
+                   measured: list[dict] | None = None) -> Path:
+    """Replace section ``name`` of ``path`` (RESULTS.md) with ``markdown``, stamped (with
+    ``measured``: also when and at what load each :class:`Measurement` record's run measured);
+    keep the rest."""
     if not _NAME.match(name):
         raise ValueError(f"section name must be letters, digits, '_', '-' or '.', got {name!r}")
     import fcntl
 
     path = Path(path)
-    block = render(name, markdown, command)
+    block = render(name, markdown, command, measured)
     pattern = re.compile(rf"<!-- BEGIN {re.escape(name)} -->.*?<!-- END {re.escape(name)} -->", re.S)
     import hashlib
     import tempfile

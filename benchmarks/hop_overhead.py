@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shlex
 import shutil
 import statistics
 import subprocess
@@ -156,12 +155,18 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
                         one_way.append(got - w0)
                 out[name] = (statistics.median(one_way), statistics.median(rtt)) if rtt else (None, None)
         finally:
+            from devices.cleanup import own_segments
+
+            segments = own_segments() | own_segments(echo.pid)  # Zenoh leaves them behind at exit
             echo.stdin.close()
             try:
                 echo.wait(10)
             except subprocess.TimeoutExpired:
                 echo.kill()
                 echo.wait()
+    from devices.cleanup import remove_segments
+
+    remove_segments(segments, only_unmapped=True, skip_self=True)  # no later session in this process needs ours
     return out
 
 
@@ -237,7 +242,7 @@ def ms(v: float | None, sign: str = "") -> str:
     return "-" if v is None else f"{v * 1e3:{sign}.3f} ms"
 
 
-def markdown(ladder: list[dict], load: str, before: str | None, runs: list[dict]) -> str:
+def markdown(ladder: list[dict], before: str | None, runs: list[dict]) -> str:
     from _results import table
 
     head = ["net", "bytes", "in-process", "raw Zenoh one-way", "raw Zenoh RTT", "runtime hop", "wire part",
@@ -264,8 +269,8 @@ def markdown(ladder: list[dict], load: str, before: str | None, runs: list[dict]
             "part: the sender's radio start to the receiver's last byte. \"added\" = runtime hop - raw Zenoh "
             f"one-way (target: at most {TARGET_S * 1e3:.0f} ms at 1 MB); seal + verify: the MAC every frame "
             "carries (`splitinfer.auth`), timed in-process, beside HMAC-SHA256 over the same bytes. "
-            + (f"\"before\": the same swarms run from the source tree of `{before}` in this run. " if before else "")
-            + f"Host: {load}.\n\n")
+            + (f"\"before\": the same swarms run from the source tree of `{before}` in the same run. " if before else "")
+            + "\n\n")
     text += table(head, body)
     text += "\nSwarms: " + "; ".join(f"{r['net']} {r['completed']} requests completed, {r['matches_reference']} "
                                      f"equal to the unsplit model's logits" for r in runs) + ".\n"
@@ -294,21 +299,24 @@ def main() -> int:
         net, k = args.one.split(":")
         print(json.dumps(runtime_hops(net, int(k), args.seed)))
         return 0
-    from _results import load_average, update_section
+    from _results import Measurement, stamp, update_section
 
-    if args.from_files:  # earlier runs' figures, each with the load it was measured at
+    if args.from_files:  # earlier runs' figures, each stamped with the load its own run recorded
         done = [json.loads(f.read_text()) for f in args.from_files]
+        unrecorded = [str(f) for f, d in zip(args.from_files, done) if not isinstance(d.get("measured"), dict)]
+        if unrecorded:
+            raise SystemExit(f"hop_overhead: {', '.join(unrecorded)} holds no record of its measuring run "
+                             "(when, at what load); measure again with --out")
         befores = {d.get("before_ref") for d in done if d.get("before")}
-        loads = "; ".join(sorted({d.get("load") or "load not recorded" for d in done}))
-        cmds = [d["command"] for d in done if d.get("command")]
-        loads += f". Measured by {', '.join(f'`{c}`' for c in cmds)}" if cmds else ""
-        text = markdown([row for d in done for row in d["ladder"]], loads, befores.pop() if len(befores) == 1 else None,
+        text = markdown([row for d in done for row in d["ladder"]], befores.pop() if len(befores) == 1 else None,
                         [r for d in done for r in d["runs"]])
+        measured = [d["measured"] for d in done]
         if args.no_results:
-            print(text)
+            print(stamp(measured=measured) + "\n" + text)
         else:
-            update_section("hop_overhead", text)
+            update_section("hop_overhead", text, measured=measured)
         return 0
+    measuring = Measurement()
     from splitinfer.costs import net_profile
 
     pairs = [(n, int(k)) for n, k in (p.split(":") for p in args.nets.split(","))] if args.nets else []
@@ -346,12 +354,12 @@ def main() -> int:
               f"{ms(row['zenoh_s'])} (RTT {ms(row['zenoh_rtt_s'])}), runtime hop {ms(row['runtime_s'])}{was} "
               f"(wire {ms(row['wire_s'])}), added {added} (seal + verify {ms(row['mac_s'])}, HMAC-SHA256 "
               f"{ms(row['hmac_s'])}; {row['hops']} hops)", flush=True)
+    measured = measuring.stop()
     if args.out:
         args.out.write_text(json.dumps({"runs": runs, "before": before, "before_ref": args.before, "ladder": ladder,
-                                        "load": load_average(), "command": shlex.join(["python", *sys.argv])},
-                                       indent=1))
+                                        "measured": measured}, indent=1))
     if not args.no_results:
-        update_section("hop_overhead", markdown(ladder, load_average(), args.before, runs))
+        update_section("hop_overhead", markdown(ladder, args.before, runs), measured=[measured])
     return 0
 
 

@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shlex
 import statistics
 import subprocess
 import sys
@@ -218,7 +217,7 @@ def _fresh(argv: list[str]) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def markdown(res: dict, load: str) -> str:
+def markdown(res: dict) -> str:
     from _results import table
 
     base = res["unsplit"]
@@ -235,8 +234,7 @@ def markdown(res: dict, load: str) -> str:
     text = (f"Offline AlexNet, {res['requests']} requests at once over {UAVS} `--backend native` workers, "
             f"requests per second (first capture to last decision), median of {res['repeats']} runs taken in turn, "
             f"each in a fresh process, against the unsplit model in one process with one thread measured in the "
-            f"same run. Single-thread time per paper layer on this host (ms): {times}. Host: {load}."
-            + (f" Measured by `{res['command']}`." if res.get("command") else "") + "\n\n")
+            f"same run. Single-thread time per paper layer on this host (ms): {times}.\n\n")
     text += table(["configuration", "requests/s", "vs unsplit (target 1.5x)", "completed", "UAVs computing",
                    "layers computing at once", "hops a request"], rows)
     best = max(res["swarms"], key=lambda n: statistics.median(x["per_s"] for x in res["swarms"][n]))
@@ -270,17 +268,20 @@ def main() -> int:
         print(json.dumps(swarm(args.requests, args.seed, args.swarm if spec is None else "",
                                spec and spec["stages"], bool(spec and spec["at_camera"]))))
         return 0
-    from _results import load_average, update_section
+    from _results import Measurement, stamp, update_section
 
-    if args.from_file:  # the figures of that run, its load included; labels as this version writes them
+    if args.from_file:  # the figures of that run, stamped with the load it recorded; labels as this version writes them
         res = json.loads(args.from_file.read_text())
+        if not isinstance(res.get("measured"), dict):
+            raise SystemExit(f"pipelining: {args.from_file} holds no record of its measuring run (when, at what "
+                             "load); measure again with --out")
         res["swarms"] = {name.replace(" | ", " / "): runs for name, runs in res["swarms"].items()}
-        text = markdown(res, res.get("load") or "load not recorded")
         if args.no_results:
-            print(text)
+            print(stamp(measured=[res["measured"]]) + "\n" + markdown(res))
         else:
-            update_section("pipelining", text)
+            update_section("pipelining", markdown(res), measured=[res["measured"]])
         return 0
+    measuring = Measurement()
     times = layer_times(args.seed, 10)
     configs = {f"{args.planner} planner's plan": args.planner}
     for spec in (x for x in args.stages.split(",") if x):
@@ -301,7 +302,7 @@ def main() -> int:
             print(f"[{rep + 1}/{args.repeats}] {name}: {row['per_s']:.1f}/s ({row['completed']}/{row['requests']}, "
                   f"{row['layers_at_once']:.2f} layers at once, busiest UAV {row['busiest_share']:.0%})", flush=True)
         print(f"[{rep + 1}/{args.repeats}] unsplit {base[-1]:.1f}/s, two at once {pairs[-1]:.1f}/s", flush=True)
-    res = {"load": load_average(), "command": shlex.join(["python", *sys.argv]), "requests": args.requests,
+    res = {"measured": measuring.stop(), "requests": args.requests,
            "repeats": args.repeats, "layer_times": times,
            "unsplit": statistics.median(base),
            "pair": statistics.median(pairs), "swarms": swarms, "unsplit_runs": base, "pair_runs": pairs}
@@ -312,7 +313,7 @@ def main() -> int:
     if args.out:
         args.out.write_text(json.dumps(res, indent=1))
     if not args.no_results:
-        update_section("pipelining", markdown(res, load_average()))
+        update_section("pipelining", markdown(res), measured=[res["measured"]])
     return 0
 
 

@@ -40,3 +40,49 @@ def test_markdown_with_backslashes_and_bad_names(results, tmp_path):
     assert "a \\1 b \\g<0> again" in path.read_text()
     with pytest.raises(ValueError):
         results.update_section("bad name -->", "x", path=path)
+
+
+def test_a_section_is_stamped_with_the_load_its_measuring_run_sampled(results, tmp_path, monkeypatch):
+    loads = iter([(0.3, 0.5, 0.5), (1.7, 0.7, 0.5), (0.5, 0.6, 0.5)])
+    monkeypatch.setattr(results.os, "getloadavg", lambda: next(loads, (0.5, 0.6, 0.5)))
+    m = results.Measurement(command="python bench.py --quick", every_s=0.01)
+    deadline = results.time.monotonic() + 5
+    while len(m.loads) < 2 and results.time.monotonic() < deadline:
+        results.time.sleep(0.01)
+    rec = m.stop()
+    assert rec["load_1min"] == [0.3, 1.7] and rec["command"] == "python bench.py --quick"
+    path = tmp_path / "RESULTS.md"
+    results.update_section("x", "figures\n", command="python bench.py --from run.json", path=path, measured=[rec])
+    text = path.read_text()
+    assert "load average (1 min) 0.3-1.7 while it ran, 0.6 (5 min) at its end" in text
+    assert "by `python bench.py --quick`" in text and "python bench.py --from run.json" in text
+
+
+@pytest.mark.parametrize("script, flag", [("hop_overhead", "--from"), ("pipelining", "--from")])
+def test_from_renders_the_load_the_measuring_run_recorded_and_refuses_a_file_without(script, flag, tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    rec = {"command": "python benchmarks/x.py --out run.json", "start": 1_800_000_000.0, "end": 1_800_000_120.0,
+           "load_1min": [0.3, 0.9], "load_5min_end": 0.6}
+    if script == "hop_overhead":
+        row = {"net": "alexnet", "bytes": 618348, "runtime_s": 1e-3, "wire_s": 8e-4, "zenoh_s": 3e-4,
+               "zenoh_rtt_s": 4e-4, "hops": 5, "mac_s": 1e-4, "hmac_s": 7e-4, "in_process_s": 5e-5, "before_s": None}
+        saved = {"runs": [{"net": "alexnet", "completed": 3, "matches_reference": 3}], "before": {}, "before_ref": None,
+                 "ladder": [row]}
+    else:
+        run = {"per_s": 50.0, "completed": 8, "requests": 8, "uavs_computing": 5, "layers_at_once": 3.0,
+               "hops_per_request": 2}
+        saved = {"requests": 8, "repeats": 1, "layer_times": [0.002] * 8, "unsplit": 34.0, "pair": 68.0,
+                 "swarms": {"static planner's plan": [run]}}
+    for name, data in (("old.json", saved), ("run.json", {**saved, "measured": rec})):
+        (tmp_path / name).write_text(json.dumps(data))
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{script}.py"), flag, str(tmp_path / "run.json"),
+                          "--no-results"], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert "load average (1 min) 0.3-0.9 while it ran, 0.6 (5 min) at its end" in out.stdout
+    assert "by `python benchmarks/x.py --out run.json`" in out.stdout
+    old = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{script}.py"), flag, str(tmp_path / "old.json"),
+                          "--no-results"], capture_output=True, text=True, cwd=ROOT)
+    assert old.returncode != 0 and "no record of its measuring run" in old.stderr and "Traceback" not in old.stderr
