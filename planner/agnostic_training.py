@@ -6,11 +6,15 @@ identity), the critic mean-pools a per-row embedding over the present rows; neit
 on the number of rows. Episodes (:class:`AgnosticEnv`) draw a new swarm each time
 (:func:`planner.agnostic.sample_scenario`: 3-20 UAVs, grids 4x4-10x10, device mixes, 1-3 hot
 cells), so one policy learns every size. :func:`train` warm-starts by behaviour cloning of the
-expert (:mod:`planner.imitation`), then runs PPO, keeping whichever of the two checkpoints
-plans better on held-out slots (:func:`validate`), and writes the numpy policy.
+expert (:mod:`planner.imitation`), then optionally runs PPO and rounds of DAgger
+(:func:`planner.dagger.collect_round` over freshly drawn swarms: the policy plans, the expert
+finishes the slot from its branch points, the labels join the aggregate and the scorer is
+refitted), keeping whichever checkpoint plans best on held-out swarms (:func:`validate`, slots
+drawn from their own seed, never a table's), and writes the numpy policy.
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -110,6 +114,19 @@ def _policy_class():
     return AgnosticActorCritic
 
 
+def load_into(model, policy: agnostic.AgnosticPolicy) -> None:
+    """Set the SB3 scorer's actor to ``policy``'s weights (the inverse of :func:`to_numpy`)."""
+    import torch
+
+    linears = [m for m in model.policy.mlp_extractor.pi if isinstance(m, torch.nn.Linear)]
+    if [tuple(m.weight.shape) for m in linears] != [w.shape for w, _ in policy.layers]:
+        raise ValueError("the policy's layers do not match this scorer")
+    with torch.no_grad():
+        for m, (w, b) in zip(linears, policy.layers):
+            m.weight.copy_(torch.as_tensor(w))
+            m.bias.copy_(torch.as_tensor(b))
+
+
 def to_numpy(model, header: dict) -> agnostic.AgnosticPolicy:
     import torch
 
@@ -142,6 +159,15 @@ class AgnosticConfig:
     seed: int = 0
     val_slots: int = 40
     expert_cache: Path | None = None  # keep the expert's steps here (and reuse them when present)
+    dagger_rounds: int = 0  # DAgger rounds after imitation/PPO (planner.dagger: the policy drives, the expert finishes)
+    dagger_slots: int = 100  # random swarms' slots per round
+    dagger_branches: int = 6
+    dagger_moves: int = 2000
+    dagger_epochs: int = 15
+    dagger_cache: Path | None = None  # each round's labels, in chunks (a stopped run resumes from them)
+    start: Path | None = None  # an any-swarm policy file to go on from instead of imitation
+    dagger_formation_rounds: int = 0  # >0: positioning labelled by a hill climb from the policy's formation
+    dagger_prior: tuple[Path, ...] = ()  # DAgger caches of earlier runs, added to the aggregate first
 
 
 def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
@@ -162,21 +188,26 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
                         policy_kwargs={"ortho_init": False}, device="cpu", verbose=0)
     rng_sample = lambda g: sample_slot(agnostic.sample_scenario(cfg.base, g), g)  # noqa: E731
     cache = cfg.expert_cache
+    data = acc = None
     if cache is not None and Path(cache).is_file():
         with np.load(cache) as z:
             data = tuple(z[k] for k in ("obs", "masks", "acts", "rtg"))
-    else:
+    elif cfg.start is None:
         data = collect(cfg.base, cfg.imitation_slots, cfg.seed, sample=rng_sample, view=agnostic,
                        search_moves=cfg.expert_moves, formation_rounds=lambda st: 1 if len(st.uavs) <= 8 else 0,
                        progress=lambda k, n: log(f"expert slot {k}/{n}") if k % 50 == 0 else None)
         if cache is not None:
             np.savez(cache, obs=data[0], masks=data[1], acts=data[2], rtg=data[3])
-    expert_s = time.perf_counter() - t0
-    # batches of like-sized observations, so the scorer only runs over rows that exist
-    present = data[0][:, agnostic.N_GLOBAL::agnostic.N_CAND].sum(1)
-    acc = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed, groups=np.ceil(present / 10))
-    bc_s = time.perf_counter() - t0 - expert_s
-    log(f"imitation: {len(data[2])} steps, accuracy {acc:.3f}, expert {expert_s:.0f} s, cloning {bc_s:.0f} s")
+    if cfg.start is not None:  # go on from a trained policy: its scorer's weights, the cached labels (if any) kept
+        load_into(model, agnostic.load(cfg.start))
+        log(f"started from {cfg.start}" + (f" and {len(data[2])} cached expert steps" if data else ""))
+    else:
+        expert_s = time.perf_counter() - t0
+        # batches of like-sized observations, so the scorer only runs over rows that exist
+        present = data[0][:, agnostic.N_GLOBAL::agnostic.N_CAND].sum(1)
+        acc = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed, groups=np.ceil(present / 10))
+        bc_s = time.perf_counter() - t0 - expert_s
+        log(f"imitation: {len(data[2])} steps, accuracy {acc:.3f}, expert {expert_s:.0f} s, cloning {bc_s:.0f} s")
     slots = validation_slots(cfg.base, cfg.val_slots)
     gs = GreedySearchPlanner(cfg.base)
     reference = []
@@ -187,27 +218,85 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
               "devices": sorted(agnostic.DEVICE_KINDS), "algo": "ppo"}
     best = to_numpy(model, header)
     best_score = validate(best, slots, reference)
-    log(f"after imitation: {best_score:.4f} x greedy+search on {len(slots)} held-out slots")
-    chosen = "imitation"
+    chosen = "imitation" if cfg.start is None else "start"
+    log(f"{chosen}: {best_score:.4f} x greedy+search on {len(slots)} held-out slots")
     out.parent.mkdir(parents=True, exist_ok=True)
 
     def save(policy, kept, score):
-        policy.header["meta"] = {"imitation_slots": cfg.imitation_slots, "expert_moves": cfg.expert_moves,
-                                 "bc_accuracy": acc, "ppo_steps": cfg.steps if kept == "ppo" else 0, "kept": kept,
-                                 "train_s": time.perf_counter() - t0, "val_vs_greedy_search": score, "seed": cfg.seed}
+        start = {} if cfg.start is None else {"start": Path(cfg.start).name,
+                                             "start_meta": agnostic.load(cfg.start).header.get("meta")}
+        policy.header["meta"] = {**start, "imitation_slots": cfg.imitation_slots if data is not None else 0,
+                                 "expert_moves": cfg.expert_moves, "bc_accuracy": acc,
+                                 "ppo_steps": cfg.steps if kept not in ("imitation", "start") else 0,
+                                 "kept": kept, "train_s": time.perf_counter() - t0, "val_vs_greedy_search": score,
+                                 "val_slots": len(slots), "seed": cfg.seed,
+                                 **({"dagger_slots": cfg.dagger_slots, "dagger_branches": cfg.dagger_branches,
+                                     "dagger_moves": cfg.dagger_moves, "dagger_epochs": cfg.dagger_epochs,
+                                     "dagger_formation_rounds": cfg.dagger_formation_rounds}
+                                    if kept.startswith("dagger") else {})}
         agnostic.save(policy, out)
 
     save(best, chosen, best_score)  # usable now, even if PPO is stopped
     if cfg.steps:
         model.learn(total_timesteps=cfg.steps)
-        tuned = to_numpy(model, header)
+        tuned = to_numpy(model, {**header})
         score = validate(tuned, slots, reference)
         log(f"after {cfg.steps} PPO steps: {score:.4f} x greedy+search")
         if score < best_score:
             best, best_score, chosen = tuned, score, "ppo"
+            save(best, chosen, best_score)
+    if cfg.dagger_rounds:
+        best, best_score, chosen = _dagger(cfg, model, data, best, best_score, chosen, header, slots, reference,
+                                           save, log)
     save(best, chosen, best_score)
     log(f"saved {out} ({chosen}), {time.perf_counter() - t0:.0f} s")
     return best.header["meta"]
+
+
+def expert_formation(state, pos, rounds: int = 1) -> dict[int, int]:
+    """DAgger's positioning label: the best of the policy's formation ``pos``, the current one and
+    a compact one, climbed ``rounds`` rounds (as the imitation expert climbs) only in swarms of up
+    to 8 UAVs: a round scores every neighbour formation, seconds at 14-20 UAVs."""
+    from planner.best_known import climb_formations
+    from planner.formation import compact_formation
+
+    starts = (dict(pos), state.positions(), compact_formation(state))
+    return climb_formations(state, rounds=rounds if len(state.uavs) <= 8 else 0, keep=1, starts=starts)[0][1]
+
+
+def _dagger(cfg: AgnosticConfig, model, data, best, best_score, chosen, header, slots, reference, save, log):
+    """``cfg.dagger_rounds`` rounds of :mod:`planner.dagger` over random swarms, from ``model``
+    (the imitation/PPO network); the best policy so far on the held-out ``slots`` is saved as it
+    is found. Returns the (possibly) new ``(best, best_score, chosen)``."""
+    import tempfile
+
+    from planner.dagger import collect_round, load_labels
+    from planner.imitation import clone
+
+    cache = Path(cfg.dagger_cache or tempfile.mkdtemp(prefix="agnostic-dagger-"))
+    prior = load_labels(cfg.dagger_prior) if cfg.dagger_prior else None
+    if prior is not None:
+        data = prior if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, prior))
+        log(f"{len(prior[2])} labels of earlier DAgger runs added")
+    policy = to_numpy(model, {**header})
+    swarm_slot = lambda base, g: sample_slot(agnostic.sample_scenario(base, g), g)  # noqa: E731
+    formation = None
+    if cfg.dagger_formation_rounds:
+        formation = functools.partial(expert_formation, rounds=cfg.dagger_formation_rounds)
+    for k in range(cfg.dagger_rounds):
+        new = collect_round(policy, cfg.base, cfg.dagger_slots, cfg.seed, k, cache, cfg.dagger_branches,
+                            cfg.dagger_moves, view=agnostic, log=log, sample=swarm_slot, formation=formation)
+        data = new if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, new))
+        present = data[0][:, agnostic.N_GLOBAL::agnostic.N_CAND].sum(1)
+        acc = clone(model, data, epochs=cfg.dagger_epochs, seed=cfg.seed + 1 + k, groups=np.ceil(present / 10))
+        policy = to_numpy(model, {**header})
+        score = validate(policy, slots, reference)
+        log(f"DAgger round {k}: {len(data[2])} labels, {100 * acc:.1f} % copied, {score:.4f} x greedy+search "
+            f"(best {best_score:.4f})")
+        if score < best_score:
+            best, best_score, chosen = policy, score, f"dagger-round{k}"
+            save(best, chosen, best_score)
+    return best, best_score, chosen
 
 
 def main(argv=None) -> int:
@@ -225,12 +314,29 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=None, help="default: planner/policies/ppo-NET-any.npz")
     p.add_argument("--expert-cache", type=Path, default=None, help="keep/reuse the expert's steps in this .npz")
+    p.add_argument("--dagger-rounds", type=int, default=0, help="DAgger rounds after imitation (and PPO)")
+    p.add_argument("--dagger-slots", type=int, default=100, help="random swarms' slots per DAgger round")
+    p.add_argument("--dagger-branches", type=int, default=6, help="expert branch points per slot")
+    p.add_argument("--dagger-moves", type=int, default=2000, help="the DAgger expert's search budget, moves")
+    p.add_argument("--dagger-epochs", type=int, default=15, help="refit epochs per DAgger round")
+    p.add_argument("--dagger-cache", type=Path, default=None, help="DAgger labels per round (resumable)")
+    p.add_argument("--val-slots", type=int, default=40, help="held-out random swarms' slots for selection")
+    p.add_argument("--dagger-formation-rounds", type=int, default=0,
+                   help="label positioning by the best of the policy's, the current and a compact formation, "
+                        "climbed this many rounds in swarms of up to 8 UAVs (0: the policy's own cells)")
+    p.add_argument("--dagger-prior", type=Path, action="append", default=[],
+                   help="DAgger cache of an earlier run whose labels join the aggregate (repeatable)")
+    p.add_argument("--start", type=Path, default=None, help="go on from this any-swarm policy (no imitation)")
     a = p.parse_args(argv)
     base = resolve_scenario(overrides={"net": a.net})
     out = a.out or agnostic.bundled_path("ppo", a.net)
     cfg = AgnosticConfig(base, imitation_slots=a.imitation_slots, expert_moves=a.expert_moves,
-                         bc_epochs=a.bc_epochs, steps=a.steps, seed=a.seed, expert_cache=a.expert_cache)
-    train(cfg, out, log=lambda msg: print(msg, flush=True))
+                         bc_epochs=a.bc_epochs, steps=a.steps, seed=a.seed, expert_cache=a.expert_cache,
+                         val_slots=a.val_slots, dagger_rounds=a.dagger_rounds, dagger_slots=a.dagger_slots,
+                         dagger_branches=a.dagger_branches, dagger_moves=a.dagger_moves,
+                         dagger_epochs=a.dagger_epochs, dagger_cache=a.dagger_cache, start=a.start,
+                         dagger_formation_rounds=a.dagger_formation_rounds, dagger_prior=tuple(a.dagger_prior))
+    train(cfg, out, log=lambda msg: print(time.strftime("%H:%M:%S"), msg, flush=True))
     return 0
 
 

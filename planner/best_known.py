@@ -29,19 +29,20 @@ from planner.greedy import greedy_routes
 from planner.search import QueuedScorer, improve
 
 
-def climb_formations(state: SwarmState, rounds: int = 3, keep: int = 2) -> list[tuple[float, dict[int, int]]]:
+def climb_formations(state: SwarmState, rounds: int = 3, keep: int = 2,
+                     starts=None) -> list[tuple[float, dict[int, int]]]:
     """The ``keep`` best formations a ``rounds``-round hill climb visits, scored by greedy placement.
 
-    Starts from the current positions and :func:`~planner.formation.compact_formation`; each
-    round scores every legal neighbour of the best so far. ``(queued total, positions)`` pairs,
-    best first; ``rounds=0`` scores only the starts.
+    Starts from ``starts`` (default: the current positions and
+    :func:`~planner.formation.compact_formation`); each round scores every legal neighbour of the
+    best so far. ``(queued total, positions)`` pairs, best first; ``rounds=0`` scores only the starts.
     """
     def score(pos):
         return QueuedScorer(state, pos).total(greedy_routes(state, pos))
 
     seen: dict[tuple, float] = {}
     best: list[tuple[float, dict[int, int]]] = []
-    for pos in (state.positions(), compact_formation(state)):
+    for pos in starts or (state.positions(), compact_formation(state)):
         key = tuple(sorted(pos.items()))
         if legal(state, pos) and key not in seen:
             seen[key] = score(pos)

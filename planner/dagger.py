@@ -46,8 +46,11 @@ def expert_from(state, plan: SlotPlan, decided: int, moves: int = SEARCH_MOVES) 
     return SlotPlan(plan.positions, routes)
 
 
-def label_slot(policy, state, rng, branches: int, moves: int, view):
-    """DAgger labels of one slot, as ``view`` observes it: (obs, mask, action, return-to-go) rows."""
+def label_slot(policy, state, rng, branches: int, moves: int, view, formation=None):
+    """DAgger labels of one slot, as ``view`` observes it: (obs, mask, action, return-to-go) rows.
+
+    ``formation(state, positions)``: the expert's formation given the policy's; its cells label
+    the positioning steps instead of the policy's own (e.g. a hill climb from them)."""
     from planner.learned import run_policy
 
     plan = run_policy(policy, state).plan()
@@ -62,7 +65,8 @@ def label_slot(policy, state, rng, branches: int, moves: int, view):
         out += [(o, m, a, g) for (o, m, a, _), g in zip(got, returns_to_go([s[3] for s in got]))]
     # the policy's own cells; their return-to-go is the expert's from the first layer on (cells cost nothing)
     g0 = out[0][3] if out else 0.0
-    own = replay(state, plan, view, stop=n_pos)
+    cells = plan if formation is None else SlotPlan(formation(state, plan.positions), plan.routes)
+    own = replay(state, cells, view, stop=n_pos)
     out += [(o, m, a, g0 * 0.99 ** (n_pos - k)) for k, (o, m, a, _) in enumerate(own)]
     return out
 
@@ -73,9 +77,10 @@ def _arrays(rows):
 
 
 def collect_round(policy, scenario, n_slots: int, seed: int, round_no: int, cache_dir: Path,
-                  branches: int = 6, moves: int = SEARCH_MOVES, view=None, log=print, sample=sample_slot):
+                  branches: int = 6, moves: int = SEARCH_MOVES, view=None, log=print, sample=sample_slot,
+                  formation=None):
     """Labels for ``n_slots`` slots (``sample(scenario, rng)``) rolled out by ``policy``, cached in
-    chunks under ``cache_dir``."""
+    chunks under ``cache_dir`` (``formation``: see :func:`label_slot`)."""
     cache_dir.mkdir(parents=True, exist_ok=True)
     parts = []
     for c0 in range(0, n_slots, CHUNK):
@@ -88,7 +93,8 @@ def collect_round(policy, scenario, n_slots: int, seed: int, round_no: int, cach
         t0 = time.perf_counter()
         rows = []
         for _ in range(min(CHUNK, n_slots - c0)):
-            rows += label_slot(policy, sample(scenario, rng), rng, branches, moves, view or policy.view)
+            rows += label_slot(policy, sample(scenario, rng), rng, branches, moves, view or policy.view,
+                               formation)
         data = _arrays(rows)
         np.savez(path, obs=data[0], masks=data[1], acts=data[2], rtg=data[3])
         parts.append(data)

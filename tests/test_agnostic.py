@@ -23,9 +23,70 @@ def tiny_run(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("agn") / "policy.npz"
     base = resolve_scenario(overrides={"net": "lenet"})
-    cfg = AgnosticConfig(base, imitation_slots=4, expert_moves=200, bc_epochs=2, steps=256, val_slots=3, n_envs=2)
+    cfg = AgnosticConfig(base, imitation_slots=4, expert_moves=200, bc_epochs=2, steps=256, val_slots=3, n_envs=2,
+                         dagger_rounds=1, dagger_slots=2, dagger_branches=2, dagger_moves=100,
+                         dagger_formation_rounds=1, dagger_cache=out.parent / "dagger")
     train(cfg, out, log=lambda msg: None)
     return base, out
+
+
+def test_dagger_round_labels_swarms_of_every_size_and_resumes_from_its_cache(tiny_run):
+    """The trainer's DAgger round drew its own swarms, labelled them with allowed actions and cached them."""
+    from planner.dagger import load_labels
+
+    base, out = tiny_run
+    obs, masks, acts, _ = load_labels([out.parent / "dagger"])
+    assert len(acts) > 0 and masks[np.arange(len(acts)), acts].all()
+    assert obs.shape[1] == agnostic.obs_size()
+    assert set(np.round(obs[:, 7] * agnostic.MAX_UAVS).astype(int)) - {base.uavs}  # swarms drawn, not the base's
+    meta = agnostic.load(out).header["meta"]
+    assert meta["kept"] in ("imitation", "ppo", "dagger-round0") and meta["val_slots"] == 3
+
+
+def test_formation_expert_labels_cells_no_worse_than_the_policys():
+    """DAgger's positioning labels (``formation``): a hill climb from the policy's own formation,
+    never worse by the climb's own score, and exactly the cells the positioning rows are labelled with."""
+    from planner.agnostic_training import expert_formation
+    from planner.dagger import label_slot
+    from planner.learned import run_policy
+    from planner.search import QueuedScorer
+    from planner.greedy import greedy_routes
+
+    s6 = resolve_scenario(overrides={"net": "lenet", "uavs": 6})
+    policy = agnostic.load(agnostic.bundled_path("ppo", "lenet"))
+    rng = np.random.default_rng(12)
+    chosen = []
+
+    def formation(state, pos):
+        got = expert_formation(state, pos, rounds=1)
+        chosen.append((state, dict(pos), got))
+        return got
+
+    for _ in range(3):
+        state = sample_slot(s6, rng)
+        rows = label_slot(policy, state, rng, branches=2, moves=100, view=agnostic, formation=formation)
+        st, own, got = chosen[-1]
+        score = lambda p: QueuedScorer(st, p).total(greedy_routes(st, p))  # noqa: E731
+        assert score(got) <= score(own) * (1 + 1e-12)
+        n = len(state.uavs)
+        s = agnostic.new_session(state)
+        assert [r[2] for r in rows[-n:]] == [got[u] for u in s.ids]  # positioning rows: the climbed cells
+        assert own == run_policy(policy, state).plan().positions
+    assert any(own != got for _, own, got in chosen)  # the climb moved some UAV: the labels are not the policy's
+
+
+def test_a_policy_loaded_into_the_sb3_scorer_serves_the_same_logits(tiny_run):
+    from sb3_contrib import MaskablePPO
+
+    from planner.agnostic_training import AgnosticEnv, _policy_class, load_into, to_numpy
+
+    base, path = tiny_run
+    src = agnostic.load(path)
+    model = MaskablePPO(_policy_class(), AgnosticEnv(base), policy_kwargs={"ortho_init": False}, seed=1,
+                        device="cpu", n_steps=64)
+    load_into(model, src)
+    back = to_numpy(model, {})
+    assert all(np.allclose(w, w2) and np.allclose(b, b2) for (w, b), (w2, b2) in zip(src.layers, back.layers))
 
 
 def test_numpy_forward_equals_the_trained_torch_scorer(tiny_run):
