@@ -54,8 +54,20 @@ class ShmPool:
             if size > self.size:
                 import zenoh
 
-                self._provider = zenoh.shm.ShmProvider.default_backend(size)
-                self.size = size
+                provider = zenoh.shm.ShmProvider.default_backend(size)
+                # its first allocation maps the segment (about 5 ms here), and every page is
+                # faulted in when first written: both now, at configure, not in a request's hop
+                held, blank = [], bytes(largest)
+                try:
+                    while len(held) < 2 * POOL_FRAMES:
+                        buf = provider.alloc(largest)
+                        buf[:] = blank
+                        held.append(buf)
+                except zenoh.ZError:  # full
+                    pass
+                del held
+                provider.garbage_collect()
+                self._provider, self.size = provider, size
 
     def payload(self, data: bytes):
         """``data`` in a buffer of the pool (a ``zenoh.shm.ZShmMut`` to put), or ``data`` itself:

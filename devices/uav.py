@@ -338,4 +338,6 @@ class Uav(Compute, Radio):
     def stats(self) -> dict:
         with self._held_lock:
             held = len(self.held)
-        return {**self.counters.to_json(), "held_frames": held, "units": sorted(self.units)}
+        pool = getattr(self.transport, "pool", None)  # payloads its shared-memory pool had no room for
+        return {**self.counters.to_json(), "held_frames": held, "units": sorted(self.units),
+                "shm_fallbacks": getattr(pool, "fallbacks", 0)}
