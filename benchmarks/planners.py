@@ -1,6 +1,6 @@
 """The planner tables: every planner and its ``+search`` twin on the default and unseen scenarios.
 
-For each scenario (LeNet, AlexNet, VGG16 with 5 UAVs on the default grid, then three swarms no
+For each scenario (LeNet, AlexNet, VGG16 with 5 UAVs on the default grid, then four swarms no
 bundled 5-UAV policy was trained on: other UAV counts, grids, device mixes and hot cells, where
 ``ppo`` serves the net's any-swarm policy) it runs ``splitinfer plan --json`` once per planner,
 merges the rows and writes the whole ``planners`` section of ``benchmarks/RESULTS.md``: mean
@@ -39,6 +39,8 @@ SCENARIOS = {
                          "--hot-cells", "3", "--runs", "10"], ALL, None),
     "unseen-alexnet-7": (["--net", "alexnet", "--uavs", "7", "--grid", "6x6", "--devices", "rpi-512,rpi-256",
                           "--hot-cells", "0,35", "--runs", "10"], ALL, None),
+    "unseen-vgg16-8": (["--net", "vgg16", "--uavs", "8", "--grid", "7x7", "--runs", "10", "--milp-nodes", "100"], ALL,
+                       "MILP solves capped at 100 nodes, as for vgg16"),
 }
 
 #: issue 9, item 3: ppo-raw (no search) beats greedy+search and is within this of the best known plan
@@ -181,7 +183,7 @@ INTRO = ("Every planner beside its `+search` twin over the same seeded runs, sco
          "evaluated moves ({moves}) and MILP nodes, never seconds, so the latencies and gaps are the same on "
          "any machine at any load; only the decision times depend on the machine: these were taken on the "
          "shared 2-core host under `nice -n 10`, load average {load} (1 min) over the runs. The default "
-         "scenarios use the bundled 5-UAV policies; the three \"unseen\" swarms fit no 5-UAV policy, so "
+         "scenarios use the bundled 5-UAV policies; the \"unseen\" swarms fit no 5-UAV policy, so "
          "`ppo` serves the net's any-swarm policy there (`a2c` has none). Wall time of the runs: {wall}.\n")
 
 

@@ -12,7 +12,7 @@ from splitinfer.plan import violations
 
 from planner import agnostic
 from planner.episodes import sample_slot
-from planner.registry import make_planner, validate
+from planner.registry import default_planner, make_planner, validate
 
 from policy_dummies import FirstAllowed, MaskedRandom, served_mean
 
@@ -156,16 +156,18 @@ def test_sampled_training_swarms_span_the_covered_range():
                        requests=base.requests) == base for s in drawn)
 
 
-@pytest.mark.parametrize("net,over", [("lenet", {"uavs": 8, "grid.rows": 7, "grid.cols": 7}),
-                                      ("alexnet", {"uavs": 7, "grid.rows": 6, "grid.cols": 6,
-                                                   "devices": "rpi-512,rpi-256"})])
-def test_bundled_any_swarm_policy_beats_dummies_on_a_swarm_it_never_saw(net, over):
+@pytest.mark.parametrize("net,over,seeds", [("lenet", {"uavs": 8, "grid.rows": 7, "grid.cols": 7}, (2000, 2001)),
+                                            ("alexnet", {"uavs": 7, "grid.rows": 6, "grid.cols": 6,
+                                                         "devices": "rpi-512,rpi-256"}, (2000, 2001)),
+                                            ("vgg16", {"uavs": 8, "grid.rows": 7, "grid.cols": 7},  # 1 slot a run
+                                             tuple(range(2000, 2006)))])
+def test_bundled_any_swarm_policy_beats_dummies_on_a_swarm_it_never_saw(net, over, seeds):
     """On an unseen swarm (no 5-UAV policy fits), the bundled any-swarm policy's own plan is at
     least 20 % faster than the same planner with a dummy choosing."""
     s = resolve_scenario(overrides={"net": net, **over})
     planner = make_planner("ppo-raw", s)
     assert planner.path.name == f"ppo-{net}-any.npz"
-    seeds = (2000, 2001)
+    assert default_planner(s) == "ppo"  # what launch serves by default
     trained = served_mean(s, seeds)
     for dummy in (FirstAllowed(), MaskedRandom()):
         assert trained * 1.2 < served_mean(s, seeds, dummy), type(dummy).__name__

@@ -49,8 +49,8 @@ def test_bad_bench_input_is_one_line_and_exit_2(tmp_path, capsys):
 
     for args in (["--planners", "greedy,nosuch"], ["--scenario", "offline", "--rate", "3"],
                  ["--find-peak", "--scenario", "offline"], ["--repeats", "0"], ["--quick"],
-                 ["--suite", "paper", "--figures", "fig99"], ["--net", "vgg16", "--planners", "ppo", "--uavs", "4"],
-                 ["--loadgen", "--find-peak"], ["--loadgen", "--preset", "paper"]):  # LeNet has an any-swarm policy; VGG16 does not
+                 ["--suite", "paper", "--figures", "fig99"], ["--net", "vgg16", "--planners", "ppo", "--uavs", "21"],
+                 ["--loadgen", "--find-peak"], ["--loadgen", "--preset", "paper"]):  # the any-swarm policies cover 3-20 UAVs
         try:
             code = main(["bench", "--net", "lenet", "--out", str(tmp_path), *args])
         except SystemExit as exc:  # argparse's own refusals

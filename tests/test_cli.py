@@ -64,8 +64,10 @@ def test_profile_table_lists_every_layer_and_totals():
     (("plan", "--planners", "greedy,optimal"), "'optimal' was a heuristic and is now called 'search'"),
     (("plan", "--net", "alexnet", "--uavs", "21", "--grid", "7x7", "--planners", "greedy,ppo"),
      "uavs 21 outside the trained 3-20"),
-    (("plan", "--net", "vgg16", "--uavs", "8", "--grid", "7x7", "--planners", "greedy,ppo"),
-     "no bundled ppo policy fits this scenario (no any-swarm ppo policy ppo-vgg16-any.npz is bundled)"),
+    (("plan", "--net", "vgg16", "--uavs", "8", "--grid", "7x7", "--planners", "greedy,a2c"),
+     "no bundled a2c policy fits this scenario (no any-swarm a2c policy a2c-vgg16-any.npz is bundled)"),
+    (("plan", "--net", "vgg16", "--uavs", "8", "--grid", "7x7", "--slot-s", "30", "--planners", "greedy,ppo"),
+     "no bundled ppo policy fits this scenario (ppo-vgg16-any.npz: slot_s 60.0 (scenario has 30.0))"),
     (("plan", "--net", "lenet", "--uavs", "5", "--grid", "7x7", "--planners", "greedy,a2c"),  # says which file and why
      "(a2c-lenet-5uav.npz was trained for grid [5, 5, 20.0] (scenario has [7, 7, 20.0]) and no any-swarm"),
     (("train", "--method", "dagger", "--rounds", "0"), "--rounds and --round-slots must be >= 1, got 0 and 200"),
