@@ -19,6 +19,12 @@ Candidate rows (:data:`N_CAND` values):
 Global (:data:`N_GLOBAL`): positioning, placing, j/L, c_j share, request progress, offset/slot,
 requests per UAV, UAVs/20, cells/100, the positioned UAV's speed and share of sources, share
 placed, slot load (the slot's compute over the swarm's cap).
+
+:data:`FUTURE` (a policy whose header says ``"view": "future"``) adds the requests still to come,
+as :func:`planner.session.future_features` sees them from the layer being placed: its 4 globals
+after the 13, and one column after the 22 per UAV row (later requests from that UAV arriving
+soon). VGG16's expert splits a request over two UAVs when later ones would queue behind it, which
+the plain rows do not show; :data:`PLAIN` is the layout of the LeNet and AlexNet policies.
 """
 from __future__ import annotations
 
@@ -121,6 +127,53 @@ def _cell_tables(state) -> tuple[np.ndarray, np.ndarray]:
     return _TABLES[key]
 
 
+class View:
+    """One observation layout of the shared scorer: ``n_global`` values, then :data:`MAX_CAND`
+    rows of ``n_cand``; the interface :func:`planner.learned.run_policy` and the trainers use."""
+
+    def __init__(self, name: str, future: bool) -> None:
+        self.name, self.future = name, future
+        self.n_global = N_GLOBAL + (N_FUTURE_GLOBAL if future else 0)
+        self.n_cand = N_CAND + (1 if future else 0)
+
+    new_session = staticmethod(new_session)
+    mask = staticmethod(mask)
+
+    def obs_size(self) -> int:
+        return self.n_global + MAX_CAND * self.n_cand
+
+    def present(self, obs: np.ndarray) -> np.ndarray:
+        """How many candidate rows each observation (a batch, one per row) has."""
+        return obs[:, self.n_global::self.n_cand].sum(1)
+
+    def observe(self, session: SlotSession, m: np.ndarray | None = None) -> np.ndarray:
+        plain = observe(session, m)
+        if not self.future:
+            return plain
+        from planner.session import future_features
+
+        obs = np.zeros(self.obs_size(), dtype=np.float32)
+        obs[:N_GLOBAL] = plain[:N_GLOBAL]
+        rows = obs[self.n_global:].reshape(MAX_CAND, self.n_cand)
+        rows[:, :N_CAND] = plain[N_GLOBAL:].reshape(MAX_CAND, N_CAND)
+        if not session.done and not session.positioning:
+            f = future_features(session, N_FUTURE_GLOBAL + MAX_UAVS)
+            obs[N_GLOBAL:self.n_global] = f[:N_FUTURE_GLOBAL]
+            n = len(session.ids)
+            rows[:n, N_CAND] = f[N_FUTURE_GLOBAL:N_FUTURE_GLOBAL + n]
+        return obs
+
+
+N_FUTURE_GLOBAL = 4
+PLAIN = View("plain", future=False)
+FUTURE = View("future", future=True)
+VIEWS = {v.name: v for v in (PLAIN, FUTURE)}
+
+
+def view_of(header: dict) -> View:
+    return VIEWS[header.get("view", "plain")]
+
+
 # -- coverage ----------------------------------------------------------------------------------
 
 def signature(s: Scenario) -> dict:
@@ -179,19 +232,18 @@ class AgnosticPolicy:
     header: dict
 
     @property
-    def view(self):
-        import sys
-
-        return sys.modules[__name__]  # new_session, mask, observe
+    def view(self) -> View:
+        return view_of(self.header)
 
     @property
     def signature(self) -> dict:
         return self.header["signature"]
 
     def logits(self, obs: np.ndarray, n_rows: int) -> np.ndarray:
-        g = obs[:N_GLOBAL]
-        rows = obs[N_GLOBAL:].reshape(MAX_CAND, N_CAND)[:n_rows]
-        x = np.concatenate([np.broadcast_to(g, (n_rows, N_GLOBAL)), rows], axis=1)
+        v = self.view
+        g = obs[:v.n_global]
+        rows = obs[v.n_global:].reshape(MAX_CAND, v.n_cand)[:n_rows]
+        x = np.concatenate([np.broadcast_to(g, (n_rows, v.n_global)), rows], axis=1)
         for w, b in self.layers[:-1]:
             x = np.tanh(x @ w.T + b)
         w, b = self.layers[-1]
@@ -217,7 +269,7 @@ def load(path: str | Path) -> AgnosticPolicy:
     try:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(str(z["header"]))
-            if header.get("format") != FORMAT:
+            if header.get("format") != FORMAT or header.get("view", "plain") not in VIEWS:
                 raise ValueError
             layers = [(z[f"w{k}"].astype(np.float64), z[f"b{k}"].astype(np.float64))
                       for k in range(header["n_layers"])]

@@ -36,14 +36,14 @@ class AgnosticEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, base: Scenario) -> None:
-        self.base = base
-        self.observation_space = spaces.Box(-10.0, 10.0, shape=(agnostic.obs_size(),), dtype=np.float32)
+    def __init__(self, base: Scenario, view: agnostic.View = agnostic.PLAIN) -> None:
+        self.base, self.view = base, view
+        self.observation_space = spaces.Box(-10.0, 10.0, shape=(view.obs_size(),), dtype=np.float32)
         self.action_space = spaces.Discrete(agnostic.MAX_CAND)
         self.session = None
 
     def _obs(self):
-        return np.clip(agnostic.observe(self.session), -10.0, 10.0)
+        return np.clip(self.view.observe(self.session), -10.0, 10.0)
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -59,28 +59,28 @@ class AgnosticEnv(gym.Env):
         return agnostic.mask(self.session)
 
 
-def _policy_class():
+def _policy_class(view: agnostic.View = agnostic.PLAIN, hidden: int = HIDDEN):
     import torch
     from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
     from torch import nn
 
-    width = agnostic.N_GLOBAL + agnostic.N_CAND
+    width = view.n_global + view.n_cand
 
     class Scorer(nn.Module):
         latent_dim_pi = agnostic.MAX_CAND
-        latent_dim_vf = HIDDEN
+        latent_dim_vf = hidden
 
         def __init__(self) -> None:
             super().__init__()
-            self.pi = nn.Sequential(nn.Linear(width, HIDDEN), nn.Tanh(), nn.Linear(HIDDEN, HIDDEN), nn.Tanh(),
-                                    nn.Linear(HIDDEN, 1))
-            self.vf_embed = nn.Sequential(nn.Linear(width, HIDDEN), nn.Tanh())
-            self.vf_head = nn.Sequential(nn.Linear(HIDDEN, HIDDEN), nn.Tanh())
+            self.pi = nn.Sequential(nn.Linear(width, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(),
+                                    nn.Linear(hidden, 1))
+            self.vf_embed = nn.Sequential(nn.Linear(width, hidden), nn.Tanh())
+            self.vf_head = nn.Sequential(nn.Linear(hidden, hidden), nn.Tanh())
 
         @staticmethod
         def rows(obs):
-            g = obs[:, :agnostic.N_GLOBAL]
-            rows = obs[:, agnostic.N_GLOBAL:].reshape(-1, agnostic.MAX_CAND, agnostic.N_CAND)
+            g = obs[:, :view.n_global]
+            rows = obs[:, view.n_global:].reshape(-1, agnostic.MAX_CAND, view.n_cand)
             return torch.cat([g.unsqueeze(1).expand(-1, agnostic.MAX_CAND, -1), rows], dim=-1), rows[..., :1]
 
         def trimmed(self, obs):
@@ -167,7 +167,10 @@ class AgnosticConfig:
     dagger_cache: Path | None = None  # each round's labels, in chunks (a stopped run resumes from them)
     start: Path | None = None  # an any-swarm policy file to go on from instead of imitation
     dagger_formation_rounds: int = 0  # >0: positioning labelled by a hill climb from the policy's formation
+    dagger_formation_max_uavs: int = 8  # climb only in swarms this small (a round costs seconds at 14-20 UAVs)
     dagger_prior: tuple[Path, ...] = ()  # DAgger caches of earlier runs, added to the aggregate first
+    view: str = "plain"  # the observation (agnostic.VIEWS); "future" adds the requests still to come
+    hidden: int = HIDDEN  # the scorer's width (two tanh layers)
 
 
 def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
@@ -181,9 +184,12 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    venv = DummyVecEnv([lambda: AgnosticEnv(cfg.base) for _ in range(cfg.n_envs)])
+    start = agnostic.load(cfg.start) if cfg.start else None
+    view = start.view if start else agnostic.VIEWS[cfg.view]
+    hidden = start.layers[0][0].shape[0] if start else cfg.hidden
+    venv = DummyVecEnv([lambda: AgnosticEnv(cfg.base, view) for _ in range(cfg.n_envs)])
     venv.seed(cfg.seed)
-    model = MaskablePPO(_policy_class(), venv, learning_rate=cfg.learning_rate, n_steps=128, batch_size=128,
+    model = MaskablePPO(_policy_class(view, hidden), venv, learning_rate=cfg.learning_rate, n_steps=128, batch_size=128,
                         n_epochs=4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=cfg.seed,
                         policy_kwargs={"ortho_init": False}, device="cpu", verbose=0)
     rng_sample = lambda g: sample_slot(agnostic.sample_scenario(cfg.base, g), g)  # noqa: E731
@@ -193,19 +199,18 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
         with np.load(cache) as z:
             data = tuple(z[k] for k in ("obs", "masks", "acts", "rtg"))
     elif cfg.start is None:
-        data = collect(cfg.base, cfg.imitation_slots, cfg.seed, sample=rng_sample, view=agnostic,
+        data = collect(cfg.base, cfg.imitation_slots, cfg.seed, sample=rng_sample, view=view,
                        search_moves=cfg.expert_moves, formation_rounds=lambda st: 1 if len(st.uavs) <= 8 else 0,
                        progress=lambda k, n: log(f"expert slot {k}/{n}") if k % 50 == 0 else None)
         if cache is not None:
             np.savez(cache, obs=data[0], masks=data[1], acts=data[2], rtg=data[3])
     if cfg.start is not None:  # go on from a trained policy: its scorer's weights, the cached labels (if any) kept
-        load_into(model, agnostic.load(cfg.start))
+        load_into(model, start)
         log(f"started from {cfg.start}" + (f" and {len(data[2])} cached expert steps" if data else ""))
     else:
         expert_s = time.perf_counter() - t0
         # batches of like-sized observations, so the scorer only runs over rows that exist
-        present = data[0][:, agnostic.N_GLOBAL::agnostic.N_CAND].sum(1)
-        acc = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed, groups=np.ceil(present / 10))
+        acc = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed, groups=np.ceil(view.present(data[0]) / 10))
         bc_s = time.perf_counter() - t0 - expert_s
         log(f"imitation: {len(data[2])} steps, accuracy {acc:.3f}, expert {expert_s:.0f} s, cloning {bc_s:.0f} s")
     slots = validation_slots(cfg.base, cfg.val_slots)
@@ -215,7 +220,7 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
         p = gs.decide(st)
         reference.append(QueuedScorer(st, p.positions).total(p.routes))
     header = {"signature": agnostic.signature(cfg.base), "cover": agnostic.COVER,
-              "devices": sorted(agnostic.DEVICE_KINDS), "algo": "ppo"}
+              "devices": sorted(agnostic.DEVICE_KINDS), "algo": "ppo", "view": view.name}
     best = to_numpy(model, header)
     best_score = validate(best, slots, reference)
     chosen = "imitation" if cfg.start is None else "start"
@@ -232,7 +237,8 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
                                  "val_slots": len(slots), "seed": cfg.seed,
                                  **({"dagger_slots": cfg.dagger_slots, "dagger_branches": cfg.dagger_branches,
                                      "dagger_moves": cfg.dagger_moves, "dagger_epochs": cfg.dagger_epochs,
-                                     "dagger_formation_rounds": cfg.dagger_formation_rounds}
+                                     "dagger_formation_rounds": cfg.dagger_formation_rounds,
+                                     "dagger_formation_max_uavs": cfg.dagger_formation_max_uavs}
                                     if kept.startswith("dagger") else {})}
         agnostic.save(policy, out)
 
@@ -253,15 +259,16 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
     return best.header["meta"]
 
 
-def expert_formation(state, pos, rounds: int = 1) -> dict[int, int]:
+def expert_formation(state, pos, rounds: int = 1, max_uavs: int = 8) -> dict[int, int]:
     """DAgger's positioning label: the best of the policy's formation ``pos``, the current one and
-    a compact one, climbed ``rounds`` rounds (as the imitation expert climbs) only in swarms of up
-    to 8 UAVs: a round scores every neighbour formation, seconds at 14-20 UAVs."""
+    a compact one, climbed ``rounds`` rounds only in swarms of up to ``max_uavs`` UAVs (8: as the
+    imitation expert climbs): a round scores every neighbour formation, seconds at 14-20 UAVs."""
     from planner.best_known import climb_formations
     from planner.formation import compact_formation
 
     starts = (dict(pos), state.positions(), compact_formation(state))
-    return climb_formations(state, rounds=rounds if len(state.uavs) <= 8 else 0, keep=1, starts=starts)[0][1]
+    return climb_formations(state, rounds=rounds if len(state.uavs) <= max_uavs else 0, keep=1,
+                            starts=starts)[0][1]
 
 
 def _dagger(cfg: AgnosticConfig, model, data, best, best_score, chosen, header, slots, reference, save, log):
@@ -273,6 +280,7 @@ def _dagger(cfg: AgnosticConfig, model, data, best, best_score, chosen, header, 
     from planner.dagger import collect_round, load_labels
     from planner.imitation import clone
 
+    view = agnostic.view_of(header)
     cache = Path(cfg.dagger_cache or tempfile.mkdtemp(prefix="agnostic-dagger-"))
     prior = load_labels(cfg.dagger_prior) if cfg.dagger_prior else None
     if prior is not None:
@@ -282,13 +290,14 @@ def _dagger(cfg: AgnosticConfig, model, data, best, best_score, chosen, header, 
     swarm_slot = lambda base, g: sample_slot(agnostic.sample_scenario(base, g), g)  # noqa: E731
     formation = None
     if cfg.dagger_formation_rounds:
-        formation = functools.partial(expert_formation, rounds=cfg.dagger_formation_rounds)
+        formation = functools.partial(expert_formation, rounds=cfg.dagger_formation_rounds,
+                                      max_uavs=cfg.dagger_formation_max_uavs)
     for k in range(cfg.dagger_rounds):
         new = collect_round(policy, cfg.base, cfg.dagger_slots, cfg.seed, k, cache, cfg.dagger_branches,
-                            cfg.dagger_moves, view=agnostic, log=log, sample=swarm_slot, formation=formation)
+                            cfg.dagger_moves, view=view, log=log, sample=swarm_slot, formation=formation)
         data = new if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, new))
-        present = data[0][:, agnostic.N_GLOBAL::agnostic.N_CAND].sum(1)
-        acc = clone(model, data, epochs=cfg.dagger_epochs, seed=cfg.seed + 1 + k, groups=np.ceil(present / 10))
+        acc = clone(model, data, epochs=cfg.dagger_epochs, seed=cfg.seed + 1 + k,
+                    groups=np.ceil(view.present(data[0]) / 10))
         policy = to_numpy(model, {**header})
         score = validate(policy, slots, reference)
         log(f"DAgger round {k}: {len(data[2])} labels, {100 * acc:.1f} % copied, {score:.4f} x greedy+search "
@@ -323,9 +332,14 @@ def main(argv=None) -> int:
     p.add_argument("--val-slots", type=int, default=40, help="held-out random swarms' slots for selection")
     p.add_argument("--dagger-formation-rounds", type=int, default=0,
                    help="label positioning by the best of the policy's, the current and a compact formation, "
-                        "climbed this many rounds in swarms of up to 8 UAVs (0: the policy's own cells)")
+                        "climbed this many rounds in small swarms (0: the policy's own cells)")
+    p.add_argument("--dagger-formation-max-uavs", type=int, default=8,
+                   help="climb the formation only in swarms of up to this many UAVs")
     p.add_argument("--dagger-prior", type=Path, action="append", default=[],
                    help="DAgger cache of an earlier run whose labels join the aggregate (repeatable)")
+    p.add_argument("--view", choices=sorted(agnostic.VIEWS), default="plain",
+                   help="observation: plain, or future (adds the requests still to come; VGG16)")
+    p.add_argument("--hidden", type=int, default=HIDDEN, help="the scorer's width (two tanh layers)")
     p.add_argument("--start", type=Path, default=None, help="go on from this any-swarm policy (no imitation)")
     a = p.parse_args(argv)
     base = resolve_scenario(overrides={"net": a.net})
@@ -335,7 +349,8 @@ def main(argv=None) -> int:
                          val_slots=a.val_slots, dagger_rounds=a.dagger_rounds, dagger_slots=a.dagger_slots,
                          dagger_branches=a.dagger_branches, dagger_moves=a.dagger_moves,
                          dagger_epochs=a.dagger_epochs, dagger_cache=a.dagger_cache, start=a.start,
-                         dagger_formation_rounds=a.dagger_formation_rounds, dagger_prior=tuple(a.dagger_prior))
+                         dagger_formation_rounds=a.dagger_formation_rounds, dagger_prior=tuple(a.dagger_prior),
+                         view=a.view, hidden=a.hidden, dagger_formation_max_uavs=a.dagger_formation_max_uavs)
     train(cfg, out, log=lambda msg: print(time.strftime("%H:%M:%S"), msg, flush=True))
     return 0
 

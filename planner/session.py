@@ -277,7 +277,7 @@ class SessionView:
 N_FUTURE = 4 + MAX_UAVS
 
 
-def future_features(session: SlotSession) -> np.ndarray:
+def future_features(session: SlotSession, size: int = N_FUTURE) -> np.ndarray:
     """The requests still to come, seen from the layer being placed (zeros while positioning).
 
     Why: the expert splits a request's layers over two UAVs when the next requests would
@@ -286,9 +286,10 @@ def future_features(session: SlotSession) -> np.ndarray:
     ``scale`` from the moment the current layer's input is ready: the next request's arrival
     (clipped to -10..10; 10 when none), later requests already waiting / 5, later requests
     arriving within 2 x scale / 5, requests left after this one / 10; per UAV slot, later requests
-    from that UAV arriving within 2 x scale / 3.
+    from that UAV arriving within 2 x scale / 3. ``size``: 4 + the most UAV slots (the any-swarm
+    view has 20).
     """
-    out = np.zeros(N_FUTURE, dtype=np.float32)
+    out = np.zeros(size, dtype=np.float32)
     if session.done or session.positioning:
         return out
     _, _, _, ready = session._holder_ready()

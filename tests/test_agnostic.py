@@ -75,6 +75,34 @@ def test_formation_expert_labels_cells_no_worse_than_the_policys():
     assert any(own != got for _, own, got in chosen)  # the climb moved some UAV: the labels are not the policy's
 
 
+def test_future_view_adds_the_requests_still_to_come_to_the_plain_rows():
+    """FUTURE is PLAIN plus what is still to come: requests left after this one (global) and, per
+    UAV row, later requests from that UAV arriving soon; nothing extra while positioning."""
+    s = resolve_scenario(overrides={"net": "lenet", "uavs": 6, "requests": 150})  # 6 a slot
+    state = sample_slot(s, np.random.default_rng(3))
+    assert len(state.requests) >= 3
+    session = agnostic.new_session(state)
+    P, F = agnostic.PLAIN, agnostic.FUTURE
+    left, sources = [], []
+    while not session.done:
+        m = agnostic.mask(session)
+        plain, fut = P.observe(session, m), F.observe(session, m)
+        assert fut.shape == (F.obs_size(),) and F.obs_size() == P.obs_size() + 4 + agnostic.MAX_CAND
+        rows_p = plain[P.n_global:].reshape(agnostic.MAX_CAND, P.n_cand)
+        rows_f = fut[F.n_global:].reshape(agnostic.MAX_CAND, F.n_cand)
+        assert np.array_equal(fut[:P.n_global], plain[:P.n_global]) and np.array_equal(rows_f[:, :P.n_cand], rows_p)
+        if session.positioning:
+            assert not fut[P.n_global:F.n_global].any() and not rows_f[:, -1].any()
+        else:
+            left.append(fut[P.n_global + 3] * 10)
+            sources.append(rows_f[:, -1].sum())
+        session.step(int(np.flatnonzero(m)[0]))
+    L = state.profile.n_layers
+    n = len(state.requests)
+    assert [round(x) for x in left[::L]] == list(range(n - 1, -1, -1))  # requests left after the one placed
+    assert max(sources) > 0 and sources[-1] == 0
+
+
 def test_a_policy_loaded_into_the_sb3_scorer_serves_the_same_logits(tiny_run):
     from sb3_contrib import MaskablePPO
 
@@ -89,19 +117,22 @@ def test_a_policy_loaded_into_the_sb3_scorer_serves_the_same_logits(tiny_run):
     assert all(np.allclose(w, w2) and np.allclose(b, b2) for (w, b), (w2, b2) in zip(src.layers, back.layers))
 
 
-def test_numpy_forward_equals_the_trained_torch_scorer(tiny_run):
-    """The served numpy scorer is a second implementation of the SB3 policy's logits."""
+@pytest.mark.parametrize("view,hidden", [(agnostic.PLAIN, 64), (agnostic.FUTURE, 128)])
+def test_numpy_forward_equals_the_trained_torch_scorer(tiny_run, view, hidden):
+    """The served numpy scorer is a second implementation of the SB3 policy's logits, in either view."""
     import torch
 
     from planner.agnostic_training import AgnosticEnv, _policy_class
     from sb3_contrib import MaskablePPO
 
     base, _ = tiny_run
-    env = AgnosticEnv(base)
-    model = MaskablePPO(_policy_class(), env, policy_kwargs={"ortho_init": False}, seed=3, device="cpu", n_steps=64)
+    env = AgnosticEnv(base, view)
+    model = MaskablePPO(_policy_class(view, hidden), env, policy_kwargs={"ortho_init": False}, seed=3, device="cpu",
+                        n_steps=64)
     from planner.agnostic_training import to_numpy
 
-    policy = to_numpy(model, {})
+    policy = to_numpy(model, {"view": view.name})
+    assert policy.view is view
     obs, _ = env.reset(seed=4)
     for _ in range(15):
         m = env.action_masks()
