@@ -214,6 +214,7 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
         from splitinfer.nets import unit_specs
 
         self.profile = net_profile(self.s.net)
+        self.swarm.reserve(self.profile.input_bytes)  # the captured images go out of its shared-memory pool
         self.images = image_set(self.s.net, self.s.seed, self.conf.images_dir)
         self.specs = unit_specs(self.s.net)
         self._net_key = (self.s.net, self.s.seed, self.s.weights)

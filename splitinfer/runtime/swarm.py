@@ -172,6 +172,11 @@ class Swarm:
 
         self._drain(self._alive, to_event)
 
+    def reserve(self, largest: int) -> None:
+        """Payloads of up to ``largest`` bytes will be sent: size the shared-memory pool for them now."""
+        if self._pool is not None:
+            self._pool.reserve(largest)
+
     def send(self, uav: int, message: bytes, payload: bytes = b"") -> None:
         with self._pub_lock:
             seal = self.signer.seal(message, payload)
