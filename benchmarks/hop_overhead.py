@@ -76,7 +76,7 @@ def in_process(shape, repeats: int) -> float:
     for _ in range(repeats + 1):
         t0 = time.perf_counter()
         dtype, shp, data = tensor_bytes(x)
-        bytes_tensor(dtype, shp, bytearray(data))  # a reassembled frame is a bytearray
+        bytes_tensor(dtype, shp, data)  # a frame in one chunk: the tensor over its bytes
         times.append(time.perf_counter() - t0)
     return statistics.median(times[1:])  # the first is a warm-up
 
@@ -185,9 +185,8 @@ def hop_times(hops: list[dict]) -> list[tuple[int, float, float]]:
 
 def warm_up_slots(requests: int) -> int:
     """Slots (one request each) whose hops are not counted: a third, at least one. Cold hops
-    cost several ms: the first frame of a pair (Zenoh maps the peer's shared memory), and every
-    first touch of a page of the sender's 16 MiB shared-memory pool and of the receiver's mapping
-    of it (about 0.45 ms per MB here)."""
+    cost several ms: the first frame of a pair (the receiver maps the sender's shared-memory pool),
+    and every first touch of a page of the receiver's mapping of it (about 0.45 ms per MB here)."""
     return max(1, requests // 3) if requests > 1 else 0
 
 
@@ -264,7 +263,7 @@ def markdown(ladder: list[dict], before: str | None, runs: list[dict]) -> str:
             "callback's `time.time()` minus the sender's before its put, and the round trip with an 8-byte reply; "
             "runtime hop: 5-UAV `--backend native` swarms (no throttle, no pacing; random planner: many hops; one "
             "request per slot, the first third of the slots a warm-up not counted: cold hops touch fresh pages of "
-            "Zenoh's shared memory, about 0.45 ms per MB here), from the sender's layer end (the radio start "
+            "the sender's shared memory, about 0.45 ms per MB here), from the sender's layer end (the radio start "
             "for the image) to the receiver's layer start on the deserialised tensor, one host, one clock; wire "
             "part: the sender's radio start to the receiver's last byte. \"added\" = runtime hop - raw Zenoh "
             f"one-way (target: at most {TARGET_S * 1e3:.0f} ms at 1 MB); seal + verify: the MAC every frame "
