@@ -96,7 +96,7 @@ def finetune(scenario, start: policy_io.NumpyPolicy, steps: int, val_slots, *, s
     from planner.episodes import sample_slot, workload_slot
 
     torch.set_num_threads(1)
-    view = "future" if start.meta.get("view") == "future" else "session"
+    view = start.meta.get("view", "session")
     hidden = [w.shape[0] for w, _ in start.layers]
     venv = DummyVecEnv([lambda: LayerEnv(scenario, view=view, slots=slots) for _ in range(n_envs)])
     venv.seed(seed)
