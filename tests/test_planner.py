@@ -178,6 +178,31 @@ def test_train_method_dagger_runs_rounds_then_ppo_and_its_policy_serves(tmp_path
     assert violations(state, make_planner("ppo-raw", s, policy=run).plan(state)) == []
 
 
+def test_ppo_after_imitation_starts_from_the_policy_file_exactly():
+    """planner.finetune puts the served actor into MaskablePPO unchanged (so PPO starts where
+    imitation left off): the model's actor, served again, gives the file's logits."""
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from planner import policy_io
+    from planner.env import LayerEnv
+    from planner.finetune import load_actor
+
+    s = resolve_scenario(overrides={"net": "lenet"})
+    start = policy_io.resolve("ppo", s)[1]
+    h = [w.shape[0] for w, _ in start.layers]
+    model = MaskablePPO("MlpPolicy", DummyVecEnv([lambda: LayerEnv(s, view=start.meta.get("view", "session"))]),
+                        n_steps=64, batch_size=64, policy_kwargs={"net_arch": {"pi": h, "vf": h}}, device="cpu")
+    load_actor(model, start)
+    again = policy_io.from_sb3(model, start.signature, {})
+    session = start.view.new_session(sample_slot(s, np.random.default_rng(2)))
+    for _ in range(12):
+        mask = start.view.mask(session)
+        obs = start.view.observe(session, mask)
+        assert np.allclose(again.logits(obs), start.logits(obs), atol=1e-5)
+        session.step(start.act(obs, mask))
+
+
 def test_plan_says_what_trained_each_policy(capsys):
     """The planner is named for its MaskablePPO policy; `plan` says what trained the weights."""
     import json
