@@ -73,6 +73,8 @@ def test_profile_table_lists_every_layer_and_totals():
     (("train", "--method", "dagger", "--rounds", "0"), "--rounds and --round-slots must be >= 1, got 0 and 200"),
     (("train", "--method", "dagger", "--planner", "a2c"), "--method dagger trains masked ppo policies"),
     (("train", "--method", "dagger", "--start", "/no/such.npz"), "policy file not found: /no/such.npz"),
+    (("train", "--method", "dagger", "--net", "lenet", "--uavs", "4"),
+     "--method dagger needs a start policy trained for this scenario (ppo-lenet-any.npz is an any-swarm policy)"),
 ])
 def test_bad_input_is_one_line_on_stderr_and_nonzero(args, message):
     out = run_cli(*args)

@@ -51,9 +51,10 @@ def run(args: argparse.Namespace, scenario) -> int:
     from planner.finetune import finetune
 
     check(args)
-    start = (policy_io.resolve("ppo", scenario, args.start) if args.start else policy_io.resolve("ppo", scenario))[1]
+    path, start = policy_io.resolve("ppo", scenario, args.start)
     if not isinstance(start, policy_io.NumpyPolicy):
-        raise UserError("--method dagger starts from a 5-UAV policy file (.npz of splitinfer train), not an any-swarm one")
+        raise UserError(f"--method dagger needs a start policy trained for this scenario ({path.name} is an any-swarm "
+                        "policy): train one with --method rl and pass --start RUN_DIR")
     run_dir = Path(args.out) / (f"{time.strftime('%Y%m%d-%H%M%S')}-ppo-dagger-{scenario.net}-{scenario.uavs}uav"
                                 f"-s{scenario.seed}")
     log = lambda s: print(time.strftime("%H:%M:%S"), s, file=sys.stderr, flush=True)  # noqa: E731
