@@ -25,6 +25,9 @@ as :func:`planner.session.future_features` sees them from the layer being placed
 after the 13, and one column after the 22 per UAV row (later requests from that UAV arriving
 soon). VGG16's expert splits a request over two UAVs when later ones would queue behind it, which
 the plain rows do not show; :data:`PLAIN` is the layout of the LeNet and AlexNet policies.
+:data:`SIM` adds, per UAV row, :func:`planner.sim_view.sim_features`: the layer's finish there, the
+rest's, and the delay to the requests already placed, from ``simulate`` (the cost model's queues,
+served in order of readiness, where the plain rows' times book each radio in placement order).
 """
 from __future__ import annotations
 
@@ -131,10 +134,10 @@ class View:
     """One observation layout of the shared scorer: ``n_global`` values, then :data:`MAX_CAND`
     rows of ``n_cand``; the interface :func:`planner.learned.run_policy` and the trainers use."""
 
-    def __init__(self, name: str, future: bool) -> None:
-        self.name, self.future = name, future
+    def __init__(self, name: str, future: bool, sim: bool = False) -> None:
+        self.name, self.future, self.sim = name, future, sim
         self.n_global = N_GLOBAL + (N_FUTURE_GLOBAL if future else 0)
-        self.n_cand = N_CAND + (1 if future else 0)
+        self.n_cand = N_CAND + (1 if future else 0) + (N_SIM_ROW if sim else 0)
 
     new_session = staticmethod(new_session)
     mask = staticmethod(mask)
@@ -161,13 +164,20 @@ class View:
             obs[N_GLOBAL:self.n_global] = f[:N_FUTURE_GLOBAL]
             n = len(session.ids)
             rows[:n, N_CAND] = f[N_FUTURE_GLOBAL:N_FUTURE_GLOBAL + n]
+            if self.sim:
+                from planner.sim_view import sim_features
+
+                m = mask(session) if m is None else m
+                rows[:n, N_CAND + 1:] = sim_features(session, m, MAX_UAVS).reshape(N_SIM_ROW, MAX_UAVS)[:, :n].T
         return obs
 
 
 N_FUTURE_GLOBAL = 4
+N_SIM_ROW = 3  # planner.sim_view's finish, finish of the rest and delay to the placed requests, per UAV row
 PLAIN = View("plain", future=False)
 FUTURE = View("future", future=True)
-VIEWS = {v.name: v for v in (PLAIN, FUTURE)}
+SIM = View("sim", future=True, sim=True)
+VIEWS = {v.name: v for v in (PLAIN, FUTURE, SIM)}
 
 
 def view_of(header: dict) -> View:

@@ -29,8 +29,9 @@ from planner.session import MAX_UAVS, N_FUTURE, FutureView, SlotSession, future_
 N_SIM = 3 * MAX_UAVS
 
 
-def sim_features(session: SlotSession, mask: np.ndarray) -> np.ndarray:
-    out = np.zeros((3, MAX_UAVS), dtype=np.float32)
+def sim_features(session: SlotSession, mask: np.ndarray, max_uavs: int = MAX_UAVS) -> np.ndarray:
+    """The three rows of the module docstring, ``max_uavs`` UAV slots each (the any-swarm view has 20)."""
+    out = np.zeros((3, max_uavs), dtype=np.float32)
     if session.done or session.positioning:
         return out.ravel()
     req, j = session._current()

@@ -75,18 +75,26 @@ def test_formation_expert_labels_cells_no_worse_than_the_policys():
     assert any(own != got for _, own, got in chosen)  # the climb moved some UAV: the labels are not the policy's
 
 
-def test_future_view_adds_the_requests_still_to_come_to_the_plain_rows():
+def test_future_and_sim_views_add_to_the_plain_rows():
     """FUTURE is PLAIN plus what is still to come: requests left after this one (global) and, per
-    UAV row, later requests from that UAV arriving soon; nothing extra while positioning."""
+    UAV row, later requests from that UAV arriving soon; SIM is FUTURE plus simulate's times per
+    allowed UAV row; nothing extra while positioning."""
     s = resolve_scenario(overrides={"net": "lenet", "uavs": 6, "requests": 150})  # 6 a slot
     state = sample_slot(s, np.random.default_rng(3))
     assert len(state.requests) >= 3
     session = agnostic.new_session(state)
-    P, F = agnostic.PLAIN, agnostic.FUTURE
+    P, F, S = agnostic.PLAIN, agnostic.FUTURE, agnostic.SIM
     left, sources = [], []
     while not session.done:
         m = agnostic.mask(session)
-        plain, fut = P.observe(session, m), F.observe(session, m)
+        plain, fut, sim = P.observe(session, m), F.observe(session, m), S.observe(session, m)
+        rows_s = sim[S.n_global:].reshape(agnostic.MAX_CAND, S.n_cand)
+        assert np.array_equal(sim[:F.n_global], fut[:F.n_global])
+        assert np.array_equal(rows_s[:, :F.n_cand], fut[F.n_global:].reshape(agnostic.MAX_CAND, F.n_cand))
+        n = len(state.uavs)
+        # SIM: simulate's finish of the layer on each allowed UAV row (> 0), nothing on forbidden or absent rows
+        assert (rows_s[:n, F.n_cand] > 0).tolist() == ([False] * n if session.positioning else m[:n].tolist())
+        assert not rows_s[n:, F.n_cand:].any()
         assert fut.shape == (F.obs_size(),) and F.obs_size() == P.obs_size() + 4 + agnostic.MAX_CAND
         rows_p = plain[P.n_global:].reshape(agnostic.MAX_CAND, P.n_cand)
         rows_f = fut[F.n_global:].reshape(agnostic.MAX_CAND, F.n_cand)
@@ -117,7 +125,7 @@ def test_a_policy_loaded_into_the_sb3_scorer_serves_the_same_logits(tiny_run):
     assert all(np.allclose(w, w2) and np.allclose(b, b2) for (w, b), (w2, b2) in zip(src.layers, back.layers))
 
 
-@pytest.mark.parametrize("view,hidden", [(agnostic.PLAIN, 64), (agnostic.FUTURE, 128)])
+@pytest.mark.parametrize("view,hidden", [(agnostic.PLAIN, 64), (agnostic.FUTURE, 128), (agnostic.SIM, 64)])
 def test_numpy_forward_equals_the_trained_torch_scorer(tiny_run, view, hidden):
     """The served numpy scorer is a second implementation of the SB3 policy's logits, in either view."""
     import torch
