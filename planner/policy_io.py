@@ -67,20 +67,27 @@ class NumpyPolicy:
 def trained_by(meta: dict) -> str:
     """How a policy file's network was trained, from its meta, as ``plan`` prints it: e.g.
     "DAgger imitation (2 rounds), then 32,768 PPO steps" or "behaviour cloning, no PPO steps".
-    (The planner is named ``ppo`` for its MaskablePPO policy; this says what trained the weights.)"""
+    (The planner is named ``ppo`` for its MaskablePPO policy; this says what trained the weights.)
+    A run started from another policy (the any-swarm trainer's ``start_meta``) counts that one's
+    training first: "behaviour cloning, then DAgger imitation (2 runs), no PPO steps"."""
     algo = str(meta.get("algo", "ppo")).upper()
-    trainer = str(meta.get("trainer", ""))
-    if trainer.startswith("dagger"):
-        rounds = meta.get("rounds")
-        how = "DAgger imitation" + (f" ({rounds} rounds)" if rounds else "")
-    elif meta.get("imitation_slots") or meta.get("bc_accuracy") is not None:
-        how = "behaviour cloning"
-    else:
-        how = ""
-    if "ppo_steps" in meta:
-        steps = int(meta["ppo_steps"] or 0)
-    else:
-        steps = 0 if meta.get("kept") == "imitation" or trainer.startswith("dagger") else int(meta.get("steps") or 0)
+    chain = []
+    while meta:
+        chain.append(meta)
+        meta = meta.get("start_meta")
+    hows, steps = [], 0
+    for m in reversed(chain):
+        trainer, kept = str(m.get("trainer", "")), str(m.get("kept", ""))
+        if m.get("imitation_slots") or (m.get("bc_accuracy") is not None and not trainer.startswith("dagger")):
+            hows.append("behaviour cloning")
+        if trainer.startswith("dagger") or kept.startswith("dagger"):
+            hows.append(f"DAgger imitation ({m['rounds']} rounds)" if m.get("rounds") else "DAgger imitation")
+        if "ppo_steps" in m:
+            steps += int(m["ppo_steps"] or 0)
+        elif not (kept == "imitation" or trainer.startswith("dagger")):
+            steps += int(m.get("steps") or 0)
+    runs = [(h, hows.count(h)) for h in dict.fromkeys(hows)]
+    how = ", then ".join(h if n == 1 or "(" in h else f"{h} ({n} runs)" for h, n in runs)
     rl = f"{steps:,} {algo} steps" if steps else f"no {algo} steps"
     return f"{how}, then {rl}" if how and steps else f"{how}, {rl}" if how else rl
 

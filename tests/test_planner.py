@@ -215,6 +215,12 @@ def test_plan_says_what_trained_each_policy(capsys):
     assert trained_by({"trainer": "dagger", "rounds": 4}) == "DAgger imitation (4 rounds), no PPO steps"
     assert trained_by({"steps": 60000, "kept": "imitation", "bc_accuracy": 0.9}) == "behaviour cloning, no PPO steps"
     assert trained_by({"algo": "a2c", "steps": 60000, "bc_accuracy": 0.9}) == "behaviour cloning, then 60,000 A2C steps"
+    # the any-swarm trainer's runs each start from the last: their training is counted in order
+    cloned = {"imitation_slots": 160, "bc_accuracy": 0.89, "ppo_steps": 0, "kept": "imitation"}
+    dagger = {"imitation_slots": 0, "bc_accuracy": None, "ppo_steps": 0, "kept": "dagger-round2", "start_meta": cloned}
+    assert trained_by({"imitation_slots": 0, "ppo_steps": 4096, "kept": "dagger-round0", "start_meta": dagger}) == \
+        "behaviour cloning, then DAgger imitation (2 runs), then 4,096 PPO steps"
+    assert "DAgger" in trained_by_file("ppo-vgg16-any.npz")
     assert main(["plan", "--net", "lenet", "--planners", "ppo-raw", "--runs", "1"]) == 0
     told = trained_by_file("ppo-lenet-5uav.npz")
     assert f"ppo: policy ppo-lenet-5uav.npz, trained by {told}" in capsys.readouterr().out
