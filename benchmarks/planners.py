@@ -182,9 +182,9 @@ INTRO = ("Every planner beside its `+search` twin over the same seeded runs, sco
          "only where every slot was solved exactly); decision time per slot. Every search is budgeted in "
          "evaluated moves ({moves}) and MILP nodes, never seconds, so the latencies and gaps are the same on "
          "any machine at any load; only the decision times depend on the machine: these were taken on the "
-         "shared 2-core host under `nice -n 10`, load average {load} (1 min) over the runs. The default "
+         "shared 2-core host, load average {load} (1 min) over the runs. The default "
          "scenarios use the bundled 5-UAV policies; the \"unseen\" swarms fit no 5-UAV policy, so "
-         "`ppo` serves the net's any-swarm policy there (`a2c` has none). Wall time of the runs: {wall}.\n")
+         "`ppo` serves the net's any-swarm policy there (`a2c` has none). Wall time of the runs (each planner's own run, summed; a row reused with --reuse counts the run it came from, written {written}): {wall}.\n")
 
 
 def main() -> int:
@@ -214,7 +214,9 @@ def main() -> int:
         return 0
     from planner.budgets import SEARCH_MOVES
 
-    intro = INTRO.format(moves=SEARCH_MOVES, load=f"{min(loads):.1f}-{max(loads):.1f}", wall=", ".join(wall))
+    stamps = sorted(w for d in docs for w in d["written"])
+    intro = INTRO.format(moves=SEARCH_MOVES, load=f"{min(loads):.1f}-{max(loads):.1f}", wall=", ".join(wall),
+                         written=f"{stamps[0]} to {stamps[-1]}")
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from _results import update_section
 
