@@ -3,7 +3,8 @@
 Per activation size a real swarm sent (LeNet, AlexNet, VGG16), measured in one run:
 
 - **in-process**: ``tensor_bytes`` + ``bytes_tensor`` (the serialisation a hop needs at least);
-- **raw Zenoh**: a plain put of the payload to another process, one-way (the receiving
+- **raw Zenoh**: a plain put of the payload to another process (written into a shared-memory
+  pool of :mod:`devices.shm` first, as the runtime sends it), one-way (the receiving
   callback's ``time.time()`` minus the sender's before its put, one host, one clock) and the
   round trip with an 8-byte reply; peer sessions on loopback with shared memory on, as the
   runtime opens them;
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import statistics
@@ -121,10 +123,13 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
     import zenoh
 
     from devices.launcher import worker_env
+    from devices.shm import ShmPool
     from devices.zconf import free_tcp_port, peer_config
 
     hub = f"tcp/127.0.0.1:{free_tcp_port()}"
     out = {}
+    pool = ShmPool()  # the runtime's own send path for large payloads (a plain put below 64 kB)
+    pool.reserve(max(4 * math.prod(shape) for shape in sizes.values()) if sizes else 0)
     with zenoh.open(peer_config([hub])) as s:
         ping = s.declare_publisher("bench/ping", congestion_control=zenoh.CongestionControl.BLOCK, express=True)
         pong = s.declare_subscriber("bench/pong", zenoh.handlers.FifoChannel(8))
@@ -140,7 +145,7 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
                 one_way, rtt = [], []
                 for k in range(repeats + 3):
                     t0, w0 = time.perf_counter(), time.time()
-                    ping.put(payload)
+                    ping.put(pool.payload(payload))
                     reply = None
                     while reply is None and time.perf_counter() - t0 < REPLY_TIMEOUT_S:
                         reply = pong.try_recv()
@@ -259,7 +264,8 @@ def markdown(ladder: list[dict], before: str | None, runs: list[dict]) -> str:
         body.append(row + [ms(r["mac_s"]), ms(r["hmac_s"]), r["hops"]])
     text = ("Per hop, median, for the activation sizes real swarms sent. in-process: serialise + deserialise "
             "(`splitinfer.wire.tensor_bytes` / `bytes_tensor`); raw Zenoh: a plain put of the payload to another "
-            "process on loopback (shared memory on, as the runtime opens sessions), one-way = the receiving "
+            "process on loopback (shared memory on, as the runtime opens sessions; from a `devices.shm` pool, as the "
+            "runtime puts a payload of 64 kB or more, so both sides pay the same copy into shared memory), one-way = the receiving "
             "callback's `time.time()` minus the sender's before its put, and the round trip with an 8-byte reply; "
             "runtime hop: 5-UAV `--backend native` swarms (no throttle, no pacing; random planner: many hops; one "
             "request per slot, the first third of the slots a warm-up not counted: cold hops touch fresh pages of "
