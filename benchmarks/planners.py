@@ -83,6 +83,8 @@ def run_scenario(name: str, runs: int | None, json_dir: Path | None, reuse: bool
             doc = json.loads(path.read_text())
             if doc.get("argv") != argv:
                 raise SystemExit(f"{path} was run with other arguments ({doc.get('argv')}); drop --reuse")
+            if "written" not in doc:
+                raise SystemExit(f"{path} does not say when it was run; drop --reuse or --rerun {planner}")
         else:
             try:
                 t0 = time.perf_counter()

@@ -81,7 +81,8 @@ class ShmPool:
         try:
             buf = self._provider.alloc(len(data), policy=zenoh.shm.GarbageCollect())
         except zenoh.ZError:  # every buffer still held by a receiver: not waited for
-            self.fallbacks += 1
+            with self._lock:  # the process's UAVs send from several threads
+                self.fallbacks += 1
             return data
         buf[:] = data
         return buf

@@ -338,6 +338,7 @@ class Uav(Compute, Radio):
     def stats(self) -> dict:
         with self._held_lock:
             held = len(self.held)
-        pool = getattr(self.transport, "pool", None)  # payloads its shared-memory pool had no room for
+        # payloads the process's shared-memory pool had no room for: shared by the UAVs it hosts
+        pool = getattr(self.transport, "pool", None)
         return {**self.counters.to_json(), "held_frames": held, "units": sorted(self.units),
                 "shm_fallbacks": getattr(pool, "fallbacks", 0)}

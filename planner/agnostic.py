@@ -150,6 +150,8 @@ class View:
         return obs[:, self.n_global::self.n_cand].sum(1)
 
     def observe(self, session: SlotSession, m: np.ndarray | None = None) -> np.ndarray:
+        if m is None and not session.done:
+            m = mask(session)  # once a step: the plain rows and the sim features both need it
         plain = observe(session, m)
         if not self.future:
             return plain
@@ -167,7 +169,6 @@ class View:
             if self.sim:
                 from planner.sim_view import sim_features
 
-                m = mask(session) if m is None else m
                 rows[:n, N_CAND + 1:] = sim_features(session, m, MAX_UAVS).reshape(N_SIM_ROW, MAX_UAVS)[:, :n].T
         return obs
 

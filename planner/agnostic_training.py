@@ -116,15 +116,9 @@ def _policy_class(view: agnostic.View = agnostic.PLAIN, hidden: int = HIDDEN):
 
 def load_into(model, policy: agnostic.AgnosticPolicy) -> None:
     """Set the SB3 scorer's actor to ``policy``'s weights (the inverse of :func:`to_numpy`)."""
-    import torch
+    from planner.policy_io import copy_into_linears
 
-    linears = [m for m in model.policy.mlp_extractor.pi if isinstance(m, torch.nn.Linear)]
-    if [tuple(m.weight.shape) for m in linears] != [w.shape for w, _ in policy.layers]:
-        raise ValueError("the policy's layers do not match this scorer")
-    with torch.no_grad():
-        for m, (w, b) in zip(linears, policy.layers):
-            m.weight.copy_(torch.as_tensor(w))
-            m.bias.copy_(torch.as_tensor(b))
+    copy_into_linears(model.policy.mlp_extractor.pi, policy.layers)
 
 
 def to_numpy(model, header: dict) -> agnostic.AgnosticPolicy:

@@ -29,17 +29,8 @@ from planner import policy_io
 
 def load_actor(model, policy: policy_io.NumpyPolicy) -> None:
     """Copy ``policy``'s hidden layers and head into ``model``'s actor (same shapes)."""
-    import torch
-
-    linear = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
-    if len(linear) != len(policy.layers):
-        raise ValueError("actor depth differs")
-    with torch.no_grad():
-        for mod, (w, b) in zip(linear, policy.layers):
-            mod.weight.copy_(torch.as_tensor(w, dtype=torch.float32))
-            mod.bias.copy_(torch.as_tensor(b, dtype=torch.float32))
-        model.policy.action_net.weight.copy_(torch.as_tensor(policy.head[0], dtype=torch.float32))
-        model.policy.action_net.bias.copy_(torch.as_tensor(policy.head[1], dtype=torch.float32))
+    policy_io.copy_into_linears([*model.policy.mlp_extractor.policy_net, model.policy.action_net],
+                                [*policy.layers, policy.head])
 
 
 def own_returns(policy, slots, gamma: float):

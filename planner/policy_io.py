@@ -104,6 +104,20 @@ def trained_by_file(path: str | Path) -> str:
     return trained_by(load(path).meta)
 
 
+def copy_into_linears(modules, layers) -> None:
+    """Copy numpy ``(weight, bias)`` pairs into the torch ``Linear`` modules among ``modules``, in
+    order: the inverse of reading a trained network out (:func:`from_sb3`); shapes must match."""
+    import torch
+
+    linear = [m for m in modules if isinstance(m, torch.nn.Linear)]
+    if [tuple(m.weight.shape) for m in linear] != [tuple(w.shape) for w, _ in layers]:
+        raise ValueError("the policy's layers do not match this network")
+    with torch.no_grad():
+        for mod, (w, b) in zip(linear, layers):
+            mod.weight.copy_(torch.as_tensor(w))
+            mod.bias.copy_(torch.as_tensor(b))
+
+
 def from_sb3(model, sig: dict, meta: dict) -> NumpyPolicy:
     import torch
 

@@ -181,10 +181,9 @@ def validation_slots(cfg: TrainConfig) -> list:
 def held_out_score(model, cfg: TrainConfig, slots) -> float:
     """Mean total queued latency of the model's own plans (as served: numpy, masked argmax) over ``slots``."""
     from planner import policy_io
-    from planner.learned import served_total
+    from planner.dagger import mean_total
 
-    policy = policy_io.from_sb3(model, policy_io.signature(cfg.scenario), {})
-    return float(np.mean([served_total(policy, st) for st in slots]))
+    return mean_total(policy_io.from_sb3(model, policy_io.signature(cfg.scenario), {}), slots)
 
 
 def _tail_mean(curve, frac: float = 0.1) -> float | None:

@@ -22,9 +22,9 @@ message encoding and the schema of every message), which both sides and the fuzz
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
-import threading
 import time
 import warnings
 from dataclasses import dataclass, field, fields, replace
@@ -103,23 +103,19 @@ def bytes_tensor(dtype: str, shape: tuple[int, ...], data: bytes | bytearray | m
     expected = int(np.prod(shape, dtype=np.int64)) * np.dtype(_DTYPES[dtype]).itemsize
     if len(data) != expected:
         raise WireError(f"{len(data)} bytes do not make a {dtype} tensor of shape {tuple(shape)}")
-    if not _quiet[0]:
-        _quiet_read_only_warning(torch)
+    _spend_read_only_warning()
     return torch.from_numpy(np.frombuffer(data, dtype=_DTYPES[dtype]).reshape(shape))
 
 
-_quiet = [False, threading.Lock()]
-
-
-def _quiet_read_only_warning(torch) -> None:
+@functools.cache  # once a process
+def _spend_read_only_warning() -> None:
     """torch warns, once a process, that a tensor over read-only memory could be written (see
     :func:`bytes_tensor`): that once is spent here, unseen."""
-    with _quiet[1]:
-        if not _quiet[0]:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                torch.from_numpy(np.frombuffer(bytes(4), dtype=np.float32))
-            _quiet[0] = True
+    import torch
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.from_numpy(np.frombuffer(bytes(4), dtype=np.float32))
 
 
 # --- frames ------------------------------------------------------------------------------------

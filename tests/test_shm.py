@@ -21,7 +21,8 @@ def test_pool_size_holds_a_few_of_the_largest_frames_within_bounds():
 
 def test_small_payloads_and_a_pool_with_shared_memory_off_put_the_bytes_themselves():
     big = os.urandom(SHM_THRESHOLD)
-    assert ShmPool().payload(b"x" * (SHM_THRESHOLD - 1)) == b"x" * (SHM_THRESHOLD - 1)
+    small = b"x" * (SHM_THRESHOLD - 1)
+    assert ShmPool().payload(small) is small  # not copied anywhere
     off = ShmPool(enabled=False)
     off.reserve(1 << 20)
     assert off.payload(big) is big and off.size == 0
@@ -59,16 +60,17 @@ def test_a_pooled_payload_arrives_whole_through_shared_memory_or_copied_onto_a_t
         deadline = time.monotonic() + 10
         while not pub.matching_status.matching and time.monotonic() < deadline:
             time.sleep(0.01)
+        before = own_segments()  # the sessions' own segments
         pool = ShmPool()
         pool.reserve(700_000)
         data = os.urandom(618_348)
         out = pool.payload(data)
         assert isinstance(out, zenoh.shm.ZShmMut)
-        segments = own_segments()
+        segments = own_segments() - before
         pub.put(out)
         payload, via_shm = got.get(timeout=10)
         assert payload == data and via_shm == receiver_shm
-        assert any(s.endswith(".zenoh") for s in segments)  # the pool's segment: what devices.cleanup removes
+        assert any(s.endswith(".zenoh") for s in segments)  # the pool's own segment: what devices.cleanup removes
         sub.undeclare()
 
 
