@@ -3,14 +3,15 @@
 A sealed attachment is ``tag | head | body``: ``head`` is fixed binary (magic and version, the
 sender's UAV id (:data:`COORD` for the coordinator), the sender's session id, its sequence
 number, the run id, the body's length), ``body`` the frame header or message JSON. ``tag`` is a
-Poly1305 tag over ``head``, ``body`` and the sample's payload under a one-time key that
-HMAC-SHA256 derives from the swarm's frame key and ``head`` (the construction of
-ChaCha20-Poly1305, RFC 8439, with HMAC as the key generator): nothing in a frame or message
-(header, route, activation bytes, logits) can be changed or made up without the secret. A head
-is never sealed twice (a random session id per signer, a counter per session), so no one-time
-key is used twice; a head that comes again is a replay and refused. Poly1305 runs at about
-0.15 ms per MB here against 0.65 ms for HMAC-SHA256 over the payload (seal and verify each pass
-over every byte of an activation).
+GMAC tag (AES-256-GCM with the payload as its only authenticated data, NIST SP 800-38D) over the
+sample's payload under a one-time key that HMAC-SHA256 derives from the swarm's frame key and
+``head + body``: nothing in a frame or message (header, route, activation bytes, logits) can be
+changed or made up without the secret (another head or body gives another key; another payload
+a GMAC forgery). A head is never sealed twice (a random session id per signer, a counter per
+session), so no one-time key is used twice and GCM's fixed nonce is safe; a head that comes
+again is a replay and refused. Seal and verify each pass over every byte of an activation: GMAC
+(AES-NI and carry-less multiply) took 0.14 ms for 1.6 MB of memory not in cache here, against
+0.37 ms for the Poly1305 tag this replaced and 0.65 ms per MB for HMAC-SHA256.
 
 Against replay, each receiver keeps a window of sequence numbers per (sender, session): a
 sample seen before, or older than the window, is rejected; samples of another run are rejected.
@@ -30,11 +31,11 @@ import threading
 from collections import Counter
 from dataclasses import dataclass
 
-from cryptography.hazmat.primitives.poly1305 import Poly1305
+from cryptography.hazmat.primitives.ciphers.aead import AESGCM
 
 #: The coordinator's sender id (UAVs are 0 .. N-1).
 COORD = -1
-MAGIC = b"SI2"  # SI1: HMAC-SHA256 tags (refused now, as "unsealed")
+MAGIC = b"SI3"  # SI1: HMAC-SHA256 tags, SI2: Poly1305 (both refused now, as "unsealed")
 TAG_BYTES = 16
 _HEAD = struct.Struct("<3si8sQ16sI")  # magic, sender, session id, sequence, run id, body length
 #: How far behind the newest sequence number a sender's sample may arrive (threads reorder).
@@ -82,15 +83,14 @@ def _run_bytes(run: str | None) -> bytes:
     return raw.ljust(16, b"\0")
 
 
+#: GCM's nonce: every key is used once (see the module's docstring), so it may be fixed
+_NONCE = bytes(12)
+
+
 def _tag(key: bytes, head: bytes, body: bytes, payload) -> bytes:
-    """Poly1305 over head, body and payload under the one-time key HMAC(key, head); ``head``
-    fixes the body's length, so the three parts cannot be re-cut."""
-    mac = Poly1305(hmac.new(key, head, hashlib.sha256).digest())
-    mac.update(head)
-    mac.update(body)
-    if payload:
-        mac.update(payload)
-    return mac.finalize()
+    """GMAC over the payload under the one-time key HMAC(key, head + body); ``head`` fixes the
+    body's length, so the parts cannot be re-cut."""
+    return AESGCM(hmac.digest(key, head + body, "sha256")).encrypt(_NONCE, b"", payload if len(payload) else None)
 
 
 class Signer:
@@ -100,6 +100,7 @@ class Signer:
         self.key = derive(secret, "frames")
         self.sender = sender
         self.sid = os.urandom(8).hex()
+        self._sid = bytes.fromhex(self.sid)
         self.run = run
         self._seq = itertools.count(1)
         self._lock = threading.Lock()
@@ -107,7 +108,7 @@ class Signer:
     def seal(self, body: bytes, payload=b"") -> bytes:
         with self._lock:
             seq = next(self._seq)
-        head = _HEAD.pack(MAGIC, self.sender, bytes.fromhex(self.sid), seq, _run_bytes(self.run), len(body))
+        head = _HEAD.pack(MAGIC, self.sender, self._sid, seq, _run_bytes(self.run), len(body))
         return _tag(self.key, head, body, payload) + head + body
 
 

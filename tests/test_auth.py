@@ -32,6 +32,27 @@ def test_sealed_messages_open_and_any_change_is_rejected():
     assert v.rejections.to_json() == {"bad-mac": 4, "unsealed": 1}
 
 
+def test_one_flipped_bit_anywhere_in_a_large_activation_is_rejected():
+    """The tag covers every byte of a payload of the size VGG16 hops carry, not only its start."""
+    import os
+
+    signer, v = Signer(SECRET, 1, run="r1"), Verifier(SECRET, run="r1")
+    body, payload = b'{"h":1}', os.urandom(1_605_632)
+    assert v.open(signer.seal(body, payload), payload).body == body
+    for at in (0, len(payload) // 2, len(payload) - 1):
+        att = signer.seal(body, payload)
+        bad = bytearray(payload)
+        bad[at] ^= 1
+        with pytest.raises(Rejected, match="bad-mac"):
+            v.open(att, bytes(bad))
+    att = signer.seal(body, b"")  # an empty payload is not the same as one zero byte
+    with pytest.raises(Rejected, match="bad-mac"):
+        v.open(att, b"\0")
+    old = b"SI2" + signer.seal(body)[TAG_BYTES + 3:]  # the Poly1305 seals before this format
+    with pytest.raises(Rejected, match="unsealed"):
+        v.open(bytes(TAG_BYTES) + old, b"")
+
+
 def test_replays_and_other_runs_are_rejected():
     signer = Signer(SECRET, 1, run="r1")
     v = Verifier(SECRET, run="r1")
