@@ -18,7 +18,7 @@ from typing import Any
 
 from devices.queues import Job, Task, Transfer
 from splitinfer.latency import compute_s
-from splitinfer.wire import FrameHeader, WireError, bytes_tensor, encode_msg, tensor_bytes
+from splitinfer.wire import FrameHeader, WireError, bytes_tensor, encode_msg, hop_records, tensor_bytes
 
 #: how many (request, first layer, route) keys of jobs run a UAV remembers to drop a second copy
 RAN_KEPT = 4096
@@ -191,5 +191,5 @@ class Compute:
         dtype, shape, data = tensor_bytes(logits)
         self.transport.send_up(encode_msg(
             "result", run=h.run, request=h.request, uav=self.uav_id, capture_t=h.capture_t,
-            decision_t=decision_t, decided=int(logits.argmax()), dtype=dtype, shape=list(shape), hops=hops,
+            decision_t=decision_t, decided=int(logits.argmax()), dtype=dtype, shape=list(shape), hops=hop_records(hops),
         ), data)

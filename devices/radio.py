@@ -64,9 +64,9 @@ class Radio:
         clock = self.clock
         # a kernel-shaped link delivers at the shaped time itself: the frame is ready when it is here
         ready = clock.now() if self.radio_mode == "tc" else clock.arrival(last.ready_t)
-        hops = [dict(h) for h in last.hops]
+        hops = list(last.hops)
         if hops and hops[-1].get("k") == "tx":
-            hop = hops[-1]
+            hop = hops[-1] = dict(hops[-1])  # the one record this UAV adds to (the others go on as they came)
             hop["bytes_received"] = asm.received
             if not clock.virtual:
                 hop["arrived"] = arrived = clock.now()  # real: when the last byte was here

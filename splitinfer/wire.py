@@ -36,6 +36,7 @@ import orjson
 #: Bumped on any incompatible change; a frame or message with another version is rejected.
 WIRE_VERSION = 1
 _DTYPES = {"float32": np.float32, "float64": np.float64, "float16": np.float16, "int64": np.int64}
+_ITEMSIZE = {name: np.dtype(t).itemsize for name, t in _DTYPES.items()}
 
 
 class WireError(ValueError):
@@ -84,8 +85,9 @@ def uav_from_key(key: str) -> int:
 
 def tensor_bytes(tensor) -> tuple[str, tuple[int, ...], bytes]:
     """(dtype, shape, raw bytes) of a CPU tensor, C order: what a frame carries."""
-    arr = tensor.detach().contiguous().numpy()
-    return str(arr.dtype), tuple(arr.shape), arr.tobytes()
+    # tobytes() writes C order whatever the strides: no contiguous() call (one torch call fewer a hop)
+    arr = (tensor.detach() if tensor.requires_grad else tensor).numpy()
+    return str(arr.dtype), arr.shape, arr.tobytes()
 
 
 def bytes_tensor(dtype: str, shape: tuple[int, ...], data: bytes | bytearray | memoryview):
@@ -100,7 +102,7 @@ def bytes_tensor(dtype: str, shape: tuple[int, ...], data: bytes | bytearray | m
 
     if dtype not in _DTYPES:
         raise WireError(f"unsupported dtype {dtype!r}")
-    expected = int(np.prod(shape, dtype=np.int64)) * np.dtype(_DTYPES[dtype]).itemsize
+    expected = math.prod(shape) * _ITEMSIZE[dtype]
     if len(data) != expected:
         raise WireError(f"{len(data)} bytes do not make a {dtype} tensor of shape {tuple(shape)}")
     _spend_read_only_warning()
@@ -138,6 +140,34 @@ def _tuple(v):
     return tuple(v)
 
 
+#: most bytes of earlier hop records a frame may carry (4 * MAX_LAYERS records of ~250 bytes)
+MAX_EARLIER_HOPS_BYTES = 128 << 10
+
+
+@dataclass(frozen=True)
+class EarlierHops:
+    """The hop records a frame carries before its newest one, as the JSON they came in (records
+    separated by commas, no brackets): passed on from UAV to UAV unread, and read once, with the
+    result (:func:`hop_records`). Late in a VGG16 route a header carries ~30 records: parsing and
+    writing them again at every hop cost ~40 us of its ~80 (hot; several times that in a hop)."""
+
+    raw: bytes
+
+
+def hop_records(hops) -> list[dict]:
+    """Every record of a request's ``hops`` (an :class:`EarlierHops` first, then dicts), read."""
+    hops = list(hops)
+    if hops and isinstance(hops[0], EarlierHops):
+        try:
+            earlier = orjson.loads(b"[" + hops[0].raw + b"]")
+        except ValueError as exc:
+            raise WireError(f"earlier hop records are not JSON: {exc}") from None
+        if not all(isinstance(h, dict) for h in earlier):
+            raise WireError("earlier hop records must be objects")
+        hops[:1] = earlier
+    return hops
+
+
 @dataclass(frozen=True)
 class FrameHeader:
     """One activation in flight: which request, which layer produced it, how to read its bytes.
@@ -147,7 +177,9 @@ class FrameHeader:
     knows where to send next. Times are on the run's clock (wall seconds, or modeled seconds
     under the virtual clock): ``capture_t`` when the source UAV took the image, ``ready_t`` when
     the sender's radio finished the transfer. ``hops`` accumulates what each UAV did so far
-    (compute segments and transfers), so the decision arrives with the request's whole story.
+    (compute segments and transfers), so the decision arrives with the request's whole story;
+    on the wire the records before the newest follow the header's JSON, after a newline, as
+    :class:`EarlierHops`.
     Authentication is not the header's business: the whole attachment is sealed around it
     (:mod:`splitinfer.auth`).
     """
@@ -170,13 +202,25 @@ class FrameHeader:
     v: int = WIRE_VERSION
 
     def to_bytes(self) -> bytes:
-        # not dataclasses.asdict: it deep-copies every hop record (0.2 ms of a LeNet hop's 1.3);
-        # orjson, not json: a header late in a VGG16 route carries ~30 hop records, 0.15 ms a hop
-        # with json, 0.02 ms with orjson
-        return orjson.dumps({name: getattr(self, name) for name in _HEADER_FIELDS})
+        """The header's JSON with its newest hop record, then (after a newline, which JSON from
+        orjson never holds) the earlier records, those that came with the frame as they came."""
+        hops = self.hops
+        first = 1 if hops and isinstance(hops[0], EarlierHops) else 0
+        earlier = hops[0].raw if first else b""
+        added = hops[first:-1]
+        if added:
+            more = orjson.dumps(added)[1:-1]
+            earlier = earlier + b"," + more if earlier else more
+        # a dict, not dataclasses.asdict (it deep-copies every hop record); orjson, not json
+        head = orjson.dumps({**{name: getattr(self, name) for name in _HEADER_FIELDS}, "hops": hops[-1:]})
+        return head + b"\n" + earlier if earlier else head
 
     @classmethod
     def from_bytes(cls, raw: bytes) -> "FrameHeader":
+        raw, _newline, earlier = raw.partition(b"\n")
+        if len(earlier) > MAX_EARLIER_HOPS_BYTES:
+            raise WireError(f"frame header: {len(earlier)} bytes of earlier hop records, at most "
+                            f"{MAX_EARLIER_HOPS_BYTES} are carried")
         try:
             d = orjson.loads(raw)
         except (ValueError, UnicodeDecodeError) as exc:
@@ -186,8 +230,9 @@ class FrameHeader:
         if d.get("v") != WIRE_VERSION:
             raise WireError(f"frame version {d.get('v')!r}, this build speaks {WIRE_VERSION}")
         try:
+            hops = _tuple(d.get("hops", ()))
             h = cls(**{**d, "route": _tuple(d["route"]), "shape": _tuple(d["shape"]),
-                       "hops": _tuple(d.get("hops", ()))})
+                       "hops": (EarlierHops(earlier), *hops) if earlier else hops})
         except (KeyError, TypeError) as exc:
             raise WireError(f"frame header fields: {exc}") from None
         h.check()
@@ -213,10 +258,12 @@ class FrameHeader:
         if (not isinstance(self.shape, tuple) or not 0 < len(self.shape) <= 8
                 or any(not _is_int(d) or not 0 < d <= 1 << 31 for d in self.shape)):
             raise WireError(f"frame header: shape {self.shape!r} is not a list of positive sizes")
-        if (not isinstance(self.hops, tuple) or len(self.hops) > 4 * MAX_LAYERS
-                or any(not isinstance(h, dict) for h in self.hops)):
-            raise WireError("frame header: hops must be a short list of objects")
-        expected = math.prod(self.shape) * np.dtype(_DTYPES[self.dtype]).itemsize
+        hops = self.hops
+        first = 1 if isinstance(hops, tuple) and hops and isinstance(hops[0], EarlierHops) else 0
+        if (not isinstance(hops, tuple) or len(hops) > 4 * MAX_LAYERS or len(hops) == first > 0
+                or any(not isinstance(h, dict) for h in hops[first:])):
+            raise WireError("frame header: hops must be a short list of objects (the newest one read)")
+        expected = math.prod(self.shape) * _ITEMSIZE[self.dtype]
         if self.length != expected or self.length <= 0:
             raise WireError(f"frame header: length {self.length} does not match {self.dtype}{list(self.shape)}")
         if not 0 <= self.offset < self.length:
@@ -226,7 +273,7 @@ class FrameHeader:
         return replace(self, offset=offset, **changes)
 
 
-_HEADER_FIELDS = tuple(f.name for f in fields(FrameHeader))
+_HEADER_FIELDS = tuple(f.name for f in fields(FrameHeader) if f.name != "hops")
 
 
 @dataclass

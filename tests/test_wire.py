@@ -28,6 +28,37 @@ def test_header_round_trips_with_route_and_hops():
     assert back.route == (0, 1, 1, 2, 2) and back.v == WIRE_VERSION
 
 
+def test_earlier_hop_records_travel_unread_and_read_back_in_order_at_the_end():
+    """Each UAV reads only the newest record (the transfer it adds to); the earlier ones pass on
+    as they came, and the result reads them all, in order."""
+    from splitinfer.wire import EarlierHops, hop_records
+
+    story = [{"k": "tx", "from": 0, "to": 1, "n": 1}, {"k": "cpu", "uav": 1, "n": 2}, {"k": "tx", "from": 1, "n": 3}]
+    back = FrameHeader.from_bytes(header(hops=tuple(story)).to_bytes())
+    assert isinstance(back.hops[0], EarlierHops) and back.hops[1:] == (story[-1],)
+    assert b'"n":1' in back.hops[0].raw and b'"n":3' not in back.hops[0].raw
+    more = [{"k": "cpu", "uav": 2, "n": 4}, {"k": "tx", "from": 2, "n": 5}]
+    again = FrameHeader.from_bytes(back.chunk(0, hops=(*back.hops, *more)).to_bytes())
+    assert hop_records(again.hops) == story + more
+    assert hop_records(header(hops=tuple(story[:1])).hops) == story[:1]  # one record: nothing earlier
+
+
+def test_earlier_hop_records_are_bounded_need_a_newest_one_and_must_read_as_objects():
+    from splitinfer.wire import MAX_EARLIER_HOPS_BYTES, EarlierHops, hop_records
+
+    raw = header(hops=({"k": "cpu"},)).to_bytes()
+    with pytest.raises(WireError, match="earlier hop records"):
+        FrameHeader.from_bytes(raw + b"\n" + b"1" * (MAX_EARLIER_HOPS_BYTES + 1))
+    no_newest = json.loads(raw)
+    no_newest["hops"] = []
+    with pytest.raises(WireError, match="hops"):
+        FrameHeader.from_bytes(json.dumps(no_newest).encode() + b'\n{"k":"cpu"}')
+    with pytest.raises(WireError, match="not JSON"):
+        hop_records((EarlierHops(b'{"k":'), {"k": "tx"}))
+    with pytest.raises(WireError, match="objects"):
+        hop_records((EarlierHops(b"1,2"), {"k": "tx"}))
+
+
 @pytest.mark.parametrize("change, words", [
     ({"v": WIRE_VERSION + 1}, "version"),
     ({"length": 100}, "length"),
