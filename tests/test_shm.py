@@ -76,3 +76,43 @@ def test_a_pooled_payload_arrives_whole_through_shared_memory_or_copied_onto_a_t
 
 def test_one_malloc_arena_is_set_on_glibc():
     assert one_malloc_arena()
+
+
+#: a layer and its frame, as a worker computes and sends them: page faults per round after a warm-up
+_FAULTS = r"""
+import resource
+import torch
+torch.set_num_threads(1)
+conv, x = torch.nn.Conv2d(64, 128, 3, padding=1), torch.randn(1, 64, 56, 56)
+def faults(rounds):
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    with torch.inference_mode():
+        for _ in range(rounds):
+            frame = conv(x).numpy().tobytes()  # a 1.6 MB output and its serialised frame
+            del frame
+    return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / rounds
+faults(3)
+print(faults(10))
+"""
+
+
+def test_a_workers_malloc_settings_reuse_warm_pages_for_its_layer_outputs_and_frames():
+    """With glibc's defaults a 1.6 MB layer output and its frame fault their pages in anew each
+    time (a fifth of the layer's time here); in a worker's environment (devices.launcher.worker_env:
+    large buffers from a heap that keeps what was freed) they do not."""
+    import subprocess
+    import sys
+
+    from devices.launcher import worker_env
+    from splitinfer.runtime.worker_env import MALLOC_ENV
+
+    def per_round(env: dict) -> float:
+        out = subprocess.run([sys.executable, "-c", _FAULTS], capture_output=True, text=True, timeout=120, env=env)
+        assert out.returncode == 0, out.stderr
+        return float(out.stdout.split()[-1])
+
+    plain = {k: v for k, v in worker_env().items() if k not in MALLOC_ENV}
+    default, tuned = per_round(plain), per_round(worker_env())
+    if default < 100:
+        pytest.skip(f"this C library faults in only {default:.0f} pages a round by default: nothing to compare")
+    assert tuned < default / 10, (tuned, default)
