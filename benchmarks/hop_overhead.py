@@ -7,7 +7,13 @@ Per activation size a real swarm sent (LeNet, AlexNet, VGG16), measured in one r
   pool of :mod:`devices.shm` first, as the runtime sends it), one-way (the receiving
   callback's ``time.time()`` minus the sender's before its put, one host, one clock) and the
   round trip with an 8-byte reply; peer sessions on loopback with shared memory on, as the
-  runtime opens them;
+  runtime opens them. Twice: back to back (each put right after the last reply, both
+  processes' caches warm), and *after an idle gap*: both processes left idle before each put for
+  as long as the swarm's receivers had been idle before their hops (the median per size, at
+  most :data:`MAX_IDLE_S`). A swarm's hop always meets a process that slept (and whose caches
+  other processes' layers flushed): on this host a put after 5-50 ms idle took 0.2-0.4 ms more
+  than back to back, for raw Zenoh as for the runtime, so the runtime's own cost is the runtime
+  hop minus the raw put under the same conditions;
 - **runtime hop**: 5-UAV ``--backend native`` swarms (no throttle, no pacing; random planner:
   many hops; one request per slot, so a hop never waits behind another request; the first third
   of the slots a warm-up), from the moment the sender's layer finished (the capture's radio
@@ -113,10 +119,14 @@ def mac_s(nbytes: int, repeats: int) -> tuple[float, float]:
 
 #: a raw put whose reply has not come after this long is left out
 REPLY_TIMEOUT_S = 5.0
+#: the idle gap before a raw put is the swarm's, but no longer than this (past ~50 ms it changed
+#: nothing here, and each put of the ladder waits it)
+MAX_IDLE_S = 0.1
 
 
-def raw_zenoh(sizes: dict, repeats: int) -> dict:
-    """Per size: (one-way, round trip) medians of a plain put to another process on loopback."""
+def raw_zenoh(sizes: dict, repeats: int, idle: dict | None = None) -> dict:
+    """Per size: (one-way, round trip, one-way after an idle gap) medians of a plain put to another
+    process on loopback; ``idle``: the gap per size in seconds (no idle rung where missing)."""
     import struct
 
     import torch
@@ -140,25 +150,30 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
             deadline = time.monotonic() + 20
             while not ping.matching_status.matching and time.monotonic() < deadline:
                 time.sleep(0.01)
+            def put(payload: bytes):
+                """(one-way, round trip) of one put, or None: no reply came."""
+                t0, w0 = time.perf_counter(), time.time()
+                ping.put(pool.payload(payload))
+                while time.perf_counter() - t0 < REPLY_TIMEOUT_S:
+                    reply = pong.try_recv()
+                    if reply is not None:
+                        return struct.unpack("d", reply.payload.to_bytes())[0] - w0, time.perf_counter() - t0
+                    time.sleep(0.0001)
+                return None
+
             for name, shape in sizes.items():
                 payload = torch.randn(shape).numpy().tobytes()
-                one_way, rtt = [], []
-                for k in range(repeats + 3):
-                    t0, w0 = time.perf_counter(), time.time()
-                    ping.put(pool.payload(payload))
-                    reply = None
-                    while reply is None and time.perf_counter() - t0 < REPLY_TIMEOUT_S:
-                        reply = pong.try_recv()
-                        if reply is None:
-                            time.sleep(0.0001)
-                    if reply is None:  # a reply that never came: this size is shown as "no reply"
-                        rtt = []
-                        break
-                    got = struct.unpack("d", reply.payload.to_bytes())[0]
-                    if k >= 3:  # warm-up
-                        rtt.append(time.perf_counter() - t0)
-                        one_way.append(got - w0)
-                out[name] = (statistics.median(one_way), statistics.median(rtt)) if rtt else (None, None)
+                hot = [put(payload) for _ in range(repeats + 3)][3:]  # the first three: a warm-up
+                gap = (idle or {}).get(name)
+                slept = []
+                for _ in range(repeats if gap is not None and None not in hot else 0):
+                    time.sleep(gap)  # both processes idle, as a swarm's receiver was before its hop
+                    slept.append(put(payload))
+                if None in hot or None in slept:  # a reply that never came: shown as "no reply"
+                    out[name] = (None, None, None)
+                    continue
+                out[name] = (statistics.median(t for t, _ in hot), statistics.median(r for _, r in hot),
+                             statistics.median(t for t, _ in slept) if slept else None)
         finally:
             from devices.cleanup import own_segments
 
@@ -175,16 +190,24 @@ def raw_zenoh(sizes: dict, repeats: int) -> dict:
     return out
 
 
-def hop_times(hops: list[dict]) -> list[tuple[int, float, float]]:
-    """(bytes, hop, wire) for every transfer of one request's record: hop = the receiver's layer
-    start (``begun``, after deserialising) minus the sender's layer end (``end``; the radio start
-    for the captured image); wire = the receiver's last byte minus the sender's radio start."""
+def hop_times(hops: list[dict]) -> list[tuple[int, float, float, float]]:
+    """(bytes, hop, wire, idle) for every transfer of one request's record: hop = the receiver's
+    layer start (``begun``, after deserialising) minus the sender's layer end (``end``; the radio
+    start for the captured image); wire = the receiver's last byte minus the sender's radio
+    start; idle = how long the receiver had done nothing for this request before the sender's
+    radio start (since its last layer or send, else since the request began: one request per
+    slot, so nothing else ran on it meanwhile); None for the image's hop, which starts the
+    request (what its receiver did before, setting up the slot, is not recorded)."""
     out = []
+    begin = hops[0]["start"] if hops else 0.0
     for i, h in enumerate(hops):
         if h["k"] != "tx" or "arrived" not in h or i + 1 >= len(hops) or hops[i + 1]["k"] != "cpu":
             continue
         ready = hops[i - 1]["end"] if i and hops[i - 1]["k"] == "cpu" else h["start"]
-        out.append((h["bytes_sent"], hops[i + 1]["begun"] - ready, h["arrived"] - h["start"]))
+        busy = [p["end"] if p["k"] == "cpu" else p["left"] for p in hops[:i]
+                if (p["k"] == "cpu" and p["uav"] == h["to"]) or (p["k"] == "tx" and p["from"] == h["to"])]
+        idle = h["start"] - max([begin, *busy]) if i else None
+        out.append((h["bytes_sent"], hops[i + 1]["begun"] - ready, h["arrived"] - h["start"], idle))
     return out
 
 
@@ -206,14 +229,18 @@ def runtime_hops(net: str, requests: int, seed: int) -> dict:
     result = run_launch(LaunchConfig(scenario, planner="random", swarm=f"bench-hop-{net}", backend="native"))
     hop: dict[int, list[float]] = {}
     wire: dict[int, list[float]] = {}
+    idle: dict[int, list[float]] = {}
     for r in result.records:
         if r.slot < warm_up_slots(requests):
             continue
-        for size, full, w in hop_times(r.hops):
+        for size, full, w, gap in hop_times(r.hops):
             hop.setdefault(size, []).append(full)
             wire.setdefault(size, []).append(w)
+            if gap is not None:
+                idle.setdefault(size, []).append(gap)
     return {"net": net, "hop": {b: statistics.median(v) for b, v in sorted(hop.items())},
             "wire": {b: statistics.median(v) for b, v in sorted(wire.items())},
+            "idle": {b: statistics.median(v) for b, v in sorted(idle.items())},
             "counts": {b: len(v) for b, v in sorted(hop.items())}, "completed": result.summary["completed"],
             "matches_reference": result.summary["matches_reference"], "run_s": result.summary["run_s"]}
 
@@ -227,8 +254,8 @@ def _in_fresh_process(argv: list[str], seed: int, tree: Path | None = None) -> d
     if out.returncode:
         raise SystemExit(f"hop_overhead: {' '.join(argv)} failed: {out.stderr.strip()[-500:]}")
     row = json.loads(out.stdout.strip().splitlines()[-1])
-    for key in ("hop", "wire", "counts"):  # JSON made the byte counts strings
-        row[key] = {int(b): v for b, v in row[key].items()}
+    for key in ("hop", "wire", "idle", "counts"):  # JSON made the byte counts strings
+        row[key] = {int(b): v for b, v in row.get(key, {}).items()}  # an older tree records no idle gaps
     return row
 
 
@@ -246,44 +273,64 @@ def ms(v: float | None, sign: str = "") -> str:
     return "-" if v is None else f"{v * 1e3:{sign}.3f} ms"
 
 
+def baseline(row: dict) -> float | None:
+    """The raw put the runtime hop is set against: after the swarm's idle gap (a file from before
+    that rung: back to back)."""
+    idle = row.get("zenoh_idle_s")
+    return idle if idle is not None else row["zenoh_s"]
+
+
 def markdown(ladder: list[dict], before: str | None, runs: list[dict]) -> str:
     from _results import table
 
-    head = ["net", "bytes", "in-process", "raw Zenoh one-way", "raw Zenoh RTT", "runtime hop", "wire part",
-            "**added by the runtime**"]
+    def added(t: float | None, base: float | None) -> str:
+        return ms(None if t is None or base is None else t - base, "+")
+
+    head = ["net", "bytes", "in-process", "raw Zenoh one-way, back to back", "receivers' idle gap",
+            "raw Zenoh one-way after that gap", "raw Zenoh RTT", "runtime hop", "wire part",
+            "**added by the runtime**", "added vs back to back"]
     head += [f"runtime hop before ({before})", "added before"] if before else []
-    head += ["seal + verify (Poly1305)", "HMAC-SHA256 instead", "hops"]
+    head += ["seal + verify", "HMAC-SHA256 instead", "hops"]
     body = []
     for r in ladder:
-        zen = r["zenoh_s"]
-        row = [r["net"], f"{r['bytes']:,}", ms(r["in_process_s"]), ms(zen) if zen else "no reply", ms(r["zenoh_rtt_s"]),
-               ms(r["runtime_s"]), ms(r["wire_s"]), f"**{ms(None if zen is None else r['runtime_s'] - zen, '+')}**"]
+        zen, base = r["zenoh_s"], baseline(r)
+        gap = "not recorded (the image's hop)" if r.get("idle_s") is None else ms(r["idle_s"])
+        row = [r["net"], f"{r['bytes']:,}", ms(r["in_process_s"]), ms(zen) if zen else "no reply", gap,
+               ms(r.get("zenoh_idle_s")), ms(r["zenoh_rtt_s"]), ms(r["runtime_s"]), ms(r["wire_s"]),
+               f"**{added(r['runtime_s'], base)}**", added(r["runtime_s"], zen)]
         if before:
-            b = r.get("before_s")
-            row += [ms(b), ms(None if b is None or zen is None else b - zen, "+")]
+            row += [ms(r.get("before_s")), added(r.get("before_s"), base)]
         body.append(row + [ms(r["mac_s"]), ms(r["hmac_s"]), r["hops"]])
     text = ("Per hop, median, for the activation sizes real swarms sent. in-process: serialise + deserialise "
             "(`splitinfer.wire.tensor_bytes` / `bytes_tensor`); raw Zenoh: a plain put of the payload to another "
             "process on loopback (shared memory on, as the runtime opens sessions; from a `devices.shm` pool, as the "
-            "runtime puts a payload of 64 kB or more, so both sides pay the same copy into shared memory), one-way = the receiving "
-            "callback's `time.time()` minus the sender's before its put, and the round trip with an 8-byte reply; "
+            "runtime puts a payload of 64 kB or more, so both sides pay the same copy into shared memory), one-way = "
+            "the receiving callback's `time.time()` minus the sender's before its put, back to back (each put right "
+            "after the last reply) and after an idle gap (both processes idle before each put for as long as the "
+            "swarm's receivers had been idle before their hops of that size, median, at most "
+            f"{MAX_IDLE_S * 1e3:.0f} ms; the image's hop, whose receiver's idle time is not recorded, is set "
+            "against back-to-back puts), and the round trip with an 8-byte reply; "
             "runtime hop: 5-UAV `--backend native` swarms (no throttle, no pacing; random planner: many hops; one "
             "request per slot, the first third of the slots a warm-up not counted: cold hops touch fresh pages of "
-            "the sender's shared memory, about 0.45 ms per MB here), from the sender's layer end (the radio start "
+            "the sender's shared memory), from the sender's layer end (the radio start "
             "for the image) to the receiver's layer start on the deserialised tensor, one host, one clock; wire "
             "part: the sender's radio start to the receiver's last byte. \"added\" = runtime hop - raw Zenoh "
-            f"one-way (target: at most {TARGET_S * 1e3:.0f} ms at 1 MB); seal + verify: the MAC every frame "
+            "one-way after the same idle gap: a swarm's hop always meets processes that slept, and a raw put pays "
+            "for that too, so back-to-back puts would count the host's wake-up as the runtime's (that difference is "
+            f"beside it). Target: at most {TARGET_S * 1e3:.0f} ms at 1 MB. seal + verify: the MAC every frame "
             "carries (`splitinfer.auth`), timed in-process, beside HMAC-SHA256 over the same bytes. "
             + (f"\"before\": the same swarms run from the source tree of `{before}` in the same run. " if before else "")
             + "\n\n")
     text += table(head, body)
     text += "\nSwarms: " + "; ".join(f"{r['net']} {r['completed']} requests completed, {r['matches_reference']} "
                                      f"equal to the unsplit model's logits" for r in runs) + ".\n"
-    mb = [r for r in ladder if r["zenoh_s"] is not None and 0.5e6 <= r["bytes"] <= 2e6]
+    mb = [r for r in ladder if baseline(r) is not None and 0.5e6 <= r["bytes"] <= 2e6]
     if mb:
-        worst = max(r["runtime_s"] - r["zenoh_s"] for r in mb)
-        rows = ", ".join(f"{r['net']} {r['bytes']:,} B {ms(r['runtime_s'] - r['zenoh_s'], '+')}" for r in mb)
-        text += (f"\nAround 1 MB (the 0.5-2 MB rows: {rows}) the runtime adds up to **{worst * 1e3:.2f} ms** a hop: "
+        worst = max(r["runtime_s"] - baseline(r) for r in mb)
+        hot = max(r["runtime_s"] - r["zenoh_s"] for r in mb)
+        rows = ", ".join(f"{r['net']} {r['bytes']:,} B {added(r['runtime_s'], baseline(r))}" for r in mb)
+        text += (f"\nAround 1 MB (the 0.5-2 MB rows: {rows}) the runtime adds up to **{worst * 1e3:.2f} ms** a hop "
+                 f"(up to {hot * 1e3:.2f} ms against back-to-back puts): "
                  f"{'meets' if worst <= TARGET_S else 'misses'} the {TARGET_S * 1e3:.0f} ms target.\n")
     return text
 
@@ -325,11 +372,12 @@ def main() -> int:
     from splitinfer.costs import net_profile
 
     pairs = [(n, int(k)) for n, k in (p.split(":") for p in args.nets.split(","))] if args.nets else []
-    # raw Zenoh first, in a process no swarm has run in yet, for every size the nets can send
     sizes = {f"{n}:{b}": (1, b // 4) for n, _ in pairs
              for b in {net_profile(n).input_bytes, *(layer.out_bytes for layer in net_profile(n).layers)}}
-    zen = raw_zenoh(sizes, args.repeats) if sizes else {}
+    # the swarms first (each in a process of its own), for the idle gaps their receivers saw
     runs = [_in_fresh_process(["--one", f"{n}:{k}"], args.seed) for n, k in pairs]
+    idle = {f"{r['net']}:{b}": min(MAX_IDLE_S, gap) for r in runs for b, gap in r["idle"].items()}
+    zen = raw_zenoh(sizes, args.repeats, idle) if sizes else {}
     before = {}
     if args.before:
         tmp = Path(tempfile.mkdtemp(prefix="hop-before-"))
@@ -349,14 +397,17 @@ def main() -> int:
             key = f"{r['net']}:{b}"
             poly, sha = mac_s(b, min(args.repeats, 10) if b > 4e6 else args.repeats)
             ladder.append({"net": r["net"], "bytes": b, "runtime_s": t, "wire_s": r["wire"][b],
-                           "zenoh_s": zen[key][0], "zenoh_rtt_s": zen[key][1], "hops": r["counts"][b],
+                           "zenoh_s": zen[key][0], "zenoh_rtt_s": zen[key][1], "zenoh_idle_s": zen[key][2],
+                           "idle_s": idle.get(key), "hops": r["counts"][b],
                            "mac_s": poly, "hmac_s": sha, "in_process_s": in_process(sizes[key], args.repeats),
                            "before_s": before.get(r["net"], {}).get("hop", {}).get(b)})
     for row in ladder:
-        added = "-" if row["zenoh_s"] is None else ms(row["runtime_s"] - row["zenoh_s"], "+")
+        base = baseline(row)
+        added = "-" if base is None else ms(row["runtime_s"] - base, "+")
         was = f", before {ms(row['before_s'])}" if args.before else ""
         print(f"{row['net']:7s} {row['bytes']:>10,} B: in-process {ms(row['in_process_s'])}, raw Zenoh one-way "
-              f"{ms(row['zenoh_s'])} (RTT {ms(row['zenoh_rtt_s'])}), runtime hop {ms(row['runtime_s'])}{was} "
+              f"{ms(row['zenoh_s'])} back to back, {ms(row.get('zenoh_idle_s'))} after {ms(row.get('idle_s'))} idle "
+              f"(RTT {ms(row['zenoh_rtt_s'])}), runtime hop {ms(row['runtime_s'])}{was} "
               f"(wire {ms(row['wire_s'])}), added {added} (seal + verify {ms(row['mac_s'])}, HMAC-SHA256 "
               f"{ms(row['hmac_s'])}; {row['hops']} hops)", flush=True)
     measured = measuring.stop()
