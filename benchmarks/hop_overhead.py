@@ -26,6 +26,7 @@ with ``git archive`` into a temporary folder), in the same run, for a before/aft
 
     python benchmarks/hop_overhead.py                                    # about 3 minutes here
     python benchmarks/hop_overhead.py --before b4c9eb2                   # and the ladder before the cut
+    python benchmarks/hop_overhead.py --before b4c9eb2 --rounds 2        # two swarms a net and tree, in turn
     python benchmarks/hop_overhead.py --nets lenet:8 --repeats 5 --no-results   # a smoke run
     python benchmarks/hop_overhead.py --from a.json b.json               # the section from earlier --out files
 
@@ -91,8 +92,8 @@ def in_process(shape, repeats: int) -> float:
 
 def mac_s(nbytes: int, repeats: int) -> tuple[float, float]:
     """Medians of one frame's seal (sender) plus its verification (receiver), in-process: the
-    tree's own seal (:mod:`splitinfer.auth`), and HMAC-SHA256 over the same bytes (the seal before
-    Poly1305), for comparison."""
+    tree's own seal (:mod:`splitinfer.auth`), and HMAC-SHA256 over the same bytes (the first seal's
+    MAC), for comparison."""
     import hashlib
     import hmac
 
@@ -238,11 +239,27 @@ def runtime_hops(net: str, requests: int, seed: int) -> dict:
             wire.setdefault(size, []).append(w)
             if gap is not None:
                 idle.setdefault(size, []).append(gap)
-    return {"net": net, "hop": {b: statistics.median(v) for b, v in sorted(hop.items())},
-            "wire": {b: statistics.median(v) for b, v in sorted(wire.items())},
-            "idle": {b: statistics.median(v) for b, v in sorted(idle.items())},
-            "counts": {b: len(v) for b, v in sorted(hop.items())}, "completed": result.summary["completed"],
-            "matches_reference": result.summary["matches_reference"], "run_s": result.summary["run_s"]}
+    return {"net": net, "hops": {b: v for b, v in sorted(hop.items())}, "wires": wire, "idles": idle,
+            "completed": result.summary["completed"], "matches_reference": result.summary["matches_reference"],
+            "run_s": result.summary["run_s"]}
+
+
+def pooled(runs: list[dict]) -> dict:
+    """One net's swarms (the rounds) as one: every counted hop pooled, then medians per size."""
+    def merge(key: str) -> dict[int, list[float]]:
+        out: dict[int, list[float]] = {}
+        for r in runs:
+            for b, v in r[key].items():
+                out.setdefault(int(b), []).extend(v)  # JSON made the byte counts strings
+        return dict(sorted(out.items()))
+
+    hop, wire, idle = merge("hops"), merge("wires"), merge("idles")
+    return {"net": runs[0]["net"], "hop": {b: statistics.median(v) for b, v in hop.items()},
+            "wire": {b: statistics.median(v) for b, v in wire.items()},
+            "idle": {b: statistics.median(v) for b, v in idle.items()},
+            "counts": {b: len(v) for b, v in hop.items()}, "swarms": len(runs),
+            "completed": sum(r["completed"] for r in runs), "matches_reference": sum(r["matches_reference"] for r in runs),
+            "run_s": sum(r["run_s"] for r in runs)}
 
 
 def _in_fresh_process(argv: list[str], seed: int, tree: Path | None = None) -> dict:
@@ -253,10 +270,7 @@ def _in_fresh_process(argv: list[str], seed: int, tree: Path | None = None) -> d
                          capture_output=True, text=True, cwd=tree or HERE.parent, env=env)
     if out.returncode:
         raise SystemExit(f"hop_overhead: {' '.join(argv)} failed: {out.stderr.strip()[-500:]}")
-    row = json.loads(out.stdout.strip().splitlines()[-1])
-    for key in ("hop", "wire", "idle", "counts"):  # JSON made the byte counts strings
-        row[key] = {int(b): v for b, v in row.get(key, {}).items()}  # an older tree records no idle gaps
-    return row
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def _unpacked(ref: str, into: Path) -> Path:
@@ -322,8 +336,9 @@ def markdown(ladder: list[dict], before: str | None, runs: list[dict]) -> str:
             + (f"\"before\": the same swarms run from the source tree of `{before}` in the same run. " if before else "")
             + "\n\n")
     text += table(head, body)
-    text += "\nSwarms: " + "; ".join(f"{r['net']} {r['completed']} requests completed, {r['matches_reference']} "
-                                     f"equal to the unsplit model's logits" for r in runs) + ".\n"
+    text += "\nSwarms: " + "; ".join(f"{r['net']} {r['completed']} requests completed ({r.get('swarms', 1)} swarm"
+                                     f"{'s' if r.get('swarms', 1) > 1 else ''}), {r['matches_reference']} equal to the "
+                                     "unsplit model's logits" for r in runs) + ".\n"
     mb = [r for r in ladder if baseline(r) is not None and 0.5e6 <= r["bytes"] <= 2e6]
     if mb:
         worst = max(r["runtime_s"] - baseline(r) for r in mb)
@@ -340,6 +355,9 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--nets", default="lenet:60,alexnet:18,vgg16:10", help="net:requests pairs for the native swarms")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="swarms per net and tree, run in turn (round k: this tree's, then --before's, seed + k); "
+                         "their hops are pooled")
     ap.add_argument("--before", metavar="REF", help="also run the swarms from git revision REF's source tree")
     ap.add_argument("--out", type=Path)
     ap.add_argument("--from", dest="from_files", type=Path, nargs="+",
@@ -374,19 +392,24 @@ def main() -> int:
     pairs = [(n, int(k)) for n, k in (p.split(":") for p in args.nets.split(","))] if args.nets else []
     sizes = {f"{n}:{b}": (1, b // 4) for n, _ in pairs
              for b in {net_profile(n).input_bytes, *(layer.out_bytes for layer in net_profile(n).layers)}}
-    # the swarms first (each in a process of its own), for the idle gaps their receivers saw
-    runs = [_in_fresh_process(["--one", f"{n}:{k}"], args.seed) for n, k in pairs]
+    # the swarms first (each in a process of its own), for the idle gaps their receivers saw; this
+    # tree's and the --before tree's in turn, round by round, so a drift of the host hits both
+    now: dict[str, list[dict]] = {n: [] for n, _ in pairs}
+    then: dict[str, list[dict]] = {n: [] for n, _ in pairs}
+    tmp = Path(tempfile.mkdtemp(prefix="hop-before-"))
+    try:
+        tree = _unpacked(args.before, tmp) if args.before else None
+        for k in range(args.rounds):
+            for n, requests in pairs:
+                now[n].append(_in_fresh_process(["--one", f"{n}:{requests}"], args.seed + k))
+                if tree is not None:
+                    then[n].append(_in_fresh_process(["--one", f"{n}:{requests}"], args.seed + k, tree))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    runs = [pooled(now[n]) for n, _ in pairs]
+    before = {n: pooled(then[n]) for n, _ in pairs if then[n]}
     idle = {f"{r['net']}:{b}": min(MAX_IDLE_S, gap) for r in runs for b, gap in r["idle"].items()}
     zen = raw_zenoh(sizes, args.repeats, idle) if sizes else {}
-    before = {}
-    if args.before:
-        tmp = Path(tempfile.mkdtemp(prefix="hop-before-"))
-        try:
-            tree = _unpacked(args.before, tmp)
-            before = {r["net"]: r for r in (_in_fresh_process(["--one", f"{n}:{k}"], args.seed, tree)
-                                            for n, k in pairs)}
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
     for tag, r in [*(("now", r) for r in runs), *(("before", r) for r in before.values())]:
         print(f"{r['net']} ({tag}): {r['completed']} completed, {r['matches_reference']} equal to the unsplit model, "
               f"{sum(r['counts'].values())} hops counted", flush=True)
