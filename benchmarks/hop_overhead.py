@@ -346,8 +346,27 @@ def markdown(ladder: list[dict], before: str | None, runs: list[dict]) -> str:
         rows = ", ".join(f"{r['net']} {r['bytes']:,} B {added(r['runtime_s'], baseline(r))}" for r in mb)
         text += (f"\nAround 1 MB (the 0.5-2 MB rows: {rows}) the runtime adds up to **{worst * 1e3:.2f} ms** a hop "
                  f"(up to {hot * 1e3:.2f} ms against back-to-back puts): "
-                 f"{'meets' if worst <= TARGET_S else 'misses'} the {TARGET_S * 1e3:.0f} ms target.\n")
+                 + (f"meets the {TARGET_S * 1e3:.0f} ms target at every size there." if worst <= TARGET_S else
+                    f"misses the {TARGET_S * 1e3:.0f} ms target ({sum(r['runtime_s'] - baseline(r) <= TARGET_S for r in mb)} "
+                    f"of the {len(mb)} sizes there within it)."))
+        at = at_one_mib(ladder)
+        if at is not None:
+            text += (f" No net sends exactly 1 MiB; between the sizes around it ({at[1]:,} and {at[2]:,} B) the "
+                     f"added time, interpolated linearly in bytes, is {at[0] * 1e3:+.2f} ms at 1 MiB.")
+        text += "\n"
     return text
+
+
+def at_one_mib(ladder: list[dict]):
+    """(added at 1 MiB interpolated between the nearest sizes below and above, those sizes), or None."""
+    mib = 1 << 20
+    rows = sorted((r["bytes"], r["runtime_s"] - baseline(r)) for r in ladder if baseline(r) is not None)
+    below = [r for r in rows if r[0] <= mib]
+    above = [r for r in rows if r[0] > mib]
+    if not below or not above:
+        return None
+    (b0, a0), (b1, a1) = below[-1], above[0]
+    return a0 + (a1 - a0) * (mib - b0) / (b1 - b0), b0, b1
 
 
 def main() -> int:

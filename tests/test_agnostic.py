@@ -30,7 +30,7 @@ def tiny_run(tmp_path_factory):
     return base, out
 
 
-def test_dagger_round_labels_swarms_of_every_size_and_resumes_from_its_cache(tiny_run):
+def test_dagger_round_labels_swarms_of_other_sizes_with_allowed_actions_and_caches_them(tiny_run):
     """The trainer's DAgger round drew its own swarms, labelled them with allowed actions and cached them."""
     from planner.dagger import load_labels
 
