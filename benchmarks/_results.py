@@ -110,7 +110,7 @@ class Measurement:
             five = os.getloadavg()[1]
         except OSError:
             five = None
-        return {"command": self.command, "start": self.start, "end": time.time(),
+        return {"command": self.command, "start": self.start, "end": time.time(), "machine": machine(),
                 "load_1min": [min(self.loads), max(self.loads)] if self.loads else None, "load_5min_end": five}
 
 
@@ -124,7 +124,9 @@ def measured_line(rec: dict) -> str:
     load = "load not readable" if not lo_hi else (
         f"load average (1 min) {lo_hi[0]:.1f}-{lo_hi[1]:.1f} while it ran"
         + (f", {rec['load_5min_end']:.1f} (5 min) at its end" if rec.get("load_5min_end") is not None else ""))
-    return f"_Measured {day} {hm(rec['start'])}-{hm(rec['end'])} UTC, {load}, by `{rec['command']}`._\n"
+    # the machine it ran on: a section rendered later (--from) may be written on another host
+    on = f", on {rec['machine']}" if rec.get("machine") else ""
+    return f"_Measured {day} {hm(rec['start'])}-{hm(rec['end'])} UTC{on}, {load}, by `{rec['command']}`._\n"
 
 
 def stamp(command: str | None = None, measured: list[dict] | None = None) -> str:

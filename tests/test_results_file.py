@@ -56,6 +56,18 @@ def test_a_section_is_stamped_with_the_load_its_measuring_run_sampled(results, t
     text = path.read_text()
     assert "load average (1 min) 0.3-1.7 while it ran, 0.6 (5 min) at its end" in text
     assert "by `python bench.py --quick`" in text and "python bench.py --from run.json" in text
+    assert f"UTC, on {results.machine()}, load average" in text  # the measuring host, in its record
+
+
+def test_a_record_rendered_on_another_host_names_the_host_it_was_measured_on(results, tmp_path):
+    rec = {"command": "python bench.py", "start": 1_800_000_000.0, "end": 1_800_000_060.0,
+           "machine": "2 cores, 24 GiB, Some Other CPU; Python 3.11.7", "load_1min": [0.2, 0.4], "load_5min_end": 0.3}
+    path = tmp_path / "RESULTS.md"
+    results.update_section("x", "figures\n", command="python bench.py --from run.json", path=path, measured=[rec])
+    assert "UTC, on 2 cores, 24 GiB, Some Other CPU; Python 3.11.7, load average" in path.read_text()
+    older = {k: v for k, v in rec.items() if k != "machine"}  # a record from before machines were kept
+    results.update_section("x", "figures\n", path=path, measured=[older])
+    assert "Some Other CPU" not in path.read_text()
 
 
 @pytest.mark.parametrize("script, flag", [("hop_overhead", "--from"), ("pipelining", "--from")])
