@@ -124,6 +124,8 @@ def _spend_read_only_warning() -> None:
 
 #: No net here has more paper layers than this; a longer route is not ours.
 MAX_LAYERS = 64
+#: most hop records a request carries (a transfer and a compute segment per layer, with room)
+MAX_HOPS = 4 * MAX_LAYERS
 
 
 def _is_int(v) -> bool:
@@ -140,7 +142,7 @@ def _tuple(v):
     return tuple(v)
 
 
-#: most bytes of earlier hop records a frame may carry (4 * MAX_LAYERS records of ~250 bytes)
+#: most bytes of earlier hop records a frame may carry (MAX_HOPS records of ~250 bytes, with room)
 MAX_EARLIER_HOPS_BYTES = 128 << 10
 
 
@@ -154,10 +156,16 @@ class EarlierHops:
     raw: bytes
 
 
+def _unread(hops) -> int:
+    """1 if ``hops`` begins with :class:`EarlierHops` (records not read yet), else 0."""
+    return 1 if hops and isinstance(hops[0], EarlierHops) else 0
+
+
 def hop_records(hops) -> list[dict]:
-    """Every record of a request's ``hops`` (an :class:`EarlierHops` first, then dicts), read."""
+    """Every record of a request's ``hops`` (an :class:`EarlierHops` first, then dicts), read and
+    checked as the frame header once checked them all: objects, at most :data:`MAX_HOPS`."""
     hops = list(hops)
-    if hops and isinstance(hops[0], EarlierHops):
+    if _unread(hops):
         try:
             earlier = orjson.loads(b"[" + hops[0].raw + b"]")
         except ValueError as exc:
@@ -165,6 +173,8 @@ def hop_records(hops) -> list[dict]:
         if not all(isinstance(h, dict) for h in earlier):
             raise WireError("earlier hop records must be objects")
         hops[:1] = earlier
+    if len(hops) > MAX_HOPS:
+        raise WireError(f"{len(hops)} hop records, at most {MAX_HOPS} are carried")
     return hops
 
 
@@ -205,7 +215,7 @@ class FrameHeader:
         """The header's JSON with its newest hop record, then (after a newline, which JSON from
         orjson never holds) the earlier records, those that came with the frame as they came."""
         hops = self.hops
-        first = 1 if hops and isinstance(hops[0], EarlierHops) else 0
+        first = _unread(hops)
         earlier = hops[0].raw if first else b""
         added = hops[first:-1]
         if added:
@@ -259,10 +269,11 @@ class FrameHeader:
                 or any(not _is_int(d) or not 0 < d <= 1 << 31 for d in self.shape)):
             raise WireError(f"frame header: shape {self.shape!r} is not a list of positive sizes")
         hops = self.hops
-        first = 1 if isinstance(hops, tuple) and hops and isinstance(hops[0], EarlierHops) else 0
-        if (not isinstance(hops, tuple) or len(hops) > 4 * MAX_LAYERS or len(hops) == first > 0
-                or any(not isinstance(h, dict) for h in hops[first:])):
-            raise WireError("frame header: hops must be a short list of objects (the newest one read)")
+        if not isinstance(hops, tuple) or len(hops) > MAX_HOPS:
+            raise WireError("frame header: hops must be a short list of objects")
+        read = hops[_unread(hops):]
+        if (hops and not read) or any(not isinstance(h, dict) for h in read):  # the newest one is always read
+            raise WireError("frame header: hops must be a short list of objects, the newest one read")
         expected = math.prod(self.shape) * _ITEMSIZE[self.dtype]
         if self.length != expected or self.length <= 0:
             raise WireError(f"frame header: length {self.length} does not match {self.dtype}{list(self.shape)}")
@@ -459,7 +470,7 @@ SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
     "slot_ready": {"slot": _int(), "uav": _ID, "hold": _list(_int(1, MAX_LAYERS), MAX_LAYERS), "ok": _bool},
     "located": {"uav": _ID, "has": _obj},
     "result": {"request": _REQ, "uav": _ID, "capture_t": _NUM, "decision_t": _NUM, "decided": _int(0, 1 << 20),
-               "dtype": _str(16), "shape": _SHAPE, "hops": _list(_obj, 4 * MAX_LAYERS)},
+               "dtype": _str(16), "shape": _SHAPE, "hops": _list(_obj, MAX_HOPS)},
     "failed": {"request": _REQ, "uav": _ID, "reason": _str()},
     "bye": {"uav": _ID},
     "error": {"uav": _ID, "reason": _str()},

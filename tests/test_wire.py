@@ -44,7 +44,7 @@ def test_earlier_hop_records_travel_unread_and_read_back_in_order_at_the_end():
 
 
 def test_earlier_hop_records_are_bounded_need_a_newest_one_and_must_read_as_objects():
-    from splitinfer.wire import MAX_EARLIER_HOPS_BYTES, EarlierHops, hop_records
+    from splitinfer.wire import MAX_EARLIER_HOPS_BYTES, MAX_HOPS, EarlierHops, hop_records
 
     raw = header(hops=({"k": "cpu"},)).to_bytes()
     with pytest.raises(WireError, match="earlier hop records"):
@@ -57,6 +57,9 @@ def test_earlier_hop_records_are_bounded_need_a_newest_one_and_must_read_as_obje
         hop_records((EarlierHops(b'{"k":'), {"k": "tx"}))
     with pytest.raises(WireError, match="objects"):
         hop_records((EarlierHops(b"1,2"), {"k": "tx"}))
+    many = b",".join([b'{"k":"cpu"}'] * MAX_HOPS)  # as many as a header may hold, unread: too many once read
+    with pytest.raises(WireError, match="at most"):
+        hop_records((EarlierHops(many), {"k": "tx"}))
 
 
 @pytest.mark.parametrize("change, words", [
