@@ -331,7 +331,9 @@ def markdown(ladder: list[dict], before: str | None, runs: list[dict]) -> str:
             "part: the sender's radio start to the receiver's last byte. \"added\" = runtime hop - raw Zenoh "
             "one-way after the same idle gap: a swarm's hop always meets processes that slept, and a raw put pays "
             "for that too, so back-to-back puts would count the host's wake-up as the runtime's (that difference is "
-            f"beside it). Target: at most {TARGET_S * 1e3:.0f} ms at 1 MB. seal + verify: the MAC every frame "
+            "beside it). The raw put's gap is idle machine-wide, where a swarm's other UAVs compute during theirs and "
+            "flush more of the caches: if anything the raw put is measured warmer than the runtime hop it is set "
+            f"against, which counts against the runtime. Target: at most {TARGET_S * 1e3:.0f} ms at 1 MB. seal + verify: the MAC every frame "
             "carries (`splitinfer.auth`), timed in-process, beside HMAC-SHA256 over the same bytes. "
             + (f"\"before\": the same swarms run from the source tree of `{before}` in the same run. " if before else "")
             + "\n\n")
