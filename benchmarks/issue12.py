@@ -28,7 +28,7 @@ HERE = Path(__file__).resolve().parent
 PLAN = {
     "startup": (["--repeats", "3"], ["--sizes", "5", "--nets", "lenet", "--repeats", "1"]),
     "hop_overhead": (["--nets", "lenet:30,alexnet:12,vgg16:12", "--rounds", "2"], ["--nets", "lenet:6", "--repeats", "3"]),
-    "pipelining": (["--requests", "60", "--repeats", "3"], ["--requests", "6", "--repeats", "1", "--stages", "2"]),
+    "pipelining": (["--requests", "240", "--repeats", "3"], ["--requests", "6", "--repeats", "1", "--stages", "2"]),
     "scale": ([], ["--sizes", "6:3", "--bench", "6:3", "--bench-requests", "10", "--requests", "12", "--slots", "2"]),
     "training_speed": (["--seconds", "2", "--learn-steps", "4096", "--max-seconds", "90"],
                        ["--nets", "lenet", "--seconds", "0.5", "--learn-steps", "256", "--max-steps", "4096"]),

@@ -3,12 +3,21 @@
 Every request of the slot is issued at once (Offline) to a 5-UAV ``--backend native`` swarm (no
 throttle, no pacing: the host's own speed); throughput is completed requests over the span
 from the first capture sent to the last decision (the slot's set-up, loading every layer's
-weights, is not counted). Measured side by side, each in a process of its own, ``--repeats``
-times in turn, medians quoted:
+weights, is not counted). 240 requests by default: Offline measures a steady throughput, and in
+a slot of 60 the pipeline's fill (the first request finds every stage cold and the coordinator
+still issuing) and drain were 5-8 % of the span here; the "middle half" column shows the rate
+with both left out. Measured side by side, each in a process of its own, ``--repeats`` times in
+turn, medians quoted. Every run sits between two unsplit runs and its ratio is to their mean:
+this host's speed drifts by 10-30 % within a minute (AlexNet, one thread: 37-57 requests/s in
+one afternoon), more than the effects measured, and a ratio to a median taken minutes apart
+carried that drift into it.
 
 - **unsplit**: the whole model in one process with one torch thread, request after request;
-- **two unsplit processes at once**: what the two cores give for independent work (the ceiling
-  a split can approach; memory bandwidth and caches are shared);
+- **two unsplit processes at once**: what the two cores give for two independent loops of the
+  whole model (memory bandwidth and caches are shared: both stream fc1-fc3's 234 MB of weights
+  for every request). Not a bound for a pipeline: its conv stage and fc stage contend in other
+  ways. In a scratch loop with nothing between the stages (layers 1-5 and 6-8 in two processes,
+  each on its own input) they ran at 1.72-1.78x one whole-model loop, two such loops at 1.69-1.77x;
 - **the planner's plan** (``--planner``, default ``static``): the cost model balances the
   emulated devices' multiplications, where AlexNet's fully connected layers are 8 % of the work;
 - **host-balanced pipeline**: the layers cut into ``k`` consecutive stages whose single-thread
@@ -19,7 +28,7 @@ times in turn, medians quoted:
   UAV, so no 618 kB image crosses between UAVs (about 3 ms of CPU a request: seal, put, open,
   copy, on each side).
 
-    python benchmarks/pipelining.py                              # about 3 minutes here
+    python benchmarks/pipelining.py                              # about 4 minutes here
     python benchmarks/pipelining.py --requests 8 --repeats 1 --no-results   # a smoke run
     python benchmarks/pipelining.py --from run.json              # the section from an earlier --out
 
@@ -43,6 +52,9 @@ sys.path.insert(0, str(HERE))
 NET = "alexnet"
 UAVS = 5
 TARGET = 1.5
+#: requests an unsplit loop times (it has no fill or drain: more would only take longer)
+UNSPLIT_REQUESTS = 60
+PAIR = "2 unsplit processes at once"
 
 
 def layer_times(seed: int, passes: int) -> list[float]:
@@ -162,8 +174,12 @@ def swarm(requests: int, seed: int, planner: str, stages: list[list[int]] | None
                 busy[h["uav"]] = busy.get(h["uav"], 0.0) + h["end"] - h["start"]
                 real[h["uav"]] = real.get(h["uav"], 0.0) + h.get("real_s", 0.0)
     hops = [sum(1 for h in r.hops if h["k"] == "tx") for r in done]
+    # the middle half of the completions: the rate with the pipeline's fill and drain left out
+    ends = sorted(r.issued_s + r.e2e_s for r in done)
+    q1, q3 = (len(ends) - 1) // 4, 3 * (len(ends) - 1) // 4
+    middle = (q3 - q1) / (ends[q3] - ends[q1]) if q3 > q1 and ends[q3] > ends[q1] else None
     return {"planner": planner, "requests": requests, "completed": len(done), "span_s": span,
-            "per_s": len(done) / span, "matches_reference": result.summary["matches_reference"],
+            "per_s": len(done) / span, "middle_per_s": middle, "matches_reference": result.summary["matches_reference"],
             "uavs_computing": len(busy), "busiest_share": max(busy.values()) / span if busy else None,
             "layers_at_once": sum(busy.values()) / span, "layer_s_per_request": sum(real.values()) / len(done),
             "hops_per_request": statistics.median(hops) if hops else 0}
@@ -217,37 +233,60 @@ def _fresh(argv: list[str]) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _ratios(runs: list[dict], base: float) -> list[float]:
+    """The runs' ratios to the unsplit runs around each (files from before: to the unsplit median)."""
+    return [x["ratio"] if "ratio" in x else x["per_s"] / base for x in runs]
+
+
+def _ratio(runs: list[dict], base: float) -> float:
+    return statistics.median(_ratios(runs, base))
+
+
+def _ratio_cell(runs: list[dict], base: float, bold: bool = True) -> str:
+    ratios = _ratios(runs, base)
+    cell = f"**{statistics.median(ratios):.2f}x**" if bold else f"{statistics.median(ratios):.2f}x"
+    return cell + (f" ({min(ratios):.2f}-{max(ratios):.2f})" if len(ratios) > 1 else "")
+
+
 def markdown(res: dict) -> str:
     from _results import table
 
     base = res["unsplit"]
-    rows = [["unsplit, 1 process, 1 thread", f"{base:.1f}", "1.00x", "-", "-", "-", "-"],
-            ["2 unsplit processes at once (the cores' ceiling)", f"{res['pair']:.1f}", f"{res['pair'] / base:.2f}x",
-             "-", "-", "-", "-"]]
+    pair = res.get("pair_ratio", res["pair"] / base)
+    pair_cell = _ratio_cell(res["pair_runs"], base, bold=False) if "pair_ratio" in res else f"{pair:.2f}x"
+    rows = [["unsplit, 1 process, 1 thread", f"{base:.1f}", "1.00x", "-", "-", "-", "-", "-"],
+            ["2 unsplit processes at once (the cores' ceiling for two independent loops)", f"{res['pair']:.1f}",
+             pair_cell, "-", "-", "-", "-", "-"]]
     for name, runs in res["swarms"].items():
         r = runs[0]
-        per = statistics.median(x["per_s"] for x in runs)
-        rows.append([name, f"{per:.1f}", f"**{per / base:.2f}x**", f"{r['completed']}/{r['requests']}",
+        middle = [x["middle_per_s"] for x in runs if x.get("middle_per_s")]
+        rows.append([name, f"{statistics.median(x['per_s'] for x in runs):.1f}", _ratio_cell(runs, base),
+                     f"{statistics.median(middle):.1f}" if middle else "-", f"{r['completed']}/{r['requests']}",
                      r["uavs_computing"], f"{statistics.median(x['layers_at_once'] for x in runs):.2f}",
                      f"{r['hops_per_request']:.0f}"])
     times = ", ".join(f"{t * 1e3:.1f}" for t in res["layer_times"])
+    bracketed = "pair_ratio" in res
     text = (f"Offline AlexNet, {res['requests']} requests at once over {UAVS} `--backend native` workers, "
             f"requests per second (first capture to last decision), median of {res['repeats']} runs taken in turn, "
             f"each in a fresh process, against the unsplit model in one process with one thread measured in the "
-            f"same run. Single-thread time per paper layer on this host (ms): {times}.\n\n")
-    text += table(["configuration", "requests/s", "vs unsplit (target 1.5x)", "completed", "UAVs computing",
-                   "layers computing at once", "hops a request"], rows)
-    best = max(res["swarms"], key=lambda n: statistics.median(x["per_s"] for x in res["swarms"][n]))
-    ratio = statistics.median(x["per_s"] for x in res["swarms"][best]) / base
+            f"same run" + ("; each run's ratio is to the mean of the unsplit runs just before and after it (this "
+                           "host's speed drifts by 10-30 % within a minute), the ratio column their median"
+                           if bracketed else "") +
+            f". \"Middle half\": the rate between the first and the third quartile of the completions, the "
+            f"pipeline's fill and drain left out. Single-thread time per paper layer on this host (ms): {times}.\n\n")
+    text += table(["configuration", "requests/s", "vs unsplit (target 1.5x; range)", "middle half, requests/s", "completed",
+                   "UAVs computing", "layers computing at once", "hops a request"], rows)
+    best = max(res["swarms"], key=lambda n: _ratio(res["swarms"][n], base))
+    ratio = _ratio(res["swarms"][best], base)
     text += (f"\nBest: {best}, **{ratio:.2f}x** the unsplit model "
              f"({'meets' if ratio >= TARGET else 'misses'} the {TARGET}x target; two independent unsplit "
-             f"processes reach {res['pair'] / base:.2f}x on these cores).\n")
+             f"processes reach {pair:.2f}x on these cores).\n")
     return text
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--requests", type=int, default=60)
+    ap.add_argument("--requests", type=int, default=240)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--planner", default="static", help="the planner whose plan is measured beside the pipeline")
@@ -292,24 +331,35 @@ def main() -> int:
             (", the first on each request's camera UAV" if at_camera else "")
         configs[name] = json.dumps({"stages": stages, "at_camera": at_camera})
     common = ["--requests", str(args.requests), "--seed", str(args.seed)]
+    loop = ["--unsplit", str(min(args.requests, UNSPLIT_REQUESTS)), "--seed", str(args.seed)]
     base, pairs, swarms = [], [], {name: [] for name in configs}
+    # every run between two unsplit runs, its ratio against their mean: the host's speed drifts
+    # by 10-30 % over a minute here, more than the effects measured
     for rep in range(args.repeats):
-        base.append(_fresh(["--unsplit", str(args.requests), "--seed", str(args.seed)])["per_s"])
-        pairs.append(pair(args.requests, args.seed)["per_s"])
-        for name, spec in configs.items():
-            row = _fresh(["--swarm", spec, *common])
-            swarms[name].append(row)
-            print(f"[{rep + 1}/{args.repeats}] {name}: {row['per_s']:.1f}/s ({row['completed']}/{row['requests']}, "
-                  f"{row['layers_at_once']:.2f} layers at once, busiest UAV {row['busiest_share']:.0%})", flush=True)
-        print(f"[{rep + 1}/{args.repeats}] unsplit {base[-1]:.1f}/s, two at once {pairs[-1]:.1f}/s", flush=True)
+        before = _fresh(loop)["per_s"]
+        base.append(before)
+        for name, spec in [(PAIR, None), *configs.items()]:
+            row = pair(min(args.requests, UNSPLIT_REQUESTS), args.seed) if spec is None \
+                else _fresh(["--swarm", spec, *common])
+            after = _fresh(loop)["per_s"]
+            base.append(after)
+            row["unsplit_around"] = [before, after]
+            row["ratio"] = row["per_s"] / ((before + after) / 2)
+            before = after
+            (pairs if spec is None else swarms[name]).append(row)
+            what = f" ({row['completed']}/{row['requests']}, {row['layers_at_once']:.2f} layers at once, busiest " \
+                f"UAV {row['busiest_share']:.0%})" if spec else ""
+            print(f"[{rep + 1}/{args.repeats}] {name}: {row['per_s']:.1f}/s = {row['ratio']:.2f}x the unsplit runs "
+                  f"around it{what}", flush=True)
     res = {"measured": measuring.stop(), "requests": args.requests,
            "repeats": args.repeats, "layer_times": times,
-           "unsplit": statistics.median(base),
-           "pair": statistics.median(pairs), "swarms": swarms, "unsplit_runs": base, "pair_runs": pairs}
+           "unsplit": statistics.median(base), "pair": statistics.median(x["per_s"] for x in pairs),
+           "pair_ratio": statistics.median(x["ratio"] for x in pairs),
+           "swarms": swarms, "unsplit_runs": base, "pair_runs": pairs}
     for name, runs in swarms.items():
-        per = statistics.median(x["per_s"] for x in runs)
-        print(f"{name}: {per:.1f}/s = {per / res['unsplit']:.2f}x unsplit ({res['unsplit']:.1f}/s); "
-              f"two unsplit at once {res['pair'] / res['unsplit']:.2f}x", flush=True)
+        print(f"{name}: {statistics.median(x['per_s'] for x in runs):.1f}/s, "
+              f"{statistics.median(x['ratio'] for x in runs):.2f}x unsplit; two unsplit at once "
+              f"{res['pair_ratio']:.2f}x", flush=True)
     if args.out:
         args.out.write_text(json.dumps(res, indent=1))
     if not args.no_results:
