@@ -6,11 +6,13 @@ from the first capture sent to the last decision (the slot's set-up, loading eve
 weights, is not counted). 240 requests by default: Offline measures a steady throughput, and in
 a slot of 60 the pipeline's fill (the first request finds every stage cold and the coordinator
 still issuing) and drain were 5-8 % of the span here; the "middle half" column shows the rate
-with both left out. Measured side by side, each in a process of its own, ``--repeats`` times in
-turn, medians quoted. Every run sits between two unsplit runs and its ratio is to their mean:
-this host's speed drifts by 10-30 % within a minute (AlexNet, one thread: 37-57 requests/s in
-one afternoon), more than the effects measured, and a ratio to a median taken minutes apart
-carried that drift into it.
+with both left out. Measured side by side in one run, ``--repeats`` rounds, medians quoted: the
+swarm is opened once and serves one offline session per configuration (its workers reset in
+between), the unsplit loops run in two processes kept loaded, and every swarm session and
+every pair of loops sits between two unsplit loops, its ratio to their mean. This host's speed
+drifts by 10-30 % within seconds (AlexNet, one thread: 37-59 requests/s in one afternoon), more
+than the effects measured: a ratio to loops taken a minute away (each run in a fresh process,
+as this script did before) carried that drift into it.
 
 - **unsplit**: the whole model in one process with one torch thread, request after request;
 - **two unsplit processes at once**: what the two cores give for two independent loops of the
@@ -28,7 +30,7 @@ carried that drift into it.
   UAV, so no 618 kB image crosses between UAVs (about 3 ms of CPU a request: seal, put, open,
   copy, on each side).
 
-    python benchmarks/pipelining.py                              # about 4 minutes here
+    python benchmarks/pipelining.py                              # about 3 minutes here
     python benchmarks/pipelining.py --requests 8 --repeats 1 --no-results   # a smoke run
     python benchmarks/pipelining.py --from run.json              # the section from an earlier --out
 
@@ -42,6 +44,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -55,6 +58,8 @@ TARGET = 1.5
 #: requests an unsplit loop times (it has no fill or drain: more would only take longer)
 UNSPLIT_REQUESTS = 60
 PAIR = "2 unsplit processes at once"
+#: what starts an answer line of a serving process
+ANSWER = "@pipelining "
 
 
 def layer_times(seed: int, passes: int) -> list[float]:
@@ -105,30 +110,27 @@ def balanced_stages(times: list[float], k: int) -> list[list[int]]:
 
 
 class PipelinePlanner:
-    """Stage ``s`` (its layers) of every request on UAV ``STAGE_UAVS[s]``; with ``AT_CAMERA``
+    """Stage ``s`` (its layers) of every request on UAV ``stage_uavs[s]``; with ``at_camera``
     the first stage runs on the request's own camera UAV (no image hop), or on the next UAV
     when the camera is a later stage's.
 
-    Registered for the benchmark's own swarm run only (:func:`swarm`); it is a fixed plan, not
-    a planner anyone should launch with."""
+    The benchmark's own fixed plan, handed to the swarm's sessions (:func:`serve_swarm`); not a
+    planner anyone should launch with."""
 
     name = "pipeline"
-    STAGES: list[list[int]] = []
-    STAGE_UAVS: list[int] = []
-    AT_CAMERA = False
 
-    def __init__(self, scenario, seed=None, **_kw) -> None:
-        self.scenario = scenario
+    def __init__(self, stages: list[list[int]], stage_uavs: list[int], at_camera: bool) -> None:
+        self.stages, self.stage_uavs, self.at_camera = stages, stage_uavs, at_camera
 
     def route(self, source: int, uavs: int) -> tuple[int, ...]:
-        owners = list(self.STAGE_UAVS)
-        if self.AT_CAMERA:
+        owners = list(self.stage_uavs)
+        if self.at_camera:
             first = source
             while first in owners[1:]:
                 first = (first + 1) % uavs
             owners[0] = first
-        route = [0] * sum(len(s) for s in self.STAGES)
-        for stage, uav in zip(self.STAGES, owners):
+        route = [0] * sum(len(s) for s in self.stages)
+        for stage, uav in zip(self.stages, owners):
             for j in stage:
                 route[j - 1] = uav
         return tuple(route)
@@ -140,29 +142,28 @@ class PipelinePlanner:
         return SlotPlan(state.positions(), routes, planner=self.name)
 
 
-def swarm(requests: int, seed: int, planner: str, stages: list[list[int]] | None, at_camera: bool = False) -> dict:
-    """One offline slot of ``requests`` on a native 5-UAV swarm; throughput and what limited it."""
+def _scenario(requests: int, seed: int):
     from splitinfer.config import resolve_scenario
-    from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
-    if stages:
-        import pipelining
-        from planner import registry
-
-        # the UAVs with the most memory hold the stages (the last holds fc1-fc3: 234 MB)
-        kinds = resolve_scenario("default", overrides={"net": NET, "uavs": UAVS, "seed": seed}).device_kinds()
-        order = sorted(range(UAVS), key=lambda u: (-kinds[u].memory_bytes, u))
-        pipelining.PipelinePlanner.STAGES = stages
-        # the last stages on the UAVs with the most memory, the first (when at the camera) anywhere
-        pipelining.PipelinePlanner.STAGE_UAVS = order[:len(stages)][::-1]
-        pipelining.PipelinePlanner.AT_CAMERA = at_camera
-        registry.PLANNERS["pipeline"] = "pipelining:PipelinePlanner"
-        planner = "pipeline"
     # one slot of 1 ms: every request is issued at its start (offset i * slot / n), as Offline does
-    scenario = resolve_scenario("default", overrides={"net": NET, "uavs": UAVS, "requests": requests, "slots": 1,
-                                                      "slot_s": 1e-3, "seed": seed})
-    result = run_launch(LaunchConfig(scenario, planner=planner, swarm=f"bench-pipe-{os.getpid()}",
-                                     backend="native"))
+    return resolve_scenario("default", overrides={"net": NET, "uavs": UAVS, "requests": requests, "slots": 1,
+                                                  "slot_s": 1e-3, "seed": seed})
+
+
+def _planner(spec: dict, scenario):
+    """The planner a configuration names: ``{"planner": name}`` or ``{"stages": ..., "at_camera": ...}``."""
+    from planner.registry import make_planner
+
+    if "planner" in spec:
+        return make_planner(spec["planner"], scenario)
+    # the UAVs with the most memory hold the stages, the last (fc1-fc3: 234 MB) the most
+    kinds = scenario.device_kinds()
+    order = sorted(range(UAVS), key=lambda u: (-kinds[u].memory_bytes, u))
+    return PipelinePlanner(spec["stages"], order[:len(spec["stages"])][::-1], bool(spec["at_camera"]))
+
+
+def _row(result, requests: int, planner: str) -> dict:
+    """Throughput of one offline session and what limited it."""
     done = [r for r in result.records if r.status == "completed"]
     first = min(r.issued_s for r in done)
     span = max(r.issued_s + r.e2e_s for r in done) - first
@@ -185,9 +186,33 @@ def swarm(requests: int, seed: int, planner: str, stages: list[list[int]] | None
             "hops_per_request": statistics.median(hops) if hops else 0}
 
 
-def unsplit(requests: int, seed: int, wait: bool = False) -> dict:
-    """The whole model, one process, one thread: requests one after another (``wait``: after
-    the warm-up, say ``ready`` and start on the next line of stdin, so two such loops overlap)."""
+def _say(obj) -> None:
+    """One answer to the driving process, on a line of its own told apart from anything else printed."""
+    print(ANSWER + json.dumps(obj), flush=True)
+
+
+def serve_swarm(requests: int, seed: int, configs: dict[str, dict]) -> None:
+    """A native 5-UAV swarm opened once; each line on stdin names a configuration, and one
+    offline session of ``requests`` runs with its plan (the workers reset first): its row is the answer."""
+    from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
+    from splitinfer.workload import make_workload
+
+    scenario = _scenario(requests, seed)
+    planners = {name: _planner(spec, scenario) for name, spec in configs.items()}
+    c = Coordinator(LaunchConfig(scenario, swarm=f"bench-pipe-{os.getpid()}", backend="native")).open()
+    try:
+        _say("ready")
+        for line in sys.stdin:
+            planner = planners[line.strip()]
+            result = c.session(planner, make_workload(scenario, len(c.images)), scenario=scenario)
+            _say(_row(result, requests, planner.name))
+    finally:
+        c.close()
+
+
+def serve_unsplit(requests: int, seed: int) -> None:
+    """The whole model, one process, one thread; for each line on stdin one untimed request, then
+    ``requests`` one after another, timed: the answer."""
     import torch
 
     from splitinfer.images import image_set
@@ -198,39 +223,86 @@ def unsplit(requests: int, seed: int, wait: bool = False) -> dict:
     net = build_split_net(NET, seed, None)
     with torch.inference_mode():
         net.reference(images[0])
-        if wait:
-            print("ready", flush=True)
-            sys.stdin.readline()
-        t0 = time.perf_counter()
-        for k in range(requests):
-            net.reference(images[k % len(images)])
-        s = (time.perf_counter() - t0) / requests
-    return {"per_s": 1 / s, "s_per_request": s}
+        _say("ready")
+        for _line in sys.stdin:
+            net.reference(images[0])
+            t0 = time.perf_counter()
+            for k in range(requests):
+                net.reference(images[k % len(images)])
+            s = (time.perf_counter() - t0) / requests
+            _say({"per_s": 1 / s, "s_per_request": s})
 
 
-def pair(requests: int, seed: int) -> dict:
-    """Two unsplit processes started together; their throughputs summed (each times its own loop)."""
-    procs = [subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--unsplit", str(requests),
-                               "--seed", str(seed), "--wait"], stdout=subprocess.PIPE, stdin=subprocess.PIPE,
-                              text=True, cwd=HERE.parent)
-             for _ in range(2)]
-    for p in procs:  # both loaded and warm before either starts its loop
-        p.stdout.readline()
-    for p in procs:
-        p.stdin.write("go\n")
-        p.stdin.flush()
-    rows = [json.loads(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
-    if any(p.returncode for p in procs):
-        raise SystemExit("pipelining: an unsplit process failed")
-    return {"per_s": sum(r["per_s"] for r in rows)}
+class Served:
+    """A process of this script in one of its serving modes, asked a line at a time."""
+
+    def __init__(self, argv: list[str]) -> None:
+        self.argv = argv
+        self.err = tempfile.TemporaryFile(mode="w+")
+        self.proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), *argv], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=self.err, text=True, cwd=HERE.parent)
+
+    def send(self, line: str) -> None:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def answer(self):
+        for line in self.proc.stdout:
+            if line.startswith(ANSWER):
+                return json.loads(line[len(ANSWER):])
+        self.err.seek(0)
+        raise SystemExit(f"pipelining: {self.argv[0]} ended: {self.err.read().strip()[-600:]}")
+
+    def ask(self, line: str):
+        self.send(line)
+        return self.answer()
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.stdin.close()
+            try:
+                self.proc.wait(60)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.err.close()
 
 
-def _fresh(argv: list[str]) -> dict:
-    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), *argv], capture_output=True, text=True,
-                         cwd=HERE.parent)
-    if out.returncode:
-        raise SystemExit(f"pipelining: {' '.join(argv)} failed: {out.stderr.strip()[-600:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+def measure(args, configs: dict[str, dict]) -> tuple[list[float], list[dict], dict[str, list[dict]]]:
+    """``--repeats`` rounds, each: an unsplit loop, then every configuration (two unsplit loops at
+    once, then each swarm configuration) followed by an unsplit loop; a run's ratio is to the
+    mean of the unsplit loops just before and after it."""
+    loops = min(args.requests, UNSPLIT_REQUESTS)
+    unsplit = [Served(["--serve-unsplit", str(loops), "--seed", str(args.seed)]) for _ in range(2)]
+    swarm = Served(["--serve-swarm", json.dumps(configs), "--requests", str(args.requests), "--seed", str(args.seed)])
+    base, pairs, swarms = [], [], {name: [] for name in configs}
+    try:
+        for p in (*unsplit, swarm):
+            p.answer()  # ready: loaded, warm, the swarm open
+        for rep in range(args.repeats):
+            before = unsplit[0].ask("go")["per_s"]
+            base.append(before)
+            for name in [PAIR, *configs]:
+                if name == PAIR:  # both loaded and warm, started together, their throughputs summed
+                    for p in unsplit:
+                        p.send("go")
+                    row = {"per_s": sum(p.answer()["per_s"] for p in unsplit)}
+                else:
+                    row = swarm.ask(name)
+                after = unsplit[0].ask("go")["per_s"]
+                base.append(after)
+                row["unsplit_around"] = [before, after]
+                row["ratio"] = row["per_s"] / ((before + after) / 2)
+                before = after
+                (pairs if name == PAIR else swarms[name]).append(row)
+                what = f" ({row['completed']}/{row['requests']}, {row['layers_at_once']:.2f} layers at once, " \
+                    f"busiest UAV {row['busiest_share']:.0%})" if name != PAIR else ""
+                print(f"[{rep + 1}/{args.repeats}] {name}: {row['per_s']:.1f}/s = {row['ratio']:.2f}x the unsplit "
+                      f"loops around it{what}", flush=True)
+    finally:
+        for p in (swarm, *unsplit):
+            p.close()
+    return base, pairs, swarms
 
 
 def _ratios(runs: list[dict], base: float) -> list[float]:
@@ -268,10 +340,10 @@ def markdown(res: dict) -> str:
     bracketed = "pair_ratio" in res
     text = (f"Offline AlexNet, {res['requests']} requests at once over {UAVS} `--backend native` workers, "
             f"requests per second (first capture to last decision), median of {res['repeats']} runs taken in turn, "
-            f"each in a fresh process, against the unsplit model in one process with one thread measured in the "
-            f"same run" + ("; each run's ratio is to the mean of the unsplit runs just before and after it (this "
-                           "host's speed drifts by 10-30 % within a minute), the ratio column their median"
-                           if bracketed else "") +
+            f"against the unsplit model in one process with one thread measured in the same run" +
+            ("; the swarm opened once, one session a configuration; each session's ratio is to the mean of the "
+             "unsplit loops just before and after it (this host's speed drifts by 10-30 % within seconds), the "
+             "ratio column their median and range" if bracketed else ", each in a fresh process") +
             f". \"Middle half\": the rate between the first and the third quartile of the completions, the "
             f"pipeline's fill and drain left out. Single-thread time per paper layer on this host (ms): {times}.\n\n")
     text += table(["configuration", "requests/s", "vs unsplit (target 1.5x; range)", "middle half, requests/s", "completed",
@@ -295,17 +367,14 @@ def main() -> int:
     ap.add_argument("--out", type=Path)
     ap.add_argument("--from", dest="from_file", type=Path, help="render the section from an earlier --out file")
     ap.add_argument("--no-results", action="store_true")
-    ap.add_argument("--unsplit", type=int, help=argparse.SUPPRESS)  # internal: the unsplit run, as JSON
-    ap.add_argument("--wait", action="store_true", help=argparse.SUPPRESS)  # internal: --unsplit waits for "go"
-    ap.add_argument("--swarm", help=argparse.SUPPRESS)  # internal: planner name or stages JSON, as JSON
+    ap.add_argument("--serve-unsplit", type=int, help=argparse.SUPPRESS)  # internal: unsplit loops on request
+    ap.add_argument("--serve-swarm", help=argparse.SUPPRESS)  # internal: the swarm, configurations as JSON
     args = ap.parse_args()
-    if args.unsplit:
-        print(json.dumps(unsplit(args.unsplit, args.seed, args.wait)))
+    if args.serve_unsplit:
+        serve_unsplit(args.serve_unsplit, args.seed)
         return 0
-    if args.swarm:
-        spec = json.loads(args.swarm) if args.swarm.startswith("{") else None
-        print(json.dumps(swarm(args.requests, args.seed, args.swarm if spec is None else "",
-                               spec and spec["stages"], bool(spec and spec["at_camera"]))))
+    if args.serve_swarm:
+        serve_swarm(args.requests, args.seed, json.loads(args.serve_swarm))
         return 0
     from _results import Measurement, stamp, update_section
 
@@ -322,35 +391,15 @@ def main() -> int:
         return 0
     measuring = Measurement()
     times = layer_times(args.seed, 10)
-    configs = {f"{args.planner} planner's plan": args.planner}
+    configs = {f"{args.planner} planner's plan": {"planner": args.planner}}
     for spec in (x for x in args.stages.split(",") if x):
         at_camera = spec.endswith("c")
         stages = balanced_stages(times, int(spec.rstrip("c")))
         label = " / ".join(f"{s[0]}-{s[-1]}" if len(s) > 1 else str(s[0]) for s in stages)
         name = f"host-balanced pipeline, {len(stages)} stages (layers {label})" + \
             (", the first on each request's camera UAV" if at_camera else "")
-        configs[name] = json.dumps({"stages": stages, "at_camera": at_camera})
-    common = ["--requests", str(args.requests), "--seed", str(args.seed)]
-    loop = ["--unsplit", str(min(args.requests, UNSPLIT_REQUESTS)), "--seed", str(args.seed)]
-    base, pairs, swarms = [], [], {name: [] for name in configs}
-    # every run between two unsplit runs, its ratio against their mean: the host's speed drifts
-    # by 10-30 % over a minute here, more than the effects measured
-    for rep in range(args.repeats):
-        before = _fresh(loop)["per_s"]
-        base.append(before)
-        for name, spec in [(PAIR, None), *configs.items()]:
-            row = pair(min(args.requests, UNSPLIT_REQUESTS), args.seed) if spec is None \
-                else _fresh(["--swarm", spec, *common])
-            after = _fresh(loop)["per_s"]
-            base.append(after)
-            row["unsplit_around"] = [before, after]
-            row["ratio"] = row["per_s"] / ((before + after) / 2)
-            before = after
-            (pairs if spec is None else swarms[name]).append(row)
-            what = f" ({row['completed']}/{row['requests']}, {row['layers_at_once']:.2f} layers at once, busiest " \
-                f"UAV {row['busiest_share']:.0%})" if spec else ""
-            print(f"[{rep + 1}/{args.repeats}] {name}: {row['per_s']:.1f}/s = {row['ratio']:.2f}x the unsplit runs "
-                  f"around it{what}", flush=True)
+        configs[name] = {"stages": stages, "at_camera": at_camera}
+    base, pairs, swarms = measure(args, configs)
     res = {"measured": measuring.stop(), "requests": args.requests,
            "repeats": args.repeats, "layer_times": times,
            "unsplit": statistics.median(base), "pair": statistics.median(x["per_s"] for x in pairs),
