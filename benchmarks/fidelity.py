@@ -218,14 +218,19 @@ def main(argv: list[str] | None = None) -> int:
     def log(line: str) -> None:
         print(f"[{time.monotonic() - t0:6.0f} s] {line}", flush=True)
 
+    from benchmarks._results import Measurement
+
     walls = []
+    measured: list[dict] = []  # when each net's runs measured, at what load (stamped into RESULTS.md)
     if args.from_:
         for f in _split(args.from_):
             d = json.loads(Path(f).read_text())
             rows += d["runs"]
             aggs += d["aggregates"]
             walls.append(d["wall_s"])
+            measured += d.get("measured", [])
     elif len(nets) > 1:
+        measuring = Measurement()
         # each net in a process of its own: in one process, a second swarm after a first had
         # closed lost 7-8 of every 8 AlexNet requests (large activations) here, while the same
         # sessions passed in a fresh process
@@ -245,10 +250,13 @@ def main(argv: list[str] | None = None) -> int:
                 d = json.loads(out.read_text())
                 rows += d["runs"]
                 aggs += d["aggregates"]
+        measured.append(measuring.stop())
     else:
         net = nets[0]
+        measuring = Measurement()
         r, a, _ = run_net(net, _split(args.planners), _split(args.dilations), runs, args.seed,
                           (QUICK if args.quick else WORKLOADS)[net], log)
+        measured.append(measuring.stop())
         rows += r
         aggs += a
     wall = sum(walls) if args.from_ else time.monotonic() - t0
@@ -256,11 +264,12 @@ def main(argv: list[str] | None = None) -> int:
     print("\n" + text)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # e.g. runs/, which .gitignore covers
-        Path(args.out).write_text(json.dumps({"runs": rows, "aggregates": aggs, "wall_s": wall, "markdown": text}, indent=1))
+        Path(args.out).write_text(json.dumps({"runs": rows, "aggregates": aggs, "wall_s": wall, "measured": measured,
+                                              "markdown": text}, indent=1))
     if args.results:
         from benchmarks._results import update_section
 
-        update_section("fidelity", text)
+        update_section("fidelity", text, measured=measured)
     return 0 if all(verdict(a) == "PASS" for a in aggs if a["dilation_asked"] == "auto") else 1
 
 
