@@ -342,20 +342,21 @@ def markdown(ladder: list[dict], before: str | None, runs: list[dict]) -> str:
                                      f"{'s' if r.get('swarms', 1) > 1 else ''}), {r['matches_reference']} equal to the "
                                      "unsplit model's logits" for r in runs) + ".\n"
     mb = [r for r in ladder if baseline(r) is not None and 0.5e6 <= r["bytes"] <= 2e6]
-    if mb:
-        worst = max(r["runtime_s"] - baseline(r) for r in mb)
+    at = at_one_mib(ladder)
+    target = f"{TARGET_S * 1e3:.0f} ms"
+    if at is not None:  # the target as the issue states it: a 1 MB activation
+        text += (f"\nAt 1 MiB (no net sends exactly that; interpolated linearly in bytes between the sizes around "
+                 f"it, {at[1]:,} and {at[2]:,} B) the runtime adds **{at[0] * 1e3:+.2f} ms** a hop: "
+                 + (f"within the {target} target." if at[0] <= TARGET_S else f"over the {target} target.")
+                 + "\n")
+    if mb:  # every size near it, so that a miss just above 1 MB is seen
+        worst = max(mb, key=lambda r: r["runtime_s"] - baseline(r))
         hot = max(r["runtime_s"] - r["zenoh_s"] for r in mb)
         rows = ", ".join(f"{r['net']} {r['bytes']:,} B {added(r['runtime_s'], baseline(r))}" for r in mb)
-        text += (f"\nAround 1 MB (the 0.5-2 MB rows: {rows}) the runtime adds up to **{worst * 1e3:.2f} ms** a hop "
-                 f"(up to {hot * 1e3:.2f} ms against back-to-back puts): "
-                 + (f"meets the {TARGET_S * 1e3:.0f} ms target at every size there." if worst <= TARGET_S else
-                    f"misses the {TARGET_S * 1e3:.0f} ms target ({sum(r['runtime_s'] - baseline(r) <= TARGET_S for r in mb)} "
-                    f"of the {len(mb)} sizes there within it)."))
-        at = at_one_mib(ladder)
-        if at is not None:
-            text += (f" No net sends exactly 1 MiB; between the sizes around it ({at[1]:,} and {at[2]:,} B) the "
-                     f"added time, interpolated linearly in bytes, is {at[0] * 1e3:+.2f} ms at 1 MiB.")
-        text += "\n"
+        within = sum(r["runtime_s"] - baseline(r) <= TARGET_S for r in mb)
+        text += (f"\nEvery size from 0.5 to 2 MB ({rows}): {within} of {len(mb)} within {target}; the most added "
+                 f"**{(worst['runtime_s'] - baseline(worst)) * 1e3:.2f} ms** ({worst['net']} {worst['bytes']:,} B; "
+                 f"up to {hot * 1e3:.2f} ms against back-to-back puts).\n")
     return text
 
 

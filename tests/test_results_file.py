@@ -98,3 +98,37 @@ def test_from_renders_the_load_the_measuring_run_recorded_and_refuses_a_file_wit
     old = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{script}.py"), flag, str(tmp_path / "old.json"),
                           "--no-results"], capture_output=True, text=True, cwd=ROOT)
     assert old.returncode != 0 and "no record of its measuring run" in old.stderr and "Traceback" not in old.stderr
+
+
+def _ladder_row(nbytes: int, added_ms: float) -> dict:
+    raw = 4e-4
+    return {"net": "vgg16", "bytes": nbytes, "runtime_s": raw + added_ms / 1e3, "wire_s": 5e-4, "zenoh_s": 1e-4,
+            "zenoh_idle_s": raw, "zenoh_rtt_s": 2e-4, "hops": 9, "mac_s": 1e-4, "hmac_s": 1e-3, "in_process_s": 1e-5,
+            "before_s": None}
+
+
+def test_hop_verdict_states_the_1_mib_target_and_every_size_near_it(tmp_path):
+    """The 1 MiB figure is interpolated from the measured sizes around it, and a miss just above
+    1 MB is shown beside it, never hidden by it."""
+    import json
+    import subprocess
+    import sys
+
+    rec = {"command": "python benchmarks/hop_overhead.py --out run.json", "start": 1_800_000_000.0,
+           "end": 1_800_000_120.0, "load_1min": [0.1, 0.2], "load_5min_end": 0.1}
+    ladder = [_ladder_row(618_348, 0.6), _ladder_row(802_816, 0.75), _ladder_row(1_605_632, 1.05),
+              _ladder_row(3_211_264, 1.3)]
+    saved = {"runs": [{"net": "vgg16", "completed": 3, "matches_reference": 3}], "before": {}, "before_ref": None,
+             "ladder": ladder, "measured": rec}
+    (tmp_path / "run.json").write_text(json.dumps(saved))
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "hop_overhead.py"), "--from",
+                          str(tmp_path / "run.json"), "--no-results"], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    # 0.75 + (1.05 - 0.75) * (1048576 - 802816) / (1605632 - 802816) = 0.842
+    assert "the runtime adds **+0.84 ms** a hop: within the 1 ms target" in out.stdout
+    assert "2 of 3 within 1 ms; the most added **1.05 ms** (vgg16 1,605,632 B" in out.stdout
+    ladder[2] = _ladder_row(1_605_632, 1.6)  # 0.75 + 0.85 * 0.306 = 1.01: over at 1 MiB too
+    (tmp_path / "run.json").write_text(json.dumps({**saved, "ladder": ladder}))
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "hop_overhead.py"), "--from",
+                          str(tmp_path / "run.json"), "--no-results"], capture_output=True, text=True, cwd=ROOT)
+    assert "the runtime adds **+1.01 ms** a hop: over the 1 ms target" in out.stdout
