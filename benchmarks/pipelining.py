@@ -320,6 +320,29 @@ def _ratio_cell(runs: list[dict], base: float, bold: bool = True) -> str:
     return cell + (f" ({min(ratios):.2f}-{max(ratios):.2f})" if len(ratios) > 1 else "")
 
 
+def pooled(saved: list[dict]) -> dict:
+    """One result from several runs' --out files: their rounds together, medians taken over all
+    (the layer times, and so the stage labels, of the first; a configuration any run lacks is left out)."""
+    if len(saved) == 1:
+        return saved[0]
+    if len({r["requests"] for r in saved}) > 1:
+        raise SystemExit("pipelining: --from files with different --requests cannot be pooled")
+    names = [n for n in saved[0]["swarms"] if all(n in r["swarms"] for r in saved)]
+    base = [x for r in saved for x in r.get("unsplit_runs", [r["unsplit"]])]
+    pairs = [x for r in saved for x in r["pair_runs"]]
+    res = {**saved[0], "repeats": sum(r["repeats"] for r in saved), "unsplit": statistics.median(base),
+           "unsplit_runs": base, "pair_runs": pairs,
+           "swarms": {n: [x for r in saved for x in r["swarms"][n]] for n in names}}
+    if all(isinstance(x, dict) for x in pairs):
+        res["pair"] = statistics.median(x["per_s"] for x in pairs)
+        if all("ratio" in x for x in pairs):
+            res["pair_ratio"] = statistics.median(x["ratio"] for x in pairs)
+    else:
+        res["pair"] = statistics.median(x if not isinstance(x, dict) else x["per_s"] for x in pairs)
+        res.pop("pair_ratio", None)
+    return res
+
+
 def markdown(res: dict) -> str:
     from _results import table
 
@@ -365,7 +388,8 @@ def main() -> int:
     ap.add_argument("--stages", default="2,3,2c", help="pipeline stage counts to measure; a 'c': the first "
                     "stage on each request's camera UAV")
     ap.add_argument("--out", type=Path)
-    ap.add_argument("--from", dest="from_file", type=Path, help="render the section from an earlier --out file")
+    ap.add_argument("--from", dest="from_file", metavar="JSON,...",
+                    help="render the section from earlier --out files (several: their rounds pooled)")
     ap.add_argument("--no-results", action="store_true")
     ap.add_argument("--serve-unsplit", type=int, help=argparse.SUPPRESS)  # internal: unsplit loops on request
     ap.add_argument("--serve-swarm", help=argparse.SUPPRESS)  # internal: the swarm, configurations as JSON
@@ -378,16 +402,20 @@ def main() -> int:
         return 0
     from _results import Measurement, stamp, update_section
 
-    if args.from_file:  # the figures of that run, stamped with the load it recorded; labels as this version writes them
-        res = json.loads(args.from_file.read_text())
-        if not isinstance(res.get("measured"), dict):
-            raise SystemExit(f"pipelining: {args.from_file} holds no record of its measuring run (when, at what "
-                             "load); measure again with --out")
-        res["swarms"] = {name.replace(" | ", " / "): runs for name, runs in res["swarms"].items()}
+    if args.from_file:  # the figures of those runs, stamped with the loads they recorded; labels as this version writes them
+        files = [Path(f) for f in args.from_file.split(",") if f]
+        saved = [json.loads(f.read_text()) for f in files]
+        for f, res in zip(files, saved):
+            if not isinstance(res.get("measured"), dict):
+                raise SystemExit(f"pipelining: {f} holds no record of its measuring run (when, at what load); "
+                                 "measure again with --out")
+            res["swarms"] = {name.replace(" | ", " / "): runs for name, runs in res["swarms"].items()}
+        res = pooled(saved)
+        measured = [r["measured"] for r in saved]
         if args.no_results:
-            print(stamp(measured=[res["measured"]]) + "\n" + markdown(res))
+            print(stamp(measured=measured) + "\n" + markdown(res))
         else:
-            update_section("pipelining", markdown(res), measured=[res["measured"]])
+            update_section("pipelining", markdown(res), measured=measured)
         return 0
     measuring = Measurement()
     times = layer_times(args.seed, 10)

@@ -132,3 +132,32 @@ def test_hop_verdict_states_the_1_mib_target_and_every_size_near_it(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "hop_overhead.py"), "--from",
                           str(tmp_path / "run.json"), "--no-results"], capture_output=True, text=True, cwd=ROOT)
     assert "the runtime adds **+1.01 ms** a hop: over the 1 ms target" in out.stdout
+
+
+def test_pipelining_from_several_files_pools_their_rounds(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    def saved(ratios: list[float], start: float, requests: int = 240) -> dict:
+        rows = [{"per_s": 80.0, "ratio": r, "completed": requests, "requests": requests, "uavs_computing": 2,
+                 "layers_at_once": 1.7, "hops_per_request": 2, "middle_per_s": 85.0} for r in ratios]
+        return {"requests": requests, "repeats": len(ratios), "layer_times": [0.002] * 8, "unsplit": 50.0,
+                "unsplit_runs": [50.0] * (2 * len(ratios)), "pair": 90.0, "pair_ratio": 1.8,
+                "pair_runs": [{"per_s": 90.0, "ratio": 1.8}] * len(ratios), "swarms": {"2-stage": rows},
+                "measured": {"command": "python benchmarks/pipelining.py --out x.json", "start": start,
+                             "end": start + 60, "load_1min": [0.1, 0.2], "load_5min_end": 0.1}}
+
+    (tmp_path / "a.json").write_text(json.dumps(saved([1.40, 1.45, 1.50], 1_800_000_000.0)))
+    (tmp_path / "b.json").write_text(json.dumps(saved([1.60, 1.70], 1_800_003_600.0)))
+    script = str(ROOT / "benchmarks" / "pipelining.py")
+    out = subprocess.run([sys.executable, script, "--from", f"{tmp_path / 'a.json'},{tmp_path / 'b.json'}",
+                          "--no-results"], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert "median of 5 runs" in out.stdout
+    assert "| 2-stage | 80.0 | **1.50x** (1.40-1.70) |" in out.stdout  # the median over both files' rounds
+    assert out.stdout.count("_Measured ") == 2  # each file's measuring run stamped
+    (tmp_path / "c.json").write_text(json.dumps(saved([1.6], 1_800_007_200.0, requests=60)))
+    bad = subprocess.run([sys.executable, script, "--from", f"{tmp_path / 'a.json'},{tmp_path / 'c.json'}",
+                          "--no-results"], capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode != 0 and "different --requests" in bad.stderr and "Traceback" not in bad.stderr
