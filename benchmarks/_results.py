@@ -78,13 +78,24 @@ def load_average() -> str:
         return ""
 
 
+def invocation() -> str:
+    """This process's command line as a reader would type it in the checkout: the script's path
+    relative to the tree (``benchmarks/issue12.py`` runs each script by its absolute path)."""
+    argv = list(sys.argv)
+    try:
+        argv[0] = str(Path(argv[0]).resolve().relative_to(RESULTS.parent.parent))
+    except (ValueError, IndexError):
+        pass  # a script outside the tree keeps its path as given
+    return shlex.join(["python", *argv])
+
+
 class Measurement:
     """When a benchmark measured and the host's load meanwhile: the 1-minute load average sampled
     every ``every_s`` seconds from construction to :meth:`stop`, which returns the record (plain
     JSON, for ``--out`` files) that :func:`update_section` stamps."""
 
     def __init__(self, command: str | None = None, every_s: float = 5.0) -> None:
-        self.command = command if command is not None else shlex.join(["python", *sys.argv])
+        self.command = command if command is not None else invocation()
         self.start = time.time()
         self.loads: list[float] = []
         self._stop = threading.Event()
@@ -131,7 +142,7 @@ def measured_line(rec: dict) -> str:
 
 def stamp(command: str | None = None, measured: list[dict] | None = None) -> str:
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    cmd = command if command is not None else shlex.join(["python", *sys.argv])
+    cmd = command if command is not None else invocation()
     load = load_average()
     return (f"_{now}; {machine()}" + (f"; {load}" if load else "") + "._\n"
             f"_Command: `{cmd}`_\n" + "".join(measured_line(r) for r in measured or ()))

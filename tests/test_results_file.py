@@ -161,3 +161,15 @@ def test_pipelining_from_several_files_pools_their_rounds(tmp_path):
     bad = subprocess.run([sys.executable, script, "--from", f"{tmp_path / 'a.json'},{tmp_path / 'c.json'}",
                           "--no-results"], capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode != 0 and "different --requests" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_section_names_its_script_relative_to_the_tree_whatever_path_ran_it(results, tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setattr(sys, "argv", [str(ROOT / "benchmarks" / "peak_fidelity.py"), "--repeats", "3"])
+    assert results.invocation() == "python benchmarks/peak_fidelity.py --repeats 3"
+    path = tmp_path / "RESULTS.md"
+    results.update_section("x", "figures\n", path=path)
+    assert "_Command: `python benchmarks/peak_fidelity.py --repeats 3`_" in path.read_text()
+    monkeypatch.setattr(sys, "argv", ["/elsewhere/bench.py"])
+    assert results.invocation() == "python /elsewhere/bench.py"
