@@ -227,15 +227,17 @@ def test_a_uav_lost_under_the_virtual_clock_recovery_keeps_readiness_order():
 
     import bisect
 
-    scenario = resolve_scenario("paper", overrides={"net": "lenet", "uavs": 3, "requests": 80, "slots": 4,
+    # 12 slots: a virtual slot takes 0.07-0.3 s of wall time on these hosts, so the kill at 0.3 s
+    # lands in slot 1-4 and slots planned after it remain (with 4 slots a fast host finished them first)
+    scenario = resolve_scenario("paper", overrides={"net": "lenet", "uavs": 3, "requests": 80, "slots": 12,
                                                     "seed": 5})
     result = run_launch(LaunchConfig(scenario, planner="random", swarm="t-virtual-kill", slot_timeout_s=20.0,
                                      faults=[parse_fault("kill:1@0.3", 3)]))
     recs = result.records
     assert all(r.status == "completed" for r in recs), [r.reason for r in recs if r.status != "completed"]
     assert result.summary["recovery"]["rerouted"] >= 1, "the kill should land while a slot's requests run"
-    # which slot the kill hit depends on the host's speed (a virtual slot takes ~0.1-0.3 s of wall
-    # time): the slots after the one it was detected in are planned without UAV 1
+    # which slot the kill hit depends on the host's speed: the slots after the one it was detected
+    # in are planned without UAV 1
     kill = result.summary["faults"]["faults"][0]
     hit = bisect.bisect_right(result.summary["slot_starts_s"], kill["detected_s"]) - 1
     after = [r for r in recs if r.slot > hit]
