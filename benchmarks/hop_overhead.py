@@ -440,11 +440,11 @@ def main() -> int:
     for r in runs:
         for b, t in r["hop"].items():
             key = f"{r['net']}:{b}"
-            poly, sha = mac_s(b, min(args.repeats, 10) if b > 4e6 else args.repeats)
+            seal, sha = mac_s(b, min(args.repeats, 10) if b > 4e6 else args.repeats)
             ladder.append({"net": r["net"], "bytes": b, "runtime_s": t, "wire_s": r["wire"][b],
                            "zenoh_s": zen[key][0], "zenoh_rtt_s": zen[key][1], "zenoh_idle_s": zen[key][2],
                            "idle_s": idle.get(key), "hops": r["counts"][b],
-                           "mac_s": poly, "hmac_s": sha, "in_process_s": in_process(sizes[key], args.repeats),
+                           "mac_s": seal, "hmac_s": sha, "in_process_s": in_process(sizes[key], args.repeats),
                            "before_s": before.get(r["net"], {}).get("hop", {}).get(b)})
     for row in ladder:
         base = baseline(row)

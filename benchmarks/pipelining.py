@@ -355,8 +355,12 @@ def markdown(res: dict) -> str:
     for name, runs in res["swarms"].items():
         r = runs[0]
         middle = [x["middle_per_s"] for x in runs if x.get("middle_per_s")]
+        # over every run, not the first: a request that failed, or whose logits differ, in any run shows
+        done = f"{sum(x['completed'] for x in runs)}/{sum(x['requests'] for x in runs)}"
+        if all("matches_reference" in x for x in runs):
+            done += f" ({sum(x['matches_reference'] for x in runs)} bitwise)"
         rows.append([name, f"{statistics.median(x['per_s'] for x in runs):.1f}", _ratio_cell(runs, base),
-                     f"{statistics.median(middle):.1f}" if middle else "-", f"{r['completed']}/{r['requests']}",
+                     f"{statistics.median(middle):.1f}" if middle else "-", done,
                      r["uavs_computing"], f"{statistics.median(x['layers_at_once'] for x in runs):.2f}",
                      f"{r['hops_per_request']:.0f}"])
     times = ", ".join(f"{t * 1e3:.1f}" for t in res["layer_times"])
@@ -369,7 +373,7 @@ def markdown(res: dict) -> str:
              "ratio column their median and range" if bracketed else ", each in a fresh process") +
             f". \"Middle half\": the rate between the first and the third quartile of the completions, the "
             f"pipeline's fill and drain left out. Single-thread time per paper layer on this host (ms): {times}.\n\n")
-    text += table(["configuration", "requests/s", "vs unsplit (target 1.5x; range)", "middle half, requests/s", "completed",
+    text += table(["configuration", "requests/s", "vs unsplit (target 1.5x; range)", "middle half, requests/s", "completed (all runs)",
                    "UAVs computing", "layers computing at once", "hops a request"], rows)
     best = max(res["swarms"], key=lambda n: _ratio(res["swarms"][n], base))
     ratio = _ratio(res["swarms"][best], base)
