@@ -6,7 +6,7 @@ of :class:`splitinfer.runtime.coordinator.Coordinator`: workers reset between se
 paid once). Per net and planner, ``--runs`` runs (seeds seed, seed + 1, ...) with the dilation
 ``auto`` picks and again at F = 1 (where auto picked 1 for every run, those runs stand for F = 1
 too). Per row: median and p95 of measured/predicted per request (prediction from
-splitinfer.plan.evaluate with FIFO queueing; the median over runs of each run's figure, the
+splitinfer.core.plan.evaluate with FIFO queueing; the median over runs of each run's figure, the
 range over runs in brackets), absorbed host lag (p95 per request), e2e/predicted (the
 coordinator's own stopwatch), late jobs / transfers (hops the host ran past their modeled end)
 and the dilation used. Targets: median 1.00-1.05 and p95 <= 1.15 with the dilation auto picks.
@@ -60,7 +60,7 @@ class NetSwarm:
                                                     swarm=f"fidelity-{net}"))
 
     def scenario(self, seed: int):
-        from splitinfer.defaults import resolve
+        from splitinfer.core.defaults import resolve
 
         return resolve("default", overrides={"net": self.net, "uavs": self.uavs, "seed": seed, **self.workload})
 
@@ -75,7 +75,7 @@ class NetSwarm:
 
     def run(self, planner: str, dilation: str, seed: int) -> dict:
         from planner.base import make_planner
-        from splitinfer.workload import make_workload
+        from splitinfer.core.workload import make_workload
 
         c = self.coordinator
         scenario = self.scenario(seed)

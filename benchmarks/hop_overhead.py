@@ -78,7 +78,7 @@ with zenoh.open(peer_config([], [sys.argv[1]])) as s:
 def in_process(shape, repeats: int) -> float:
     import torch
 
-    from splitinfer.wire import bytes_tensor, tensor_bytes
+    from splitinfer.core.wire import bytes_tensor, tensor_bytes
 
     x = torch.randn(shape)
     times = []
@@ -92,12 +92,12 @@ def in_process(shape, repeats: int) -> float:
 
 def mac_s(nbytes: int, repeats: int) -> tuple[float, float]:
     """Medians of one frame's seal (sender) plus its verification (receiver), in-process: the
-    tree's own seal (:mod:`splitinfer.auth`), and HMAC-SHA256 over the same bytes (the first seal's
+    tree's own seal (:mod:`splitinfer.core.auth`), and HMAC-SHA256 over the same bytes (the first seal's
     MAC), for comparison."""
     import hashlib
     import hmac
 
-    from splitinfer.auth import Signer, Verifier
+    from splitinfer.core.auth import Signer, Verifier
 
     secret = b"s" * 32
     signer, verifier = Signer(secret, 1, "bench"), Verifier(secret, run="bench")
@@ -222,7 +222,7 @@ def warm_up_slots(requests: int) -> int:
 def runtime_hops(net: str, requests: int, seed: int) -> dict:
     """Per hop size, on a native swarm of 5 UAVs, random routes, one request per slot, the
     warm-up slots (:func:`warm_up_slots`) not counted."""
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
     scenario = resolve_scenario("default", overrides={"net": net, "uavs": 5, "requests": requests,
@@ -316,7 +316,7 @@ def markdown(ladder: list[dict], before: str | None, runs: list[dict]) -> str:
             row += [ms(r.get("before_s")), added(r.get("before_s"), base)]
         body.append(row + [ms(r["mac_s"]), ms(r["hmac_s"]), r["hops"]])
     text = ("Per hop, median, for the activation sizes real swarms sent. in-process: serialise + deserialise "
-            "(`splitinfer.wire.tensor_bytes` / `bytes_tensor`); raw Zenoh: a plain put of the payload to another "
+            "(`splitinfer.core.wire.tensor_bytes` / `bytes_tensor`); raw Zenoh: a plain put of the payload to another "
             "process on loopback (shared memory on, as the runtime opens sessions; from a `devices.shm` pool, as the "
             "runtime puts a payload of 64 kB or more, so both sides pay the same copy into shared memory), one-way = "
             "the receiving callback's `time.time()` minus the sender's before its put, back to back (each put right "
@@ -334,7 +334,7 @@ def markdown(ladder: list[dict], before: str | None, runs: list[dict]) -> str:
             "beside it). The raw put's gap is idle machine-wide, where a swarm's other UAVs compute during theirs and "
             "flush more of the caches: if anything the raw put is measured warmer than the runtime hop it is set "
             f"against, which counts against the runtime. Target: at most {TARGET_S * 1e3:.0f} ms at 1 MB. seal + verify: the MAC every frame "
-            "carries (`splitinfer.auth`), timed in-process, beside HMAC-SHA256 over the same bytes. "
+            "carries (`splitinfer.core.auth`), timed in-process, beside HMAC-SHA256 over the same bytes. "
             + (f"\"before\": the same swarms run from the source tree of `{before}` in the same run. " if before else "")
             + "\n\n")
     text += table(head, body)
@@ -409,7 +409,7 @@ def main() -> int:
             update_section("hop_overhead", text, measured=measured)
         return 0
     measuring = Measurement()
-    from splitinfer.costs import net_profile
+    from splitinfer.core.costs import net_profile
 
     pairs = [(n, int(k)) for n, k in (p.split(":") for p in args.nets.split(","))] if args.nets else []
     sizes = {f"{n}:{b}": (1, b // 4) for n, _ in pairs

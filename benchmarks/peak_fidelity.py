@@ -5,7 +5,7 @@ it): the peak search of ``splitinfer bench --find-peak`` (:func:`splitinfer.benc
 Poisson arrivals, the rate doubled until the measured p99 leaves the latency bound of one slot,
 then bisected), then ``--repeats`` more sessions of the identical schedule at the peak rate. Per
 session: measured/predicted per request (median, p95; the prediction is the shared cost model's
-FIFO-queued latency, :func:`splitinfer.plan.evaluate`), measured and predicted p99, the dilation F
+FIFO-queued latency, :func:`splitinfer.core.plan.evaluate`), measured and predicted p99, the dilation F
 auto chose, the host lag the emulated timeline absorbed (share of the measured time), the
 coordinator's own stopwatch against the prediction (e2e/predicted), hops that ran past their
 modeled end, and how busy the host's cores were during the session (``/proc/stat``: every process
@@ -89,7 +89,7 @@ class Metered:
 
 
 def scenario_for(net: str, seed: int, slots: int | None):
-    from splitinfer.defaults import resolve
+    from splitinfer.core.defaults import resolve
 
     return resolve("default", overrides={"net": net, "uavs": 5, "seed": seed, "slots": slots or PEAK_SLOTS[net]})
 

@@ -66,8 +66,8 @@ def layer_times(seed: int, passes: int) -> list[float]:
     """Median single-thread seconds of each paper layer of the net on this host."""
     import torch
 
-    from splitinfer.images import image_set
-    from splitinfer.nets import build_split_net
+    from splitinfer.core.images import image_set
+    from splitinfer.core.nets import build_split_net
 
     net = build_split_net(NET, seed, None)
     x0 = image_set(NET, seed, None).images[0]
@@ -136,14 +136,14 @@ class PipelinePlanner:
         return tuple(route)
 
     def plan(self, state):
-        from splitinfer.plan import SlotPlan
+        from splitinfer.core.plan import SlotPlan
 
         routes = {r.request_id: self.route(r.source, len(state.uavs)) for r in state.requests}
         return SlotPlan(state.positions(), routes, planner=self.name)
 
 
 def _scenario(requests: int, seed: int):
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
 
     # one slot of 1 ms: every request is issued at its start (offset i * slot / n), as Offline does
     return resolve_scenario("default", overrides={"net": NET, "uavs": UAVS, "requests": requests, "slots": 1,
@@ -195,7 +195,7 @@ def serve_swarm(requests: int, seed: int, configs: dict[str, dict]) -> None:
     """A native 5-UAV swarm opened once; each line on stdin names a configuration, and one
     offline session of ``requests`` runs with its plan (the workers reset first): its row is the answer."""
     from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
-    from splitinfer.workload import make_workload
+    from splitinfer.core.workload import make_workload
 
     scenario = _scenario(requests, seed)
     planners = {name: _planner(spec, scenario) for name, spec in configs.items()}
@@ -215,8 +215,8 @@ def serve_unsplit(requests: int, seed: int) -> None:
     ``requests`` one after another, timed: the answer."""
     import torch
 
-    from splitinfer.images import image_set
-    from splitinfer.nets import build_split_net
+    from splitinfer.core.images import image_set
+    from splitinfer.core.nets import build_split_net
 
     torch.set_num_threads(1)
     images = image_set(NET, seed, None).images

@@ -44,10 +44,10 @@ BOUND = "reference MILP bound"
 def state_for(net: str, uavs: int, cells: int, requests: int, seed: int):
     import math
 
-    from splitinfer.config import DEVICE_KINDS, resolve_scenario
-    from splitinfer.costs import net_profile
-    from splitinfer.plan import SwarmState, UavState
-    from splitinfer.workload import make_workload
+    from splitinfer.core.config import DEVICE_KINDS, resolve_scenario
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.plan import SwarmState, UavState
+    from splitinfer.core.workload import make_workload
 
     side = int(math.isqrt(cells))
     scenario = resolve_scenario("default", overrides={"net": net, "uavs": uavs, "requests": requests, "slots": 1,
@@ -62,7 +62,7 @@ def state_for(net: str, uavs: int, cells: int, requests: int, seed: int):
 
 def time_planner(name: str, scenario, state, repeats: int) -> dict:
     from planner.base import make_planner
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     try:
         planner = make_planner(name, scenario)

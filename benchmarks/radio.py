@@ -46,7 +46,7 @@ def _ladder(values: list[float]) -> str:
 
 
 def run_level(net: str, uavs: int, seed: int, planner: str, hosts: dict) -> dict:
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.hosts import HostsConfig
 

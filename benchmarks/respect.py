@@ -28,7 +28,7 @@ def measure(net: str, planner_name: str, episodes: int, seed: int) -> dict:
     from planner.base import make_planner
     from planner.episodes import sample_slot
     from planner.metrics import respect
-    from splitinfer.defaults import resolve
+    from splitinfer.core.defaults import resolve
 
     scenario = resolve(overrides={"net": net, "uavs": 5})
     planner = make_planner(planner_name, scenario)

@@ -37,7 +37,7 @@ LEARN = [("dummy", 4), ("dummy", 16), ("subproc", 2)]
 
 def _cfg(net: str, n_envs: int, steps: int, seed: int):
     from planner.training import TrainConfig
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
 
     return TrainConfig(resolve_scenario("default", overrides={"net": net, "uavs": 5, "seed": seed}), steps=steps,
                        seed=seed, n_envs=n_envs, imitation_slots=0)

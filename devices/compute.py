@@ -17,8 +17,8 @@ import traceback
 from typing import Any
 
 from devices.queues import Job, Task, Transfer
-from splitinfer.latency import compute_s
-from splitinfer.wire import FrameHeader, WireError, bytes_tensor, encode_msg, hop_records, tensor_bytes
+from splitinfer.core.latency import compute_s
+from splitinfer.core.wire import FrameHeader, WireError, bytes_tensor, encode_msg, hop_records, tensor_bytes
 
 #: how many (request, first layer, route) keys of jobs run a UAV remembers to drop a second copy
 RAN_KEPT = 4096
@@ -32,7 +32,7 @@ def prime_torch() -> None:
     import torch
     from torch import nn
 
-    from splitinfer.nets import materialize
+    from splitinfer.core.nets import materialize
 
     for module, shape in ((nn.Conv2d(3, 4, 3, device="meta"), (1, 3, 8, 8)), (nn.Linear(8, 4, device="meta"), (1, 8))):
         m = materialize(module)
@@ -140,7 +140,7 @@ class Compute:
         begun = clock.now()  # when the host really got to it (emulated seconds)
         start = clock.begin(max(job.ready_t, self._cpu_free))
         # The job (this UAV's run of consecutive layers) is due sum c_j / e after it started, as
-        # in the model (the same expression as splitinfer.latency.stages); nothing observes the
+        # in the model (the same expression as splitinfer.core.latency.stages); nothing observes the
         # boundaries inside it, so it waits once, at its end.
         deadline = start + compute_s(sum(self.mults[j] for j in layers), e)
         overruns, overrun_s, real_total = 0, 0.0, 0.0

@@ -144,7 +144,7 @@ class SpawnLauncher:
     def start(self, conf: WorkerConfig, log: Path, prefix: Sequence[str] | None = None,
               extra: Sequence[str] = ()) -> WorkerProcess:
         from splitinfer.cli.worker_cmd import PARENT_ENV
-        from splitinfer.secret import child_env
+        from splitinfer.core.secret import child_env
 
         cmd = [*(self.prefix if prefix is None else prefix), sys.executable, "-m", "splitinfer", "worker",
                *conf.argv(), *extra]

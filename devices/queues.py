@@ -1,7 +1,7 @@
 """What waits on a UAV and in what order: the ready queue and the items it carries.
 
 A :class:`ReadyQueue` serves items in order of readiness (ties: arrival order), like the FIFO
-of the discrete-event model in :mod:`splitinfer.latency`. The compute thread's queue carries
+of the discrete-event model in :mod:`splitinfer.core.latency`. The compute thread's queue carries
 :class:`Job` items (and untimed :class:`Task` warm-ups), the radio thread's :class:`Transfer`.
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ import threading
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from splitinfer.wire import FrameHeader
+from splitinfer.core.wire import FrameHeader
 
 
 @dataclass(order=True)

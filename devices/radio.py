@@ -1,12 +1,12 @@
 """A UAV's radio: transfers paced at the channel's rate, and frames reassembled on arrival.
 
 One radio thread serves transfers in order of readiness; a transfer of K bytes takes 8 K / rho
-seconds, rho from :func:`splitinfer.channel.rate_table_bps` for the current cells; the bytes
+seconds, rho from :func:`splitinfer.core.channel.rate_table_bps` for the current cells; the bytes
 really flow at that rate: the frame goes out in chunks, each released when the emulated radio
 has had time to send it. Under ``radio_mode == "tc"`` the kernel shapes each link instead (see
 :mod:`splitinfer.runtime.shaping`): the frame goes out at once, and it is ready at the receiver
 when it really arrived. Arriving chunks are reassembled per (request, layer, sender) in a
-bounded :class:`~splitinfer.wire.Inbox` (shapes the net really produces, a few frames, a
+bounded :class:`~splitinfer.core.wire.Inbox` (shapes the net really produces, a few frames, a
 timeout) and the whole activation is queued for the compute thread at its modeled arrival.
 
 :class:`Radio` is a part of :class:`devices.uav.Uav`: it uses the UAV's ``_radio`` and ``_cpu``
@@ -19,8 +19,8 @@ import time
 import traceback
 
 from devices.queues import Job, Transfer
-from splitinfer.channel import transfer_s
-from splitinfer.wire import FrameHeader, WireError, chunk_bounds
+from splitinfer.core.channel import transfer_s
+from splitinfer.core.wire import FrameHeader, WireError, chunk_bounds
 
 #: A frame goes out in chunks that each take about this long on the emulated radio ...
 CHUNK_AIRTIME_S = 0.004

@@ -4,7 +4,7 @@ Data and control use ``CongestionControl.BLOCK`` and reliable delivery, so a slo
 slows its sender instead of losing messages; the control subscriber uses a small explicit FIFO.
 Every publisher waits (bounded) for a matching subscriber before anything is put on it: a put
 made before the receiver is known is lost. Everything put is sealed by the UAV's
-:class:`~splitinfer.auth.Signer` (a MAC over attachment and payload, session, sequence, run).
+:class:`~splitinfer.core.auth.Signer` (a MAC over attachment and payload, session, sequence, run).
 Payloads of :data:`devices.zconf.SHM_THRESHOLD` bytes and more are written into the process's
 shared-memory pool (:class:`devices.shm.ShmPool`) and put from there.
 """
@@ -16,7 +16,7 @@ from typing import Iterable
 
 from devices.shm import ShmPool
 from devices.zconf import WARM_BYTES
-from splitinfer.wire import encode_msg, key_ctl, key_data, key_up
+from splitinfer.core.wire import encode_msg, key_ctl, key_data, key_up
 
 #: The control subscriber's queue depth: small, so BLOCK back-pressure reaches the sender early
 #: (data chunks are handled in a callback, see devices.worker.HostedUav).

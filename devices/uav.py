@@ -1,6 +1,6 @@
 """One emulated UAV: its layers, its throttled compute, its paced radio, glued into one object.
 
-The object behaves exactly like the discrete-event model in :mod:`splitinfer.latency`:
+The object behaves exactly like the discrete-event model in :mod:`splitinfer.core.latency`:
 
 - compute (:mod:`devices.compute`): one thread serves a request's run of consecutive layers
   in order of readiness, computed for real with torch and throttled to c_j / e_i;
@@ -30,10 +30,10 @@ from devices.compute import Compute
 from devices.memory import process_memory, tensor_bytes_held
 from devices.queues import Job, ReadyQueue, Transfer
 from devices.radio import Radio
-from splitinfer.caps import held_weight_bytes
-from splitinfer.channel import Channel, Grid, rate_table_bps
-from splitinfer.config import DeviceKind
-from splitinfer.wire import FrameHeader, Inbox, WireError, encode_msg
+from splitinfer.core.caps import held_weight_bytes
+from splitinfer.core.channel import Channel, Grid, rate_table_bps
+from splitinfer.core.config import DeviceKind
+from splitinfer.core.wire import FrameHeader, Inbox, WireError, encode_msg
 
 #: Frames open at once on one UAV, and their bytes in multiples of the net's largest activation.
 INBOX_FRAMES, INBOX_ACTIVATIONS = 32, 8
@@ -89,7 +89,7 @@ class Uav(Compute, Radio):
         self.reroutes: dict[int, tuple[int, ...]] = {}  # request -> its route after a UAV was lost
         self.ran: dict[tuple, None] = {}  # (request, first layer, route) of the jobs run, the latest RAN_KEPT
         self.inbox: Inbox | None = None  # made at configure, when the net's shapes are known
-        self.rejections = None  # the process's splitinfer.auth.Rejections, set by the worker
+        self.rejections = None  # the process's splitinfer.core.auth.Rejections, set by the worker
         self._cpu = ReadyQueue()
         self._radio = ReadyQueue()
         self._tx_lock = threading.Lock()  # one transfer at a time: the radio thread's, or an inline one
@@ -154,8 +154,8 @@ class Uav(Compute, Radio):
     def configure(self, msg: dict) -> None:
         import torch
 
-        from splitinfer.config import ChannelConfig, GridConfig
-        from splitinfer.nets import UnitSpec, default_weights, read_state_dict
+        from splitinfer.core.config import ChannelConfig, GridConfig
+        from splitinfer.core.nets import UnitSpec, default_weights, read_state_dict
 
         # a configure is also the reset between sessions: nothing of an earlier run survives it
         self.run = msg["run"]
@@ -216,7 +216,7 @@ class Uav(Compute, Radio):
 
     def enter_slot(self, msg: dict) -> None:
         """New positions and the layers to hold for this slot: load, keep, drop, or refuse."""
-        from splitinfer.nets import build_unit
+        from splitinfer.core.nets import build_unit
 
         self.cells = {int(u): int(c) for u, c in msg["positions"].items()}
         table = rate_table_bps(self.channel, self.grid, self.cells)
@@ -283,7 +283,7 @@ class Uav(Compute, Radio):
         Nothing is slept under the virtual clock, so a worker cannot tell whether a stage with an
         earlier modeled time is still on its way from another UAV; the coordinator, which hears
         of every ready stage, releases them one at a time in the swarm's order of readiness
-        (ties: capture order), the order :func:`splitinfer.latency.simulate` serves in."""
+        (ties: capture order), the order :func:`splitinfer.core.latency.simulate` serves in."""
         if not self.clock.virtual:
             q.put(ready_t, item)
             return

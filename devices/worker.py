@@ -15,7 +15,7 @@ staying away longer than ``grace_s`` (the coordinator died: nothing is left runn
 that comes back within the grace (this worker was frozen, or its link dropped) gets a fresh
 hello from every UAV: they rejoin.
 
-Every sample is opened with the swarm secret (:class:`~splitinfer.auth.Verifier`) and checked
+Every sample is opened with the swarm secret (:class:`~splitinfer.core.auth.Verifier`) and checked
 against its message schema; the coordinator may send control messages, peers only acks and
 frames, and only from the session the roster names. Nothing a sample holds can end a loop.
 
@@ -32,9 +32,9 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from splitinfer.auth import COORD, Rejected, Rejections, Signer, Verifier
-from splitinfer.config.kinds import resolve_kind
-from splitinfer.wire import (WireError, check_msg, decode_msg, encode_msg, key_alive, key_coord, key_ctl,
+from splitinfer.core.auth import COORD, Rejected, Rejections, Signer, Verifier
+from splitinfer.core.config.kinds import resolve_kind
+from splitinfer.core.wire import (WireError, check_msg, decode_msg, encode_msg, key_alive, key_coord, key_ctl,
                              key_data, run_from_key)
 
 #: control messages each kind of sender may send a worker
@@ -81,7 +81,7 @@ class WorkerConfig:
 
     def argv(self) -> list[str]:
         """The ``splitinfer worker`` flags that give this configuration (the secret goes in the
-        environment, see :func:`splitinfer.secret.child_env`; ``grace_s`` follows the lease)."""
+        environment, see :func:`splitinfer.core.secret.child_env`; ``grace_s`` follows the lease)."""
         out: list[str] = []
         budgets = any(u.memory_bytes is not None for u in self.uavs)  # then one per UAV
         for u in self.uavs:

@@ -36,7 +36,7 @@ WARM_BYTES = SHM_THRESHOLD
 
 
 def zenoh_password(secret: bytes) -> str:
-    from splitinfer.auth import derive
+    from splitinfer.core.auth import derive
 
     return derive(secret, "zenoh").hex()
 
@@ -109,7 +109,7 @@ def free_tcp_port(host: str = "127.0.0.1") -> int:
 
 def check_endpoint(text: str) -> str:
     """``tcp/HOST:PORT`` (or udp/quic/...); a one-line error for anything else."""
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     proto, sep, rest = text.partition("/")
     host, colon, port = rest.rpartition(":")

@@ -37,8 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from splitinfer.config import DEVICE_KINDS, Scenario
-from splitinfer.errors import UserError
+from splitinfer.core.config import DEVICE_KINDS, Scenario
+from splitinfer.core.errors import UserError
 
 from planner.session import REF_MULTS_PER_S, SlotSession
 
@@ -216,7 +216,7 @@ def sample_scenario(base: Scenario, rng: np.random.Generator) -> Scenario:
     cells, and requests per slot proportional to the swarm (0.3-1.0 per UAV)."""
     import dataclasses
 
-    from splitinfer.config import GridConfig
+    from splitinfer.core.config import GridConfig
 
     while True:
         rows = int(rng.integers(COVER["rows"][0], COVER["rows"][1] + 1))

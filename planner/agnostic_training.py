@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from splitinfer.config import Scenario
+from splitinfer.core.config import Scenario
 
 from planner import agnostic
 from planner.episodes import sample_slot
@@ -306,7 +306,7 @@ def main(argv=None) -> int:
     """``python -m planner.agnostic_training --net NET``: train and write the bundled any-swarm policy."""
     import argparse
 
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
 
     p = argparse.ArgumentParser(description=main.__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--net", default="lenet")

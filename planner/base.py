@@ -1,9 +1,9 @@
 """The one planner interface the runtime, the evaluation and the benchmarks use.
 
-A planner sees a :class:`~splitinfer.plan.SwarmState` for one slot (roster, device kinds,
-positions, hot cells, this slot's requests) and returns a :class:`~splitinfer.plan.SlotPlan`:
+A planner sees a :class:`~splitinfer.core.plan.SwarmState` for one slot (roster, device kinds,
+positions, hot cells, this slot's requests) and returns a :class:`~splitinfer.core.plan.SlotPlan`:
 each UAV's cell for the slot and the UAV for every layer of every request. Every planner scores
-its options with :func:`splitinfer.plan.evaluate` or the functions behind it, the same cost
+its options with :func:`splitinfer.core.plan.evaluate` or the functions behind it, the same cost
 model the runtime's predictions use.
 """
 from __future__ import annotations
@@ -11,8 +11,8 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 
-from splitinfer.config import Scenario
-from splitinfer.plan import SlotPlan, SwarmState
+from splitinfer.core.config import Scenario
+from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner.registry import PLANNERS, default_planner, make_planner, validate  # noqa: F401  (their old home)
 

@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 from typing import Mapping
 
-from splitinfer.plan import SlotPlan, SwarmState
+from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner.base import Planner
 from planner.budgets import MILP_NODES, SEARCH_MOVES

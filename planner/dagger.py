@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from splitinfer.plan import SlotPlan, in_fifo_order
+from splitinfer.core.plan import SlotPlan, in_fifo_order
 
 from planner.budgets import SEARCH_MOVES
 from planner.episodes import sample_slot, workload_slot

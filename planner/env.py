@@ -13,8 +13,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from splitinfer.config import Scenario
-from splitinfer.plan import SlotPlan
+from splitinfer.core.config import Scenario
+from splitinfer.core.plan import SlotPlan
 
 from planner.episodes import sample_slot, scenario_or_default, workload_slot
 from planner.paper_env import PaperEnv
@@ -65,9 +65,9 @@ class LayerEnv(gym.Env):
     (:func:`~planner.episodes.workload_slot`, seeds far from the tables') instead of random ones.
 
     **Reward**: minus the latency each step adds (FIFO queues as in
-    :func:`splitinfer.latency.simulate`, requests in arrival order), in units of ``scale`` = one
+    :func:`splitinfer.core.latency.simulate`, requests in arrival order), in units of ``scale`` = one
     request's compute on the fastest UAV; the last step adds the exact correction, so an
-    episode's return is ``-sum(predicted_s) / scale`` from :func:`splitinfer.plan.evaluate`, the
+    episode's return is ``-sum(predicted_s) / scale`` from :func:`splitinfer.core.plan.evaluate`, the
     latency the runtime measures. Unmasked, a step that breaks a constraint (cell taken, hot cell
     left uncoverable, memory/compute cap including look-ahead) costs 1 more and is executed as
     chosen (or, for a roster slot that does not exist, on the first allowed UAV).
@@ -86,7 +86,7 @@ class LayerEnv(gym.Env):
                  roster: tuple[int, int] | None = None, view: str = "session", slots: str = "random") -> None:
         self.scenario = scenario_or_default(scenario, net, uavs)
         if max(self.scenario.uavs, (roster or (0, 0))[1]) > MAX_UAVS:
-            from splitinfer.errors import UserError
+            from splitinfer.core.errors import UserError
 
             raise UserError(f"the learned formulation holds at most {MAX_UAVS} UAVs")
         self.masked = masked

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from splitinfer.config import DEVICE_KINDS, Scenario, resolve_scenario
-from splitinfer.costs import net_profile
-from splitinfer.plan import PlanCost, Request, SlotPlan, SwarmState, UavState, evaluate
-from splitinfer.workload import make_workload
+from splitinfer.core.config import DEVICE_KINDS, Scenario, resolve_scenario
+from splitinfer.core.costs import net_profile
+from splitinfer.core.plan import PlanCost, Request, SlotPlan, SwarmState, UavState, evaluate
+from splitinfer.core.workload import make_workload
 
 from planner.resources import packable
 

@@ -1,7 +1,7 @@
 """Every planner over the same seeded runs, scored on the cost model (``splitinfer plan``).
 
 For each planner and seed: the scenario's workload is played slot by slot (:func:`run_planner`);
-per request the FIFO-queued latency the runtime is predicted to show (:func:`splitinfer.plan.evaluate`)
+per request the FIFO-queued latency the runtime is predicted to show (:func:`splitinfer.core.plan.evaluate`)
 and the paper's isolated latency; per slot constraint respect (:mod:`planner.metrics`), hot-cell
 coverage, shared bytes and decision time (for the learned planners also the policy's time per
 layer decision and the search's time per slot, reported apart).
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from splitinfer.config import Scenario
+from splitinfer.core.config import Scenario
 
 from planner.base import make_planner
 from planner.episodes import run_planner

@@ -21,11 +21,11 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from splitinfer import caps
-from splitinfer.caps import CAP_TOLERANCE
-from splitinfer.channel import transfer_s
-from splitinfer.latency import compute_s
-from splitinfer.plan import Request, SwarmState, rate_fn
+from splitinfer.core import caps
+from splitinfer.core.caps import CAP_TOLERANCE
+from splitinfer.core.channel import transfer_s
+from splitinfer.core.latency import compute_s
+from splitinfer.core.plan import Request, SwarmState, rate_fn
 
 from planner.budgets import MILP_NODES
 

@@ -18,7 +18,7 @@ on where the UAVs start), so one bound serves every planner's run of the same se
 """
 from __future__ import annotations
 
-from splitinfer.plan import SlotPlan, SwarmState
+from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner.base import Planner
 from planner.best_known import SearchPlanner

@@ -10,7 +10,7 @@ from typing import Iterator, Mapping
 
 import numpy as np
 
-from splitinfer.plan import SwarmState
+from splitinfer.core.plan import SwarmState
 
 
 def reachable(state: SwarmState, uav: int, cell: int) -> bool:

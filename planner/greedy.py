@@ -5,12 +5,12 @@ one by one in arrival order, and each layer goes to the UAV that finishes it soo
 with memory and compute left for it. "Soonest" counts the transfer from the UAV holding the
 activation and the time the candidate is already busy with earlier requests of the slot: a
 list-scheduling estimate of the FIFO queues (requests taken in arrival order), built from the
-same costs; the plan's predicted latency still comes from :func:`splitinfer.plan.evaluate`.
+same costs; the plan's predicted latency still comes from :func:`splitinfer.core.plan.evaluate`.
 """
 from __future__ import annotations
 
-from splitinfer.latency import QueueTracker
-from splitinfer.plan import SlotPlan, SwarmState, in_fifo_order, rate_fn
+from splitinfer.core.latency import QueueTracker
+from splitinfer.core.plan import SlotPlan, SwarmState, in_fifo_order, rate_fn
 
 from planner.base import Planner
 from planner.resources import Ledger

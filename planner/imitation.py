@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from splitinfer.plan import SlotPlan, SwarmState, in_fifo_order
+from splitinfer.core.plan import SlotPlan, SwarmState, in_fifo_order
 
 from planner.best_known import climb_formations, place_at
 from planner.episodes import sample_slot

@@ -20,8 +20,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from splitinfer.errors import UserError
-from splitinfer.plan import SlotPlan, SwarmState
+from splitinfer.core.errors import UserError
+from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner import policy_io
 from planner.base import Planner

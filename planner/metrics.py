@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from splitinfer.plan import SlotPlan, SwarmState, in_fifo_order
+from splitinfer.core.plan import SlotPlan, SwarmState, in_fifo_order
 
 from planner.formation import legal, reachable
 from planner.resources import Ledger

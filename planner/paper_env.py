@@ -11,10 +11,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from splitinfer.channel import transfer_s
-from splitinfer.config import Scenario
-from splitinfer.latency import compute_s
-from splitinfer.plan import SlotPlan, evaluate, rate_fn
+from splitinfer.core.channel import transfer_s
+from splitinfer.core.config import Scenario
+from splitinfer.core.latency import compute_s
+from splitinfer.core.plan import SlotPlan, evaluate, rate_fn
 
 from planner.episodes import sample_slot, scenario_or_default
 from planner.formation import allowed_cells

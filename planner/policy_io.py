@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from splitinfer.config import Scenario
-from splitinfer.errors import UserError
+from splitinfer.core.config import Scenario
+from splitinfer.core.errors import UserError
 
 POLICY_DIR = Path(__file__).parent / "policies"
 FORMAT = "splitinfer-policy-1"

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from splitinfer.plan import SlotPlan, SwarmState, in_fifo_order
+from splitinfer.core.plan import SlotPlan, SwarmState, in_fifo_order
 
 from planner.base import Planner
 from planner.formation import random_formation

@@ -9,14 +9,14 @@ that uses the shared queue-aware search has a twin without it, with the same mov
 
 :func:`validate` is what ``plan``, ``launch`` and ``bench`` call first: every name known, every
 learned planner's policy present and trained for this scenario, a one-line
-:class:`~splitinfer.errors.UserError` otherwise.
+:class:`~splitinfer.core.errors.UserError` otherwise.
 """
 from __future__ import annotations
 
 import importlib
 from typing import Iterable, Mapping
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 
 #: planner name -> "module:Class"
 PLANNERS = {

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 from collections import Counter
 
-from splitinfer.caps import added_weight_bytes, held_weight_bytes, per_request, within_cap
-from splitinfer.plan import SwarmState
+from splitinfer.core.caps import added_weight_bytes, held_weight_bytes, per_request, within_cap
+from splitinfer.core.plan import SwarmState
 
 
 class _HeldOrPlanned:

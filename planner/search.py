@@ -1,7 +1,7 @@
 """Queue-aware improvement of placements, scored by the runtime's own FIFO latency model.
 
 The MILP in :mod:`planner.exact` is exact for the paper's isolated latency; the runtime's
-latency also queues requests that share a UAV's compute or radio (:func:`splitinfer.latency.simulate`).
+latency also queues requests that share a UAV's compute or radio (:func:`splitinfer.core.latency.simulate`).
 :func:`improve` is a first-improvement local search on that queued objective: move any contiguous
 block of a request's layers (one layer, a tail, the whole request) to one UAV, keeping 8a-8b.
 :func:`polish` applies it to a finished plan (positions kept) and says what it gained.
@@ -17,9 +17,9 @@ import itertools
 import time
 from typing import Mapping
 
-from splitinfer.caps import within_cap
-from splitinfer.latency import Timed, simulate
-from splitinfer.plan import SlotPlan, SwarmState, compute_use, in_fifo_order, memory_use, rate_fn
+from splitinfer.core.caps import within_cap
+from splitinfer.core.latency import Timed, simulate
+from splitinfer.core.plan import SlotPlan, SwarmState, compute_use, in_fifo_order, memory_use, rate_fn
 
 from planner.budgets import SEARCH_MOVES
 

@@ -1,14 +1,14 @@
 """One slot's decisions as a sequence, shared by the gym environment and the learned planners.
 
-A :class:`SlotSession` walks a :class:`~splitinfer.plan.SwarmState` through the per-layer
+A :class:`SlotSession` walks a :class:`~splitinfer.core.plan.SwarmState` through the per-layer
 formulation: first one *cell* decision per UAV (positions once per slot), then one *UAV*
 decision per layer of every request in arrival order. At each step it gives the observation
 vector, the action mask (no constraint violation is reachable through allowed actions; see
 :mod:`planner.formation` and :class:`planner.resources.Lookahead`) and, after an action, the
 reward: minus the latency the step adds, in units of ``scale`` (one request's compute on the
-fastest device), using the same FIFO queues as :func:`splitinfer.latency.simulate` in request
+fastest device), using the same FIFO queues as :func:`splitinfer.core.latency.simulate` in request
 order; the last step adds the exact correction, so an episode's rewards sum to minus the
-slot's total queued latency from :func:`splitinfer.plan.evaluate`, divided by ``scale``.
+slot's total queued latency from :func:`splitinfer.core.plan.evaluate`, divided by ``scale``.
 
 The environment trains on sessions, and the learned planner runs a session on the runtime's
 state with the trained policy, so training and serving see the same numbers.
@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from splitinfer.channel import transfer_s
-from splitinfer.latency import QueueTracker, compute_s
-from splitinfer.plan import SlotPlan, SwarmState, evaluate, in_fifo_order, rate_fn
+from splitinfer.core.channel import transfer_s
+from splitinfer.core.latency import QueueTracker, compute_s
+from splitinfer.core.plan import SlotPlan, SwarmState, evaluate, in_fifo_order, rate_fn
 
 from planner.formation import allowed_cells
 from planner.resources import Lookahead
@@ -43,7 +43,7 @@ def n_actions(n_cells: int) -> int:
 
 class SlotSession:
     def __init__(self, state: SwarmState, masked: bool = True, max_uavs: int | None = MAX_UAVS) -> None:
-        from splitinfer.errors import UserError
+        from splitinfer.core.errors import UserError
 
         if max_uavs is not None and len(state.uavs) > max_uavs:
             raise UserError(f"the learned planners handle at most {max_uavs} UAVs, the roster has {len(state.uavs)}")

@@ -2,12 +2,12 @@
 really costs under the cost model's queues.
 
 Why: the per-UAV times of :meth:`SlotSession.uav_features` come from
-:class:`splitinfer.latency.QueueTracker`, a list-scheduling estimate that serves each UAV's
+:class:`splitinfer.core.latency.QueueTracker`, a list-scheduling estimate that serves each UAV's
 radio and compute in the order layers are *placed*. When a request's last layers go to another
 UAV, the transfer is booked on the holder's radio at the end of that request, and every later
 request from the same source then reads as waiting behind it on every UAV, so moving it off the
-busy source looks useless. :func:`splitinfer.latency.simulate` (what
-:func:`splitinfer.plan.evaluate` scores) serves each resource in order of readiness, so the
+busy source looks useless. :func:`splitinfer.core.latency.simulate` (what
+:func:`splitinfer.core.plan.evaluate` scores) serves each resource in order of readiness, so the
 radio is free in between and moving the request is worth a whole request's compute (the VGG16
 policy's worst held-out slots, 20-25 % over greedy+search, are exactly this).
 
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from splitinfer.latency import Timed, compute_s, simulate
+from splitinfer.core.latency import Timed, compute_s, simulate
 
 from planner.session import MAX_UAVS, N_FUTURE, FutureView, SlotSession, future_features
 

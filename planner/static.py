@@ -8,7 +8,7 @@ with the same move budget every searching planner gets.
 """
 from __future__ import annotations
 
-from splitinfer.plan import SlotPlan, SwarmState
+from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner.base import Planner
 from planner.best_known import place_at

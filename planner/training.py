@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from splitinfer.config import Scenario
+from splitinfer.core.config import Scenario
 
 from planner.budgets import SEARCH_MOVES
 

@@ -18,7 +18,7 @@ import statistics
 import time
 from dataclasses import dataclass
 
-from splitinfer.latency import compute_s
+from splitinfer.core.latency import compute_s
 
 KEY_PING, KEY_PONG, KEY_BULK, KEY_DONE = ("splitinfer/calibrate/ping", "splitinfer/calibrate/pong",
                                           "splitinfer/calibrate/bulk", "splitinfer/calibrate/done")
@@ -43,8 +43,8 @@ def time_layers(net: str, min_passes: int = 5, budget_s: float = 0.5, seed: int 
     ``min_passes`` passes, more while a layer has used less than ``budget_s``."""
     import torch
 
-    from splitinfer.costs import net_profile
-    from splitinfer.nets import build_unit, unit_specs
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.nets import build_unit, unit_specs
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -148,7 +148,7 @@ def probe_transport(peer: str, pings: int = 200, bulk_bytes: int = 32 << 20, chu
     import zenoh
 
     from devices.transport import wait_matching
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     with zenoh.open(_connect_config(peer)) as session:
         pongs: queue.Queue = queue.Queue()
@@ -212,8 +212,8 @@ def kind_toml(name: str, mults_per_s: float, memory_bytes: int, layers: list[Lay
     """The device kind as TOML; the calibration data rides along as comments."""
     import platform
 
-    from splitinfer.config import DeviceKind
-    from splitinfer.config.kinds import kind_table
+    from splitinfer.core.config import DeviceKind
+    from splitinfer.core.config.kinds import kind_table
 
     lines = [f"# splitinfer calibrate on {platform.node()} ({platform.machine()}, {os.cpu_count()} cores), "
              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",

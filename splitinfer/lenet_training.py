@@ -23,8 +23,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from splitinfer.images import digits_to_input
-from splitinfer.nets import LeNet5
+from splitinfer.core.images import digits_to_input
+from splitinfer.core.nets import LeNet5
 
 DATA_DIR = Path(__file__).parent / "data"
 

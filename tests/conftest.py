@@ -116,7 +116,7 @@ def lenet_swarm_run():
 
     The random planner spreads layers over UAVs, so requests cross the radio several times.
     """
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
     scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 3, "requests": 12, "slots": 2,

@@ -17,7 +17,7 @@ def main() -> int:
     from devices.worker import main as worker_main
     from splitinfer.cli import build_parser
     from splitinfer.cli.worker_cmd import config_from_args
-    from splitinfer.wire import FrameHeader
+    from splitinfer.core.wire import FrameHeader
 
     hold_s = float(sys.argv[1])
 

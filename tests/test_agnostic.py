@@ -6,9 +6,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from splitinfer.config import resolve_scenario
-from splitinfer.errors import UserError
-from splitinfer.plan import violations
+from splitinfer.core.config import resolve_scenario
+from splitinfer.core.errors import UserError
+from splitinfer.core.plan import violations
 
 from planner import agnostic
 from planner.episodes import sample_slot

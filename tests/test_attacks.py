@@ -52,8 +52,8 @@ def _session(hub: str, password: bool):
 
 @pytest.fixture(scope="module")
 def attacked(tmp_path_factory):
-    from splitinfer.auth import Signer
-    from splitinfer.wire import encode_msg
+    from splitinfer.core.auth import Signer
+    from splitinfer.core.wire import encode_msg
 
     tmp = tmp_path_factory.mktemp("attack")
     secret_file = tmp / "secret"

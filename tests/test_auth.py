@@ -6,8 +6,8 @@ import time
 
 import pytest
 
-from splitinfer.auth import COORD, TAG_BYTES, WINDOW, Rejected, Rejections, Signer, Verifier
-from splitinfer.wire import FrameHeader, Inbox, WireError, check_msg, decode_msg, encode_msg
+from splitinfer.core.auth import COORD, TAG_BYTES, WINDOW, Rejected, Rejections, Signer, Verifier
+from splitinfer.core.wire import FrameHeader, Inbox, WireError, check_msg, decode_msg, encode_msg
 
 SECRET = b"0123456789abcdef-test-secret"
 

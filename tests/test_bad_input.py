@@ -120,7 +120,7 @@ def test_a_crash_while_spawning_the_workers_leaves_no_worker_or_log_folder(monke
     """The second worker's start fails (a stand-in for fork/exec failing): the one already
     started is stopped and the swarm's log folder removed before the error reaches the caller."""
     from devices import launcher
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
 
     started, real = [], launcher.SpawnLauncher.start

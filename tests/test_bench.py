@@ -11,7 +11,7 @@ from conftest import cli
 
 
 def _scenario(**over):
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
 
     return resolve_scenario("default", overrides={"net": "lenet", "uavs": 3, **over})
 
@@ -146,8 +146,8 @@ def test_two_planners_share_one_swarm_and_the_json_parses(tmp_path):
 
 
 def test_online_placement_takes_the_reservation_the_live_queues_finish_first():
-    from splitinfer.costs import net_profile
-    from splitinfer.latency import QueueTracker
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.latency import QueueTracker
     from splitinfer.runtime.online import forecast, soonest
 
     s = _scenario()

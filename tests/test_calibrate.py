@@ -19,7 +19,7 @@ def test_fitted_rate_reproduces_the_measured_total_and_reports_per_layer_error()
 
 def test_layers_are_timed_for_real():
     from splitinfer.calibrate import time_layers
-    from splitinfer.costs import net_profile
+    from splitinfer.core.costs import net_profile
 
     layers = time_layers("lenet", min_passes=3, budget_s=0.01)
     assert [l.index for l in layers] == [c.index for c in net_profile("lenet").layers]
@@ -77,7 +77,7 @@ def test_a_swarm_runs_on_a_calibrated_kind(tmp_path):
     for rec in d["requests"]:
         for h in rec["hops"]:
             if h["k"] == "cpu":  # throttled to 1e8 mults/s, not to any built-in kind's speed
-                from splitinfer.costs import net_profile
+                from splitinfer.core.costs import net_profile
 
                 mults = sum(net_profile("lenet").layers[j - 1].mults for j in h["layers"])
                 assert h["end"] - h["start"] >= mults / 1e8 * 0.999

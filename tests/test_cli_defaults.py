@@ -57,12 +57,12 @@ def test_every_command_defaults_to_the_same_net():
         from splitinfer.cli import build_parser
 
         args = build_parser(load={command}).parse_args([command])
-        assert args.net is None  # resolved by splitinfer.defaults, one DEFAULT_NET for all
+        assert args.net is None  # resolved by splitinfer.core.defaults, one DEFAULT_NET for all
 
 
 def test_the_defaults_table_has_a_row_for_every_net_and_no_other():
-    from splitinfer.defaults import DEFAULT_NET, NET_DEFAULTS
-    from splitinfer.nets import NET_NAMES
+    from splitinfer.core.defaults import DEFAULT_NET, NET_DEFAULTS
+    from splitinfer.core.nets import NET_NAMES
 
     assert set(NET_DEFAULTS) == set(NET_NAMES) and DEFAULT_NET in NET_DEFAULTS
 

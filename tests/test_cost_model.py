@@ -3,11 +3,11 @@ import math
 
 import pytest
 
-from splitinfer.channel import Channel, Grid, link_rate_bps, rate_table_bps, transfer_s
-from splitinfer.config import DEVICE_KINDS, DeviceKind, Scenario, resolve_scenario
-from splitinfer.costs import net_profile
-from splitinfer.latency import Timed, isolated_s, segments, shared_bytes, simulate
-from splitinfer.plan import Request, SlotPlan, SwarmState, UavState, evaluate, violations
+from splitinfer.core.channel import Channel, Grid, link_rate_bps, rate_table_bps, transfer_s
+from splitinfer.core.config import DEVICE_KINDS, DeviceKind, Scenario, resolve_scenario
+from splitinfer.core.costs import net_profile
+from splitinfer.core.latency import Timed, isolated_s, segments, shared_bytes, simulate
+from splitinfer.core.plan import Request, SlotPlan, SwarmState, UavState, evaluate, violations
 
 GRID = Grid(5, 5, 20.0)
 DEFAULT = Channel(bandwidth_hz=20e6, tx_power_w=0.1, noise_w=7.9e-9, h0=1e-3)
@@ -130,7 +130,7 @@ def test_violations_name_each_broken_constraint():
 
 
 def test_memory_modes_resident_versus_per_request():
-    from splitinfer.plan import memory_use
+    from splitinfer.core.plan import memory_use
 
     reqs = [Request(0, 0, 0, 0.0, 0), Request(1, 1, 0, 0.0, 0)]
     resident = _state(reqs)
@@ -143,7 +143,7 @@ def test_memory_modes_resident_versus_per_request():
 
 
 def test_weight_bytes_of_a_layer_set_by_hand():
-    from splitinfer.caps import held_weight_bytes, within_cap
+    from splitinfer.core.caps import held_weight_bytes, within_cap
 
     m = {1: 600, 2: 100}
     assert held_weight_bytes(m, [1, 1, 2], "resident") == 700  # each distinct layer once
@@ -167,7 +167,7 @@ def test_violations_have_kinds_and_evaluate_skips_only_unscorable_plans():
 def test_a_scenario_cannot_be_made_invalid_directly_or_by_replace():
     import dataclasses
 
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     with pytest.raises(UserError, match="--uavs must be at least 1"):
         Scenario(uavs=0)
@@ -197,7 +197,7 @@ def test_scenario_presets_and_overrides():
 
 
 def test_queue_tracker_counts_each_transfer_once_and_queues_fifo():
-    from splitinfer.latency import QueueTracker
+    from splitinfer.core.latency import QueueTracker
 
     profile = net_profile("lenet")
     q = QueueTracker(profile, [0, 1])

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from splitinfer.config import resolve_scenario
-from splitinfer.plan import violations
+from splitinfer.core.config import resolve_scenario
+from splitinfer.core.plan import violations
 
 from planner.env import LayerEnv, PaperEnv
 from planner.metrics import respect
@@ -95,8 +95,8 @@ def test_episode_return_is_minus_the_queued_latency_worked_by_hand():
     estimate, which queues B behind A (A was placed first); the real FIFO serves B first, while
     A is still on the radio, so the slot's queued latency is B: T, A: 2T with T = c / 512e6.
     In units of one request on the fastest UAV (c / 560e6) the return is -3 * 560 / 512."""
-    from splitinfer.costs import net_profile
-    from splitinfer.plan import Request, SwarmState, UavState, evaluate
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.plan import Request, SwarmState, UavState, evaluate
 
     from planner.session import SlotSession
 

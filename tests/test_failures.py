@@ -20,7 +20,7 @@ def slot_at(result, t: float) -> int:
 
 
 def _run(faults, start_method="spawn", **overrides):
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.faults import parse_fault
 

@@ -19,7 +19,7 @@ from conftest import ROOT, alive, descendants, launch_until_first_slot
 @pytest.fixture(scope="module")
 def grouped_run():
     """4 LeNet UAVs in 2 forked processes (2 UAVs each); the random planner sends many hops."""
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
     scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 4, "requests": 16, "slots": 2,
@@ -58,8 +58,8 @@ def test_every_uav_of_a_group_keeps_its_own_counters(grouped_run):
 
 
 def test_compute_of_each_uav_is_throttled_to_its_own_device(grouped_run):
-    from splitinfer.config import DEVICE_KINDS
-    from splitinfer.costs import net_profile
+    from splitinfer.core.config import DEVICE_KINDS
+    from splitinfer.core.costs import net_profile
 
     mults = {l.index: l.mults for l in net_profile("lenet").layers}
     kinds = {int(u): DEVICE_KINDS[w["device"]] for u, w in grouped_run.config["workers"].items()}
@@ -176,7 +176,7 @@ def test_a_spawned_group_gets_the_same_configuration_from_its_flags(monkeypatch)
     import devices.worker as worker
     from devices.worker import UavSpec, WorkerConfig
     from splitinfer.cli import worker_cmd
-    from splitinfer.config import DEVICE_KINDS
+    from splitinfer.core.config import DEVICE_KINDS
 
     conf = WorkerConfig((UavSpec(3, "rpi-560"), UavSpec(4, "rpi-256", 50 << 20)), ("tcp/127.0.0.1:7000",),
                         swarm="s1", join_timeout_s=12.5)

@@ -33,7 +33,7 @@ def held_frames_swarm():
 
 
 def test_a_frame_held_in_delivery_shows_in_absorbed_lag_and_past_the_slack_in_measured(held_frames_swarm):
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
     scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 2, "requests": 8, "slots": 2,
@@ -60,7 +60,7 @@ def test_a_frame_held_in_delivery_shows_in_absorbed_lag_and_past_the_slack_in_me
 def test_virtual_clock_serves_in_readiness_order_so_modeled_equals_predicted():
     """The paper preset's 1 kHz links make every hop seconds long: a slot's requests overlap
     heavily, and the random planner crosses them over every UAV."""
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
     scenario = resolve_scenario("paper", overrides={"net": "lenet", "uavs": 3, "requests": 14, "slots": 2,
@@ -78,7 +78,7 @@ def test_virtual_clock_serves_in_readiness_order_so_modeled_equals_predicted():
 def test_native_backend_neither_throttles_nor_paces(tmp_path):
     """A device kind a thousand times slower than the host and a 1 kHz channel: emulated, one
     LeNet request would take many seconds; native runs at the host's speed."""
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
     scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 2, "requests": 4, "slots": 1,
@@ -114,10 +114,10 @@ def test_auto_dilation_picks_the_smallest_factor_that_keeps_n_hops_overhead_unde
 def test_auto_dilation_keys_on_time_per_stage_of_a_request_not_its_shortest_layer():
     """A LeNet route that leaves fc3 (microseconds) alone on a second UAV: the request pays the
     host's cost once per stage, so F follows its latency over its stages, not fc3's duration."""
-    from splitinfer.config import resolve_scenario
-    from splitinfer.costs import net_profile
-    from splitinfer.latency import stages
-    from splitinfer.plan import Request, SlotPlan, SwarmState, UavState, rate_fn
+    from splitinfer.core.config import resolve_scenario
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.latency import stages
+    from splitinfer.core.plan import Request, SlotPlan, SwarmState, UavState, rate_fn
     from splitinfer.runtime.dilation import MAX_AUTO, choose, time_per_stage
 
     s = resolve_scenario("default", overrides={"net": "lenet", "uavs": 2, "seed": 0})
@@ -140,10 +140,10 @@ def test_auto_dilation_keys_on_time_per_stage_of_a_request_not_its_shortest_laye
 def test_a_worker_refuses_when_the_tensors_it_would_hold_exceed_its_budget():
     """Real bytes, not the m_j the coordinator sent: here the coordinator's accounting says 0."""
     from devices.uav import Uav
-    from splitinfer.config import DEVICE_KINDS
-    from splitinfer.costs import net_profile
-    from splitinfer.nets import unit_specs
-    from splitinfer.wire import decode_msg
+    from splitinfer.core.config import DEVICE_KINDS
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.nets import unit_specs
+    from splitinfer.core.wire import decode_msg
 
     class Recorder:
         def __init__(self):
@@ -192,8 +192,8 @@ def test_a_rerouted_frame_waits_its_turn_under_the_virtual_clock():
     from devices.clock import VirtualClock
     from devices.queues import Transfer
     from devices.uav import Uav
-    from splitinfer.config import DEVICE_KINDS
-    from splitinfer.wire import FrameHeader, decode_msg
+    from splitinfer.core.config import DEVICE_KINDS
+    from splitinfer.core.wire import FrameHeader, decode_msg
 
     class Recorder:
         def __init__(self):
@@ -221,7 +221,7 @@ def test_a_uav_lost_under_the_virtual_clock_recovery_keeps_readiness_order():
     """The virtual clock with a worker killed mid-slot: every request completes (resumed or
     captured again through the coordinator's readiness order), and the next slot, planned
     without the lost UAV, is modeled exactly as predicted."""
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.faults import parse_fault
 
@@ -248,8 +248,8 @@ def test_a_uav_lost_under_the_virtual_clock_recovery_keeps_readiness_order():
 
 def test_a_swarm_switches_dilation_between_sessions():
     """benchmarks/fidelity.py runs auto and F = 1 on one swarm: the next session's F is set and checked."""
-    from splitinfer.config import resolve_scenario
-    from splitinfer.errors import UserError
+    from splitinfer.core.config import resolve_scenario
+    from splitinfer.core.errors import UserError
     from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
 
     c = Coordinator(LaunchConfig(resolve_scenario("default", overrides={"net": "lenet", "uavs": 2})))

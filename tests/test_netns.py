@@ -20,7 +20,7 @@ needs_root = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("ip") or n
 
 
 def test_refuses_in_one_line_without_root(monkeypatch):
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
     from splitinfer.runtime.netns import Namespaces
 
     monkeypatch.setattr(os, "geteuid", lambda: 1000)
@@ -30,7 +30,7 @@ def test_refuses_in_one_line_without_root(monkeypatch):
 
 
 def test_options_that_need_namespaces_are_refused_without_them():
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
     from splitinfer.runtime.hosts import HostsConfig
 
     for conf in (HostsConfig(radio="tc"), HostsConfig(loss=0.1), HostsConfig(jitter_ms=5)):
@@ -112,7 +112,7 @@ def test_a_later_run_sweeps_what_a_killed_owner_and_reaper_left():
 # --- swarms across namespaces ---------------------------------------------------------------------
 
 def _run(net: str, overrides: dict, planner: str = "random", **hosts):
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
     from splitinfer.runtime.hosts import HostsConfig
 

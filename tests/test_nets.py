@@ -4,9 +4,9 @@ import pytest
 import torch
 from torch import nn
 
-from splitinfer.costs import net_profile
-from splitinfer.errors import UserError
-from splitinfer.nets import (NET_NAMES, LeNet5, UnitSpec, build_split_net, build_unit, unit_specs,
+from splitinfer.core.costs import net_profile
+from splitinfer.core.errors import UserError
+from splitinfer.core.nets import (NET_NAMES, LeNet5, UnitSpec, build_split_net, build_unit, unit_specs,
                              validate_weights)
 
 TOTALS = {  # the issue's figures: sum c_j, parameters
@@ -89,8 +89,8 @@ def test_split_chain_with_byte_round_trips_equals_unsplit_model_bitwise(net):
 @pytest.mark.parametrize("net", NET_NAMES)
 def test_no_layer_writes_into_its_input(net):
     """A worker runs a layer on a tensor over the received frame's own bytes
-    (splitinfer.wire.bytes_tensor): memory no layer may write."""
-    from splitinfer.wire import bytes_tensor, tensor_bytes
+    (splitinfer.core.wire.bytes_tensor): memory no layer may write."""
+    from splitinfer.core.wire import bytes_tensor, tensor_bytes
 
     split = build_split_net(net, seed=3)
     y = torch.randn((1, *split.input_shape), generator=torch.Generator().manual_seed(1))
@@ -127,7 +127,7 @@ def test_torchvision_state_dict_loads_and_matches_torchvision_forward(tmp_path):
 
 
 def test_bundled_lenet_weights_are_the_default_and_classify_digits():
-    from splitinfer.images import image_set
+    from splitinfer.core.images import image_set
 
     split = build_split_net("lenet")
     images = image_set("lenet")
@@ -192,7 +192,7 @@ def test_profile_shapes_equal_torch_forward_shapes(net):
     (nn.Linear(5, 7), (1, 5)),
 ])
 def test_shape_formulas_equal_torch_on_awkward_arguments(module, shape):
-    from splitinfer.costs import out_shape
+    from splitinfer.core.costs import out_shape
 
     assert out_shape(module, shape) == _meta_forward_shape(module, shape)
 
@@ -207,11 +207,11 @@ def test_profiling_and_building_layers_import_neither_dynamo_nor_sympy():
 
     root = Path(__file__).resolve().parents[1]
     code = ("import sys\n"
-            "from splitinfer.config import resolve_scenario\n"
+            "from splitinfer.core.config import resolve_scenario\n"
             "resolve_scenario('default', overrides={'net': 'lenet'})\n"
             "assert 'torch' not in sys.modules, 'checking a scenario imported torch'\n"
-            "from splitinfer.costs import net_profile\n"
-            "from splitinfer.nets import build_split_net\n"
+            "from splitinfer.core.costs import net_profile\n"
+            "from splitinfer.core.nets import build_split_net\n"
             "net_profile('lenet'); build_split_net('lenet', seed=1)\n"
             "from devices.compute import prime_torch\n"
             "prime_torch()\n"
@@ -228,10 +228,10 @@ def test_the_spec_cache_is_what_torchvision_gives_now(monkeypatch):
     it must be torchvision's own split, for the torchvision installed (else it is not used)."""
     import json
 
-    import splitinfer.nets as nets
+    import splitinfer.core.nets as nets
 
     doc = json.loads(nets.SPEC_CACHE.read_text())
-    assert doc["torchvision"] == nets._torchvision_version(), "stale: run python -m splitinfer.nets"
+    assert doc["torchvision"] == nets._torchvision_version(), "stale: run python -m splitinfer.core.nets"
     for name in ("alexnet", "vgg16"):
         assert nets._cached_specs(name) == nets.derive_unit_specs(name) == unit_specs(name)
     monkeypatch.setattr(nets, "_torchvision_version", lambda: "0.0-other")

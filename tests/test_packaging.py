@@ -22,7 +22,7 @@ def test_wheel_contains_the_three_packages_and_data(tmp_path):
 
 def test_importing_the_core_stays_light():
     """The core must not pull in the runtime, Zenoh or stable-baselines3."""
-    code = ("import sys, splitinfer, splitinfer.costs, splitinfer.plan, splitinfer.latency, splitinfer.config;"
+    code = ("import sys, splitinfer, splitinfer.core.costs, splitinfer.core.plan, splitinfer.core.latency, splitinfer.core.config;"
             "bad = [m for m in ('zenoh', 'stable_baselines3', 'sb3_contrib', 'devices', 'gymnasium', 'torchvision')"
             " if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

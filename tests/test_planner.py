@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from splitinfer.config import resolve_scenario
-from splitinfer.costs import net_profile
-from splitinfer.errors import UserError
-from splitinfer.plan import Request, SlotPlan, SwarmState, UavState, evaluate, violations
+from splitinfer.core.config import resolve_scenario
+from splitinfer.core.costs import net_profile
+from splitinfer.core.errors import UserError
+from splitinfer.core.plan import Request, SlotPlan, SwarmState, UavState, evaluate, violations
 
 from planner.base import make_planner
 from planner.episodes import run_planner, sample_slot
@@ -311,7 +311,7 @@ def test_ppo_polish_is_an_option_and_raw_is_the_policys_own_plan():
 
 
 def test_dagger_expert_keeps_what_was_decided_and_never_does_worse():
-    from splitinfer.plan import in_fifo_order
+    from splitinfer.core.plan import in_fifo_order
 
     from planner.dagger import expert_from, label_slot
     from planner.learned import run_policy

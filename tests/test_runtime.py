@@ -54,7 +54,7 @@ def _rate_by_hand(cells: dict, a: int, b: int) -> float:
 
 
 def test_transfers_are_paced_at_the_channel_rate(lenet_swarm_run):
-    from splitinfer.costs import net_profile
+    from splitinfer.core.costs import net_profile
 
     profile = net_profile("lenet")
     n = 0
@@ -76,8 +76,8 @@ def test_transfers_are_paced_at_the_channel_rate(lenet_swarm_run):
 
 
 def test_route_follows_the_plan_and_compute_is_throttled(lenet_swarm_run):
-    from splitinfer.costs import net_profile
-    from splitinfer.latency import segments
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.latency import segments
 
     profile = net_profile("lenet")
     kinds = lenet_swarm_run.config["scenario"]["devices"]
@@ -143,8 +143,8 @@ EXTERNAL_SECRET = "external-workers-test-secret"
 
 def test_external_workers_join_and_the_planner_uses_the_budget_they_report(external_workers):
     """UAV 1 reports 0.05 MiB for weights: no plan gives it more, so nothing is refused or fails."""
-    from splitinfer.config import resolve_scenario
-    from splitinfer.costs import net_profile
+    from splitinfer.core.config import resolve_scenario
+    from splitinfer.core.costs import net_profile
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
     hub, procs = external_workers
@@ -227,8 +227,8 @@ def test_bad_input_is_one_line_and_nonzero():
 
 def test_a_worker_that_cannot_load_its_net_is_reported_at_once(tmp_path):
     """A weights file a worker cannot read fails the launch with the worker's reason, not a timeout."""
-    from splitinfer.config import resolve_scenario
-    from splitinfer.errors import UserError
+    from splitinfer.core.config import resolve_scenario
+    from splitinfer.core.errors import UserError
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch
 
     bad = tmp_path / "corrupt.pt"
@@ -260,7 +260,7 @@ class _Hooks:
 
 
 def _run_with(hooks, slots: int = 3, **over):
-    from splitinfer.config import resolve_scenario
+    from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
 
     scenario = resolve_scenario(overrides={"net": "lenet", "uavs": 3, "requests": 4 * slots, "slots": slots,

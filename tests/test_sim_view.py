@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from splitinfer.config import resolve_scenario
-from splitinfer.plan import SlotPlan, evaluate, in_fifo_order
+from splitinfer.core.config import resolve_scenario
+from splitinfer.core.plan import SlotPlan, evaluate, in_fifo_order
 
 from planner.episodes import workload_slot
 from planner.sim_view import SimView, sim_features
@@ -60,8 +60,8 @@ def test_sim_view_sees_the_source_radio_free_where_the_placement_order_estimate_
     sent to UAV 1: the placement-order estimate books that send (about a request later) on UAV 3's
     radio first, so the second request reads as waiting about a request on every UAV; the cost
     model serves the radio in order of readiness, so on UAV 0 it starts at once."""
-    from splitinfer.costs import net_profile
-    from splitinfer.plan import Request, SwarmState, UavState
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.plan import Request, SwarmState, UavState
 
     s0 = resolve_scenario(overrides={"net": "vgg16"})
     kinds = s0.device_kinds()

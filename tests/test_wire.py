@@ -11,7 +11,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from splitinfer.wire import (WIRE_VERSION, FrameHeader, Reassembly, WireError, bytes_tensor, chunk_bounds,
+from splitinfer.core.wire import (WIRE_VERSION, FrameHeader, Reassembly, WireError, bytes_tensor, chunk_bounds,
                              decode_msg, encode_msg, tensor_bytes)
 
 
@@ -31,7 +31,7 @@ def test_header_round_trips_with_route_and_hops():
 def test_earlier_hop_records_travel_unread_and_read_back_in_order_at_the_end():
     """Each UAV reads only the newest record (the transfer it adds to); the earlier ones pass on
     as they came, and the result reads them all, in order."""
-    from splitinfer.wire import EarlierHops, hop_records
+    from splitinfer.core.wire import EarlierHops, hop_records
 
     story = [{"k": "tx", "from": 0, "to": 1, "n": 1}, {"k": "cpu", "uav": 1, "n": 2}, {"k": "tx", "from": 1, "n": 3}]
     back = FrameHeader.from_bytes(header(hops=tuple(story)).to_bytes())
@@ -44,7 +44,7 @@ def test_earlier_hop_records_travel_unread_and_read_back_in_order_at_the_end():
 
 
 def test_earlier_hop_records_are_bounded_need_a_newest_one_and_must_read_as_objects():
-    from splitinfer.wire import MAX_EARLIER_HOPS_BYTES, MAX_HOPS, EarlierHops, hop_records
+    from splitinfer.core.wire import MAX_EARLIER_HOPS_BYTES, MAX_HOPS, EarlierHops, hop_records
 
     raw = header(hops=({"k": "cpu"},)).to_bytes()
     with pytest.raises(WireError, match="earlier hop records"):
@@ -134,4 +134,4 @@ def test_header_is_frozen_and_versioned():
     h = header()
     with pytest.raises(dataclasses.FrozenInstanceError):
         h.layer = 2  # type: ignore[misc]
-    assert "auth" not in json.loads(h.to_bytes())  # the seal is around the header (splitinfer.auth)
+    assert "auth" not in json.loads(h.to_bytes())  # the seal is around the header (splitinfer.core.auth)

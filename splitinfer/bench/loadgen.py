@@ -21,7 +21,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 
 #: the ``--scenario`` names in LoadGen's terms
 LOADGEN_SCENARIOS = {"single-stream": "SingleStream", "server": "Server", "offline": "Offline"}

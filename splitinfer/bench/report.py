@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 
 #: CSV columns of the summary, in order (every key of a planner row that is a plain value)
 CSV_COLUMNS = ("planner", "repeats", "requests", "completed", "failed", "measured_p50_s", "measured_p90_s",
@@ -111,7 +111,7 @@ def table_text(rows: list[dict], config: dict, verdict: str) -> str:
     """The table as plain text (what table.txt and the README hold)."""
     import io
 
-    from splitinfer.report import print_table
+    from splitinfer.core.report import print_table
 
     buf = io.StringIO()
     headers, body = table_rows(rows)

@@ -9,8 +9,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from splitinfer.config import Scenario
-from splitinfer.errors import UserError
+from splitinfer.core.config import Scenario
+from splitinfer.core.errors import UserError
 from splitinfer.runtime.hosts import HostsConfig
 
 from splitinfer.bench.metrics import Session

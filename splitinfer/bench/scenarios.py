@@ -20,11 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from splitinfer.config import Scenario
-from splitinfer.errors import UserError
-from splitinfer.plan import Request
+from splitinfer.core.config import Scenario
+from splitinfer.core.errors import UserError
+from splitinfer.core.plan import Request
 from splitinfer.bench import SCENARIOS
-from splitinfer.workload import Workload, make_workload
+from splitinfer.core.workload import Workload, make_workload
 
 
 @dataclass(frozen=True)

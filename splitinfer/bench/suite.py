@@ -17,7 +17,7 @@ import json
 import sys
 import time
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 
 from splitinfer.bench.paper.common import Ctx
 from splitinfer.bench.paper.cost_figs import fig11, fig12, fig13

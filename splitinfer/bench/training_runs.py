@@ -12,7 +12,7 @@ import dataclasses
 
 import numpy as np
 
-from splitinfer.config import Scenario
+from splitinfer.core.config import Scenario
 
 
 def _venv(make, n_envs: int, seed: int):

@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 
 #: subcommand -> (module, one-line help)
 COMMANDS = {

@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     if args.suite:
         from splitinfer.bench.suite import run_suite

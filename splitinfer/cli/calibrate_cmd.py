@@ -28,8 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from splitinfer.cli.options import writable_path
-    from splitinfer.errors import UserError
-    from splitinfer.nets import NET_NAMES
+    from splitinfer.core.errors import UserError
+    from splitinfer.core.nets import NET_NAMES
 
     if args.echo:
         if not args.listen:
@@ -110,7 +110,7 @@ def _transport(peer: str | None):
 
 
 def print_fit(name, rate, memory, layers, transport) -> None:
-    from splitinfer.report import human_bytes, print_table
+    from splitinfer.core.report import human_bytes, print_table
 
     rows = [[f"{l.net}:{l.index}", l.name, f"{l.mults:,}", f"{l.seconds * 1e3:.4f}",
              f"{l.mults / rate * 1e3:.4f}", f"{l.error(rate):+.1%}"] for l in layers]

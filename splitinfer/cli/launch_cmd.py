@@ -1,7 +1,7 @@
 """``splitinfer launch``: start a swarm of emulated UAV workers and run a scenario on it.
 
 With no flags it runs the default scenario (``splitinfer scenario`` shows it; the per-net
-workloads are :mod:`splitinfer.defaults`): AlexNet on a 5x5 grid of 20 m cells with two hot cells
+workloads are :mod:`splitinfer.core.defaults`): AlexNet on a 5x5 grid of 20 m cells with two hot cells
 and mixed Raspberry-Pi-class devices, 24 requests over 6 slots of 4 s, about a minute including
 start-up. Progress goes to stderr, the summary to stdout (a table, or JSON with ``--json``);
 ``--out FILE`` writes the config (the scenario and its derived values, as ``scenario --json``
@@ -54,14 +54,14 @@ def run(args: argparse.Namespace) -> int:
     from planner.registry import default_planner, validate
     from splitinfer.cli.options import hosts_from_args, scenario_from_args, writable_path
     from splitinfer.cli.scenario_cmd import derived
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
     from splitinfer.runtime.progress import RichProgress
 
     scenario = scenario_from_args(args)
     writable_path(args.out, make_parents=True)
     hosts = hosts_from_args(args, scenario.clock)  # refuses netns without root, in one line
     if scenario.weights:  # on this host; workers on other hosts check their own copy
-        from splitinfer.nets import validate_weights
+        from splitinfer.core.nets import validate_weights
 
         validate_weights(scenario.net, scenario.weights)
     if args.listen:
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--uavs-per-process must be at least 1, got {args.uavs_per_process}")
     if not 0.1 <= args.lease <= 60:
         raise UserError(f"--lease must be between 0.1 and 60 s, got {args.lease}")
-    from splitinfer import secret
+    from splitinfer.core import secret
 
     key = secret.resolve(args.secret_file, generate=not args.external)
     from splitinfer.runtime.faults import parse_fault
@@ -127,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_summary(result) -> None:
-    from splitinfer.report import human_bytes, print_table
+    from splitinfer.core.report import human_bytes, print_table
 
     s = result.summary
     sc = result.config["scenario"]
@@ -208,7 +208,7 @@ def lag_rows(s: dict) -> list[list[str]]:
 
 
 def memory_rows(s: dict) -> list[list[str]]:
-    from splitinfer.report import human_bytes
+    from splitinfer.core.report import human_bytes
 
     def b(v):
         return "-" if v is None else human_bytes(v)

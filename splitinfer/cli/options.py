@@ -5,17 +5,17 @@ import argparse
 import math
 from typing import Any
 
-from splitinfer.defaults import DEFAULT_NET, NET_DEFAULTS, REQUESTS_PER_SLOT, describe_defaults
-from splitinfer.errors import UserError
+from splitinfer.core.defaults import DEFAULT_NET, NET_DEFAULTS, REQUESTS_PER_SLOT, describe_defaults
+from splitinfer.core.errors import UserError
 
 
 def add_scenario_options(parser: argparse.ArgumentParser) -> None:
     """Flags for what users vary in a scenario; ``--config``/``--set`` reach every other setting.
 
-    Defaults: :mod:`splitinfer.defaults` (per net) under the library's :class:`Scenario`."""
+    Defaults: :mod:`splitinfer.core.defaults` (per net) under the library's :class:`Scenario`."""
     from dataclasses import fields
 
-    from splitinfer.config import DEFAULT_DEVICE_MIX, DEVICE_KINDS, PRESETS, ChannelConfig, GridConfig, Scenario
+    from splitinfer.core.config import DEFAULT_DEVICE_MIX, DEVICE_KINDS, PRESETS, ChannelConfig, GridConfig, Scenario
 
     s = argparse.Namespace(**{f.name: f.default for f in fields(Scenario)})  # no instance: validating loads torch
     grid = GridConfig()
@@ -57,7 +57,7 @@ def add_scenario_options(parser: argparse.ArgumentParser) -> None:
 
 def _kind_files(o: dict[str, Any]) -> dict[str, Any]:
     """``--devices laptop.toml,rpi-560``: the files' device kinds, and their names in the mix."""
-    from splitinfer.config.kinds import PREFIX, read_kinds
+    from splitinfer.core.config.kinds import PREFIX, read_kinds
 
     names, extra = [], {}
     for item in (i.strip() for i in o["devices"].split(",")):
@@ -80,8 +80,8 @@ def _grid_overrides(text: str) -> dict[str, Any]:
 
 def scenario_from_args(args: argparse.Namespace):
     """The net's defaults, then preset, then --config, then the flags, then --set: later wins."""
-    from splitinfer.config import parse_set_args
-    from splitinfer.defaults import resolve
+    from splitinfer.core.config import parse_set_args
+    from splitinfer.core.defaults import resolve
 
     o: dict[str, Any] = {}
     simple = {"net": "net", "uavs": "uavs", "cell_m": "grid.cell_m", "requests": "requests",

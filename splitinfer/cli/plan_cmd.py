@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from splitinfer.cli.options import scenario_from_args
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     from planner.evaluation import evaluate_planners
     from planner.policy_io import resolve, trained_by_file

@@ -8,15 +8,15 @@ from splitinfer.cli.options import add_output_options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from splitinfer.defaults import NET_DEFAULTS
+    from splitinfer.core.defaults import NET_DEFAULTS
 
     parser.add_argument("--net", required=True, choices=list(NET_DEFAULTS), help="CNN to profile")
     add_output_options(parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    from splitinfer.costs import net_profile
-    from splitinfer.report import human_bytes, print_table
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.report import human_bytes, print_table
 
     profile = net_profile(args.net)
     if args.json:

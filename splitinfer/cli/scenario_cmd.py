@@ -1,6 +1,6 @@
 """``splitinfer scenario``: the scenario ``launch`` would run with the same flags, and what it implies.
 
-Resolution: the net's row of :mod:`splitinfer.defaults`, then preset, ``--config``, the flags,
+Resolution: the net's row of :mod:`splitinfer.core.defaults`, then preset, ``--config``, the flags,
 ``--set`` (later wins). ``--json`` prints the settings with a ``derived`` block (per-UAV devices,
 hot cells, link rates, capacity, the planner ``launch`` picks when given none); ``launch --out``
 writes the same two blocks in its ``config``.
@@ -21,9 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def derived(s) -> dict:
     """What a scenario adds up to: the values ``launch`` works out from its settings."""
     from planner.registry import default_planner
-    from splitinfer.channel import link_rate_bps
-    from splitinfer.costs import net_profile
-    from splitinfer.workload import make_workload
+    from splitinfer.core.channel import link_rate_bps
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.workload import make_workload
 
     profile = net_profile(s.net)
     grid, channel = s.grid.grid(), s.channel.channel()
@@ -45,8 +45,8 @@ def derived(s) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from splitinfer.cli.options import scenario_from_args
-    from splitinfer.nets import validate_weights
-    from splitinfer.report import human_bytes, print_table
+    from splitinfer.core.nets import validate_weights
+    from splitinfer.core.report import human_bytes, print_table
 
     s = scenario_from_args(args)
     if s.weights:

@@ -61,7 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace):
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     if args.steps < 1:
         raise UserError("--steps must be >= 1")
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
 
     from splitinfer.cli.options import scenario_from_args
     from splitinfer.cli.train_progress import PhaseBars
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     scenario = scenario_from_args(args)
     if args.method == "dagger":
@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_result(out: dict, evals: dict, title: str, cfg) -> None:
-    from splitinfer.report import print_table
+    from splitinfer.core.report import print_table
 
     rows = [["run folder", out["run_dir"]],
             ["wall time", f"{out['train_s']:.0f} s ({out['imitation_s']:.0f} s imitation warm start)"],

@@ -31,7 +31,7 @@ def add_arguments(t) -> None:
 
 
 def check(args: argparse.Namespace) -> None:
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     if args.planner != "ppo" or not args.masked or (args.env or "layer") != "layer":
         raise UserError("--method dagger trains masked ppo policies on the layer env (no --planner a2c, --unmasked, --env paper)")
@@ -45,7 +45,7 @@ def check(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace, scenario) -> int:
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     from planner import dagger, policy_io
     from planner.finetune import finetune
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace, scenario) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    from splitinfer.report import print_table
+    from splitinfer.core.report import print_table
 
     r = result["respect"]
     kept_round = "none beat the start policy (kept it)" if res["kept_round"] < 0 else f"round {res['kept_round']}"

@@ -14,7 +14,7 @@ PARENT_ENV = "SPLITINFER_PARENT"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from splitinfer.config import DEVICE_KINDS
+    from splitinfer.core.config import DEVICE_KINDS
 
     parser.add_argument("--uav-id", type=int, action="append", required=True,
                         help="this UAV's id in the swarm (0 .. N-1); repeat to host several UAVs in this process")
@@ -69,9 +69,9 @@ def config_from_args(args: argparse.Namespace):
     """The worker group's settings from its flags, checked (one-line errors)."""
     from devices.worker import UavSpec, WorkerConfig
     from devices.zconf import check_endpoint
-    from splitinfer import secret
-    from splitinfer.config.kinds import resolve_kind
-    from splitinfer.errors import UserError
+    from splitinfer.core import secret
+    from splitinfer.core.config.kinds import resolve_kind
+    from splitinfer.core.errors import UserError
 
     ids = args.uav_id
     bad = [i for i in ids if i < 0]
@@ -101,7 +101,7 @@ def config_from_args(args: argparse.Namespace):
 
 def _per_uav(flag: str, values: list, n: int) -> list:
     """One value for every UAV, or one per UAV in order."""
-    from splitinfer.errors import UserError
+    from splitinfer.core.errors import UserError
 
     if len(values) == 1:
         return values * n

@@ -1,8 +1,8 @@
 """The coordinator: starts (or waits for) the UAV workers, runs the time slots, measures.
 
-Per slot t: the planner gets a :class:`~splitinfer.plan.SwarmState` (roster, positions chosen
-for slot t-1, hot cells, the slot's requests) and returns a :class:`~splitinfer.plan.SlotPlan`;
-:func:`splitinfer.plan.evaluate` gives every request's predicted latency (FIFO queueing, the one
+Per slot t: the planner gets a :class:`~splitinfer.core.plan.SwarmState` (roster, positions chosen
+for slot t-1, hot cells, the slot's requests) and returns a :class:`~splitinfer.core.plan.SlotPlan`;
+:func:`splitinfer.core.plan.evaluate` gives every request's predicted latency (FIFO queueing, the one
 cost model); workers learn the slot's positions and the layers to hold (refusing over-budget
 sets); each request is injected at its arrival offset by sending the capturing UAV its image;
 the slot ends when every request has completed or failed (bounded). Under the virtual clock the
@@ -27,8 +27,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from splitinfer.config import Scenario
-from splitinfer.errors import UserError
+from splitinfer.core.config import Scenario
+from splitinfer.core.errors import UserError
 from splitinfer.runtime.failures import Failures
 from splitinfer.runtime.faults import FaultPlan
 from splitinfer.runtime.dilation import AutoDilation
@@ -42,7 +42,7 @@ from splitinfer.runtime.prechecks import check_before_start
 from splitinfer.runtime.records import RequestRecord, summarize
 from splitinfer.runtime.reference import check_reference
 from splitinfer.runtime.slots import SlotLoop
-from splitinfer.secret import resolve as resolve_secret
+from splitinfer.core.secret import resolve as resolve_secret
 
 __all__ = ["Coordinator", "Hooks", "LaunchConfig", "RunResult", "run_launch"]
 
@@ -209,9 +209,9 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
                                                  f"{self.processes} ({self.conf.start_method})")
 
     def _prepare_net(self) -> None:
-        from splitinfer.costs import net_profile
-        from splitinfer.images import image_set
-        from splitinfer.nets import unit_specs
+        from splitinfer.core.costs import net_profile
+        from splitinfer.core.images import image_set
+        from splitinfer.core.nets import unit_specs
 
         self.profile = net_profile(self.s.net)
         self.swarm.reserve(self.profile.input_bytes)  # the captured images go out of its shared-memory pool
@@ -328,7 +328,7 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
     def run(self) -> RunResult:
         """One launch: the swarm, one session of the scenario's workload with ``conf.planner``."""
         from planner.base import make_planner
-        from splitinfer.workload import make_workload
+        from splitinfer.core.workload import make_workload
 
         conf = self.conf
         t0 = time.monotonic()
@@ -373,8 +373,8 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
 
     def _device_arg(self, kind) -> str:
         """A spawned worker's ``--device``: a built-in kind's name, or a file holding the kind."""
-        from splitinfer.config import DEVICE_KINDS
-        from splitinfer.config.kinds import kind_table
+        from splitinfer.core.config import DEVICE_KINDS
+        from splitinfer.core.config.kinds import kind_table
 
         if kind.name in DEVICE_KINDS:
             return kind.name

@@ -4,7 +4,7 @@ the modeled time a request spends per stage.
 Under dilation F every modeled second runs F wall seconds (see :mod:`devices.clock`), so a
 fixed host cost of h wall seconds per stage (a transport hand-off, a thread wake-up) weighs
 h / F against the model. A request whose route has n stages (its jobs and its transfers, as
-:func:`splitinfer.latency.stages` lists them) and modeled latency L on an idle swarm
+:func:`splitinfer.core.latency.stages` lists them) and modeled latency L on an idle swarm
 (``isolated_s``) can then come out at most 1 + n h / (F L) times its prediction, should none of
 those costs be absorbed by the slack of the stage after it. ``auto`` measures h at start-up
 (the median round trip coordinator -> worker -> coordinator through the real transport and
@@ -32,9 +32,9 @@ MAX_AUTO = 100
 
 def time_per_stage(state, plan) -> tuple[float, int, float] | None:
     """(L / n, n, L) of the planned request with the least modeled time per stage, from the cost
-    model's own stage chain (:func:`splitinfer.latency.stages`); None without requests."""
-    from splitinfer.latency import stages
-    from splitinfer.plan import rate_fn
+    model's own stage chain (:func:`splitinfer.core.latency.stages`); None without requests."""
+    from splitinfer.core.latency import stages
+    from splitinfer.core.plan import rate_fn
 
     rates, e = rate_fn(state, plan.positions), state.mults_per_s()
     best = None
@@ -84,7 +84,7 @@ class AutoDilation:
         import time
 
         from splitinfer.runtime.records import percentile
-        from splitinfer.wire import encode_msg
+        from splitinfer.core.wire import encode_msg
 
         live = [u for u in range(self.s.uavs) if u not in self.lost]
         rtts = []
@@ -115,7 +115,7 @@ class AutoDilation:
         median, p95 = self._probe_overhead()
         self.dilation, self.dilation_why = choose(median, time_per_stage(state, plan), tail_s=p95)
         self.hooks.phase(self.dilation_why)
-        from splitinfer.wire import encode_msg
+        from splitinfer.core.wire import encode_msg
 
         for u in range(self.s.uavs):  # the workers' clocks run at F from the first slot on
             if u not in self.lost:

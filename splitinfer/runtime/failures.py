@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import time
 
-from splitinfer.plan import layers_held
-from splitinfer.wire import encode_msg
+from splitinfer.core.plan import layers_held
+from splitinfer.core.wire import encode_msg
 
 
 class Failures:
@@ -78,7 +78,7 @@ class Failures:
                 and (uav == r.source or uav in r.route)]
 
     def _recover(self, uav: int, reason: str) -> None:
-        from splitinfer.channel import rate_table_bps
+        from splitinfer.core.channel import rate_table_bps
         from splitinfer.runtime.reroute import reroute
 
         affected = self._affected(uav)
@@ -215,7 +215,7 @@ class Failures:
 
     def _unreached(self, answer: dict) -> list[int]:
         """The living peers a joiner's ``configured`` says it did not reach (-1: unreadable)."""
-        from splitinfer.wire import WireError, uav_from_key
+        from splitinfer.core.wire import WireError, uav_from_key
 
         keys = answer.get("unmatched") or []
         try:

@@ -18,7 +18,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 
 _FORMS = {"kill": r"kill:(\d+)@([0-9.]+)", "freeze": r"freeze:(\d+)@([0-9.]+)\+([0-9.]+)",
           "join": r"join:(\d+)@([0-9.]+)"}

@@ -13,7 +13,7 @@ from __future__ import annotations
 import queue
 import time
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 from splitinfer.runtime.records import RequestRecord
 
 
@@ -100,7 +100,7 @@ class Handlers:
         self._on_hello(uav)
 
     def _result(self, msg: dict, payload: bytes) -> None:
-        from splitinfer.wire import WireError, bytes_tensor
+        from splitinfer.core.wire import WireError, bytes_tensor
 
         rec = self.records.get(msg["request"])
         if rec is None or rec.status != "pending":

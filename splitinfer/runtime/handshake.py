@@ -11,8 +11,8 @@ from __future__ import annotations
 import time
 
 from devices.zconf import WARM_BYTES
-from splitinfer.errors import UserError
-from splitinfer.wire import encode_msg
+from splitinfer.core.errors import UserError
+from splitinfer.core.wire import encode_msg
 
 
 # How long a worker waits for every peer's subscriber to match. On a quiet host the mesh forms in
@@ -46,7 +46,7 @@ class Handshake:
     def _weights_msg(self) -> dict:
         from pathlib import Path
 
-        from splitinfer.nets import default_weights
+        from splitinfer.core.nets import default_weights
 
         w = self.s.weights
         if w is None:

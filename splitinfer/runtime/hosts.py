@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Iterator, Mapping
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 
 HOSTS = ("local", "netns")
 RADIOS = ("app", "tc")
@@ -80,7 +80,7 @@ class LocalHosts:
         return ()
 
     def enter_slot(self, rates: Mapping[tuple[int, int], float]) -> None:
-        """The slot's rho_ik for every ordered pair (``splitinfer.channel.rate_table_bps``)."""
+        """The slot's rho_ik for every ordered pair (``splitinfer.core.channel.rate_table_bps``)."""
 
     def report(self) -> dict:
         return {**self.conf.to_json(), "label": self.conf.label()}

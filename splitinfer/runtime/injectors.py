@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import time
 
-from splitinfer.plan import in_fifo_order
-from splitinfer.wire import encode_msg
+from splitinfer.core.plan import in_fifo_order
+from splitinfer.core.wire import encode_msg
 
 
 class Injectors:
@@ -58,7 +58,7 @@ class Injectors:
         worker's resources are free at 0 when a slot begins), or one at a time at the previous
         one's modeled end. Each worker parks a request's next stage and says when it is ready;
         once every unfinished request has said so, the earliest (ties: capture order) is released,
-        runs, and announces the next. That is the order :func:`splitinfer.latency.simulate` serves
+        runs, and announces the next. That is the order :func:`splitinfer.core.latency.simulate` serves
         in, so modeled figures are the model's.
         """
         ordered = [r for r in in_fifo_order(reqs)

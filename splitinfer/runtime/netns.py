@@ -34,7 +34,7 @@ import subprocess
 import sys
 from dataclasses import dataclass, field
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 
 NS_PREFIX = "splitinfer-"
 LINK_PREFIX = "sinf"

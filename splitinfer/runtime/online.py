@@ -10,7 +10,7 @@ arrives, so the plan splits in two, with the same planners:
    UAV loads (the workers enter the slot with them), and its routes become the slot's
    *reservations*: placements the planner chose, queueing behind each other included.
 2. **On arrival**: the request takes the unused reservation that finishes it soonest on the
-   live queue estimate (:class:`splitinfer.latency.QueueTracker`, fed with every request placed
+   live queue estimate (:class:`splitinfer.core.latency.QueueTracker`, fed with every request placed
    so far in the slot); when the forecast was short, any reservation, reused. So a route only
    ever uses layers its UAVs hold; what the planner could not foresee (where the requests come
    from, and when) costs latency, and more requests than forecast can break the slot's compute
@@ -20,7 +20,7 @@ A slot accepts arrivals for ``slot_s`` (times the dilation F, in wall seconds); 
 for its requests to end, since entering the next slot reloads layers. Arrivals meanwhile wait
 for the next slot and are captured at its start (LoadGen's latency includes that wait; the
 record's, from capture, does not). Once a slot has ended its real requests are scored with
-:func:`splitinfer.plan.evaluate` (the one cost model): every record's prediction is that.
+:func:`splitinfer.core.plan.evaluate` (the one cost model): every record's prediction is that.
 
 Arrival sources are drawn from the scenario's seed, apart from the system under test, so every
 planner sees the same k-th source. :class:`OnlineSlots` is a part of
@@ -35,7 +35,7 @@ from typing import Protocol
 
 import numpy as np
 
-from splitinfer.plan import Request, RequestCost, SlotPlan, SwarmState, UavState, evaluate, rate_fn
+from splitinfer.core.plan import Request, RequestCost, SlotPlan, SwarmState, UavState, evaluate, rate_fn
 
 
 class Arrivals(Protocol):
@@ -74,7 +74,7 @@ class OnlineSlots:
     """Slots planned ahead for positions, requests placed as they arrive."""
 
     def _run_online(self, arrivals: Arrivals, per_slot: float) -> None:
-        from splitinfer.latency import QueueTracker
+        from splitinfer.core.latency import QueueTracker
 
         s = self.s
         f0 = None

@@ -7,14 +7,14 @@ is not a checkpoint and a hub port in use are refused where they are read.)
 """
 from __future__ import annotations
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 
 MIB = 1 << 20
 
 
 def check_fits(scenario) -> None:
     """Every layer fits some UAV, and all the net's weights fit the swarm's budgets together."""
-    from splitinfer.costs import net_profile
+    from splitinfer.core.costs import net_profile
 
     profile = net_profile(scenario.net)
     kinds = scenario.device_kinds()
@@ -33,7 +33,7 @@ def check_fits(scenario) -> None:
 def check_images(scenario, images_dir) -> None:
     if images_dir is None:
         return
-    from splitinfer.images import image_set
+    from splitinfer.core.images import image_set
 
     image_set(scenario.net, scenario.seed, images_dir)  # a one-line error for a missing or empty folder
 

@@ -31,7 +31,7 @@ class RichProgress(Hooks):
     def _render(self):
         from rich.table import Table
 
-        from splitinfer.report import human_bytes
+        from splitinfer.core.report import human_bytes
 
         table = Table(title=f"[{time.monotonic() - self.t0:5.1f} s] {self.text}", title_justify="left")
         details = any(d["detail"] for d in self.uavs.values())  # no empty column

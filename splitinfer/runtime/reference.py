@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable
 
-from splitinfer.config import Scenario
+from splitinfer.core.config import Scenario
 from splitinfer.runtime.records import RequestRecord
 
 
@@ -12,7 +12,7 @@ def check_reference(scenario: Scenario, records: Iterable[RequestRecord], images
     """Set ``matches_reference`` on every completed record: its logits equal the unsplit net's."""
     import torch
 
-    from splitinfer.nets import build_split_net
+    from splitinfer.core.nets import build_split_net
 
     done = [r for r in records if r.status == "completed"]
     if not done:

@@ -2,7 +2,7 @@
 
 The slot's positions stay (UAVs do not move mid-slot); each affected request keeps the layers
 already computed (``keep``) and gets the cheapest suffix over the living UAVs by
-:func:`splitinfer.latency.isolated_s`, among: the old suffix with each lost UAV replaced by
+:func:`splitinfer.core.latency.isolated_s`, among: the old suffix with each lost UAV replaced by
 one living UAV, or the whole suffix on one living UAV. A candidate must fit the weight budget
 each UAV reported, counting the layers it already holds this slot.
 """
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from typing import Mapping, Sequence
 
-from splitinfer.costs import NetProfile
-from splitinfer.latency import isolated_s
+from splitinfer.core.costs import NetProfile
+from splitinfer.core.latency import isolated_s
 
 
 def reroute(profile: NetProfile, source: int, route: Sequence[int], keep: int, alive: Sequence[int],

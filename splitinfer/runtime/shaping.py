@@ -3,7 +3,7 @@
 Sending side, on each UAV's ``eth0`` (inside its namespace): the root qdisc is htb. Class ``1:1``
 (the default) carries the control plane to the coordinator, unshaped. Every other UAV k has a
 class ``1:(0x100+k)``, selected by a u32 filter on k's address; under ``--radio tc`` its rate (and
-ceiling: no borrowing) is rho_ik from :func:`splitinfer.channel.rate_table_bps` for the two
+ceiling: no borrowing) is rho_ik from :func:`splitinfer.core.channel.rate_table_bps` for the two
 UAVs' cells, changed at every slot, with a burst of one packet so a frame cannot jump the rate;
 under ``--radio app`` the class is unlimited and the worker paces its own chunks. The classes'
 byte counters say how many bytes really crossed each link.

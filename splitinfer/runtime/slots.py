@@ -1,7 +1,7 @@
 """The coordinator's slot loop: plan each slot, predict it, tell the workers, inject its requests.
 
-Per slot t: the planner gets a :class:`~splitinfer.plan.SwarmState` and returns a
-:class:`~splitinfer.plan.SlotPlan`; :func:`splitinfer.plan.evaluate` predicts every request's
+Per slot t: the planner gets a :class:`~splitinfer.core.plan.SwarmState` and returns a
+:class:`~splitinfer.core.plan.SlotPlan`; :func:`splitinfer.core.plan.evaluate` predicts every request's
 latency; workers learn the slot's positions and the layers to hold (refusing over-budget sets);
 requests whose UAVs refused or left fail at once, the rest go to the clock's injector
 (:mod:`splitinfer.runtime.injectors`).
@@ -13,17 +13,17 @@ from __future__ import annotations
 import dataclasses
 import time
 
-from splitinfer.channel import rate_table_bps
-from splitinfer.errors import UserError
+from splitinfer.core.channel import rate_table_bps
+from splitinfer.core.errors import UserError
 from splitinfer.runtime.records import RequestRecord, note_memory
-from splitinfer.wire import encode_msg, tensor_bytes
+from splitinfer.core.wire import encode_msg, tensor_bytes
 
 
 class SlotLoop:
     """Run the scenario's slots one after another."""
 
     def _run_slots(self) -> None:
-        from splitinfer.plan import SwarmState, UavState
+        from splitinfer.core.plan import SwarmState, UavState
 
         s = self.s
         positions = dict(self.workload.start_cells)
@@ -45,6 +45,7 @@ class SlotLoop:
             uavs = tuple(UavState(u, self.uav_kind(u), positions[u]) for u in alive)
             state = SwarmState(s, self.profile, t, uavs, tuple(self.workload.hot_cells), reqs)
             plan, cost = self._plan(state, t)
+            self.hooks.planned(t, state, plan, cost)
             for r in reqs:
                 self._record(r, t, plan, cost.requests[r.request_id])
             if reqs and not dilation_chosen:  # --time-dilation auto: from the first planned stages
@@ -81,7 +82,7 @@ class SlotLoop:
     def _plan(self, state, t: int):
         """The planner's plan for the slot; with UAVs missing, greedy's when the planner cannot."""
         from planner.base import make_planner
-        from splitinfer.plan import evaluate
+        from splitinfer.core.plan import evaluate
 
         try:
             plan = self.planner.plan(state)
@@ -98,7 +99,7 @@ class SlotLoop:
         return plan, cost
 
     def _enter_slot(self, t: int, plan, reqs) -> dict[int, str]:
-        from splitinfer.plan import layers_held
+        from splitinfer.core.plan import layers_held
 
         live = [u for u in range(self.s.uavs) if u not in self.lost]
         uses = layers_held(live, {r.request_id: plan.routes[r.request_id] for r in reqs})

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-from splitinfer.auth import COORD, Rejected, Signer, Verifier
-from splitinfer.errors import UserError
-from splitinfer.wire import WireError, check_msg, decode_msg, key_alive, key_coord, key_ctl, key_up, uav_from_key
+from splitinfer.core.auth import COORD, Rejected, Signer, Verifier
+from splitinfer.core.errors import UserError
+from splitinfer.core.wire import WireError, check_msg, decode_msg, key_alive, key_coord, key_ctl, key_up, uav_from_key
 
 #: what workers may report to the coordinator
 FROM_WORKER = ("hello", "configured", "slot_ready", "located", "result", "failed", "bye", "error", "pong",
@@ -279,7 +279,7 @@ class Swarm:
     def close(self) -> None:
         try:
             if self.session is not None and any(p.poll() is None for p in self.procs.values()):
-                from splitinfer.wire import encode_msg
+                from splitinfer.core.wire import encode_msg
 
                 for uav in self._pubs:  # best effort: ask first, then signals
                     try:

@@ -7,7 +7,7 @@ import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from splitinfer.config import Scenario
+from splitinfer.core.config import Scenario
 
 from splitinfer.bench.figures import _plt
 
@@ -72,7 +72,7 @@ def _save(fig, ctx: Ctx, name: str, note: str = "") -> str:
 
 
 def _scenario(**over) -> Scenario:
-    from splitinfer.defaults import resolve
+    from splitinfer.core.defaults import resolve
 
     return resolve("default", overrides=over)
 

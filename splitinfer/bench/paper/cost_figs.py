@@ -5,8 +5,8 @@ import dataclasses
 
 import numpy as np
 
-from splitinfer.config import DeviceKind, Scenario
-from splitinfer.errors import UserError
+from splitinfer.core.config import DeviceKind, Scenario
+from splitinfer.core.errors import UserError
 
 from splitinfer.bench.figures import _plt
 from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario
@@ -15,9 +15,9 @@ from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario
 def _plan_runs(planner_name: str, scenario: Scenario, kinds: list[DeviceKind] | None = None):
     """Slots of the seeded workload planned by ``planner_name`` and scored (custom kinds allowed)."""
     from planner.registry import make_planner
-    from splitinfer.costs import net_profile
-    from splitinfer.plan import SwarmState, UavState, evaluate
-    from splitinfer.workload import make_workload
+    from splitinfer.core.costs import net_profile
+    from splitinfer.core.plan import SwarmState, UavState, evaluate
+    from splitinfer.core.workload import make_workload
 
     planner = make_planner(planner_name, scenario)
     profile = net_profile(scenario.net)

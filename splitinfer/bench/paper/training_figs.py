@@ -5,7 +5,7 @@ import dataclasses
 
 import numpy as np
 
-from splitinfer.config import Scenario
+from splitinfer.core.config import Scenario
 
 from splitinfer.bench.figures import _plt
 from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario

@@ -67,7 +67,7 @@ def resolve(preset: str = "default", toml_path=None, overrides: dict | None = No
     The net is the one the preset, the TOML file or the overrides name, else :data:`DEFAULT_NET`.
     Unless ``requests`` is set, it is :data:`REQUESTS_PER_SLOT` times the slots (set or not).
     """
-    from splitinfer.config import PRESETS, Scenario, read_toml, resolve_scenario
+    from splitinfer.core.config import PRESETS, Scenario, read_toml, resolve_scenario
 
     explicit = {**PRESETS.get(preset, {}), **(read_toml(toml_path) if toml_path else {}), **(overrides or {})}
     base = Scenario(**default_overrides(str(explicit.get("net", DEFAULT_NET))))

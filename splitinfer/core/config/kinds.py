@@ -9,8 +9,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from splitinfer.config.scenario import DEVICE_KINDS, DeviceKind
-from splitinfer.errors import UserError
+from splitinfer.core.config.scenario import DEVICE_KINDS, DeviceKind
+from splitinfer.core.errors import UserError
 
 PREFIX = "device_kinds."
 
@@ -39,7 +39,7 @@ def kinds_from_table(flat: dict[str, Any], source: str) -> dict[str, DeviceKind]
 
 
 def read_kinds(path: str | Path) -> dict[str, DeviceKind]:
-    from splitinfer.config.overrides import read_toml
+    from splitinfer.core.config.overrides import read_toml
 
     kinds = kinds_from_table(read_toml(path), str(path))
     if not kinds:

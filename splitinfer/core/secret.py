@@ -3,7 +3,7 @@
 Resolution order: ``--secret-file FILE``, then the ``SPLITINFER_SECRET`` environment variable,
 then (for a launch that starts its own workers) a fresh random secret. The secret is never put
 on a command line (``ps`` shows those) or printed; spawned workers get it in their environment.
-Everything on the wire is sealed with a key derived from it (:mod:`splitinfer.auth`), and the
+Everything on the wire is sealed with a key derived from it (:mod:`splitinfer.core.auth`), and the
 Zenoh sessions authenticate each other with a password derived from it (:mod:`devices.zconf`).
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ import os
 import secrets
 from pathlib import Path
 
-from splitinfer.errors import UserError
+from splitinfer.core.errors import UserError
 
 ENV = "SPLITINFER_SECRET"
 #: Shortest secret accepted (bytes of text): guessable secrets defeat the point.

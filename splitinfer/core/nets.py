@@ -24,10 +24,10 @@ from typing import Any, Sequence
 import torch
 from torch import nn
 
-from splitinfer.errors import UserError
-from splitinfer.netnames import INPUT_SHAPES, NET_NAMES  # noqa: F401  (re-exported)
+from splitinfer.core.errors import UserError
+from splitinfer.core.netnames import INPUT_SHAPES, NET_NAMES  # noqa: F401  (re-exported)
 #: Weights the package ships (LeNet trained on scikit-learn's digits; see splitinfer.lenet_training).
-BUNDLED_WEIGHTS = {"lenet": Path(__file__).parent / "data" / "lenet_digits.pt"}
+BUNDLED_WEIGHTS = {"lenet": Path(__file__).parents[1] / "data" / "lenet_digits.pt"}
 
 _WEIGHTED = (nn.Conv2d, nn.Linear)
 _LEADS_FC = (nn.AdaptiveAvgPool2d, nn.Flatten, nn.Dropout)
@@ -202,8 +202,8 @@ def derive_unit_specs(name: str) -> list[UnitSpec]:
 
 
 #: The torchvision nets' unit specs as :func:`derive_unit_specs` gives them, with the torchvision
-#: version they were derived from (``python -m splitinfer.nets`` rewrites it; a test checks it).
-SPEC_CACHE = Path(__file__).parent / "data" / "unit_specs.json"
+#: version they were derived from (``python -m splitinfer.core.nets`` rewrites it; a test checks it).
+SPEC_CACHE = Path(__file__).parents[1] / "data" / "unit_specs.json"
 
 
 def _torchvision_version() -> str | None:

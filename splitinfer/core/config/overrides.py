@@ -11,9 +11,9 @@ from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
-from splitinfer.config.kinds import PREFIX, kinds_from_table
-from splitinfer.config.scenario import NET_SLOT_S, Scenario
-from splitinfer.errors import UserError
+from splitinfer.core.config.kinds import PREFIX, kinds_from_table
+from splitinfer.core.config.scenario import NET_SLOT_S, Scenario
+from splitinfer.core.errors import UserError
 
 
 PRESETS: dict[str, dict[str, Any]] = {

@@ -14,8 +14,8 @@ import heapq
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
-from splitinfer.channel import transfer_s
-from splitinfer.costs import NetProfile
+from splitinfer.core.channel import transfer_s
+from splitinfer.core.costs import NetProfile
 
 RateFn = Callable[[int, int], float]  # (tx uav, rx uav) -> bits per second
 
@@ -116,7 +116,7 @@ class QueueTracker:
 
     A list-scheduling estimate of :func:`simulate` (requests are served in the order they are
     placed), for planners that need the queues while they decide; a finished plan is still
-    scored by :func:`simulate` through :func:`splitinfer.plan.evaluate`.
+    scored by :func:`simulate` through :func:`splitinfer.core.plan.evaluate`.
     """
 
     def __init__(self, profile: NetProfile, uavs: Sequence[int]) -> None:

@@ -1,20 +1,20 @@
 """Validation of a scenario: one-line errors for settings that cannot run.
 
-:class:`~splitinfer.config.scenario.Scenario` calls :func:`validate` when it is made, so a
+:class:`~splitinfer.core.config.scenario.Scenario` calls :func:`validate` when it is made, so a
 scenario built directly, by :func:`dataclasses.replace` or from overrides is always checked.
 """
 from __future__ import annotations
 
 import math
 
-from splitinfer.caps import MEMORY_MODES
-from splitinfer.config.scenario import Scenario
-from splitinfer.errors import UserError
+from splitinfer.core.caps import MEMORY_MODES
+from splitinfer.core.config.scenario import Scenario
+from splitinfer.core.errors import UserError
 
 
 def validate(s: Scenario) -> Scenario:
     """One-line errors for settings that cannot run."""
-    from splitinfer.netnames import NET_NAMES  # not splitinfer.nets: the CLI's checks run before torch is imported
+    from splitinfer.core.netnames import NET_NAMES  # not splitinfer.core.nets: the CLI's checks run before torch is imported
 
     if s.net not in NET_NAMES:
         raise UserError(f"unknown net {s.net!r}; choose one of {', '.join(NET_NAMES)}")
@@ -60,7 +60,7 @@ def validate(s: Scenario) -> Scenario:
 
 def _check_links(s: Scenario) -> None:
     """The weakest link (across the grid's diagonal, every other UAV interfering) must carry bits."""
-    from splitinfer.channel import link_rate_bps
+    from splitinfer.core.channel import link_rate_bps
 
     grid, channel = s.grid.grid(), s.channel.channel()
     interferers = [0] * max(s.uavs - 2, 0)  # as close to the receiver as any UAV can be

@@ -191,7 +191,7 @@ class FrameHeader:
     on the wire the records before the newest follow the header's JSON, after a newline, as
     :class:`EarlierHops`.
     Authentication is not the header's business: the whole attachment is sealed around it
-    (:mod:`splitinfer.auth`).
+    (:mod:`splitinfer.core.auth`).
     """
 
     run: str

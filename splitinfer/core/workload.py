@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from splitinfer.config import Scenario
-from splitinfer.plan import Request
+from splitinfer.core.config import Scenario
+from splitinfer.core.plan import Request
 
 
 @dataclass(frozen=True)

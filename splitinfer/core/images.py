@@ -16,10 +16,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from splitinfer.errors import UserError
-from splitinfer.nets import INPUT_SHAPES, check_net_name
+from splitinfer.core.errors import UserError
+from splitinfer.core.nets import INPUT_SHAPES, check_net_name
 
-HELDOUT_DIGITS = Path(__file__).parent / "data" / "digits_heldout.npz"
+HELDOUT_DIGITS = Path(__file__).parents[1] / "data" / "digits_heldout.npz"
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 # ImageNet channel statistics, the usual input normalisation for AlexNet / VGG16.
 _MEAN = torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1)

@@ -17,7 +17,7 @@ from functools import lru_cache
 import torch
 from torch import nn
 
-from splitinfer.nets import INPUT_SHAPES, UnitSpec, unit_specs
+from splitinfer.core.nets import INPUT_SHAPES, UnitSpec, unit_specs
 
 ACTIVATION_BYTES = 4  # float32 on the wire
 

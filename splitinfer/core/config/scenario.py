@@ -1,8 +1,8 @@
 """Scenarios as data: device kinds, channel, grid, and the :class:`Scenario` that holds them.
 
 A :class:`Scenario` is parsed once at the edge (CLI flags, a TOML file, ``--set key=value``:
-:mod:`splitinfer.config.overrides`) and handed down whole; nothing below the CLI reads flags or
-globals. Every Scenario is validated when it is made (:mod:`splitinfer.config.validation`),
+:mod:`splitinfer.core.config.overrides`) and handed down whole; nothing below the CLI reads flags or
+globals. Every Scenario is validated when it is made (:mod:`splitinfer.core.config.validation`),
 built directly or with :func:`dataclasses.replace`, so none that cannot run exists.
 
 Presets:
@@ -17,8 +17,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from splitinfer.channel import Channel, Grid
-from splitinfer.defaults import NET_DEFAULTS, REQUESTS_PER_SLOT
+from splitinfer.core.channel import Channel, Grid
+from splitinfer.core.defaults import NET_DEFAULTS, REQUESTS_PER_SLOT
 
 MIB = 1 << 20
 
@@ -41,7 +41,7 @@ DEVICE_KINDS = {
 }
 DEFAULT_DEVICE_MIX = ("rpi-560", "rpi-512", "rpi-256")
 
-#: Default slot length per net, from the one per-net table (:mod:`splitinfer.defaults`, which
+#: Default slot length per net, from the one per-net table (:mod:`splitinfer.core.defaults`, which
 #: also says why these lengths and 4 requests a slot).
 NET_SLOT_S = {net: d.slot_s for net, d in NET_DEFAULTS.items()}
 
@@ -80,7 +80,7 @@ class Scenario:
     n_hot_cells: int = 2
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     slot_s: float | None = None  # slot length; cap per slot is e_i * slot_s (8b); None: the net's default
-    slots: int = 5  # the commands start from the net's row of splitinfer.defaults instead
+    slots: int = 5  # the commands start from the net's row of splitinfer.core.defaults instead
     requests: int = REQUESTS_PER_SLOT * 5  # total over the run (Poisson arrivals, conditioned on the count)
     seed: int = 0
     clock: str = "real"  # "real" or "virtual" (modeled waits, not slept)
@@ -91,7 +91,7 @@ class Scenario:
     custom_kinds: tuple[DeviceKind, ...] = ()  # kinds from TOML (splitinfer calibrate), beside DEVICE_KINDS
 
     def __post_init__(self) -> None:
-        from splitinfer.config.validation import validate
+        from splitinfer.core.config.validation import validate
 
         if self.slot_s is None:
             object.__setattr__(self, "slot_s", NET_SLOT_S.get(self.net, 1.0))

@@ -9,11 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
-from splitinfer.caps import held_weight_bytes, within_cap
-from splitinfer.channel import Grid, rate_table_bps
-from splitinfer.config import DeviceKind, Scenario
-from splitinfer.costs import NetProfile
-from splitinfer.latency import Timed, compute_s, isolated_s, shared_bytes, simulate
+from splitinfer.core.caps import held_weight_bytes, within_cap
+from splitinfer.core.channel import Grid, rate_table_bps
+from splitinfer.core.config import DeviceKind, Scenario
+from splitinfer.core.costs import NetProfile
+from splitinfer.core.latency import Timed, compute_s, isolated_s, shared_bytes, simulate
 
 
 @dataclass(frozen=True)
