@@ -60,9 +60,9 @@ class NetSwarm:
                                                     swarm=f"fidelity-{net}"))
 
     def scenario(self, seed: int):
-        from splitinfer.core.defaults import resolve
+        from splitinfer.core.config import resolve_scenario
 
-        return resolve("default", overrides={"net": self.net, "uavs": self.uavs, "seed": seed, **self.workload})
+        return resolve_scenario("default", overrides={"net": self.net, "uavs": self.uavs, "seed": seed, **self.workload})
 
     def __enter__(self) -> "NetSwarm":
         t0 = time.monotonic()

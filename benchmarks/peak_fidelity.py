@@ -89,9 +89,9 @@ class Metered:
 
 
 def scenario_for(net: str, seed: int, slots: int | None):
-    from splitinfer.core.defaults import resolve
+    from splitinfer.core.config import resolve_scenario
 
-    return resolve("default", overrides={"net": net, "uavs": 5, "seed": seed, "slots": slots or PEAK_SLOTS[net]})
+    return resolve_scenario("default", overrides={"net": net, "uavs": 5, "seed": seed, "slots": slots or PEAK_SLOTS[net]})
 
 
 def run_net(net: str, planner: str, repeats: int, seed: int, slots: int | None, dilations: list[str], log) -> list[dict]:

@@ -28,9 +28,9 @@ def measure(net: str, planner_name: str, episodes: int, seed: int) -> dict:
     from planner.base import make_planner
     from planner.episodes import sample_slot
     from planner.metrics import respect
-    from splitinfer.core.defaults import resolve
+    from splitinfer.core.config import resolve_scenario
 
-    scenario = resolve(overrides={"net": net, "uavs": 5})
+    scenario = resolve_scenario(overrides={"net": net, "uavs": 5})
     planner = make_planner(planner_name, scenario)
     total, t0 = None, time.perf_counter()
     for ep in range(episodes):

@@ -80,8 +80,7 @@ def _grid_overrides(text: str) -> dict[str, Any]:
 
 def scenario_from_args(args: argparse.Namespace):
     """The net's defaults, then preset, then --config, then the flags, then --set: later wins."""
-    from splitinfer.core.config import parse_set_args
-    from splitinfer.core.defaults import resolve
+    from splitinfer.core.config import parse_set_args, resolve_scenario
 
     o: dict[str, Any] = {}
     simple = {"net": "net", "uavs": "uavs", "cell_m": "grid.cell_m", "requests": "requests",
@@ -103,7 +102,7 @@ def scenario_from_args(args: argparse.Namespace):
         else:
             o["hot_cells"] = hot
     o.update(parse_set_args(getattr(args, "set", []) or []))
-    scenario = resolve(getattr(args, "preset", "default") or "default", getattr(args, "config", None), o)
+    scenario = resolve_scenario(getattr(args, "preset", "default") or "default", getattr(args, "config", None), o)
     rate = getattr(args, "rate", None)
     if rate is not None:
         scenario = _with_poisson_count(scenario, rate)

@@ -1,8 +1,9 @@
 """The one table of per-net defaults every command and benchmark starts from.
 
-``scenario``, ``launch``, ``plan``, ``train``, ``bench`` and ``benchmarks/*.py`` all resolve a
-scenario through :func:`resolve` (the library's ``resolve_scenario`` with this table
-underneath whatever the user set), so the same flags give the same scenario everywhere and
+Every command and benchmark resolves a scenario through the one resolver,
+:func:`splitinfer.core.config.resolve_scenario`, which puts this table underneath whatever the
+user set; :class:`~splitinfer.core.config.Scenario`'s own defaults are this table's row for
+:data:`DEFAULT_NET`. So the same flags give the same scenario everywhere and
 ``splitinfer scenario`` shows exactly what ``launch`` would run.
 
 Each net gets a slot length and a number of slots; the workload is always
@@ -59,20 +60,3 @@ def describe_defaults() -> str:
     """One line for help texts: the table as people read it."""
     rows = ", ".join(f"{net} {d.requests} over {d.slots} x {d.slot_s:g} s" for net, d in NET_DEFAULTS.items())
     return f"{REQUESTS_PER_SLOT} requests a slot: {rows}"
-
-
-def resolve(preset: str = "default", toml_path=None, overrides: dict | None = None):
-    """A validated Scenario: this table's row for the net, then preset, TOML file, overrides (later wins).
-
-    The net is the one the preset, the TOML file or the overrides name, else :data:`DEFAULT_NET`.
-    Unless ``requests`` is set, it is :data:`REQUESTS_PER_SLOT` times the slots (set or not).
-    """
-    from splitinfer.core.config import PRESETS, Scenario, read_toml, resolve_scenario
-
-    explicit = {**PRESETS.get(preset, {}), **(read_toml(toml_path) if toml_path else {}), **(overrides or {})}
-    base = Scenario(**default_overrides(str(explicit.get("net", DEFAULT_NET))))
-    scenario = resolve_scenario(preset, toml_path, overrides, base)
-    if "requests" not in explicit and scenario.requests != REQUESTS_PER_SLOT * scenario.slots:
-        overrides = {**(overrides or {}), "requests": REQUESTS_PER_SLOT * scenario.slots}
-        scenario = resolve_scenario(preset, toml_path, overrides, base)
-    return scenario

@@ -72,9 +72,9 @@ def _save(fig, ctx: Ctx, name: str, note: str = "") -> str:
 
 
 def _scenario(**over) -> Scenario:
-    from splitinfer.core.defaults import resolve
+    from splitinfer.core.config import resolve_scenario
 
-    return resolve("default", overrides=over)
+    return resolve_scenario("default", overrides=over)
 
 
 def _pct(v) -> str:

@@ -39,7 +39,7 @@ def kinds_from_table(flat: dict[str, Any], source: str) -> dict[str, DeviceKind]
 
 
 def read_kinds(path: str | Path) -> dict[str, DeviceKind]:
-    from splitinfer.core.config.overrides import read_toml
+    from splitinfer.core.config.files import read_toml
 
     kinds = kinds_from_table(read_toml(path), str(path))
     if not kinds:

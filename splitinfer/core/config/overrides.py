@@ -11,8 +11,10 @@ from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
+from splitinfer.core.config.files import read_toml
 from splitinfer.core.config.kinds import PREFIX, kinds_from_table
-from splitinfer.core.config.scenario import NET_SLOT_S, Scenario
+from splitinfer.core.config.scenario import Scenario
+from splitinfer.core.defaults import DEFAULT_NET, REQUESTS_PER_SLOT, net_defaults
 from splitinfer.core.errors import UserError
 
 
@@ -91,34 +93,15 @@ def _updated(current: Any, name: str, rest: list[str], value: Any, full_key: str
     return _coerce(value, current, full_key)
 
 
-def flatten_toml(table: dict, prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in table.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(flatten_toml(v, key + "."))
-        else:
-            out[key] = v
-    return out
-
-
-def read_toml(path: str | Path) -> dict[str, Any]:
-    import tomllib
-
-    path = Path(path)
-    if path.is_dir():
-        raise UserError(f"--config {path} is a folder; give a .toml file")
-    if not path.is_file():
-        raise UserError(f"config file not found: {path}")
-    try:
-        return flatten_toml(tomllib.loads(path.read_text()))
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"config file {path} is not valid TOML: {exc}") from None
-
-
 def resolve_scenario(preset: str = "default", toml_path: str | Path | None = None,
-                     overrides: dict[str, Any] | None = None, base: Scenario | None = None) -> Scenario:
-    """Preset, then TOML file, then explicit overrides: later wins."""
+                     overrides: dict[str, Any] | None = None) -> Scenario:
+    """The one way to a validated Scenario, for every command and benchmark.
+
+    The net's row of the per-net table (:mod:`splitinfer.core.defaults`: slot length, slots,
+    requests), then the preset, the TOML file and the explicit overrides: later wins. The net is
+    the one they name, else :data:`~splitinfer.core.defaults.DEFAULT_NET`. Unless ``requests``
+    is set, it is :data:`~splitinfer.core.defaults.REQUESTS_PER_SLOT` times the slots (set or not).
+    """
     if preset not in PRESETS:
         raise UserError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
     merged: dict[str, Any] = dict(PRESETS[preset])
@@ -126,16 +109,19 @@ def resolve_scenario(preset: str = "default", toml_path: str | Path | None = Non
         merged.update(read_toml(toml_path))
     merged.update(overrides or {})
     merged["preset"] = preset
-    if "slot_s" not in merged:  # the slot length follows the net unless set explicitly
-        merged["slot_s"] = NET_SLOT_S.get(str(merged.get("net", (base or Scenario()).net)), 1.0)
-    base = base or Scenario()
+    row = net_defaults(str(merged.get("net", DEFAULT_NET)))
+    merged.setdefault("slot_s", row.slot_s)
+    merged.setdefault("slots", row.slots)
+    if "requests" not in merged:
+        slots = _coerce(merged["slots"], 0, "slots")
+        merged["requests"] = REQUESTS_PER_SLOT * slots
+    base = Scenario()
     kinds = kinds_from_table(merged, str(toml_path or "--devices"))
     if kinds:  # device kinds from TOML (splitinfer calibrate); a file of kinds alone runs on them
         for key in [k for k in merged if k.startswith(PREFIX)]:
             del merged[key]
         merged.setdefault("devices", ",".join(kinds))
-        base = dataclasses.replace(base, custom_kinds=tuple({**{k.name: k for k in base.custom_kinds},
-                                                             **kinds}.values()))
+        base = dataclasses.replace(base, custom_kinds=tuple(kinds.values()))
     return apply_overrides(base, merged)
 
 

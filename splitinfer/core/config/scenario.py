@@ -18,7 +18,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from splitinfer.core.channel import Channel, Grid
-from splitinfer.core.defaults import NET_DEFAULTS, REQUESTS_PER_SLOT
+from splitinfer.core.defaults import DEFAULT_NET, NET_DEFAULTS, net_defaults
 
 MIB = 1 << 20
 
@@ -72,7 +72,7 @@ class GridConfig:
 class Scenario:
     """Everything that defines a run, independent of which planner or backend executes it."""
 
-    net: str = "lenet"
+    net: str = DEFAULT_NET
     uavs: int = 5
     devices: tuple[str, ...] = DEFAULT_DEVICE_MIX  # cycled over the UAVs
     grid: GridConfig = field(default_factory=GridConfig)
@@ -80,8 +80,8 @@ class Scenario:
     n_hot_cells: int = 2
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     slot_s: float | None = None  # slot length; cap per slot is e_i * slot_s (8b); None: the net's default
-    slots: int = 5  # the commands start from the net's row of splitinfer.core.defaults instead
-    requests: int = REQUESTS_PER_SLOT * 5  # total over the run (Poisson arrivals, conditioned on the count)
+    slots: int = net_defaults(DEFAULT_NET).slots  # resolve_scenario takes the net's row of the table
+    requests: int = net_defaults(DEFAULT_NET).requests  # over the run (Poisson arrivals, conditioned on the count)
     seed: int = 0
     clock: str = "real"  # "real" or "virtual" (modeled waits, not slept)
     memory_mode: str = "resident"  # "resident": distinct layers per UAV; "per_request": eq. 8a literally

@@ -6,10 +6,13 @@ scenario built directly, by :func:`dataclasses.replace` or from overrides is alw
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from splitinfer.core.caps import MEMORY_MODES
-from splitinfer.core.config.scenario import Scenario
 from splitinfer.core.errors import UserError
+
+if TYPE_CHECKING:  # a type only: Scenario calls validate() when it is made
+    from splitinfer.core.config.scenario import Scenario
 
 
 def validate(s: Scenario) -> Scenario:
