@@ -75,6 +75,32 @@ def test_transfers_are_paced_at_the_channel_rate(lenet_swarm_run):
     assert n >= 12
 
 
+#: Airtimes worked out by hand, in microseconds, for the default channel (B = 20 MHz, P = 0.1 W,
+#: h0 = 1e-3, N = 7.9e-9 W) on 20 m cells: a frame of K bytes between UAVs d cells apart takes
+#: 8 K / (B log2(1 + P h0 / (400 d^2) / N)). E.g. the 12,288-byte image over 2 cells (40 m):
+#: SNR = 1e-4 / (1600 * 7.9e-9) = 7.911, rate = 20e6 * log2(8.911) = 63.11 Mbit/s,
+#: 98,304 bits / 63.11 Mbit/s = 1557.6 us. Keyed by (bytes, squared distance in cells).
+AIRTIME_US_BY_HAND = {
+    (12288, 4): 1557.6, (12288, 9): 2259.8, (12288, 13): 2761.3, (12288, 17): 3240.6, (12288, 20): 3591.3,
+    (4704, 4): 596.3, (4704, 9): 865.1, (4704, 13): 1057.1, (4704, 17): 1240.5, (4704, 20): 1374.8,
+    (1600, 4): 202.8, (1600, 9): 294.2, (1600, 13): 359.5, (1600, 17): 421.9, (1600, 20): 467.6,
+}
+
+
+def test_the_emulated_radio_takes_the_airtime_worked_out_by_hand(lenet_swarm_run):
+    checked = 0
+    for r in lenet_swarm_run.records:
+        for h in r.hops:
+            if h["k"] != "tx":
+                continue
+            (ra, ca), (rb, cb) = divmod(r.positions[h["from"]], 5), divmod(r.positions[h["to"]], 5)
+            by_hand = AIRTIME_US_BY_HAND.get((h["bytes_sent"], (ra - rb) ** 2 + (ca - cb) ** 2))
+            if by_hand is not None:
+                assert (h["end"] - h["start"]) * 1e6 == pytest.approx(by_hand, abs=0.1)
+                checked += 1
+    assert checked >= 5  # the seeded random plan sends images and activations over several distances
+
+
 def test_route_follows_the_plan_and_compute_is_throttled(lenet_swarm_run):
     from splitinfer.core.costs import net_profile
     from splitinfer.core.latency import segments
@@ -103,6 +129,34 @@ def test_record_json_has_the_documented_fields(lenet_swarm_run):
                 "ratio_p50", "shared_bytes_sent", "overruns"):
         assert key in d["summary"]
     assert d["summary"]["clock"].startswith("measured")  # "measured at F x dilation" under --time-dilation
+
+
+def test_the_reference_check_catches_one_tampered_logit():
+    """matches_reference is True for the unsplit model's own logits, False when one logit is one
+    float step off, and not set on a failed request."""
+    import numpy as np
+    import torch
+
+    from splitinfer.core.config import resolve_scenario
+    from splitinfer.core.images import image_set
+    from splitinfer.core.nets import build_split_net
+    from splitinfer.runtime.records import RequestRecord
+    from splitinfer.runtime.reference import check_reference
+
+    s = resolve_scenario(overrides={"net": "lenet", "seed": 2})
+    images = image_set("lenet", 2).images
+    with torch.inference_mode():
+        good = build_split_net("lenet", 2, None).reference(images[5])
+    tampered = good.clone()
+    tampered[0, 3] = float(np.nextafter(np.float32(tampered[0, 3]), np.float32(np.inf)))
+
+    def record(i: int, status: str) -> RequestRecord:
+        return RequestRecord(id=i, slot=0, source=0, image=5, route=[0] * 5, positions={0: 0}, predicted_s=0.0,
+                             isolated_s=0.0, predicted_bytes=0, status=status)
+
+    records = [record(0, "completed"), record(1, "completed"), record(2, "failed")]
+    check_reference(s, records, images, {0: good.clone(), 1: tampered})
+    assert [r.matches_reference for r in records] == [True, False, None]
 
 
 def test_no_worker_survives_the_run(lenet_swarm_run):
