@@ -5,7 +5,7 @@ and rewrites only that section through :func:`update_section`, which also stamps
 the date and the command that produced it. Sections of other scripts are kept byte for byte;
 a section that does not exist yet is appended.
 
-    from _results import update_section        # benchmarks/ is the script's own directory
+    from benchmarks._results import update_section
     update_section("startup", "| UAVs | ... |\\n|---|...|\\n")
 
 A script that measures for a while records when and at what load with a :class:`Measurement`
@@ -79,14 +79,30 @@ def load_average() -> str:
 
 
 def invocation() -> str:
-    """This process's command line as a reader would type it in the checkout: the script's path
-    relative to the tree (``benchmarks/issue12.py`` runs each script by its absolute path)."""
-    argv = list(sys.argv)
-    try:
-        argv[0] = str(Path(argv[0]).resolve().relative_to(RESULTS.parent.parent))
-    except (ValueError, IndexError):
-        pass  # a script outside the tree keeps its path as given
-    return shlex.join(["python", *argv])
+    """This process's command line as a reader would type it at the checkout's root: a module of
+    ``benchmarks/`` as ``python -m benchmarks.NAME`` (however it was started), a path inside the
+    tree relative to it, and a file outside the tree (a scratch ``--out`` file) by its name alone."""
+    if not sys.argv:
+        return "python"
+    script = Path(_as_typed(sys.argv[0]))
+    head = ["-m", f"benchmarks.{script.stem}"] if script.parent == Path(RESULTS.parent.name) and \
+        script.suffix == ".py" else [str(script)]
+    return shlex.join(["python", *head, *(_as_typed(a, outside_by_name=True) for a in sys.argv[1:])])
+
+
+def _as_typed(arg: str, outside_by_name: bool = False) -> str:
+    """Each absolute path in ``arg`` (also ``--opt=PATH`` and comma-separated lists) made
+    relative to the tree where it lies inside it; outside it kept, or cut to its file name."""
+    opt, eq, value = arg.partition("=") if arg.startswith("--") else ("", "", arg)
+    parts = []
+    for part in value.split(","):
+        if part.startswith("/"):
+            try:
+                part = str(Path(part).resolve().relative_to(RESULTS.parent.parent))
+            except ValueError:  # not inside the tree
+                part = Path(part).name if outside_by_name else part
+        parts.append(part)
+    return opt + eq + ",".join(parts)
 
 
 class Measurement:

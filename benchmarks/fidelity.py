@@ -11,11 +11,11 @@ range over runs in brackets), absorbed host lag (p95 per request), e2e/predicted
 coordinator's own stopwatch), late jobs / transfers (hops the host ran past their modeled end)
 and the dilation used. Targets: median 1.00-1.05 and p95 <= 1.15 with the dilation auto picks.
 
-    python benchmarks/fidelity.py --results                       # everything, about 12 min here
-    python benchmarks/fidelity.py --quick                         # a check that it runs (about 2 min)
-    python benchmarks/fidelity.py --nets lenet --planners greedy --runs 2 --dilations auto
-    python benchmarks/fidelity.py --out runs/fidelity.json        # every run's row as JSON
-    python benchmarks/fidelity.py --from runs/a.json,runs/b.json --results   # one table from earlier --out files
+    python -m benchmarks.fidelity --results                       # everything, about 12 min here
+    python -m benchmarks.fidelity --quick                         # a check that it runs (about 2 min)
+    python -m benchmarks.fidelity --nets lenet --planners greedy --runs 2 --dilations auto
+    python -m benchmarks.fidelity --out runs/fidelity.json        # every run's row as JSON
+    python -m benchmarks.fidelity --from runs/a.json,runs/b.json --results   # one table from earlier --out files
 
 With several nets, each net runs in a process of its own (see main()).
 
@@ -30,7 +30,8 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+#: the checkout's root, where a child ``python -m benchmarks.fidelity`` finds the package
+ROOT = Path(__file__).resolve().parents[1]
 
 MEDIAN_BAND, P95_MAX = (1.00, 1.05), 1.15
 #: The issue's workloads: LeNet 200 requests; AlexNet and VGG16 small. VGG16 takes 27 s a request
@@ -240,10 +241,10 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             for net in nets:
                 out = Path(tmp) / f"{net}.json"
-                cmd = [sys.executable, str(Path(__file__).resolve()), "--nets", net, "--planners", args.planners,
+                cmd = [sys.executable, "-m", "benchmarks.fidelity", "--nets", net, "--planners", args.planners,
                        "--dilations", args.dilations, "--runs", str(runs), "--seed", str(args.seed),
                        "--out", str(out)] + (["--quick"] if args.quick else [])
-                subprocess.run(cmd, check=False)
+                subprocess.run(cmd, check=False, cwd=ROOT)
                 if not out.exists():
                     print(f"error: the {net} runs wrote no results", file=sys.stderr)
                     return 1

@@ -12,10 +12,10 @@ modeled end, and how busy the host's cores were during the session (``/proc/stat
 of the machine, not only the swarm's). Target: median 1.00-1.05 at the peak (the fidelity
 benchmark's band).
 
-    python benchmarks/peak_fidelity.py                           # lenet and alexnet, about 6 min here
-    python benchmarks/peak_fidelity.py --nets lenet --slots 4 --repeats 1 --no-results   # a check that it runs
-    python benchmarks/peak_fidelity.py --out runs/peak.json      # every session's row as JSON too
-    python benchmarks/peak_fidelity.py --from runs/peak-lenet.json,runs/peak-alexnet.json
+    python -m benchmarks.peak_fidelity                           # lenet and alexnet, about 6 min here
+    python -m benchmarks.peak_fidelity --nets lenet --slots 4 --repeats 1 --no-results   # a check that it runs
+    python -m benchmarks.peak_fidelity --out runs/peak.json      # every session's row as JSON too
+    python -m benchmarks.peak_fidelity --from runs/peak-lenet.json,runs/peak-alexnet.json
 
 With several nets, each net runs in a process of its own (as benchmarks/fidelity.py does: a second
 swarm in one process lost AlexNet requests). Not a test: timings depend on the host.
@@ -30,9 +30,10 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks.fidelity import MEDIAN_BAND, P95_MAX  # one band for both benchmarks
 
-from benchmarks.fidelity import MEDIAN_BAND, P95_MAX  # noqa: E402  one band for both benchmarks
+#: the checkout's root, where a child ``python -m benchmarks.peak_fidelity`` finds the package
+ROOT = Path(__file__).resolve().parents[1]
 
 NETS = ("lenet", "alexnet")
 #: Slots per session (each a server run of Poisson arrivals): fewer than bench's defaults (LeNet 25,
@@ -296,10 +297,10 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             for net in nets:
                 out = Path(tmp) / f"{net}.json"
-                cmd = [sys.executable, str(Path(__file__).resolve()), "--nets", net, "--planner", args.planner,
+                cmd = [sys.executable, "-m", "benchmarks.peak_fidelity", "--nets", net, "--planner", args.planner,
                        "--repeats", str(args.repeats), "--seed", str(args.seed), "--dilations", args.dilations,
                        "--out", str(out), "--no-results"]  # the parent writes the one section
-                subprocess.run(cmd + (["--slots", str(args.slots)] if args.slots else []), check=False)
+                subprocess.run(cmd + (["--slots", str(args.slots)] if args.slots else []), check=False, cwd=ROOT)
                 if not out.exists():
                     print(f"error: the {net} runs wrote no results", file=sys.stderr)
                     return 1

@@ -14,9 +14,9 @@ a 60 s time limit is only a safety net); and the cost of one evaluated move on t
 FIFO-queued score of the slot, what every search budget counts). Writes a figure
 (``benchmarks/figures/planner_cost_<net>.png``) and the ``planner_cost_<net>`` section of RESULTS.md.
 
-    python benchmarks/planner_cost.py                     # LeNet, about 8 minutes here
-    python benchmarks/planner_cost.py --net alexnet --planners greedy,exact
-    python benchmarks/planner_cost.py --rows rows.jsonl   # render the rows an earlier run printed
+    python -m benchmarks.planner_cost                     # LeNet, about 8 minutes here
+    python -m benchmarks.planner_cost --net alexnet --planners greedy,exact
+    python -m benchmarks.planner_cost --rows rows.jsonl   # render the rows an earlier run printed
 
 Not a test: the times depend on the host and on what else runs on it.
 """
@@ -30,8 +30,6 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))
-sys.path.insert(0, str(HERE))
 
 BASE = {"uavs": 5, "cells": 25, "requests": 8}
 SWEEPS = {"uavs": [5, 10, 20, 50], "cells": [25, 49, 100], "requests": [2, 4, 8, 16, 32]}
@@ -182,7 +180,7 @@ def _nodes(n) -> str:
 
 
 def markdown(rows: list[dict], net: str, fig_rel: str, load: str) -> str:
-    from _results import table
+    from benchmarks._results import table
 
     from planner.budgets import MILP_NODES, SEARCH_MOVES
 
@@ -272,7 +270,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, help="write the rows as JSON")
     ap.add_argument("--no-results", action="store_true")
     args = ap.parse_args()
-    from _results import load_average, update_section
+    from benchmarks._results import load_average, update_section
 
     SWEEPS["requests"] = [r for r in SWEEPS["requests"] if r <= args.max_requests]
     for dim in [d for d in SWEEPS if d not in args.sweeps.split(",")]:
@@ -288,7 +286,7 @@ def main() -> int:
     if not args.no_results:
         command = None
         if args.rows:
-            command = (f"python benchmarks/planner_cost.py --net {args.net} --budget {args.budget:g} --repeats "
+            command = (f"python -m benchmarks.planner_cost --net {args.net} --budget {args.budget:g} --repeats "
                        f"{args.repeats} (the rows it printed, rendered with --rows)")
         update_section(f"planner_cost_{args.net}", markdown(rows, args.net, f"figures/{fig.name}", load_average()),
                        command=command)

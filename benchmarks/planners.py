@@ -9,10 +9,10 @@ every slot was solved exactly), decision time per slot, which policy ``ppo`` use
 issue 9's target for ``ppo-raw`` is met. Budgets are counts (moves, MILP nodes), so the
 latencies and gaps reproduce on any machine at any load; the decision times do not.
 
-    python benchmarks/planners.py                          # every scenario (about an hour on 2 cores)
-    python benchmarks/planners.py --json-dir /tmp/pl       # keep one JSON per scenario and planner ...
-    python benchmarks/planners.py --json-dir /tmp/pl --reuse --rerun ppo,ppo-raw   # ... and rerun only those
-    python benchmarks/planners.py --only lenet --runs 2    # a quick check (does not match the stated runs)
+    python -m benchmarks.planners                          # every scenario (about an hour on 2 cores)
+    python -m benchmarks.planners --json-dir /tmp/pl       # keep one JSON per scenario and planner ...
+    python -m benchmarks.planners --json-dir /tmp/pl --reuse --rerun ppo,ppo-raw   # ... and rerun only those
+    python -m benchmarks.planners --only lenet --runs 2    # a quick check (does not match the stated runs)
 """
 from __future__ import annotations
 
@@ -219,8 +219,7 @@ def main() -> int:
     stamps = sorted(w for d in docs for w in d["written"])
     intro = INTRO.format(moves=SEARCH_MOVES, load=f"{min(loads):.1f}-{max(loads):.1f}", wall=", ".join(wall),
                          written=f"{stamps[0]} to {stamps[-1]}")
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from _results import update_section
+    from benchmarks._results import update_section
 
     update_section("planners", intro + "\n" + summary + "\n" + "\n".join(parts))
     return 0

@@ -14,8 +14,8 @@ Per level: measured/predicted per request (the cost model's FIFO prediction) and
 kernel links carried against the payload, and the drift of measured from predicted latency.
 Needs root for levels 2-4 (they are skipped, with the reason, without it).
 
-    python benchmarks/radio.py                          # LeNet and AlexNet, writes RESULTS.md
-    python benchmarks/radio.py --nets lenet --out radio.json --no-results
+    python -m benchmarks.radio                          # LeNet and AlexNet, writes RESULTS.md
+    python -m benchmarks.radio --nets lenet --out radio.json --no-results
 
 Not a test: timings depend on the host (2 cores here, shared with other jobs).
 """
@@ -28,8 +28,6 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 #: Seeded workloads: 3 UAVs, the random planner (many hops: the radio is what is measured).
 WORKLOADS = {"lenet": {"requests": 30, "slots": 3, "slot_s": 0.02}, "alexnet": {"requests": 3, "slots": 1}}
@@ -93,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", help="write the raw rows as JSON")
     p.add_argument("--no-results", action="store_true", help="do not rewrite benchmarks/RESULTS.md")
     args = p.parse_args(argv)
-    from _results import table, update_section
+    from benchmarks._results import table, update_section
 
     levels = list(LEVELS)
     if args.loss:

@@ -5,8 +5,8 @@ requests; planner.episodes.sample_slot), planned through the same interface the 
 then checked step by step and request by request (planner.metrics.respect: one UAV per cell,
 reachable cells, hot cells covered, every layer on a UAV with memory and compute left).
 
-    python benchmarks/respect.py                          # ppo-raw on lenet, alexnet, vgg16, 1000 episodes
-    python benchmarks/respect.py --nets lenet --planners ppo-raw,greedy,random --episodes 2000
+    python -m benchmarks.respect                          # ppo-raw on lenet, alexnet, vgg16, 1000 episodes
+    python -m benchmarks.respect --nets lenet --planners ppo-raw,greedy,random --episodes 2000
 
 ``ppo-raw`` is the shipped masked policy deciding alone; the polished ``ppo`` keeps its
 positions and only takes moves that keep every cap, so it respects at least as much.
@@ -15,11 +15,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def measure(net: str, planner_name: str, episodes: int, seed: int) -> dict:

@@ -8,8 +8,8 @@ per UAV (workers and fork server; and with the coordinator) and the measured/pre
 
 and runs ``splitinfer bench`` (offline, greedy) on a 20-UAV LeNet swarm the same way.
 
-    python benchmarks/scale.py                          # 20 UAVs on 7x7, 50 UAVs on 10x10, greedy; bench at 20
-    python benchmarks/scale.py --sizes 20:7 --planner ppo --bench none
+    python -m benchmarks.scale                          # 20 UAVs on 7x7, 50 UAVs on 10x10, greedy; bench at 20
+    python -m benchmarks.scale --sizes 20:7 --planner ppo --bench none
 
 Not a test: the times depend on the host and on what else runs on it.
 """
@@ -25,14 +25,12 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 TARGET_MB_PER_UAV = 150
 
 
 def run_size(uavs: int, grid: int, planner: str, extra: list[str]) -> dict:
-    from _memory import PeakSampler, pss_bytes
+    from benchmarks._memory import PeakSampler, pss_bytes
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run.json"
@@ -63,7 +61,7 @@ def run_size(uavs: int, grid: int, planner: str, extra: list[str]) -> dict:
 
 def run_bench(uavs: int, grid: int, planner: str, requests: int) -> dict:
     """``splitinfer bench`` (offline: every request of a slot at once) on a LeNet swarm of ``uavs``."""
-    from _memory import PeakSampler
+    from benchmarks._memory import PeakSampler
 
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "splitinfer", "bench", "--net", "lenet", "--uavs", str(uavs),
@@ -88,7 +86,7 @@ def run_bench(uavs: int, grid: int, planner: str, requests: int) -> dict:
 
 
 def markdown(rows: list[dict], load: str, bench: dict | None = None) -> str:
-    from _results import table
+    from benchmarks._results import table
 
     body = []
     for r in rows:
@@ -131,7 +129,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, help="write the rows as JSON")
     ap.add_argument("--no-results", action="store_true", help="do not rewrite benchmarks/RESULTS.md")
     args, extra = ap.parse_known_args()
-    from _results import load_average, update_section
+    from benchmarks._results import load_average, update_section
 
     rows = []
     for pair in args.sizes.split(","):

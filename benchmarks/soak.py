@@ -13,8 +13,8 @@ median time to notice, the restarts back in the roster (and the median time from
 to the roster), and the requests re-routed / resumed / captured again. Writes its section of
 benchmarks/RESULTS.md.
 
-    python benchmarks/soak.py                       # 4 UAVs, 600 requests, 60 slots of 1 s
-    python benchmarks/soak.py --requests 300 --slots 30
+    python -m benchmarks.soak                       # 4 UAVs, 600 requests, 60 slots of 1 s
+    python -m benchmarks.soak --requests 300 --slots 30
 """
 from __future__ import annotations
 
@@ -28,7 +28,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def faults(n_uavs: int, run_s: float, every: float, restart_after: float, first: float) -> list[str]:
@@ -114,7 +113,7 @@ def main() -> int:
     text = "\n".join(lines) + "\n"
     print(text)
     if not args.no_results:
-        from _results import update_section
+        from benchmarks._results import update_section
 
         update_section("soak", text)
     return 0 if verdict == "VALID" else 1

@@ -9,8 +9,8 @@ so both see the same load. Per configuration it reports the median time to ready
 against ``spawn`` in the same run, the coordinator's own share (``summary.startup_s`` is not
 used: it starts after the coordinator's imports) and the PSS per UAV.
 
-    python benchmarks/startup.py                                # LeNet 5/20/50 and AlexNet 5, both methods
-    python benchmarks/startup.py --sizes 5 --repeats 5 --nets lenet   # just the 5-UAV comparison
+    python -m benchmarks.startup                                # LeNet 5/20/50 and AlexNet 5, both methods
+    python -m benchmarks.startup --sizes 5 --repeats 5 --nets lenet   # just the 5-UAV comparison
 
 Not a test: the times depend on the host and on what else runs on it.
 """
@@ -29,8 +29,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 GRID = {5: 5, 20: 7, 50: 10}
 METHODS = ("spawn", "fork")
@@ -41,7 +39,7 @@ _IMPORTED = re.compile(r"fork server imported torch and the runtime in ([0-9.]+)
 
 def run_once(net: str, uavs: int, method: str, timeout_s: float) -> dict:
     """One launch until "swarm ready": seconds from exec, PSS below it, then Ctrl-C."""
-    from _memory import pss_bytes, tree_pss
+    from benchmarks._memory import pss_bytes, tree_pss
 
     g = GRID.get(uavs, 10)
     cmd = [sys.executable, "-m", "splitinfer", "launch", "--net", net, "--uavs", str(uavs), "--grid", f"{g}x{g}",
@@ -107,7 +105,7 @@ def summarize(rows: list[dict]) -> list[dict]:
 
 
 def markdown(summary: list[dict], load: str) -> str:
-    from _results import table
+    from benchmarks._results import table
 
     rows = []
     for r in summary:
@@ -145,7 +143,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, help="write every run as JSON")
     ap.add_argument("--no-results", action="store_true", help="do not rewrite benchmarks/RESULTS.md")
     args = ap.parse_args()
-    from _results import load_average, update_section
+    from benchmarks._results import load_average, update_section
 
     plan = []
     for n in (int(x) for x in args.sizes.split(",")):

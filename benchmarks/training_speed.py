@@ -13,9 +13,9 @@ until the moving mean of the last ``--window`` episode returns has gained less t
 ``--max-seconds``. The plateau is the step where that flat stretch began; it is known (and the
 run stops) ``--span`` steps later.
 
-    python benchmarks/training_speed.py                      # lenet, alexnet, vgg16; about 3 minutes a net here
-    python benchmarks/training_speed.py --nets lenet --learn-steps 20000
-    python benchmarks/training_speed.py --nets lenet --seconds 1 --learn-steps 2048 --max-steps 20000 --no-results
+    python -m benchmarks.training_speed                      # lenet, alexnet, vgg16; about 3 minutes a net here
+    python -m benchmarks.training_speed --nets lenet --learn-steps 20000
+    python -m benchmarks.training_speed --nets lenet --seconds 1 --learn-steps 2048 --max-steps 20000 --no-results
 
 Not a test: the times depend on the host and on what else runs on it.
 """
@@ -27,9 +27,6 @@ import sys
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))
-sys.path.insert(0, str(HERE))
 
 RAW = [("dummy", 1), ("dummy", 4), ("dummy", 16), ("subproc", 2), ("subproc", 4)]
 LEARN = [("dummy", 4), ("dummy", 16), ("subproc", 2)]
@@ -182,7 +179,7 @@ def _wall_at(stamps: list, step: int | None) -> float | None:
 
 
 def markdown(rows: list[dict], load: str, learn_steps: int) -> str:
-    from _results import table
+    from benchmarks._results import table
 
     body = []
     for r in rows:
@@ -244,7 +241,7 @@ def main() -> int:
     ap.add_argument("--from", dest="from_", type=Path, help="render the rows of an earlier --out file instead of running")
     ap.add_argument("--no-results", action="store_true")
     args = ap.parse_args()
-    from _results import load_average, update_section
+    from benchmarks._results import load_average, update_section
 
     saved = json.loads(args.from_.read_text()) if args.from_ else {"rows": []}
     rows = saved["rows"]

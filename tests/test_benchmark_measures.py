@@ -1,23 +1,14 @@
-"""What the issue-12 benchmarks measure, checked on made-up data: training_speed's time to plateau
+"""What the performance benchmarks measure, checked on made-up data: training_speed's time to plateau
 and peak_fidelity's verdicts (the timings themselves live in the benchmarks, never here)."""
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
+import importlib
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def _load(name: str):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    sys.path.insert(0, str(ROOT))
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "benchmarks" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return importlib.import_module(f"benchmarks.{name}")
 
 
 @pytest.fixture(scope="module")

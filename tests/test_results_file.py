@@ -1,7 +1,7 @@
 """benchmarks/_results.py: a script rewrites only its own section of RESULTS.md."""
 from __future__ import annotations
 
-import importlib.util
+import importlib
 from pathlib import Path
 
 import pytest
@@ -11,10 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def results():
-    spec = importlib.util.spec_from_file_location("_results", ROOT / "benchmarks" / "_results.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return importlib.import_module("benchmarks._results")
 
 
 def test_update_section_rewrites_only_its_section(results, tmp_path):
@@ -76,7 +73,7 @@ def test_from_renders_the_load_the_measuring_run_recorded_and_refuses_a_file_wit
     import subprocess
     import sys
 
-    rec = {"command": "python benchmarks/x.py --out run.json", "start": 1_800_000_000.0, "end": 1_800_000_120.0,
+    rec = {"command": "python -m benchmarks.x --out run.json", "start": 1_800_000_000.0, "end": 1_800_000_120.0,
            "load_1min": [0.3, 0.9], "load_5min_end": 0.6}
     if script == "hop_overhead":
         row = {"net": "alexnet", "bytes": 618348, "runtime_s": 1e-3, "wire_s": 8e-4, "zenoh_s": 3e-4,
@@ -90,12 +87,12 @@ def test_from_renders_the_load_the_measuring_run_recorded_and_refuses_a_file_wit
                  "swarms": {"static planner's plan": [run]}}
     for name, data in (("old.json", saved), ("run.json", {**saved, "measured": rec})):
         (tmp_path / name).write_text(json.dumps(data))
-    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{script}.py"), flag, str(tmp_path / "run.json"),
+    out = subprocess.run([sys.executable, "-m", f"benchmarks.{script}", flag, str(tmp_path / "run.json"),
                           "--no-results"], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert "load average (1 min) 0.3-0.9 while it ran, 0.6 (5 min) at its end" in out.stdout
-    assert "by `python benchmarks/x.py --out run.json`" in out.stdout
-    old = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{script}.py"), flag, str(tmp_path / "old.json"),
+    assert "by `python -m benchmarks.x --out run.json`" in out.stdout
+    old = subprocess.run([sys.executable, "-m", f"benchmarks.{script}", flag, str(tmp_path / "old.json"),
                           "--no-results"], capture_output=True, text=True, cwd=ROOT)
     assert old.returncode != 0 and "no record of its measuring run" in old.stderr and "Traceback" not in old.stderr
 
@@ -114,14 +111,14 @@ def test_hop_verdict_states_the_1_mib_target_and_every_size_near_it(tmp_path):
     import subprocess
     import sys
 
-    rec = {"command": "python benchmarks/hop_overhead.py --out run.json", "start": 1_800_000_000.0,
+    rec = {"command": "python -m benchmarks.hop_overhead --out run.json", "start": 1_800_000_000.0,
            "end": 1_800_000_120.0, "load_1min": [0.1, 0.2], "load_5min_end": 0.1}
     ladder = [_ladder_row(618_348, 0.6), _ladder_row(802_816, 0.75), _ladder_row(1_605_632, 1.05),
               _ladder_row(3_211_264, 1.3)]
     saved = {"runs": [{"net": "vgg16", "completed": 3, "matches_reference": 3}], "before": {}, "before_ref": None,
              "ladder": ladder, "measured": rec}
     (tmp_path / "run.json").write_text(json.dumps(saved))
-    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "hop_overhead.py"), "--from",
+    out = subprocess.run([sys.executable, "-m", "benchmarks.hop_overhead", "--from",
                           str(tmp_path / "run.json"), "--no-results"], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     # 0.75 + (1.05 - 0.75) * (1048576 - 802816) / (1605632 - 802816) = 0.842
@@ -129,7 +126,7 @@ def test_hop_verdict_states_the_1_mib_target_and_every_size_near_it(tmp_path):
     assert "2 of 3 within 1 ms; the most added **1.05 ms** (vgg16 1,605,632 B" in out.stdout
     ladder[2] = _ladder_row(1_605_632, 1.6)  # 0.75 + 0.85 * 0.306 = 1.01: over at 1 MiB too
     (tmp_path / "run.json").write_text(json.dumps({**saved, "ladder": ladder}))
-    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "hop_overhead.py"), "--from",
+    out = subprocess.run([sys.executable, "-m", "benchmarks.hop_overhead", "--from",
                           str(tmp_path / "run.json"), "--no-results"], capture_output=True, text=True, cwd=ROOT)
     assert "the runtime adds **+1.01 ms** a hop: over the 1 ms target" in out.stdout
 
@@ -145,31 +142,38 @@ def test_pipelining_from_several_files_pools_their_rounds(tmp_path):
         return {"requests": requests, "repeats": len(ratios), "layer_times": [0.002] * 8, "unsplit": 50.0,
                 "unsplit_runs": [50.0] * (2 * len(ratios)), "pair": 90.0, "pair_ratio": 1.8,
                 "pair_runs": [{"per_s": 90.0, "ratio": 1.8}] * len(ratios), "swarms": {"2-stage": rows},
-                "measured": {"command": "python benchmarks/pipelining.py --out x.json", "start": start,
+                "measured": {"command": "python -m benchmarks.pipelining --out x.json", "start": start,
                              "end": start + 60, "load_1min": [0.1, 0.2], "load_5min_end": 0.1}}
 
     (tmp_path / "a.json").write_text(json.dumps(saved([1.40, 1.45, 1.50], 1_800_000_000.0)))
     (tmp_path / "b.json").write_text(json.dumps(saved([1.60, 1.70], 1_800_003_600.0)))
-    script = str(ROOT / "benchmarks" / "pipelining.py")
-    out = subprocess.run([sys.executable, script, "--from", f"{tmp_path / 'a.json'},{tmp_path / 'b.json'}",
+    out = subprocess.run([sys.executable, "-m", "benchmarks.pipelining", "--from", f"{tmp_path / 'a.json'},{tmp_path / 'b.json'}",
                           "--no-results"], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert "median of 5 runs" in out.stdout
     assert "| 2-stage | 80.0 | **1.50x** (1.40-1.70) |" in out.stdout  # the median over both files' rounds
     assert out.stdout.count("_Measured ") == 2  # each file's measuring run stamped
     (tmp_path / "c.json").write_text(json.dumps(saved([1.6], 1_800_007_200.0, requests=60)))
-    bad = subprocess.run([sys.executable, script, "--from", f"{tmp_path / 'a.json'},{tmp_path / 'c.json'}",
+    bad = subprocess.run([sys.executable, "-m", "benchmarks.pipelining", "--from", f"{tmp_path / 'a.json'},{tmp_path / 'c.json'}",
                           "--no-results"], capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode != 0 and "different --requests" in bad.stderr and "Traceback" not in bad.stderr
 
 
-def test_a_section_names_its_script_relative_to_the_tree_whatever_path_ran_it(results, tmp_path, monkeypatch):
+def test_a_section_names_its_benchmark_as_a_module_whatever_path_ran_it(results, tmp_path, monkeypatch):
     import sys
 
     monkeypatch.setattr(sys, "argv", [str(ROOT / "benchmarks" / "peak_fidelity.py"), "--repeats", "3"])
-    assert results.invocation() == "python benchmarks/peak_fidelity.py --repeats 3"
+    assert results.invocation() == "python -m benchmarks.peak_fidelity --repeats 3"
     path = tmp_path / "RESULTS.md"
     results.update_section("x", "figures\n", path=path)
-    assert "_Command: `python benchmarks/peak_fidelity.py --repeats 3`_" in path.read_text()
+    assert "_Command: `python -m benchmarks.peak_fidelity --repeats 3`_" in path.read_text()
     monkeypatch.setattr(sys, "argv", ["/elsewhere/bench.py"])
     assert results.invocation() == "python /elsewhere/bench.py"
+
+
+def test_a_stamp_names_a_scratch_file_outside_the_tree_by_its_name(results, monkeypatch):
+    import sys
+
+    monkeypatch.setattr(sys, "argv", [str(ROOT / "benchmarks" / "hop_overhead.py"), "--from",
+                                      f"/scratch/perf/a.json,{ROOT / 'runs' / 'b.json'}", "--out=/scratch/c.json"])
+    assert results.invocation() == "python -m benchmarks.hop_overhead --from a.json,runs/b.json --out=c.json"

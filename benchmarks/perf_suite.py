@@ -1,16 +1,17 @@
-"""Every benchmark of the performance issue in one go, each writing its own RESULTS.md section.
+"""The performance benchmarks in one go, each writing its own RESULTS.md section.
 
 Runs, one after another (never two at once: they time the machine), with budgets that fit about
-20 minutes on 2 cores: ``startup.py`` (5/20/50 LeNet UAVs and 5 AlexNet UAVs, fork vs spawn),
-``hop_overhead.py`` (per-hop ladder for LeNet, AlexNet, VGG16 sizes), ``pipelining.py`` (offline
-AlexNet over 5 native workers against the unsplit model), ``scale.py`` (launch at 20 and 50
-UAVs, bench at 20), ``training_speed.py`` (steps/s and time to plateau, about 2 minutes a net)
-and ``peak_fidelity.py`` (fidelity at ``bench --find-peak``, about 6 minutes), in that order of
-priority; ``planner_cost.py`` (about 5 minutes) only when named; ``--only`` picks some.
+20 minutes on 2 cores: ``startup`` (5/20/50 LeNet UAVs and 5 AlexNet UAVs, fork vs spawn),
+``hop_overhead`` (per-hop ladder for LeNet, AlexNet, VGG16 sizes), ``pipelining`` (offline
+AlexNet over 5 native workers against the unsplit model), ``scale`` (launch at 20 and 50
+UAVs, bench at 20), ``training_speed`` (steps/s and time to plateau, about 2 minutes a net)
+and ``peak_fidelity`` (fidelity at ``bench --find-peak``, about 6 minutes), in that order of
+priority; ``planner_cost`` (about 5 minutes) only when named; ``--only`` picks some. Each runs
+as ``python -m benchmarks.NAME`` from the checkout's root.
 
-    python benchmarks/issue12.py                         # everything, results into RESULTS.md
-    python benchmarks/issue12.py --only startup,hop_overhead
-    python benchmarks/issue12.py --smoke                 # tiny budgets, RESULTS.md untouched (a check)
+    python -m benchmarks.perf_suite                      # everything, results into RESULTS.md
+    python -m benchmarks.perf_suite --only startup,hop_overhead
+    python -m benchmarks.perf_suite --smoke              # tiny budgets, RESULTS.md untouched (a check)
 
 Not a test: the times depend on the host and on what else runs on it.
 """
@@ -22,9 +23,10 @@ import sys
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
+#: the checkout's root, where ``python -m benchmarks.NAME`` finds the package
+ROOT = Path(__file__).resolve().parents[1]
 
-#: script -> (arguments for the real run, arguments for a smoke run)
+#: module of benchmarks/ -> (arguments for the real run, arguments for a smoke run)
 PLAN = {
     "startup": (["--repeats", "3"], ["--sizes", "5", "--nets", "lenet", "--repeats", "1"]),
     "hop_overhead": (["--nets", "lenet:30,alexnet:12,vgg16:12", "--rounds", "2"], ["--nets", "lenet:6", "--repeats", "3"]),
@@ -45,20 +47,20 @@ def main() -> int:
     names = args.only.split(",") if args.only else [n for n in PLAN if n != "planner_cost"]
     unknown = [n for n in names if n not in PLAN]
     if unknown:
-        print(f"issue12: unknown benchmark {unknown[0]!r}; choose from {', '.join(PLAN)}", file=sys.stderr)
+        print(f"perf_suite: unknown benchmark {unknown[0]!r}; choose from {', '.join(PLAN)}", file=sys.stderr)
         return 2
     failed = []
     for name in names:
         real, smoke = PLAN[name]
-        cmd = [sys.executable, str(HERE / f"{name}.py"), *(smoke + ["--no-results"] if args.smoke else real)]
-        print(f"== {name}: {' '.join(cmd[1:])}", flush=True)
+        cmd = [sys.executable, "-m", f"benchmarks.{name}", *(smoke + ["--no-results"] if args.smoke else real)]
+        print(f"== {name}: python {' '.join(cmd[1:])}", flush=True)
         t0 = time.monotonic()
-        rc = subprocess.call(cmd)
+        rc = subprocess.call(cmd, cwd=ROOT)
         print(f"== {name}: exit {rc} after {time.monotonic() - t0:.0f} s", flush=True)
         if rc:
             failed.append(name)
     if failed:
-        print(f"issue12: failed: {', '.join(failed)}", file=sys.stderr)
+        print(f"perf_suite: failed: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0
 
 
