@@ -37,12 +37,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--suite", choices=("paper",), help="regenerate the paper's evaluation (Figures 4-19)")
     g.add_argument("--quick", action="store_true", help="with --suite: a small version in a few minutes")
     g.add_argument("--figures", metavar="FN,..", help="with --suite: only these (e.g. fig11,fig12)")
+    from splitinfer.dashboard.option import add_dashboard_option
+
+    add_dashboard_option(g)
 
 
 def run(args: argparse.Namespace) -> int:
     from splitinfer.core.errors import UserError
 
     if args.suite:
+        if args.dashboard is not None:
+            raise UserError("--dashboard watches one swarm: not with --suite")
         from splitinfer.bench.suite import run_suite
 
         return run_suite(args)
@@ -76,29 +81,41 @@ def run(args: argparse.Namespace) -> int:
                        rate=None if args.rate is None else args.rate * scenario.uavs, find_peak=args.find_peak,
                        latency_bound_s=args.latency_bound, repeats=args.repeats, policy=args.policy,
                        images_dir=args.images, hosts=hosts, loadgen=args.loadgen)
-    return run_bench(conf, args.out, args.json)
+    return run_bench(conf, args.out, args.json, dashboard=args.dashboard)
 
 
-def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = None) -> int:
+def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = None,
+              dashboard: str | None = None) -> int:
     from splitinfer.bench.figures import run_figures
     from splitinfer.bench.metrics import planner_row, verdict
     from splitinfer.bench.progress import BenchProgress
     from splitinfer.bench.report import command_line, make_run_dir, table_text, write_run
     from splitinfer.bench.runner import run_head_to_head, validate_planners
+    from splitinfer.dashboard.option import Dashboard
+    from splitinfer.runtime.hooks import HookFanout
 
     validate_planners(conf)  # every planner and policy, before the run folder or the swarm
+    s = conf.scenario
+    n = len(conf.planners) * conf.repeats * max(s.requests, 1)
+    page = None if dashboard is None else Dashboard(
+        "bench", dashboard, f"splitinfer bench: {s.net}, {s.uavs} UAVs, {', '.join(conf.planners)}", s.uavs, n,
+        [k.name for k in s.device_kinds()])
     run_dir = make_run_dir(out_parent, conf.scenario.net)
     if conf.loadgen:
         conf = dataclasses.replace(conf, loadgen_dir=str(run_dir / "loadgen"))
-    s = conf.scenario
-    progress = BenchProgress(len(conf.planners) * conf.repeats * max(s.requests, 1))
+    progress = BenchProgress(n)
+    hooks = progress if page is None else HookFanout(progress, page.hooks)
 
     def on_term(*_):
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, on_term)
     try:
-        sessions, facts = run_head_to_head(conf, progress)
+        sessions, facts = run_head_to_head(conf, hooks)
+    except BaseException:
+        if page is not None:
+            page.stop()
+        raise
     finally:
         signal.signal(signal.SIGTERM, previous)
         progress.close()
@@ -141,4 +158,6 @@ def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = Non
                       f"{lg['log_dir']} (wall seconds at {lg['dilation']:g}x dilation)")
         print(f"swarm started {facts['startups']} time(s) ({facts['startup_s']:.1f} s) for "
               f"{len(conf.planners)} planner(s) x {conf.repeats} repeat(s); run folder: {run_dir}")
+    if page is not None:
+        page.hold()  # until Ctrl-C
     return 0 if all(r["failed"] == 0 for r in rows) else 1

@@ -47,6 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="inject a fault, seconds after the first slot starts: kill:UAV@S, freeze:UAV@S+D "
                         "or join:UAV@S (repeatable; a UAV whose first fault is a join starts late)")
+    from splitinfer.dashboard.option import add_dashboard_option
+
+    add_dashboard_option(g)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -100,14 +103,25 @@ def run(args: argparse.Namespace) -> int:
                         slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults,
                         backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation), hosts=hosts,
                         start_method=args.start_method, uavs_per_process=args.uavs_per_process)
-    progress = RichProgress(scenario.uavs, scenario.requests, [k.name for k in scenario.device_kinds()])
+    from splitinfer.dashboard.option import open_dashboard
+    from splitinfer.runtime.hooks import HookFanout
+
+    devices = [k.name for k in scenario.device_kinds()]
+    dashboard = open_dashboard(args, "launch", f"splitinfer launch: {scenario.net}, {scenario.uavs} UAVs, "
+                               f"planner {planner}", scenario.uavs, scenario.requests, devices)
+    progress = RichProgress(scenario.uavs, scenario.requests, devices)
+    hooks = progress if dashboard is None else HookFanout(progress, dashboard.hooks)
 
     def on_term(*_):
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, on_term)
     try:
-        result = run_launch(conf, progress)
+        result = run_launch(conf, hooks)
+    except BaseException:
+        if dashboard is not None:
+            dashboard.stop()
+        raise
     finally:
         signal.signal(signal.SIGTERM, previous)
         progress.close()
@@ -123,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(result.summary, indent=1))
     else:
         print_summary(result)
+    if dashboard is not None:
+        dashboard.hold(result.summary)  # until Ctrl-C
     return 0 if result.summary["failed"] == 0 else 1
 
 
