@@ -2,7 +2,7 @@
 
 Forked workers share the fork server's pages copy-on-write; RSS counts every shared page in
 every process, PSS divides it among the processes that share it, so PSS sums to what the tree
-really costs (DESIGN.md §7). Linux only: ``/proc/PID/smaps_rollup``.
+really costs. Linux only: ``/proc/PID/smaps_rollup``.
 """
 from __future__ import annotations
 

@@ -34,7 +34,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 MEDIAN_BAND, P95_MAX = (1.00, 1.05), 1.15
-#: The issue's workloads: LeNet 200 requests; AlexNet and VGG16 small. VGG16 takes 27 s a request
+#: The workloads: LeNet 200 requests; AlexNet and VGG16 small. VGG16 takes 27 s a request
 #: here, so one a run, issued at once (``on_completion``), not at a random offset in a 60 s slot.
 WORKLOADS = {"lenet": {"requests": 200, "slots": 20}, "alexnet": {"requests": 8, "slots": 4},
              "vgg16": {"requests": 1, "slots": 1}}

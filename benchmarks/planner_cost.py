@@ -165,7 +165,7 @@ def figure(rows: list[dict], path: Path, net: str) -> None:
     full = max(axes, key=lambda a: len(a.get_lines()))  # the legend where the most planners were drawn
     if full.get_lines():
         full.legend(fontsize=6, ncol=2)
-    fig.suptitle(f"planner cost vs size, {net} (median; 2-core machine; budgets in moves and nodes)", fontsize=10)
+    fig.suptitle(f"planner cost vs size, {net} (median; budgets in moves and nodes)", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -217,8 +217,8 @@ def markdown(rows: list[dict], net: str, fig_rel: str, load: str) -> str:
             "(`planner.search.QueuedScorer.total`), the unit of every search budget.\n\n"
             f"What the times mean: every search is budgeted in work, not seconds ({SEARCH_MOVES} evaluated moves "
             f"per search, {MILP_NODES} MILP nodes per solve), so each planner's plan at a point is the same on any "
-            "machine and at any load; only the time it takes is this host's: one Python thread on a 2-core "
-            f"Intel Xeon VM ({load}). A `+search` twin costs its planner's time plus up to {SEARCH_MOVES} moves "
+            "machine and at any load; only the time it takes is the host's (the stamp's): one Python thread "
+            f"({load}). A `+search` twin costs its planner's time plus up to {SEARCH_MOVES} moves "
             "(fewer when the search converges) at the \"one move\" price, so on a k-times faster core every time "
             "here shrinks about k-fold; medians, one call for the searching planners, "
             "`--repeats` for the others.\n\n")

@@ -6,12 +6,12 @@ bundled 5-UAV policy was trained on: other UAV counts, grids, device mixes and h
 merges the rows and writes the whole ``planners`` section of ``benchmarks/RESULTS.md``: mean
 queued latency, gap to the best known plan and to ``exact``'s lower bound ("gap to exact" where
 every slot was solved exactly), decision time per slot, which policy ``ppo`` used, and whether
-issue 9's target for ``ppo-raw`` is met. Budgets are counts (moves, MILP nodes), so the
+the target for ``ppo-raw`` (:data:`TARGET`) is met. Budgets are counts (moves, MILP nodes), so the
 latencies and gaps reproduce on any machine at any load; the decision times do not.
 
     python -m benchmarks.planners                          # every scenario (about an hour on 2 cores)
-    python -m benchmarks.planners --json-dir /tmp/pl       # keep one JSON per scenario and planner ...
-    python -m benchmarks.planners --json-dir /tmp/pl --reuse --rerun ppo,ppo-raw   # ... and rerun only those
+    python -m benchmarks.planners --json-dir runs/pl       # keep one JSON per scenario and planner ...
+    python -m benchmarks.planners --json-dir runs/pl --reuse --rerun ppo,ppo-raw   # ... and rerun only those
     python -m benchmarks.planners --only lenet --runs 2    # a quick check (does not match the stated runs)
 """
 from __future__ import annotations
@@ -28,12 +28,12 @@ from pathlib import Path
 ALL = ["greedy", "greedy+search", "random", "random+search", "static", "static+search",
        "ppo-raw", "ppo", "a2c-raw", "a2c", "search", "exact"]
 
-#: name -> (plan arguments, planners, a note on the runs); 10 runs each, as the issue asks
+#: name -> (plan arguments, planners, a note on the runs); 10 seeded runs each
 SCENARIOS = {
     "lenet": (["--net", "lenet", "--uavs", "5", "--runs", "10"], ALL, None),
     "alexnet": (["--net", "alexnet", "--uavs", "5", "--runs", "10"], ALL, None),
     "vgg16": (["--net", "vgg16", "--uavs", "5", "--runs", "10", "--milp-nodes", "100"], ALL,
-              "MILP solves capped at 100 nodes, as the last session's table"),
+              "MILP solves capped at 100 nodes"),
     "unseen-lenet-8": (["--net", "lenet", "--uavs", "8", "--grid", "7x7", "--runs", "10"], ALL, None),
     "unseen-lenet-12": (["--net", "lenet", "--uavs", "12", "--grid", "4x6", "--devices", "rpi-256,rpi-560",
                          "--hot-cells", "3", "--runs", "10"], ALL, None),
@@ -43,7 +43,7 @@ SCENARIOS = {
                        "MILP solves capped at 100 nodes, as for vgg16"),
 }
 
-#: issue 9, item 3: ppo-raw (no search) beats greedy+search and is within this of the best known plan
+#: the target for ppo-raw (no search): it beats greedy+search and is within this of the best known plan
 TARGET = {"lenet": 0.02, "alexnet": 0.02}
 TARGET_DEFAULT = 0.05
 
@@ -118,7 +118,7 @@ def ms(x: float) -> str:
 
 
 def verdict(doc: dict) -> str:
-    """Issue 9's target for ppo-raw on this scenario, from the rows."""
+    """The target for ppo-raw (:data:`TARGET`) on this scenario, from the rows."""
     rows = {r["planner"]: r for r in doc["results"]}
     if "ppo-raw" not in rows or "greedy+search" not in rows:
         return ""
@@ -183,8 +183,8 @@ INTRO = ("Every planner beside its `+search` twin over the same seeded runs, sco
          "optimum over every formation the slot allows, a valid bound on the queued total; \"gap to exact\" "
          "only where every slot was solved exactly); decision time per slot. Every search is budgeted in "
          "evaluated moves ({moves}) and MILP nodes, never seconds, so the latencies and gaps are the same on "
-         "any machine at any load; only the decision times depend on the machine: these were taken on the "
-         "shared 2-core host, load average {load} (1 min) over the runs. The default "
+         "any machine at any load; only the decision times depend on the machine and its load: load average "
+         "{load} (1 min) over the runs. The default "
          "scenarios use the bundled 5-UAV policies; the \"unseen\" swarms fit no 5-UAV policy, so "
          "`ppo` serves the net's any-swarm policy there (`a2c` has none). Wall time of the runs (each planner's own run, summed; a row reused with --reuse counts the run it came from, written {written}): {wall}.\n")
 

@@ -128,7 +128,7 @@ def markdown(summary: list[dict], load: str) -> str:
             "size: pages shared copy-on-write are divided among their sharers) of all worker processes and the "
             "fork server at the ready line, per UAV; the coordinator's own PSS apart. Worker grouping automatic "
             "(`devices.launcher.plan_groups`). Runs alternate between the start methods. "
-            f"Shared 2-core machine ({load}).\n\n")
+            f"Other jobs may have shared the machine ({load}).\n\n")
     text += table(["net", "UAVs", "start", "processes", "ready (median)", "runs (s)", "coordinator ready",
                    "vs spawn", "PSS per UAV", "coordinator PSS"], rows)
     return text

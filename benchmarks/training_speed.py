@@ -197,7 +197,7 @@ def markdown(rows: list[dict], load: str, learn_steps: int) -> str:
     text = ("Env steps per second, 5 UAVs, default preset, per-layer masked env (`planner.env.LayerEnv`). "
             "\"env only\": masked random actions, no learning; \"PPO learn\": MaskablePPO as `splitinfer train` "
             f"builds it ({learn_steps:,} steps, no imitation warm start), ratio against DummyVecEnv x4 (train's "
-            f"default). Shared 2-core machine ({load}): compare within a row.\n\n")
+            f"default). Other jobs may have shared the machine ({load}): compare within a row.\n\n")
     text += table(header, body)
     runs = [r for r in rows if r.get("plateau")]
     if runs:
