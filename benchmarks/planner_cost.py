@@ -81,8 +81,8 @@ MILP_TIME_LIMIT_S = 60.0
 
 
 def reference_solve(state) -> dict:
-    from planner.budgets import MILP_NODES
-    from planner.exact import best_rate_fn, solve_placement
+    from planner.solvers.budgets import MILP_NODES
+    from planner.solvers.milp import best_rate_fn, solve_placement
 
     t0 = time.perf_counter()
     res = solve_placement(state, state.positions(), time_limit_s=MILP_TIME_LIMIT_S, node_limit=MILP_NODES,
@@ -99,7 +99,7 @@ def move_cost(state, repeats: int = 20) -> float:
     """Seconds one evaluated move costs here: a FIFO-queued score of the whole slot
     (:class:`planner.search.QueuedScorer`), what the searches' budgets count."""
     from planner.greedy import GreedyPlanner
-    from planner.search import QueuedScorer
+    from planner.solvers.scoring import QueuedScorer
 
     plan = GreedyPlanner(state.scenario).plan(state)
     scorer = QueuedScorer(state, plan.positions)
@@ -182,7 +182,7 @@ def _nodes(n) -> str:
 def markdown(rows: list[dict], net: str, fig_rel: str, load: str) -> str:
     from benchmarks._results import table
 
-    from planner.budgets import MILP_NODES, SEARCH_MOVES
+    from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
 
     planners = [p for p in dict.fromkeys(r["planner"] for r in rows) if p not in (BOUND, "one move")]
     points = list(dict.fromkeys((r["sweep"], r["uavs"], r["cells"], r["requests"]) for r in rows))

@@ -214,7 +214,7 @@ def main() -> int:
     print(summary, flush=True)
     if a.no_write:
         return 0
-    from planner.budgets import SEARCH_MOVES
+    from planner.solvers.budgets import SEARCH_MOVES
 
     stamps = sorted(w for d in docs for w in d["written"])
     intro = INTRO.format(moves=SEARCH_MOVES, load=f"{min(loads):.1f}-{max(loads):.1f}", wall=", ".join(wall),

@@ -174,7 +174,7 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
 
     from planner.greedy import GreedySearchPlanner
     from planner.imitation import clone, collect
-    from planner.search import QueuedScorer
+    from planner.solvers.scoring import QueuedScorer
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -257,8 +257,8 @@ def expert_formation(state, pos, rounds: int = 1, max_uavs: int = 8) -> dict[int
     """DAgger's positioning label: the best of the policy's formation ``pos``, the current one and
     a compact one, climbed ``rounds`` rounds only in swarms of up to ``max_uavs`` UAVs (8: as the
     imitation expert climbs): a round scores every neighbour formation, seconds at 14-20 UAVs."""
-    from planner.best_known import climb_formations
-    from planner.formation import compact_formation
+    from planner.solvers.formation_climb import climb_formations
+    from planner.solvers.formations import compact_formation
 
     starts = (dict(pos), state.positions(), compact_formation(state))
     return climb_formations(state, rounds=rounds if len(state.uavs) <= max_uavs else 0, keep=1,

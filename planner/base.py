@@ -14,6 +14,9 @@ from abc import ABC, abstractmethod
 from splitinfer.core.config import Scenario
 from splitinfer.core.plan import SlotPlan, SwarmState
 
+from planner.solvers.budgets import SEARCH_MOVES
+from planner.solvers.local_search import polish
+
 from planner.registry import PLANNERS, default_planner, make_planner, validate  # noqa: F401  (their old home)
 
 class Planner(ABC):
@@ -35,3 +38,18 @@ class Planner(ABC):
     @abstractmethod
     def decide(self, state: SwarmState) -> SlotPlan:
         """Positions for this slot and a route (UAV per layer) for each of its requests."""
+
+
+class Searched:
+    """Mixin for a planner's ``+search`` twin: its plan, then :func:`~planner.solvers.local_search.polish`
+    with ``polish_moves``."""
+
+    def __init__(self, scenario, seed=None, polish_moves: int = SEARCH_MOVES, **kwargs) -> None:
+        super().__init__(scenario, seed, **kwargs)
+        self.polish_moves = polish_moves
+
+    def decide(self, state: SwarmState) -> SlotPlan:
+        plan = super().decide(state)
+        plan, extra = polish(state, plan, self.polish_moves)
+        plan.info.update(extra)
+        return plan

@@ -15,78 +15,12 @@ This planner was called ``optimal`` until its name was found to promise more tha
 """
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass
-from typing import Mapping
-
 from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner.base import Planner
-from planner.budgets import MILP_NODES, SEARCH_MOVES
-from planner.exact import ExactResult, solve_placement
-from planner.formation import compact_formation, legal, neighbours
-from planner.greedy import greedy_routes
-from planner.search import QueuedScorer, improve
-
-
-def climb_formations(state: SwarmState, rounds: int = 3, keep: int = 2,
-                     starts=None) -> list[tuple[float, dict[int, int]]]:
-    """The ``keep`` best formations a ``rounds``-round hill climb visits, scored by greedy placement.
-
-    Starts from ``starts`` (default: the current positions and
-    :func:`~planner.formation.compact_formation`); each round scores every legal neighbour of the
-    best so far. ``(queued total, positions)`` pairs, best first; ``rounds=0`` scores only the starts.
-    """
-    def score(pos):
-        return QueuedScorer(state, pos).total(greedy_routes(state, pos))
-
-    seen: dict[tuple, float] = {}
-    best: list[tuple[float, dict[int, int]]] = []
-    for pos in starts or (state.positions(), compact_formation(state)):
-        key = tuple(sorted(pos.items()))
-        if legal(state, pos) and key not in seen:
-            seen[key] = score(pos)
-            best.append((seen[key], pos))
-    best.sort(key=lambda t: t[0])
-    for _ in range(rounds):
-        cur_total, cur = best[0]
-        improved = False
-        for cand in neighbours(state, cur):
-            key = tuple(sorted(cand.items()))
-            if key in seen:
-                continue
-            seen[key] = score(cand)
-            best.append((seen[key], cand))
-            improved |= seen[key] < cur_total - 1e-12
-        best.sort(key=lambda t: t[0])
-        if not improved:
-            break
-    return best[:keep] or [(float("inf"), state.positions())]
-
-
-@dataclass
-class Placement:
-    routes: dict[int, tuple[int, ...]]
-    total: float  # queued total of ``routes``
-    feasible: bool
-    milp: ExactResult
-    search_s: float = 0.0  # time the local search took (reported, never a budget)
-
-
-def place_at(state: SwarmState, positions: Mapping[int, int], search_moves: int = SEARCH_MOVES,
-             node_limit: int = MILP_NODES, time_limit_s: float = 60.0) -> Placement:
-    """MILP placement (isolated objective) and greedy's, each searched on the queued objective; the better."""
-    scorer = QueuedScorer(state, positions)
-    warm = greedy_routes(state, positions)
-    milp = solve_placement(state, positions, time_limit_s=time_limit_s, node_limit=node_limit,
-                           warm=warm if scorer.feasible(warm) else None)
-    cand = []
-    t0 = time.perf_counter()
-    for routes in (r for r in (milp.routes, warm) if r is not None):
-        routes, total = improve(scorer, routes, moves=search_moves) if search_moves else (routes, scorer.total(routes))
-        cand.append((not scorer.feasible(routes), total, routes))
-    infeasible, total, routes = min(cand, key=lambda t: t[:2])
-    return Placement(routes, total, not infeasible, milp, time.perf_counter() - t0)
+from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
+from planner.solvers.formation_climb import climb_formations
+from planner.solvers.placement import place_at
 
 
 class SearchPlanner(Planner):

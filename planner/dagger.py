@@ -30,10 +30,11 @@ import numpy as np
 
 from splitinfer.core.plan import SlotPlan, in_fifo_order
 
-from planner.budgets import SEARCH_MOVES
+from planner.solvers.budgets import SEARCH_MOVES
 from planner.episodes import sample_slot, workload_slot
 from planner.imitation import clone, replay, returns_to_go
-from planner.search import QueuedScorer, improve
+from planner.solvers.scoring import QueuedScorer
+from planner.solvers.local_search import improve
 
 CHUNK = 25  # slots per cache file
 

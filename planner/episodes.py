@@ -15,7 +15,7 @@ from splitinfer.core.costs import net_profile
 from splitinfer.core.plan import PlanCost, Request, SlotPlan, SwarmState, UavState, evaluate
 from splitinfer.core.workload import make_workload
 
-from planner.resources import packable
+from planner.solvers.resources import packable
 
 
 def scenario_or_default(scenario: Scenario | None, net: str, uavs: int) -> Scenario:

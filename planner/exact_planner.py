@@ -22,10 +22,11 @@ from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner.base import Planner
 from planner.best_known import SearchPlanner
-from planner.budgets import MILP_NODES, SEARCH_MOVES
-from planner.exact import best_rate_fn, solve_placement
-from planner.formation import all_formations
-from planner.search import QueuedScorer, count_routes, enumerate_routes
+from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
+from planner.solvers.milp import best_rate_fn, solve_placement
+from planner.solvers.formations import all_formations
+from planner.solvers.scoring import QueuedScorer
+from planner.solvers.enumeration import count_routes, enumerate_routes
 
 
 def free_bound_s(state: SwarmState, node_limit: int = MILP_NODES, time_limit_s: float = 60.0) -> float:

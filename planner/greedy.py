@@ -1,20 +1,15 @@
 """``greedy``: the paper's heuristic baseline.
 
-Paths are static (every UAV stays in its cell, so hot cells stay covered), requests are served
-one by one in arrival order, and each layer goes to the UAV that finishes it soonest among those
-with memory and compute left for it. "Soonest" counts the transfer from the UAV holding the
-activation and the time the candidate is already busy with earlier requests of the slot: a
-list-scheduling estimate of the FIFO queues (requests taken in arrival order), built from the
-same costs; the plan's predicted latency still comes from :func:`splitinfer.core.plan.evaluate`.
+Paths are static (every UAV stays in its cell, so hot cells stay covered) and the layers are
+placed by earliest-finish list scheduling (:func:`planner.solvers.list_scheduling.greedy_routes`):
+requests one by one in arrival order, each layer on the UAV that finishes it soonest within the caps.
 """
 from __future__ import annotations
 
-from splitinfer.core.latency import QueueTracker
-from splitinfer.core.plan import SlotPlan, SwarmState, in_fifo_order, rate_fn
+from splitinfer.core.plan import SlotPlan, SwarmState
 
-from planner.base import Planner
-from planner.resources import Ledger
-from planner.search import Searched
+from planner.base import Planner, Searched
+from planner.solvers.list_scheduling import greedy_routes
 
 
 class GreedyPlanner(Planner):
@@ -23,25 +18,6 @@ class GreedyPlanner(Planner):
     def decide(self, state: SwarmState) -> SlotPlan:
         positions = state.positions()
         return SlotPlan(positions, greedy_routes(state, positions))
-
-
-def greedy_routes(state: SwarmState, positions: dict[int, int]) -> dict[int, tuple[int, ...]]:
-    """Earliest-finish list scheduling of every request, layer by layer, within resource caps."""
-    rates = rate_fn(state, positions)
-    e = state.mults_per_s()
-    ledger = Ledger(state)
-    queues = QueueTracker(state.profile, state.uav_ids)
-    routes: dict[int, tuple[int, ...]] = {}
-    for req in in_fifo_order(state.requests):
-        holder, ready, route = req.source, req.offset_s, []
-        for j in range(1, state.profile.n_layers + 1):
-            u = min(ledger.candidates(j), key=lambda v: queues.finish(holder, ready, v, j, rates, e[v]))
-            ready = queues.place(holder, ready, u, j, rates, e[u])
-            ledger.take(u, j)
-            route.append(u)
-            holder = u
-        routes[req.request_id] = tuple(route)
-    return routes
 
 
 class GreedySearchPlanner(Searched, GreedyPlanner):

@@ -15,10 +15,13 @@ import numpy as np
 
 from splitinfer.core.plan import SlotPlan, SwarmState, in_fifo_order
 
-from planner.best_known import climb_formations, place_at
+from planner.solvers.formation_climb import climb_formations
+from planner.solvers.placement import place_at
 from planner.episodes import sample_slot
-from planner.greedy import greedy_routes
-from planner.search import SEARCH_MOVES, QueuedScorer, improve
+from planner.solvers.list_scheduling import greedy_routes
+from planner.solvers.budgets import SEARCH_MOVES
+from planner.solvers.scoring import QueuedScorer
+from planner.solvers.local_search import improve
 from planner.session import SessionView
 
 EXPERTS = ("search", "milp")

@@ -25,7 +25,8 @@ from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner import policy_io
 from planner.base import Planner
-from planner.search import SEARCH_MOVES, polish as polish_plan
+from planner.solvers.budgets import SEARCH_MOVES
+from planner.solvers.local_search import polish as polish_plan
 
 
 def run_policy(policy, state: SwarmState, masked: bool = True):
@@ -40,7 +41,7 @@ def run_policy(policy, state: SwarmState, masked: bool = True):
 
 def served_total(policy, state: SwarmState) -> float:
     """Total queued latency of ``policy``'s own plan of ``state`` (no search), as the planners score it."""
-    from planner.search import QueuedScorer
+    from planner.solvers.scoring import QueuedScorer
 
     plan = run_policy(policy, state).plan()
     return QueuedScorer(state, plan.positions).total(plan.routes)

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 from splitinfer.core.plan import SlotPlan, SwarmState, in_fifo_order
 
-from planner.formation import legal, reachable
-from planner.resources import Ledger
+from planner.solvers.formations import legal, reachable
+from planner.solvers.resources import Ledger
 
 
 @dataclass

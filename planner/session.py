@@ -21,8 +21,8 @@ from splitinfer.core.channel import transfer_s
 from splitinfer.core.latency import QueueTracker, compute_s
 from splitinfer.core.plan import SlotPlan, SwarmState, evaluate, in_fifo_order, rate_fn
 
-from planner.formation import allowed_cells
-from planner.resources import Lookahead
+from planner.solvers.formations import allowed_cells
+from planner.solvers.resources import Lookahead
 
 #: the most UAVs a learned policy's observation holds (slots beyond the roster read as absent)
 MAX_UAVS = 8

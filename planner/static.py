@@ -11,9 +11,9 @@ from __future__ import annotations
 from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner.base import Planner
-from planner.best_known import place_at
-from planner.budgets import MILP_NODES, SEARCH_MOVES
-from planner.greedy import greedy_routes
+from planner.solvers.placement import place_at
+from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
+from planner.solvers.list_scheduling import greedy_routes
 
 
 class StaticPlanner(Planner):
@@ -32,9 +32,9 @@ class StaticPlanner(Planner):
         if not state.requests:
             return SlotPlan(pos, {})
         if not self.searched:
-            from planner.exact import solve_placement
+            from planner.solvers.milp import solve_placement
 
-            from planner.search import QueuedScorer
+            from planner.solvers.scoring import QueuedScorer
 
             warm = greedy_routes(state, pos)
             milp = solve_placement(state, pos, time_limit_s=self.time_limit_s, node_limit=self.node_limit,

@@ -21,7 +21,7 @@ import numpy as np
 
 from splitinfer.core.config import Scenario
 
-from planner.budgets import SEARCH_MOVES
+from planner.solvers.budgets import SEARCH_MOVES
 
 
 @dataclass

@@ -49,8 +49,8 @@ def test_formation_expert_labels_cells_no_worse_than_the_policys():
     from planner.agnostic_training import expert_formation
     from planner.dagger import label_slot
     from planner.learned import run_policy
-    from planner.search import QueuedScorer
-    from planner.greedy import greedy_routes
+    from planner.solvers.scoring import QueuedScorer
+    from planner.solvers.list_scheduling import greedy_routes
 
     s6 = resolve_scenario(overrides={"net": "lenet", "uavs": 6})
     policy = agnostic.load(agnostic.bundled_path("ppo", "lenet"))

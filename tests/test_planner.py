@@ -15,7 +15,7 @@ from splitinfer.core.plan import Request, SlotPlan, SwarmState, UavState, evalua
 
 from planner.base import make_planner
 from planner.episodes import run_planner, sample_slot
-from planner.exact import solve_placement
+from planner.solvers.milp import solve_placement
 
 from policy_dummies import FirstAllowed, MaskedRandom, served_mean
 
@@ -263,7 +263,7 @@ def _total(state, plan):
 
 
 def test_polish_never_worsens_a_plan_and_never_breaks_a_cap_that_held():
-    from planner.search import polish
+    from planner.solvers.local_search import polish
 
     s = resolve_scenario(overrides={"net": "alexnet"})
     rng = np.random.default_rng(3)
@@ -282,7 +282,7 @@ def test_polish_never_worsens_a_plan_and_never_breaks_a_cap_that_held():
 
 
 def test_polish_leaves_a_plan_that_already_breaks_a_cap_alone():
-    from planner.search import polish
+    from planner.solvers.local_search import polish
 
     # one AlexNet slot too short for any single UAV: everything on UAV 0 breaks 8b
     state = tiny_state("alexnet", n_uavs=3, requests=((0, 0.0), (1, 0.1)), slot_s=1.0)

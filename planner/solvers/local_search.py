@@ -1,11 +1,10 @@
 """Queue-aware improvement of placements, scored by the runtime's own FIFO latency model.
 
-The MILP in :mod:`planner.exact` is exact for the paper's isolated latency; the runtime's
+The MILP in :mod:`planner.solvers.milp` is exact for the paper's isolated latency; the runtime's
 latency also queues requests that share a UAV's compute or radio (:func:`splitinfer.core.latency.simulate`).
 :func:`improve` is a first-improvement local search on that queued objective: move any contiguous
 block of a request's layers (one layer, a tail, the whole request) to one UAV, keeping 8a-8b.
 :func:`polish` applies it to a finished plan (positions kept) and says what it gained.
-:func:`enumerate_routes` is exhaustive for instances small enough to list.
 
 The search's budget is a count of *evaluated moves* (candidates scored on the queued objective),
 never seconds, so a seeded plan is the same on any machine and under any load.
@@ -13,37 +12,13 @@ never seconds, so a seeded plan is the same on any machine and under any load.
 """
 from __future__ import annotations
 
-import itertools
 import time
 from typing import Mapping
 
-from splitinfer.core.caps import within_cap
-from splitinfer.core.latency import Timed, simulate
-from splitinfer.core.plan import SlotPlan, SwarmState, compute_use, in_fifo_order, memory_use, rate_fn
+from splitinfer.core.plan import SlotPlan, SwarmState
 
-from planner.budgets import SEARCH_MOVES
-
-
-class QueuedScorer:
-    """Total FIFO-queued latency of routes at fixed positions (rates computed once)."""
-
-    def __init__(self, state: SwarmState, positions: Mapping[int, int]) -> None:
-        self.state = state
-        self.rates = rate_fn(state, positions)
-        self.e = state.mults_per_s()
-        self.reqs = in_fifo_order(state.requests)
-        self.mem = {u.uav_id: u.kind.memory_bytes for u in state.uavs}
-        self.cap = {u: state.compute_cap(u) for u in state.uav_ids}
-
-    def total(self, routes: Mapping[int, tuple[int, ...]]) -> float:
-        timed = [Timed(r.request_id, r.source, r.offset_s, tuple(routes[r.request_id])) for r in self.reqs]
-        finish = simulate(self.state.profile, timed, self.e, self.rates)
-        return sum(finish[t.request_id] - t.arrival_s for t in timed)
-
-    def feasible(self, routes: Mapping[int, tuple[int, ...]]) -> bool:
-        mem = memory_use(self.state, routes)
-        cpu = compute_use(self.state, routes)
-        return all(mem[u] <= self.mem[u] and within_cap(cpu[u], self.cap[u]) for u in self.state.uav_ids)
+from planner.solvers.budgets import SEARCH_MOVES
+from planner.solvers.scoring import QueuedScorer
 
 
 def _moves(routes: dict[int, tuple[int, ...]], ids: list[int], L: int, frozen: Mapping[int, int] | None = None):
@@ -112,39 +87,3 @@ def polish(state: SwarmState, plan: SlotPlan, moves: int = SEARCH_MOVES) -> tupl
     routes, after = improve(scorer, plan.routes, moves=moves)
     out = SlotPlan(dict(plan.positions), routes, info=dict(plan.info))
     return out, {"polish_s": time.perf_counter() - t0, "polish_gain": (before - after) / before if before > 0 else 0.0}
-
-
-def count_routes(state: SwarmState) -> int:
-    return len(state.uavs) ** (state.profile.n_layers * len(state.requests))
-
-
-def enumerate_routes(scorer: QueuedScorer) -> tuple[dict[int, tuple[int, ...]] | None, float]:
-    """The feasible placement with the least queued total, by listing all of them."""
-    state = scorer.state
-    ids = list(state.uav_ids)
-    L = state.profile.n_layers
-    rids = [r.request_id for r in state.requests]
-    best, best_total = None, float("inf")
-    single = list(itertools.product(ids, repeat=L))
-    for combo in itertools.product(single, repeat=len(rids)):
-        routes = dict(zip(rids, combo))
-        if not scorer.feasible(routes):
-            continue
-        total = scorer.total(routes)
-        if total < best_total:
-            best, best_total = routes, total
-    return best, best_total
-
-
-class Searched:
-    """Mixin for a planner's ``+search`` twin: its plan, then :func:`polish` with ``polish_moves``."""
-
-    def __init__(self, scenario, seed=None, polish_moves: int = SEARCH_MOVES, **kwargs) -> None:
-        super().__init__(scenario, seed, **kwargs)
-        self.polish_moves = polish_moves
-
-    def decide(self, state: SwarmState) -> SlotPlan:
-        plan = super().decide(state)
-        plan, extra = polish(state, plan, self.polish_moves)
-        plan.info.update(extra)
-        return plan

@@ -27,7 +27,7 @@ from splitinfer.core.channel import transfer_s
 from splitinfer.core.latency import compute_s
 from splitinfer.core.plan import Request, SwarmState, rate_fn
 
-from planner.budgets import MILP_NODES
+from planner.solvers.budgets import MILP_NODES
 
 
 @dataclass

@@ -5,7 +5,7 @@ import argparse
 import json
 import math
 
-from planner.budgets import MILP_NODES, SEARCH_MOVES
+from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
 from splitinfer.cli.options import add_scenario_options, writable_path
 
 #: table order: each planner beside its +search twin, the references last
