@@ -1,9 +1,10 @@
 """``benchmarks/RESULTS.md`` is written by the benchmark scripts, never by hand.
 
 Each script owns one section, delimited by ``<!-- BEGIN name -->`` and ``<!-- END name -->``,
-and rewrites only that section through :func:`update_section`, which also stamps the machine,
-the date and the command that produced it. Sections of other scripts are kept byte for byte;
-a section that does not exist yet is appended.
+and rewrites only that section through :func:`update_section`, which also heads it ``## name``
+(so that the docs link to ``RESULTS.md#name``) and stamps the machine, the date and the
+command that produced it. Sections of other scripts are kept byte for byte; a section that does
+not exist yet is appended.
 
     from benchmarks._results import update_section
     update_section("startup", "| UAVs | ... |\\n|---|...|\\n")
@@ -165,7 +166,7 @@ def stamp(command: str | None = None, measured: list[dict] | None = None) -> str
 
 
 def render(name: str, markdown: str, command: str | None = None, measured: list[dict] | None = None) -> str:
-    return f"<!-- BEGIN {name} -->\n{stamp(command, measured)}\n{markdown.rstrip()}\n<!-- END {name} -->"
+    return f"<!-- BEGIN {name} -->\n## {name}\n\n{stamp(command, measured)}\n{markdown.rstrip()}\n<!-- END {name} -->"
 
 
 def update_section(name: str, markdown: str, command: str | None = None, path: Path | str = RESULTS,

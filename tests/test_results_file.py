@@ -177,3 +177,9 @@ def test_a_stamp_names_a_scratch_file_outside_the_tree_by_its_name(results, monk
     monkeypatch.setattr(sys, "argv", [str(ROOT / "benchmarks" / "hop_overhead.py"), "--from",
                                       f"/scratch/perf/a.json,{ROOT / 'runs' / 'b.json'}", "--out=/scratch/c.json"])
     assert results.invocation() == "python -m benchmarks.hop_overhead --from a.json,runs/b.json --out=c.json"
+
+
+def test_a_section_is_headed_by_its_name_so_docs_can_link_to_it(results, tmp_path):
+    path = tmp_path / "RESULTS.md"
+    results.update_section("peak_fidelity", "figures\n", command="python -m benchmarks.peak_fidelity", path=path)
+    assert "<!-- BEGIN peak_fidelity -->\n## peak_fidelity\n\n_" in path.read_text()
