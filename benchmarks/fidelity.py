@@ -75,7 +75,7 @@ class NetSwarm:
         self.coordinator.close()
 
     def run(self, planner: str, dilation: str, seed: int) -> dict:
-        from planner.base import make_planner
+        from planner.planners.registry import make_planner
         from splitinfer.core.workload import make_workload
 
         c = self.coordinator

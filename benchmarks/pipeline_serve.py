@@ -68,7 +68,7 @@ def scenario(requests: int, seed: int):
 
 def planner_for(spec: dict, scenario):
     """The planner a configuration names: ``{"planner": name}`` or ``{"stages": ..., "at_camera": ...}``."""
-    from planner.registry import make_planner
+    from planner.planners.registry import make_planner
 
     if "planner" in spec:
         return make_planner(spec["planner"], scenario)

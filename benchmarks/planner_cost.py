@@ -59,7 +59,7 @@ def state_for(net: str, uavs: int, cells: int, requests: int, seed: int):
 
 
 def time_planner(name: str, scenario, state, repeats: int) -> dict:
-    from planner.base import make_planner
+    from planner.planners.registry import make_planner
     from splitinfer.core.errors import UserError
 
     try:
@@ -98,7 +98,7 @@ def reference_solve(state) -> dict:
 def move_cost(state, repeats: int = 20) -> float:
     """Seconds one evaluated move costs here: a FIFO-queued score of the whole slot
     (:class:`planner.search.QueuedScorer`), what the searches' budgets count."""
-    from planner.greedy import GreedyPlanner
+    from planner.planners.greedy import GreedyPlanner
     from planner.solvers.scoring import QueuedScorer
 
     plan = GreedyPlanner(state.scenario).plan(state)

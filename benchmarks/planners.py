@@ -73,7 +73,7 @@ def plan_json(argv: list[str]) -> dict:
 
 def run_scenario(name: str, runs: int | None, json_dir: Path | None, reuse: bool, rerun: set[str]) -> dict:
     """One ``plan`` run per planner (kept under ``json_dir/name/`` when given), merged into one doc."""
-    from planner.evaluation import with_gaps
+    from planner.evaluation.comparison import with_gaps
 
     argv = argv_for(name, runs)
     docs = []

@@ -22,9 +22,9 @@ from pathlib import Path
 def measure(net: str, planner_name: str, episodes: int, seed: int) -> dict:
     import numpy as np
 
-    from planner.base import make_planner
-    from planner.episodes import sample_slot
-    from planner.metrics import respect
+    from planner.planners.registry import make_planner
+    from planner.evaluation.episodes import sample_slot
+    from planner.evaluation.respect import respect
     from splitinfer.core.config import resolve_scenario
 
     scenario = resolve_scenario(overrides={"net": net, "uavs": 5})

@@ -26,7 +26,7 @@ from gymnasium import spaces
 from splitinfer.core.config import Scenario
 
 from planner import agnostic
-from planner.episodes import sample_slot
+from planner.evaluation.episodes import sample_slot
 
 HIDDEN = 64
 
@@ -136,7 +136,7 @@ def validation_slots(base: Scenario, n: int, seed: int = 777):
 
 def validate(policy, slots, reference: list[float]) -> float:
     """Mean of (policy total / reference total) over ``slots``."""
-    from planner.learned import served_total
+    from planner.planners.learned import served_total
 
     return float(np.mean([served_total(policy, st) / ref for st, ref in zip(slots, reference)]))
 
@@ -172,7 +172,7 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from planner.greedy import GreedySearchPlanner
+    from planner.planners.greedy import GreedySearchPlanner
     from planner.imitation import clone, collect
     from planner.solvers.scoring import QueuedScorer
 

@@ -31,7 +31,7 @@ import numpy as np
 from splitinfer.core.plan import SlotPlan, in_fifo_order
 
 from planner.solvers.budgets import SEARCH_MOVES
-from planner.episodes import sample_slot, workload_slot
+from planner.evaluation.episodes import sample_slot, workload_slot
 from planner.imitation import clone, replay, returns_to_go
 from planner.solvers.scoring import QueuedScorer
 from planner.solvers.local_search import improve
@@ -52,7 +52,7 @@ def label_slot(policy, state, rng, branches: int, moves: int, view, formation=No
 
     ``formation(state, positions)``: the expert's formation given the policy's; its cells label
     the positioning steps instead of the policy's own (e.g. a hill climb from them)."""
-    from planner.learned import run_policy
+    from planner.planners.learned import run_policy
 
     plan = run_policy(policy, state).plan()
     n_pos = len(state.uavs)
@@ -104,7 +104,7 @@ def collect_round(policy, scenario, n_slots: int, seed: int, round_no: int, cach
 
 
 def mean_total(policy, slots) -> float:
-    from planner.learned import served_total
+    from planner.planners.learned import served_total
 
     return float(np.mean([served_total(policy, st) for st in slots]))
 

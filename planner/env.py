@@ -16,7 +16,7 @@ from gymnasium import spaces
 from splitinfer.core.config import Scenario
 from splitinfer.core.plan import SlotPlan
 
-from planner.episodes import sample_slot, scenario_or_default, workload_slot
+from planner.evaluation.episodes import sample_slot, scenario_or_default, workload_slot
 from planner.paper_env import PaperEnv
 from planner.session import MAX_UAVS, N_FUTURE, FutureView, SessionView, SlotSession, n_actions, obs_size
 

@@ -36,7 +36,7 @@ def load_actor(model, policy: policy_io.NumpyPolicy) -> None:
 def own_returns(policy, slots, gamma: float):
     """(obs, return-to-go) at every step of ``policy``'s own plans of ``slots``."""
     from planner.imitation import replay, returns_to_go
-    from planner.learned import run_policy
+    from planner.planners.learned import run_policy
 
     obs, rtg = [], []
     for state in slots:
@@ -84,7 +84,7 @@ def finetune(scenario, start: policy_io.NumpyPolicy, steps: int, val_slots, *, s
 
     from planner.dagger import mean_total
     from planner.env import LayerEnv
-    from planner.episodes import sample_slot, workload_slot
+    from planner.evaluation.episodes import sample_slot, workload_slot
 
     torch.set_num_threads(1)
     view = start.meta.get("view", "session")

@@ -17,7 +17,7 @@ from splitinfer.core.plan import SlotPlan, SwarmState, in_fifo_order
 
 from planner.solvers.formation_climb import climb_formations
 from planner.solvers.placement import place_at
-from planner.episodes import sample_slot
+from planner.evaluation.episodes import sample_slot
 from planner.solvers.list_scheduling import greedy_routes
 from planner.solvers.budgets import SEARCH_MOVES
 from planner.solvers.scoring import QueuedScorer

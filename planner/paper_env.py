@@ -16,7 +16,7 @@ from splitinfer.core.config import Scenario
 from splitinfer.core.latency import compute_s
 from splitinfer.core.plan import SlotPlan, evaluate, rate_fn
 
-from planner.episodes import sample_slot, scenario_or_default
+from planner.evaluation.episodes import sample_slot, scenario_or_default
 from planner.solvers.formations import allowed_cells
 from planner.session import SlotSession
 

@@ -172,7 +172,7 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
 
 def validation_slots(cfg: TrainConfig) -> list:
     """Held-out slots (their own seed stream, not the expert's nor PPO's)."""
-    from planner.episodes import sample_slot
+    from planner.evaluation.episodes import sample_slot
 
     rng = np.random.default_rng([cfg.seed, 31])
     return [sample_slot(cfg.scenario, rng, roster=cfg.roster) for _ in range(cfg.val_slots)]
@@ -226,7 +226,7 @@ def write_curve(curve, run_dir: Path, cfg: TrainConfig, meta: dict, progress=Non
 def evaluate_policy_env(cfg: TrainConfig, model, episodes: int, masked: bool, seed: int = 10_000,
                         progress=None) -> dict:
     """Constraint respect per step and per request of a trained SB3 model over fresh episodes."""
-    from planner.metrics import respect
+    from planner.evaluation.respect import respect
 
     env = make_env(cfg, masked=masked)
     total = None

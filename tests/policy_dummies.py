@@ -5,8 +5,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from planner.base import make_planner
-from planner.episodes import run_planner
+from planner.planners.registry import make_planner
+from planner.evaluation.episodes import run_planner
 
 
 class FirstAllowed:

@@ -11,8 +11,8 @@ from splitinfer.core.errors import UserError
 from splitinfer.core.plan import violations
 
 from planner import agnostic
-from planner.episodes import sample_slot
-from planner.registry import default_planner, make_planner, validate
+from planner.evaluation.episodes import sample_slot
+from planner.planners.registry import default_planner, make_planner, validate
 
 from policy_dummies import FirstAllowed, MaskedRandom, served_mean
 
@@ -48,7 +48,7 @@ def test_formation_expert_labels_cells_no_worse_than_the_policys():
     never worse by the climb's own score, and exactly the cells the positioning rows are labelled with."""
     from planner.agnostic_training import expert_formation
     from planner.dagger import label_slot
-    from planner.learned import run_policy
+    from planner.planners.learned import run_policy
     from planner.solvers.scoring import QueuedScorer
     from planner.solvers.list_scheduling import greedy_routes
 

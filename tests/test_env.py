@@ -12,7 +12,7 @@ from splitinfer.core.config import resolve_scenario
 from splitinfer.core.plan import violations
 
 from planner.env import LayerEnv, PaperEnv
-from planner.metrics import respect
+from planner.evaluation.respect import respect
 
 
 @pytest.mark.parametrize("make", [lambda: LayerEnv(net="lenet"), lambda: LayerEnv(net="alexnet", masked=False),

@@ -13,8 +13,8 @@ from splitinfer.core.costs import net_profile
 from splitinfer.core.errors import UserError
 from splitinfer.core.plan import Request, SlotPlan, SwarmState, UavState, evaluate, violations
 
-from planner.base import make_planner
-from planner.episodes import run_planner, sample_slot
+from planner.planners.registry import make_planner
+from planner.evaluation.episodes import run_planner, sample_slot
 from planner.solvers.milp import solve_placement
 
 from policy_dummies import FirstAllowed, MaskedRandom, served_mean
@@ -314,7 +314,7 @@ def test_dagger_expert_keeps_what_was_decided_and_never_does_worse():
     from splitinfer.core.plan import in_fifo_order
 
     from planner.dagger import expert_from, label_slot
-    from planner.learned import run_policy
+    from planner.planners.learned import run_policy
     from planner.session import SessionView
 
     s = resolve_scenario(overrides={"net": "lenet"})
@@ -339,7 +339,7 @@ def test_dagger_expert_keeps_what_was_decided_and_never_does_worse():
 
 
 def test_default_planner_is_ppo_only_where_a_bundled_policy_fits():
-    from planner.base import default_planner
+    from planner.planners.registry import default_planner
 
     assert default_planner(resolve_scenario(overrides={"net": "lenet"})) == "ppo"
     assert default_planner(resolve_scenario(overrides={"net": "lenet", "uavs": 4})) == "ppo"  # any-swarm policy
@@ -353,7 +353,7 @@ TIMING_KEYS = {"decision_ms_per_slot", "decision_ms_per_layer", "polish_ms_per_s
 def test_gaps_of_planners_run_apart_equal_those_of_one_run():
     """benchmarks/planners.py runs each planner on its own and merges the rows (with_gaps): the
     gaps must be the ones a single run of all of them gives."""
-    from planner.evaluation import evaluate_planners, with_gaps
+    from planner.evaluation.comparison import evaluate_planners, with_gaps
 
     s = resolve_scenario(overrides={"net": "lenet", "requests": 9, "slots": 3})
     names, seeds = ["greedy", "greedy+search", "exact"], [0, 1]

@@ -7,7 +7,7 @@ import numpy as np
 from splitinfer.core.config import resolve_scenario
 from splitinfer.core.plan import SlotPlan, evaluate, in_fifo_order
 
-from planner.episodes import workload_slot
+from planner.evaluation.episodes import workload_slot
 from planner.sim_view import SimView, sim_features
 
 

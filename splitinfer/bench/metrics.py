@@ -53,7 +53,7 @@ def mean_ci(values: list[float]) -> tuple[float | None, float | None]:
 
 def slot_stats(slots: list) -> dict:
     """Respect, coverage and decision time over a session's slots."""
-    from planner.metrics import respect
+    from planner.evaluation.respect import respect
 
     req_ok = reqs = steps_ok = steps = hot = 0
     decisions = []

@@ -48,14 +48,14 @@ class BenchConfig:
 
 
 def reference_planner() -> str | None:
-    from planner.registry import PLANNERS
+    from planner.planners.registry import PLANNERS
 
     return next((n for n in REFERENCE_NAMES if n in PLANNERS), None)
 
 
 def default_planners(scenario: Scenario) -> tuple[str, ...]:
     """The default line-up: learned planners only where a policy fits, the reference where affordable."""
-    from planner.registry import available
+    from planner.planners.registry import available
 
     ok = set(available(scenario))
     names = [n for n in DEFAULT_PLANNERS if n in ok]
@@ -67,7 +67,7 @@ def default_planners(scenario: Scenario) -> tuple[str, ...]:
 
 def validate_planners(conf: BenchConfig) -> dict:
     """Every planner (and policy) against the scenario, before anything starts; name -> planner."""
-    from planner.registry import make_planner, validate
+    from planner.planners.registry import make_planner, validate
 
     if not conf.planners:
         raise UserError("--planners names no planner")

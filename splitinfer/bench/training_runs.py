@@ -75,7 +75,7 @@ class Run:
 
     def check(self, episodes: int, seed: int = 10_000, use_masks: bool | None = None) -> dict:
         """Respect per request and per step, and hot-cell coverage, over fresh slots (deterministic)."""
-        from planner.metrics import respect
+        from planner.evaluation.respect import respect
 
         masks = self.masked if use_masks is None else use_masks
         env = make_env(self.scenario, self.env, masked=masks, s_f=self.s_f)

@@ -54,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from devices.zconf import check_endpoint
-    from planner.registry import default_planner, validate
+    from planner.planners.registry import default_planner, validate
     from splitinfer.cli.options import hosts_from_args, scenario_from_args, writable_path
     from splitinfer.cli.scenario_cmd import derived
     from splitinfer.core.errors import UserError

@@ -143,7 +143,7 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
 
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     """Flags of a run on the real runtime: which planner decides, which images, where results go."""
-    from planner.registry import PLANNERS
+    from planner.planners.registry import PLANNERS
 
     g = parser.add_argument_group("run")
     g.add_argument("--planner", metavar="NAME",

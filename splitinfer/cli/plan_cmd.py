@@ -62,9 +62,9 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer.cli.options import scenario_from_args
     from splitinfer.core.errors import UserError
 
-    from planner.evaluation import evaluate_planners
+    from planner.evaluation.comparison import evaluate_planners
     from planner.policy_io import resolve, trained_by_file
-    from planner.registry import LEARNED, available, validate
+    from planner.planners.registry import LEARNED, available, validate
 
     scenario = scenario_from_args(args)
     writable_path(args.out)

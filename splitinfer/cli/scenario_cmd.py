@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def derived(s) -> dict:
     """What a scenario adds up to: the values ``launch`` works out from its settings."""
-    from planner.registry import default_planner
+    from planner.planners.registry import default_planner
     from splitinfer.core.channel import link_rate_bps
     from splitinfer.core.costs import net_profile
     from splitinfer.core.workload import make_workload

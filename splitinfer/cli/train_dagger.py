@@ -111,9 +111,9 @@ def respect(policy, scenario, episodes: int, seed: int = 10_000) -> dict:
     """Constraint respect of ``policy``'s served plans (numpy, masked) over fresh random slots."""
     import numpy as np
 
-    from planner.episodes import sample_slot
-    from planner.learned import run_policy
-    from planner.metrics import respect as slot_respect
+    from planner.evaluation.episodes import sample_slot
+    from planner.planners.learned import run_policy
+    from planner.evaluation.respect import respect as slot_respect
 
     total = None
     for ep in range(episodes):

@@ -327,7 +327,7 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
 
     def run(self) -> RunResult:
         """One launch: the swarm, one session of the scenario's workload with ``conf.planner``."""
-        from planner.base import make_planner
+        from planner.planners.registry import make_planner
         from splitinfer.core.workload import make_workload
 
         conf = self.conf

@@ -81,7 +81,7 @@ class SlotLoop:
 
     def _plan(self, state, t: int):
         """The planner's plan for the slot; with UAVs missing, greedy's when the planner cannot."""
-        from planner.base import make_planner
+        from planner.planners.registry import make_planner
         from splitinfer.core.plan import evaluate
 
         try:

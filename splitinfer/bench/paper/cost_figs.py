@@ -14,7 +14,7 @@ from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario
 
 def _plan_runs(planner_name: str, scenario: Scenario, kinds: list[DeviceKind] | None = None):
     """Slots of the seeded workload planned by ``planner_name`` and scored (custom kinds allowed)."""
-    from planner.registry import make_planner
+    from planner.planners.registry import make_planner
     from splitinfer.core.costs import net_profile
     from splitinfer.core.plan import SwarmState, UavState, evaluate
     from splitinfer.core.workload import make_workload

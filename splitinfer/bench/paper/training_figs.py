@@ -105,9 +105,9 @@ def fig08(ctx: Ctx) -> list[Figure]:
 
 
 def _respect_over_slots(name: str, scenario: Scenario, episodes: int, seed: int) -> dict:
-    from planner.registry import make_planner
-    from planner.episodes import sample_slot
-    from planner.metrics import respect
+    from planner.planners.registry import make_planner
+    from planner.evaluation.episodes import sample_slot
+    from planner.evaluation.respect import respect
 
     planner = make_planner(name, scenario)
     total, covered = None, 0

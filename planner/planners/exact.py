@@ -20,8 +20,8 @@ from __future__ import annotations
 
 from splitinfer.core.plan import SlotPlan, SwarmState
 
-from planner.base import Planner
-from planner.best_known import SearchPlanner
+from planner.planners.base import Planner
+from planner.planners.search import SearchPlanner
 from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
 from planner.solvers.milp import best_rate_fn, solve_placement
 from planner.solvers.formations import all_formations

@@ -20,18 +20,18 @@ from splitinfer.core.errors import UserError
 
 #: planner name -> "module:Class"
 PLANNERS = {
-    "greedy": "planner.greedy:GreedyPlanner",
-    "greedy+search": "planner.greedy:GreedySearchPlanner",
-    "random": "planner.random_planner:RandomPlanner",
-    "random+search": "planner.random_planner:RandomSearchPlanner",
-    "static": "planner.static:StaticPlanner",
-    "static+search": "planner.static:StaticSearchPlanner",
-    "ppo": "planner.learned:PPOPlanner",  # the policy's plan, then the shared search
-    "ppo-raw": "planner.learned:PPORawPlanner",  # the policy's own plan
-    "a2c": "planner.learned:A2CPlanner",
-    "a2c-raw": "planner.learned:A2CRawPlanner",
-    "search": "planner.best_known:SearchPlanner",
-    "exact": "planner.exact_planner:ExactPlanner",
+    "greedy": "planner.planners.greedy:GreedyPlanner",
+    "greedy+search": "planner.planners.greedy:GreedySearchPlanner",
+    "random": "planner.planners.random:RandomPlanner",
+    "random+search": "planner.planners.random:RandomSearchPlanner",
+    "static": "planner.planners.static:StaticPlanner",
+    "static+search": "planner.planners.static:StaticSearchPlanner",
+    "ppo": "planner.planners.learned:PPOPlanner",  # the policy's plan, then the shared search
+    "ppo-raw": "planner.planners.learned:PPORawPlanner",  # the policy's own plan
+    "a2c": "planner.planners.learned:A2CPlanner",
+    "a2c-raw": "planner.planners.learned:A2CRawPlanner",
+    "search": "planner.planners.search:SearchPlanner",
+    "exact": "planner.planners.exact:ExactPlanner",
 }
 
 #: learned planner -> the policy algorithm it serves

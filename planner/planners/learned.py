@@ -24,7 +24,7 @@ from splitinfer.core.errors import UserError
 from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner import policy_io
-from planner.base import Planner
+from planner.planners.base import Planner
 from planner.solvers.budgets import SEARCH_MOVES
 from planner.solvers.local_search import polish as polish_plan
 

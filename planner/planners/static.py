@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from splitinfer.core.plan import SlotPlan, SwarmState
 
-from planner.base import Planner
+from planner.planners.base import Planner
 from planner.solvers.placement import place_at
 from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
 from planner.solvers.list_scheduling import greedy_routes

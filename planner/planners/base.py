@@ -17,7 +17,6 @@ from splitinfer.core.plan import SlotPlan, SwarmState
 from planner.solvers.budgets import SEARCH_MOVES
 from planner.solvers.local_search import polish
 
-from planner.registry import PLANNERS, default_planner, make_planner, validate  # noqa: F401  (their old home)
 
 class Planner(ABC):
     """Base class: subclasses implement :meth:`decide`; :meth:`plan` times and labels it."""

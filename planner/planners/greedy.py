@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from splitinfer.core.plan import SlotPlan, SwarmState
 
-from planner.base import Planner, Searched
+from planner.planners.base import Planner, Searched
 from planner.solvers.list_scheduling import greedy_routes
 
 

@@ -20,9 +20,9 @@ import numpy as np
 
 from splitinfer.core.config import Scenario
 
-from planner.base import make_planner
-from planner.episodes import run_planner
-from planner.metrics import Respect, respect
+from planner.planners.registry import make_planner
+from planner.evaluation.episodes import run_planner
+from planner.evaluation.respect import Respect, respect
 
 
 @dataclass
