@@ -4,7 +4,8 @@ Every session (coordinator and workers) is a peer. The coordinator listens on th
 each worker connects to the hub and listens itself (peers do not relay, so a worker that does
 not listen cannot be reached by the others); gossip then builds the full mesh. No router and
 no config file are needed. ``ZENOH_CONFIG`` style overrides are not read on purpose: the runtime
-depends on these settings (see DESIGN.md §4).
+depends on these settings (the mesh a worker joins, the shared-memory threshold its hops are
+timed with, the authentication every link needs).
 
 With a swarm secret every session authenticates its links with Zenoh's user/password scheme
 (user ``splitinfer``, a password derived from the secret): a session that lacks it cannot open a
