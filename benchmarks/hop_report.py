@@ -12,7 +12,7 @@ def ms(v: float | None, sign: str = "") -> str:
 
 
 def baseline(row: dict) -> float | None:
-    """The raw put the runtime hop is set against: after the swarm's idle gap (a file from before
+    """The raw put the runtime hop is set against: after the swarm's idle gap (a file saved without
     that rung: back to back)."""
     idle = row.get("zenoh_idle_s")
     return idle if idle is not None else row["zenoh_s"]

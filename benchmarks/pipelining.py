@@ -154,7 +154,7 @@ def main() -> int:
     args = ap.parse_args()
     from benchmarks._results import Measurement, stamp, update_section
 
-    if args.from_file:  # the figures of those runs, stamped with the loads they recorded; labels as this version writes them
+    if args.from_file:  # the figures of those runs, stamped with the loads they recorded; labels with ' / ' between stages
         files = [Path(f) for f in args.from_file.split(",") if f]
         saved = [json.loads(f.read_text()) for f in files]
         for f, res in zip(files, saved):

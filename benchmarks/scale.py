@@ -1,7 +1,7 @@
 """Scale benchmark: ``splitinfer launch`` with 20 and 50 LeNet UAVs, as a user runs it.
 
 Runs ``python -m splitinfer launch --net lenet --uavs N --grid GxG --planner P --out run.json``
-(LeNet's launch defaults: 200 requests over 20 slots) for each size, samples the PSS of the
+(LeNet's launch defaults for requests and slots) for each size, samples the PSS of the
 launch process and everything below it every half second, and reports wall time, start-up,
 requests completed, logits bitwise equal to the unsplit model, worker processes, peak memory
 per UAV (workers and fork server; and with the coordinator) and the measured/predicted ratio.
