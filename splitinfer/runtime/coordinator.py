@@ -22,13 +22,12 @@ and the state every part shares; each job already lives in the module named abov
 """
 from __future__ import annotations
 
-import secrets
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 from splitinfer.core.config import Scenario
 from splitinfer.core.errors import UserError
+from splitinfer.runtime.assets import NetAssets, weights_msg
 from splitinfer.runtime.failures import Failures
 from splitinfer.runtime.faults import FaultPlan
 from splitinfer.runtime.dilation import AutoDilation
@@ -40,7 +39,7 @@ from splitinfer.runtime.injectors import Injectors
 from splitinfer.runtime.online import OnlineSlots
 from splitinfer.runtime.prechecks import check_before_start
 from splitinfer.runtime.records import RequestRecord, summarize
-from splitinfer.runtime.reference import check_reference
+from splitinfer.runtime.session import SessionRecords
 from splitinfer.runtime.slots import SlotLoop
 from splitinfer.core.secret import resolve as resolve_secret
 
@@ -108,8 +107,8 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
         self.processes = 0  # worker processes this coordinator started at start-up
         self.startup_s: float | None = None
         self._used = False  # the workers have served a session since they were configured
-        self.swarm_run = secrets.token_hex(6)
-        self.run_id = self.swarm_run
+        self.records = SessionRecords(self.hooks)
+        self.assets = NetAssets(conf.images_dir)
         self.running = False  # past start-up: a hello now is a (re)join
         self.faults = FaultPlan(conf.faults)
         self.slot_starts: list[float] = []
@@ -117,18 +116,22 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
         self.dilation = 1.0  # set by _check_backend / the start-up probe (--time-dilation auto)
         self.dilation_why = ""
         self.pongs: list[tuple[int, int, float]] = []
-        self._new_session()
-
-    def _new_session(self) -> None:
-        if self.swarm is not None:
-            self.run_id = secrets.token_hex(6)
-        self.records: dict[int, RequestRecord] = {}
-        self.logits: dict[int, Any] = {}
-        self.injected_at: dict[int, float] = {}
         self.configured: dict[int, dict] = {}
         self.slot_ready: dict[int, dict] = {}
-        self.slot_log: list[tuple] = []  # per slot: (SwarmState, SlotPlan, {uav: slot_ready reply})
-        self.memory: dict[int, dict] = {}  # per UAV, the most any slot accounted / really held
+        self.ready_stage: dict[int, tuple[float, int]] = {}
+
+    @property
+    def profile(self):
+        return self.assets.profile
+
+    @property
+    def images(self):
+        return self.assets.images
+
+    def _new_session(self) -> None:
+        self.records.renew()
+        self.configured: dict[int, dict] = {}
+        self.slot_ready: dict[int, dict] = {}
         self.ready_stage: dict[int, tuple[float, int]] = {}  # virtual clock: request -> (ready_t, uav)
 
     # --- the swarm -----------------------------------------------------------------------------
@@ -144,7 +147,7 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
         t0 = time.monotonic()
         self._check_backend()
         self.kinds = s.device_kinds()
-        self._weights_msg()  # a missing weights file fails before anything starts
+        weights_msg(s)  # a missing weights file fails before anything starts
         check_before_start(s, conf.images_dir)  # so do a net that cannot fit and missing images
         conf.hosts.check(s.clock)
         if conf.hosts.radio == "tc" and conf.backend == "native":
@@ -157,7 +160,7 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
             self.hosts = hosts = self._hosts_stack.enter_context(open_hosts(conf.hosts, s.uavs))
             self.listen = conf.listen or hosts.hub_listen()
             hub = _local_endpoint(self.listen)
-            self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.swarm_run, conf.lease_s,
+            self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.records.swarm_run, conf.lease_s,
                                hosts.shared_memory,
                                start_method=None if conf.external else conf.start_method).open()
         except BaseException:
@@ -181,7 +184,7 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
             self.hooks.phase(f"waiting for {s.uavs} UAV workers on {self.listen}"
                              + (" (start them with splitinfer worker)" if conf.external else ""))
             self._wait_hellos(t0 + conf.join_timeout_s)
-            self._configure(self.specs, time.monotonic() + 60.0)
+            self._configure(time.monotonic() + 60.0)
         except BaseException:
             self.close()
             raise
@@ -209,15 +212,8 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
                                                  f"{self.processes} ({self.conf.start_method})")
 
     def _prepare_net(self) -> None:
-        from splitinfer.core.costs import net_profile
-        from splitinfer.core.images import image_set
-        from splitinfer.core.nets import unit_specs
-
-        self.profile = net_profile(self.s.net)
-        self.swarm.reserve(self.profile.input_bytes)  # the captured images go out of its shared-memory pool
-        self.images = image_set(self.s.net, self.s.seed, self.conf.images_dir)
-        self.specs = unit_specs(self.s.net)
-        self._net_key = (self.s.net, self.s.seed, self.s.weights)
+        self.assets.prepare(self.s)
+        self.swarm.reserve(self.assets.profile.input_bytes)  # the captured images go out of its shared-memory pool
 
     def close(self) -> None:
         """Stop every worker (collecting their counters), close the session, remove the run's
@@ -279,12 +275,12 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
             if scenario.uavs != self.s.uavs or [k.name for k in scenario.device_kinds()] != [k.name for k in self.kinds]:
                 raise UserError("a session cannot change the swarm's UAVs or their device kinds")
             self.s = scenario
-        if self._used or self._net_key != (self.s.net, self.s.seed, self.s.weights):
+        if self._used or self.assets.stale(self.s):
             self._new_session()
-            if self._net_key != (self.s.net, self.s.seed, self.s.weights):
+            if self.assets.stale(self.s):
                 self._prepare_net()
             self.hooks.phase("resetting the workers")
-            self._configure(self.specs, time.monotonic() + 60.0)
+            self._configure(time.monotonic() + 60.0)
         self._used = True
         self.running = True
         self.planner, self.workload, self.issue = planner, workload, issue
@@ -293,14 +289,11 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
     def _run_result(self, planner_name: str, run_s: float, wall_s: float, worker_stats: dict) -> RunResult:
         s = self.s
         self.hooks.phase("checking decisions against the unsplit model")
-        check_reference(s, self.records.values(), self.images.images, self.logits)
-        records = [self.records[k] for k in sorted(self.records)]
-        for r in records:
-            r.overruns = sum(h.get("overruns", 0) for h in r.hops if h.get("k") == "cpu")
+        records = self.records.finish(s, self.images.images)
         clock_label = self.figures_label()
         summary = summarize(records, clock_label, worker_stats, wall_s, self.startup_s or 0.0, self.dilation)
         summary["backend"] = self.conf.backend
-        summary["memory"] = {str(u): m for u, m in sorted(self.memory.items())}
+        summary["memory"] = self.records.memory()
         summary["dilation_why"] = self.dilation_why
         summary["run_s"] = run_s
         summary["processes"] = self.processes
@@ -311,17 +304,14 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
         summary["recovery"] = dict(self.recovery)
         summary["slot_starts_s"] = self.slot_starts  # seconds after the first slot began
         summary["hosts"] = self.hosts.report() if self.hosts is not None else self._hosts_report
-        config = {"scenario": s.to_json(), "planner": planner_name, "run_id": self.run_id,
+        config = {"scenario": s.to_json(), "planner": planner_name, "run_id": self.records.run_id,
                   "images": self.images.source, "hub": self.listen, "external_workers": self.conf.external,
                   "hosts": self.conf.hosts.to_json(),
                   "start_method": None if self.conf.external else self.conf.start_method,
                   "processes": self.processes, "hot_cells": list(self.workload.hot_cells), "clock": s.clock,
                   "figures": clock_label, "backend": self.conf.backend, "dilation": self.dilation,
                   "workers": self.worker_facts()}
-        slots = [(state, plan) for state, plan, _ in self.slot_log]
-        ready = [{str(u): {k: m.get(k) for k in ("hold", "fresh", "ok")} for u, m in sorted(r.items())}
-                 for _, _, r in self.slot_log]
-        return RunResult(config, records, summary, slots, ready)
+        return RunResult(config, records, summary, self.records.slots(), self.records.ready())
 
     # --- a launch ------------------------------------------------------------------------------
 

@@ -87,7 +87,7 @@ class Failures:
         alive = self._alive()
         if not alive:
             for rec in affected:
-                self._fail(rec, f"{reason}; no UAV left to take its requests")
+                self.records.fail(rec, f"{reason}; no UAV left to take its requests")
             return
         # 1. who has what
         self._located = {}
@@ -113,7 +113,7 @@ class Failures:
             if rec.status != "pending":
                 continue  # it finished while we asked
             keep = furthest.get(rec.id, -1)
-            injected = rec.id in self.injected_at
+            injected = self.records.was_captured(rec.id)
             source = rec.source if rec.source in alive else None
             if injected and keep < 0 and source is None:
                 keep = 0  # restart from capture, at the new route's first UAV
@@ -122,7 +122,7 @@ class Failures:
                             alive, e, rates, memory, self.slot_holds)
             if route is None:
                 self.recovery["unrecoverable"] += 1
-                self._fail(rec, f"{reason}; no living UAV can hold its remaining layers")
+                self.records.fail(rec, f"{reason}; no living UAV can hold its remaining layers")
                 continue
             plans[rec.id] = (route, furthest.get(rec.id), source)
         # workers whose layer sets grow load them first (same slot, same positions)
@@ -143,12 +143,12 @@ class Failures:
                 continue
             blocked = [u for u in route if u in refused]
             if blocked:
-                self._fail(rec, f"{reason}; {refused[blocked[0]]}")
+                self.records.fail(rec, f"{reason}; {refused[blocked[0]]}")
                 continue
             rec.route = list(route)
             rec.rerouted += 1
             self.recovery["rerouted"] += 1
-            if rid not in self.injected_at:
+            if not self.records.was_captured(rid):
                 if source is None:
                     rec.source = route[0]  # its camera is gone: the first UAV of its new route captures
                 continue  # not captured yet: it starts on the new route
@@ -163,7 +163,7 @@ class Failures:
                 if source is None:
                     rec.source = route[0]
                 # virtual clock: captured again at its modeled capture time (the loss takes none)
-                self._capture(rec, capture_t=rec.issued_s if self.s.clock == "virtual" else None)
+                self._capture(rec, capture_t=self.records.capture_t(rid))
 
     def _load(self, uavs: list[int], uses: dict[int, list[int]]) -> dict[int, str]:
         """Tell ``uavs`` their grown layer sets for the current slot (``uses``: each UAV's layers,

@@ -14,7 +14,6 @@ import queue
 import time
 
 from splitinfer.core.errors import UserError
-from splitinfer.runtime.records import RequestRecord
 
 
 class Handlers:
@@ -58,7 +57,7 @@ class Handlers:
             return
         msg = ev.msg
         kind = msg["type"]
-        if msg.get("run") not in (None, self.run_id, getattr(self, "swarm_run", None)):
+        if not self.records.accepts(msg.get("run")):
             return  # a stale message from an earlier run or session
         if kind == "hello":
             self._admit(ev)
@@ -73,7 +72,7 @@ class Handlers:
         elif kind == "failed":
             rec = self.records.get(msg["request"])
             if rec is not None and rec.status == "pending" and ev.uav in (rec.source, *rec.route):
-                self._fail(rec, msg["reason"][:500])
+                self.records.fail(rec, msg["reason"][:500])
         elif kind == "bye":
             self.stats[ev.uav] = msg.get("stats", {})
             self.hooks.worker(ev.uav, "stopped")
@@ -112,27 +111,10 @@ class Handlers:
             return
         try:
             logits = bytes_tensor(msg["dtype"], tuple(msg["shape"]), payload)
-            if tuple(logits.shape) != (1, *self.profile.layers[-1].out_shape):
+            if tuple(logits.shape) != self.assets.output_shape():
                 raise WireError(f"logits of shape {list(logits.shape)}")
         except WireError as exc:
             self.swarm.verifier.reject("result-shape")
-            self._fail(rec, f"UAV {msg['uav']} sent an unreadable result: {exc}")
+            self.records.fail(rec, f"UAV {msg['uav']} sent an unreadable result: {exc}")
             return
-        rec.status = "completed"
-        rec.measured_s = float(msg["decision_t"]) - float(msg["capture_t"])
-        sent_at = self.injected_at.get(rec.id)
-        # the coordinator's own stopwatch, capture command sent to decision received (emulated seconds)
-        rec.e2e_s = ((time.monotonic() - sent_at) / self.dilation
-                     if sent_at is not None and self.s.clock != "virtual" else None)
-        rec.hops = list(msg.get("hops", []))
-        txs = [h for h in rec.hops if h.get("k") == "tx"]
-        rec.bytes_sent = [int(h.get("bytes_sent", 0)) for h in txs]
-        rec.bytes_received = [int(h.get("bytes_received", 0)) for h in txs]
-        rec.decided = int(msg["decided"])
-        self.logits[rec.id] = logits
-        self.hooks.request(rec)
-
-    def _fail(self, rec: RequestRecord, reason: str) -> None:
-        rec.status = "failed"
-        rec.reason = reason
-        self.hooks.request(rec)
+        self.records.complete(rec, msg, logits, self.dilation)

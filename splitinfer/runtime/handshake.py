@@ -13,6 +13,7 @@ import time
 from devices.zconf import WARM_BYTES
 from splitinfer.core.errors import UserError
 from splitinfer.core.wire import encode_msg
+from splitinfer.runtime.assets import weights_msg
 
 
 # How long a worker waits for every peer's subscriber to match. On a quiet host the mesh forms in
@@ -43,25 +44,8 @@ class Handshake:
         if pending:
             raise UserError(f"UAV worker(s) {sorted(pending)} never subscribed to their control key")
 
-    def _weights_msg(self) -> dict:
-        from pathlib import Path
-
-        from splitinfer.core.nets import default_weights
-
-        w = self.s.weights
-        if w is None:
-            path = default_weights(self.s.net)
-            return {"mode": "bundled"} if path is not None and path.is_file() else {"mode": "seed"}
-        if w == "seed":
-            return {"mode": "seed"}
-        path = Path(w).resolve()
-        if not path.is_file():
-            raise UserError(f"weights file not found: {w}")
-        return {"mode": "file", "path": str(path)}
-
-    def _configure(self, specs, deadline: float) -> None:
+    def _configure(self, deadline: float) -> None:
         s = self.s
-        self._specs = specs
         expected = [u for u in range(s.uavs) if u not in self.lost]
         msg = self._configure_msg(warm=True)
         for uav in expected:  # the blank payload maps the coordinator's shared memory in the worker now
@@ -88,9 +72,9 @@ class Handshake:
         joiner does not (its peers learn its session at the next slot and would refuse it)."""
         import dataclasses
 
-        s, specs = self.s, self._specs
+        s, specs = self.s, self.assets.specs
         return encode_msg(
-            "configure", run=self.run_id, net=s.net, seed=s.seed, weights=self._weights_msg(),
+            "configure", run=self.records.run_id, net=s.net, seed=s.seed, weights=weights_msg(s),
             clock=self.worker_clock(), dilation=self.dilation,
             specs=[sp.to_json() for sp in specs], mults={str(l.index): l.mults for l in self.profile.layers},
             weight_bytes={str(l.index): l.weight_bytes for l in self.profile.layers},
@@ -120,7 +104,7 @@ class Handshake:
         live = [u for u in range(self.s.uavs) if u not in self.lost and u in self.hello]
         for u in live:
             try:
-                self.swarm.send(u, encode_msg("stop", run=self.run_id))
+                self.swarm.send(u, encode_msg("stop", run=self.records.run_id))
             except Exception:
                 pass
         self._pump_until(lambda: all(u in self.stats for u in live), time.monotonic() + 5.0)

@@ -30,8 +30,9 @@ class Injectors:
         for r in ordered:
             rec = self.records[r.request_id]
             if one_at_a_time:
-                self._pump_until(lambda: all(self.records[q.request_id].status != "pending" for q in ordered
-                                             if q.request_id in self.injected_at), time.monotonic() + limit)
+                self._pump_until(lambda: self.records.ended(q.request_id for q in ordered
+                                                            if self.records.was_captured(q.request_id)),
+                                 time.monotonic() + limit)
             else:
                 target = start + r.offset_s * f
                 while (left := target - time.monotonic()) > 0:
@@ -41,10 +42,10 @@ class Injectors:
                 self._capture(rec)
         ids = [r.request_id for r in ordered]
         deadline = time.monotonic() + limit
-        self._pump_until(lambda: all(self.records[i].status != "pending" for i in ids), deadline)
+        self._pump_until(lambda: self.records.ended(ids), deadline)
         for i in ids:
             if self.records[i].status == "pending":
-                self._fail(self.records[i], f"timeout: no decision within {limit:.1f} s after the slot's last capture")
+                self.records.fail(self.records[i], f"timeout: no decision within {limit:.1f} s after the slot's last capture")
 
     def _slot_limit_s(self, longest_s: float) -> float:
         """How long (wall seconds) a slot's requests may take after its last capture: the asked-for
@@ -91,9 +92,9 @@ class Injectors:
                                          for i in pending), time.monotonic() + limit)
             for i in pending:
                 if i not in self.ready_stage and self.records[i].status == "pending":
-                    self._fail(self.records[i], f"timeout: no stage ready within {limit:.0f} s (virtual clock)")
+                    self.records.fail(self.records[i], f"timeout: no stage ready within {limit:.0f} s (virtual clock)")
             waiting = [i for i in pending if i in self.ready_stage and self.records[i].status == "pending"]
             if waiting:
                 nxt = min(waiting, key=lambda i: (self.ready_stage[i][0], rank[i]))
                 _, uav = self.ready_stage.pop(nxt)
-                self.swarm.send(uav, encode_msg("go", run=self.run_id, request=nxt))
+                self.swarm.send(uav, encode_msg("go", run=self.records.run_id, request=nxt))

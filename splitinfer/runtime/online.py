@@ -95,9 +95,10 @@ class OnlineSlots:
             alive = [u for u in range(s.uavs) if u not in self.lost]
             if not alive:
                 for key, image, src in waiting:
-                    rec = self._record(Request(next_id, src, t, 0.0, image), t, None, None)
+                    rec = self.records.add(Request(next_id, src, t, 0.0, image), t, None, None,
+                                           self.assets.label(image))
                     self.online_keys[rec.id] = key
-                    self._fail(rec, f"slot {t + 1}: no UAV left in the swarm")
+                    self.records.fail(rec, f"slot {t + 1}: no UAV left in the swarm")
                     next_id += 1
                 waiting.clear()
                 self._answer(arrivals)
@@ -159,8 +160,8 @@ class OnlineSlots:
     def _place(self, req: Request, reservations, used: set, queues, rates, e, positions, t: int):
         """The request's record, with the reservation it takes (or failed: none is usable)."""
         if not reservations:
-            rec = self._record(req, t, None, None)
-            self._fail(rec, f"slot {t + 1}: every planned route crosses a UAV that refused the slot or left")
+            rec = self.records.add(req, t, None, None, self.assets.label(req.image))
+            self.records.fail(rec, f"slot {t + 1}: every planned route crosses a UAV that refused the slot or left")
             return rec
         options = [k for k in range(len(reservations)) if k not in used] or range(len(reservations))
         k = soonest(queues, reservations, options, req.source, req.offset_s, rates, e)
@@ -171,7 +172,8 @@ class OnlineSlots:
             ready = queues.place(holder, ready, u, j, rates, e[u])
             holder = u
         estimate = RequestCost(req.request_id, 0.0, ready - req.offset_s, 0)  # replaced once the slot is scored
-        return self._record(req, t, SlotPlan(dict(positions), {req.request_id: route}), estimate)
+        return self.records.add(req, t, SlotPlan(dict(positions), {req.request_id: route}), estimate,
+                                self.assets.label(req.image))
 
     def _drain(self, arrivals: Arrivals, waiting: deque, rng, f: float, ids: list[int]) -> None:
         """Wait for the slot's requests to end (bounded); arrivals meanwhile wait for the next slot."""
@@ -183,7 +185,7 @@ class OnlineSlots:
             self._answer(arrivals)
         for i in ids:
             if self.records[i].status == "pending":
-                self._fail(self.records[i], f"timeout: no decision within {self._slot_limit_s(longest):.1f} s "
+                self.records.fail(self.records[i], f"timeout: no decision within {self._slot_limit_s(longest):.1f} s "
                                             "after the slot's last arrival")
         self._answer(arrivals)
 
@@ -205,4 +207,4 @@ class OnlineSlots:
             if c is not None:
                 rec = self.records[r.request_id]
                 rec.predicted_s, rec.isolated_s, rec.predicted_bytes = c.predicted_s, c.isolated_s, c.shared_bytes
-        self.slot_log.append((state, ran, dict(self.slot_ready)))
+        self.records.log_slot(state, ran, self.slot_ready)

@@ -15,7 +15,7 @@ import time
 
 from splitinfer.core.channel import rate_table_bps
 from splitinfer.core.errors import UserError
-from splitinfer.runtime.records import RequestRecord, note_memory
+from splitinfer.runtime.records import RequestRecord
 from splitinfer.core.wire import encode_msg, tensor_bytes
 
 
@@ -38,7 +38,7 @@ class SlotLoop:
             self.hooks.slot(t, s.slots, len(reqs))
             if not alive:
                 for r in reqs:
-                    self._fail(self._record(r, t, None, None), f"slot {t + 1}: no UAV left in the swarm")
+                    self.records.fail(self.records.add(r, t, None, None, self.assets.label(r.image)), f"slot {t + 1}: no UAV left in the swarm")
                 continue
             # a request whose camera UAV is gone is captured by the living UAV with the lowest id
             reqs = tuple(r if r.source in alive else dataclasses.replace(r, source=alive[0]) for r in reqs)
@@ -47,12 +47,12 @@ class SlotLoop:
             plan, cost = self._plan(state, t)
             self.hooks.planned(t, state, plan, cost)
             for r in reqs:
-                self._record(r, t, plan, cost.requests[r.request_id])
+                self.records.add(r, t, plan, cost.requests[r.request_id], self.assets.label(r.image))
             if reqs and not dilation_chosen:  # --time-dilation auto: from the first planned stages
                 self._choose_dilation(state, plan)
                 dilation_chosen = True
             refused = self._enter_slot(t, plan, reqs)
-            self.slot_log.append((state, plan, dict(self.slot_ready)))
+            self.records.log_slot(state, plan, self.slot_ready)
             runnable = []
             for r in reqs:
                 rec = self.records[r.request_id]
@@ -60,7 +60,7 @@ class SlotLoop:
                 blocked = [u for u in dict.fromkeys([rec.source, *rec.route]) if u in refused or u in self.lost]
                 if blocked:
                     u = blocked[0]
-                    self._fail(rec, refused.get(u, f"UAV {u} left the swarm before slot {t + 1}'s requests started"))
+                    self.records.fail(rec, refused.get(u, f"UAV {u} left the swarm before slot {t + 1}'s requests started"))
                 else:
                     runnable.append(r)
             one_at_a_time = getattr(self, "issue", "at_offset") == "on_completion"
@@ -69,15 +69,6 @@ class SlotLoop:
             else:
                 self._inject_real(runnable, t, one_at_a_time)
             positions.update(plan.positions)  # a lost UAV keeps its last cell, where it may rejoin
-
-    def _record(self, r, t: int, plan, c) -> RequestRecord:
-        labels = self.images.labels
-        rec = self.records[r.request_id] = RequestRecord(
-            id=r.request_id, slot=t, source=r.source, image=r.image,
-            route=list(plan.routes[r.request_id]) if plan else [], positions=dict(plan.positions) if plan else {},
-            predicted_s=c.predicted_s if c else 0.0, isolated_s=c.isolated_s if c else 0.0,
-            predicted_bytes=c.shared_bytes if c else 0, label=labels[r.image] if labels else None)
-        return rec
 
     def _plan(self, state, t: int):
         """The planner's plan for the slot; with UAVs missing, greedy's when the planner cannot."""
@@ -119,7 +110,7 @@ class SlotLoop:
                          time.monotonic() + 120.0)
         refused = {}
         for u, ready in self.slot_ready.items():
-            note_memory(self.memory, u, ready)
+            self.records.note_memory(u, ready)
         for u in live:
             ready = self.slot_ready.get(u)
             if u in self.lost:
@@ -136,6 +127,6 @@ class SlotLoop:
 
     def _capture(self, rec: RequestRecord, capture_t: float | None = None) -> None:
         dtype, shape, data = tensor_bytes(self.images.images[rec.image])
-        self.injected_at[rec.id] = time.monotonic()
-        self.swarm.send(rec.source, encode_msg("capture", run=self.run_id, request=rec.id, route=rec.route,
+        self.records.captured(rec.id, capture_t)
+        self.swarm.send(rec.source, encode_msg("capture", run=self.records.run_id, request=rec.id, route=rec.route,
                                                dtype=dtype, shape=list(shape), capture_t=capture_t), data)
