@@ -4,7 +4,7 @@
 
 const SVG = "http://www.w3.org/2000/svg";
 const S = {
-  title: "", uavs: {}, grid: null, hot: [], links: [], slot: null, slots: null, planner: "",
+  title: "", uavs: {}, grid: null, hot: [], links: [], slot: null, planSlot: null, slots: null, planner: "",
   completed: 0, failed: 0, total: 0, points: [], sessions: [], log: [], ended: false, summary: null,
 };
 
@@ -31,12 +31,10 @@ const APPLY = {
     if (e.state === "gone" || e.state === "refused") note(e.t, `UAV ${e.uav} ${e.state}: ${e.detail}`, "bad");
     else if (e.state === "joining") note(e.t, `UAV ${e.uav} joining: ${e.detail}`);
   },
-  slot(e) {
-    S.slot = e.slot; S.slots = e.slots;
-    note(e.t, `slot ${e.slot + 1}/${e.slots}: ${e.requests} request(s)`, "muted");
-  },
+  slot(e) { S.slot = e.slot; S.slots = e.slots; },
   planned(e) {
-    S.grid = e.grid; S.hot = e.hot; S.links = e.links; S.planner = e.planner || S.planner; S.slot = e.slot;
+    S.grid = e.grid; S.hot = e.hot; S.links = e.links; S.planner = e.planner || S.planner;
+    S.slot = e.slot; S.planSlot = e.slot;
     Object.values(S.uavs).forEach((d) => { d.inPlan = false; });
     for (const [u, p] of Object.entries(e.uavs)) {
       Object.assign(uav(u), { device: p.device, from: p.from, cell: p.cell, held: p.layers,
@@ -60,7 +58,7 @@ const APPLY = {
   begin(e) {
     S.planner = e.planner + (e.repeat ? ` (repeat ${e.repeat + 1})` : "");
     S.sessions.push({ at: S.points.length, label: S.planner });
-    note(e.t, `session: ${S.planner}`);
+    note(e.t, `session: ${S.planner}`, "muted");
   },
   total(e) { S.total = e.requests; },
   grow(e) { S.total += e.requests; },
@@ -68,7 +66,7 @@ const APPLY = {
     S.ended = true; S.summary = e.summary;
     const rej = Object.entries(e.summary.rejected || {});
     if (rej.length) note(e.t, `samples rejected: ${rej.map(([k, v]) => `${k} ${v}`).join(", ")}`, "bad");
-    note(e.t, "run finished");
+    note(e.t, "run finished", "muted");
   },
 };
 
@@ -99,6 +97,7 @@ function drawGrid() {
   const svg = document.getElementById("grid");
   svg.replaceChildren();
   if (!S.grid) return;
+  svg.dataset.slot = S.planSlot;  // the slot whose plan is drawn
   const { rows, cols, cell_m } = S.grid;
   const px = 80, R = 14, W = cols * px, H = rows * px;
   svg.setAttribute("viewBox", `-4 -4 ${W + 8} ${H + 8}`);
@@ -142,15 +141,21 @@ function drawGrid() {
     if (!p || !q || p.cell === null || q.cell === null) continue;
     const [a, b, ux, uy] = shorten(centre(p.cell), centre(q.cell), R + 3);
     const fwd = links.find((l) => l.from === lo), back = links.find((l) => l.from === hi);
-    const attrs = { x1: a[0], y1: a[1], x2: b[0], y2: b[1], class: "link", "data-uavs": `${lo},${hi}` };
+    // a bend to one side keeps the line clear of a UAV sitting between the two; the label on the curve
+    const bend = 0.2 * Math.hypot(b[0] - a[0], b[1] - a[1]);
+    const mid = [(a[0] + b[0]) / 2, (a[1] + b[1]) / 2];
+    const side = (mid[0] - W / 2) * -uy + (mid[1] - H / 2) * ux > 0 ? -1 : 1;  // bend towards the middle
+    const cx = mid[0] - side * uy * bend * 2, cy = mid[1] + side * ux * bend * 2;
+    const attrs = { d: `M${a[0]},${a[1]} Q${cx},${cy} ${b[0]},${b[1]}`, class: "link", "data-uavs": `${lo},${hi}` };
     if (fwd) Object.assign(attrs, { "marker-end": "url(#arrow-link)", "data-rate-fwd": fwd.rate_bps });
     if (back) Object.assign(attrs, { "marker-start": "url(#arrow-link-start)", "data-rate-back": back.rate_bps });
-    el("line", attrs, svg);
+    el("path", attrs, svg);
     const same = fwd && back && Math.abs(fwd.rate_bps - back.rate_bps) <= 1e-3 * fwd.rate_bps;
     const text = same || !(fwd && back) ? rate((fwd || back).rate_bps)
       : `${lo}\u2192${hi} ${rate(fwd.rate_bps)}, ${hi}\u2192${lo} ${rate(back.rate_bps)}`;
-    const label = el("text", { x: (a[0] + b[0]) / 2 - uy * 10, y: (a[1] + b[1]) / 2 + ux * 10 + 4,
-      class: "linklabel" }, svg, text);
+    const ox = -side * uy, oy = side * ux;  // the label beside the curve's middle, on its outer side
+    const label = el("text", { x: mid[0] / 2 + cx / 2 + ox * 5, y: mid[1] / 2 + cy / 2 + oy * 8 + 4,
+      class: "linklabel", "text-anchor": ox > 0.5 ? "start" : ox < -0.5 ? "end" : "middle" }, svg, text);
     el("title", {}, label, links.map((l) => `UAV ${l.from} -> ${l.to}: ${rate(l.rate_bps)}, ${l.transfers} ` +
       `transfer(s), ${bytes(l.bytes)} planned this slot`).join("\n"));
   }
@@ -232,7 +237,7 @@ function drawText() {
   set("total", S.total);
   set("phase", S.phase || "");
   const log = document.getElementById("log");
-  while (log.children.length < S.log.length) {
+  while (log.children.length < S.log.length) {  // newest first
     const e = S.log[log.children.length];
     const li = document.createElement("li");
     li.className = e.cls;
@@ -240,7 +245,7 @@ function drawText() {
     t.className = "t";
     t.textContent = `${e.t.toFixed(1)} s`;
     li.append(t, e.text);
-    log.appendChild(li);
+    log.prepend(li);
   }
   const s = S.summary;
   if (s) {
