@@ -35,7 +35,9 @@ const APPLY = {
   planned(e) {
     S.grid = e.grid; S.hot = e.hot; S.links = e.links; S.planner = e.planner || S.planner;
     S.slot = e.slot; S.planSlot = e.slot;
-    Object.values(S.uavs).forEach((d) => { d.inPlan = false; });
+    Object.values(S.uavs).forEach((d) => {  // a UAV out of the roster keeps its last cell and holds nothing
+      Object.assign(d, { inPlan: false, from: d.cell, held: [], weight: null });
+    });
     for (const [u, p] of Object.entries(e.uavs)) {
       Object.assign(uav(u), { device: p.device, from: p.from, cell: p.cell, held: p.layers,
         weight: p.weight_bytes, budget: p.budget_bytes, inPlan: true });
