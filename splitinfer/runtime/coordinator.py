@@ -38,6 +38,7 @@ from splitinfer.runtime.hosts import HostsConfig
 from splitinfer.runtime.injectors import Injectors
 from splitinfer.runtime.online import OnlineSlots
 from splitinfer.runtime.prechecks import check_before_start
+from splitinfer.runtime.pump import EventPump
 from splitinfer.runtime.records import RequestRecord, summarize
 from splitinfer.runtime.session import SessionRecords
 from splitinfer.runtime.slots import SlotLoop
@@ -163,6 +164,8 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
             self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.records.swarm_run, conf.lease_s,
                                hosts.shared_memory,
                                start_method=None if conf.external else conf.start_method).open()
+            self.pump = EventPump(self.swarm, self.faults)
+            self.pump.connect(self._handle, self._exited, self._recover_pending)
         except BaseException:
             self.close()
             raise

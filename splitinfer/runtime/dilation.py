@@ -93,7 +93,7 @@ class AutoDilation:
             self.pongs = []
             t0 = time.monotonic()
             self.swarm.send(u, encode_msg("ping", n=k))
-            self._pump_until(lambda: any(p[1] == k for p in self.pongs), t0 + 5.0)
+            self.pump.until(lambda: any(p[1] == k for p in self.pongs), t0 + 5.0)
             got = [p for p in self.pongs if p[1] == k]
             if got and k >= 5:
                 rtts.append(got[0][2] - t0)

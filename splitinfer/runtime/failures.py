@@ -63,7 +63,7 @@ class Failures:
             del self.ready_stage[rid]
 
     def _recover_pending(self) -> None:
-        if self._recovering:
+        if self._recovering or not self._losses:
             return
         self._recovering = True
         try:
@@ -94,8 +94,8 @@ class Failures:
         ids = [r.id for r in affected]
         for u in alive:
             self.swarm.send(u, encode_msg("locate", requests=ids))
-        self._pump_until(lambda: all(u in self._located or u in self.lost for u in alive),
-                         time.monotonic() + self.RECOVERY_WAIT_S, recovering=True)
+        self.pump.until(lambda: all(u in self._located or u in self.lost for u in alive),
+                         time.monotonic() + self.RECOVERY_WAIT_S)
         alive = self._alive()
         furthest: dict[int, int] = {}
         for u, has in self._located.items():
@@ -179,8 +179,8 @@ class Failures:
             ready = self.slot_ready.get(u)
             return ready is not None and (not ready.get("ok") or set(ready.get("hold", [])) >= self.slot_holds[u])
 
-        self._pump_until(lambda: all(answered(u) or u in self.lost for u in uavs),
-                         time.monotonic() + self.RECOVERY_WAIT_S + 30.0, recovering=True)
+        self.pump.until(lambda: all(answered(u) or u in self.lost for u in uavs),
+                         time.monotonic() + self.RECOVERY_WAIT_S + 30.0)
         refused = {}
         for u in uavs:
             ready = self.slot_ready.get(u)

@@ -10,7 +10,6 @@ counts only from the UAV that runs the request's last layer and only with the ne
 """
 from __future__ import annotations
 
-import queue
 import time
 
 from splitinfer.core.errors import UserError
@@ -19,30 +18,13 @@ from splitinfer.core.errors import UserError
 class Handlers:
     """Pump events from the swarm and apply them to the run's state."""
 
-    def _pump_until(self, cond, deadline: float, startup: bool = False, recovering: bool = False) -> None:
-        while not cond():
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return
-            self._pump(min(left, 0.1), startup, recovering)
-
-    def _pump(self, timeout: float, startup: bool = False, recovering: bool = False) -> None:
-        try:
-            ev = self.swarm.events.get(timeout=max(timeout, 0.0))
-        except queue.Empty:
-            ev = None
-        if ev is not None:
-            self._handle(ev)
-        for uav, rc in self.swarm.exited().items():
-            if uav not in self.lost and not self.stopping:
-                tail = self.swarm.log_tail(uav)
-                if startup:
-                    raise UserError(f"UAV worker {uav} exited with status {rc} during start-up"
-                                    + (f": {tail}" if tail else ""))
-                self._worker_lost(uav, f"UAV {uav} worker exited with status {rc}")
-        self.faults.tick()
-        if self._losses and not recovering and not startup:
-            self._recover_pending()
+    def _exited(self, uav: int, rc: int, startup: bool) -> None:
+        if uav not in self.lost and not self.stopping:
+            tail = self.swarm.log_tail(uav)
+            if startup:
+                raise UserError(f"UAV worker {uav} exited with status {rc} during start-up"
+                                + (f": {tail}" if tail else ""))
+            self._worker_lost(uav, f"UAV {uav} worker exited with status {rc}")
 
     def _handle(self, ev) -> None:
         if ev.kind == "launcher":  # e.g. the fork server finished its imports

@@ -27,7 +27,7 @@ class Handshake:
 
     def _wait_hellos(self, deadline: float) -> None:
         expected = [u for u in range(self.s.uavs) if u not in self.lost]  # not those joining later
-        self._pump_until(lambda: all(u in self.hello for u in expected), deadline, startup=True)
+        self.pump.until(lambda: all(u in self.hello for u in expected), deadline, startup=True)
         if not all(u in self.hello for u in expected):
             missing = sorted(set(expected) - set(self.hello))
             raise UserError(f"UAV worker(s) {missing} did not join within {self.conf.join_timeout_s:.0f} s")
@@ -40,7 +40,7 @@ class Handshake:
         while pending and time.monotonic() < deadline:
             pending = {u for u in pending if not self.swarm.matched(u)}
             if pending:
-                self._pump(0.01)
+                self.pump.wait(0.01)
         if pending:
             raise UserError(f"UAV worker(s) {sorted(pending)} never subscribed to their control key")
 
@@ -50,7 +50,7 @@ class Handshake:
         msg = self._configure_msg(warm=True)
         for uav in expected:  # the blank payload maps the coordinator's shared memory in the worker now
             self.swarm.send(uav, msg, bytes(WARM_BYTES))
-        self._pump_until(lambda: all(u in self.configured for u in expected), deadline)
+        self.pump.until(lambda: all(u in self.configured for u in expected), deadline)
         bad = {u: c for u, c in self.configured.items() if not c.get("ok")}
         reasons = [c["reason"] for c in bad.values() if c.get("reason")]
         if reasons:
@@ -107,5 +107,5 @@ class Handshake:
                 self.swarm.send(u, encode_msg("stop", run=self.records.run_id))
             except Exception:
                 pass
-        self._pump_until(lambda: all(u in self.stats for u in live), time.monotonic() + 5.0)
+        self.pump.until(lambda: all(u in self.stats for u in live), time.monotonic() + 5.0)
         self.swarm.stop_processes()

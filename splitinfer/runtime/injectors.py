@@ -30,19 +30,19 @@ class Injectors:
         for r in ordered:
             rec = self.records[r.request_id]
             if one_at_a_time:
-                self._pump_until(lambda: self.records.ended(q.request_id for q in ordered
+                self.pump.until(lambda: self.records.ended(q.request_id for q in ordered
                                                             if self.records.was_captured(q.request_id)),
                                  time.monotonic() + limit)
             else:
                 target = start + r.offset_s * f
                 while (left := target - time.monotonic()) > 0:
-                    self._pump(left)
+                    self.pump.wait(left)
             if rec.status == "pending":
                 rec.issued_s = (time.monotonic() - start) / f
                 self._capture(rec)
         ids = [r.request_id for r in ordered]
         deadline = time.monotonic() + limit
-        self._pump_until(lambda: self.records.ended(ids), deadline)
+        self.pump.until(lambda: self.records.ended(ids), deadline)
         for i in ids:
             if self.records[i].status == "pending":
                 self.records.fail(self.records[i], f"timeout: no decision within {limit:.1f} s after the slot's last capture")
@@ -88,7 +88,7 @@ class Injectors:
             pending = [i for i in ids if self.records[i].status == "pending"]
             if not pending:
                 return
-            self._pump_until(lambda: all(i in self.ready_stage or self.records[i].status != "pending"
+            self.pump.until(lambda: all(i in self.ready_stage or self.records[i].status != "pending"
                                          for i in pending), time.monotonic() + limit)
             for i in pending:
                 if i not in self.ready_stage and self.records[i].status == "pending":

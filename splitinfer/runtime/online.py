@@ -144,7 +144,7 @@ class OnlineSlots:
                 self._answer(arrivals)
                 if now >= end:
                     break
-                self._pump(min(POLL_S, end - now))
+                self.pump.wait(min(POLL_S, end - now))
                 self._take_arrivals(arrivals, waiting, rng, f0)
             self._drain(arrivals, waiting, rng, f0, [r.request_id for r in real])
             self._score(ahead, plan, real, routes, place_s)
@@ -180,7 +180,7 @@ class OnlineSlots:
         longest = max((self.records[i].predicted_s for i in ids), default=0.0)
         deadline = time.monotonic() + self._slot_limit_s(longest)
         while any(self.records[i].status == "pending" for i in ids) and time.monotonic() < deadline:
-            self._pump(POLL_S)
+            self.pump.wait(POLL_S)
             self._take_arrivals(arrivals, waiting, rng, f)
             self._answer(arrivals)
         for i in ids:

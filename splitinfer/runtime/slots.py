@@ -106,7 +106,7 @@ class SlotLoop:
             self.swarm.send(u, encode_msg("slot", slot=t, positions={str(k): v for k, v in plan.positions.items()},
                                           hold=sorted(set(uses[u])), uses=sorted(uses[u]),
                                           roster=self._roster()))
-        self._pump_until(lambda: all(u in self.slot_ready for u in live if u not in self.lost),
+        self.pump.until(lambda: all(u in self.slot_ready for u in live if u not in self.lost),
                          time.monotonic() + 120.0)
         refused = {}
         for u, ready in self.slot_ready.items():

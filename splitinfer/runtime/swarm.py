@@ -8,10 +8,8 @@ the swarm secret), declares the coordinator's liveliness token ``P/coord/<run>``
 the run from it and exit when it stays away), one control publisher per UAV (BLOCK, matched
 before use) and one subscriber for everything the workers report. What it sends is sealed;
 what it receives is opened, schema-checked and dropped (counted) unless it comes from the UAV
-it names, in the session the roster admitted (:attr:`Swarm.verifier`).
-
-Why one module of over 300 lines: the hub session, the processes it started and the event
-stream share one close path, which must end all three in order on every exit.
+it names, in the session the roster admitted (:attr:`Swarm.verifier`). The hub session, the
+processes it started and the event stream share one close path, which ends all three in order.
 """
 from __future__ import annotations
 
@@ -171,6 +169,13 @@ class Swarm:
             return Event(kind, uav, {})
 
         self._drain(self._alive, to_event)
+
+    def next_event(self, timeout: float) -> Event | None:
+        """The next event, waiting up to ``timeout`` seconds for one; None if none came."""
+        try:
+            return self.events.get(timeout=max(timeout, 0.0))
+        except queue.Empty:
+            return None
 
     def reserve(self, largest: int) -> None:
         """Payloads of up to ``largest`` bytes will be sent: size the shared-memory pool for them now."""
