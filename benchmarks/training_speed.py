@@ -33,7 +33,7 @@ LEARN = [("dummy", 4), ("dummy", 16), ("subproc", 2)]
 
 
 def _cfg(net: str, n_envs: int, steps: int, seed: int):
-    from planner.training import TrainConfig
+    from planner.training.rl import TrainConfig
     from splitinfer.core.config import resolve_scenario
 
     return TrainConfig(resolve_scenario("default", overrides={"net": net, "uavs": 5, "seed": seed}), steps=steps,
@@ -44,7 +44,7 @@ def _venv(cfg, kind: str):
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    from planner.training import make_env
+    from planner.training.rl import make_env
 
     fns = [lambda k=k: Monitor(make_env(cfg)) for k in range(cfg.n_envs)]
     if kind == "subproc":
@@ -137,7 +137,7 @@ def learn(net: str, kind: str, n: int, steps: int, seed: int, until_plateau: dic
     import torch
     from stable_baselines3.common.callbacks import CallbackList
 
-    from planner.training import _callback, _model, _tail_mean
+    from planner.training.rl import curve_callback, make_model, tail_mean
 
     torch.set_num_threads(1)
     cfg = _cfg(net, n, steps, seed)
@@ -146,10 +146,10 @@ def learn(net: str, kind: str, n: int, steps: int, seed: int, until_plateau: dic
     stop = None
     try:
         venv.seed(seed)
-        model = _model(cfg, venv)
+        model = make_model(cfg, venv)
         t0 = time.perf_counter()
         stamps: list = []  # (timestep, wall seconds) at each rollout's end: the wall time to a step
-        cb = [_callback(curve, steps, lambda _p, k, _n: stamps.append((k, time.perf_counter() - t0)))]
+        cb = [curve_callback(curve, steps, lambda _p, k, _n: stamps.append((k, time.perf_counter() - t0)))]
         if until_plateau:
             u = until_plateau
             stop = _stopper(curve, u["window"], u["span"], u["tol"], t0 + u["max_s"])
@@ -160,7 +160,7 @@ def learn(net: str, kind: str, n: int, steps: int, seed: int, until_plateau: dic
     finally:
         venv.close()
     out = {"steps_per_s": done / wall, "wall_s": wall, "steps": done, "episodes": len(curve),
-           "final_return": _tail_mean(curve)}
+           "final_return": tail_mean(curve)}
     if until_plateau:
         at = stop.found
         out.update({"plateau_step": at, "plateau_s": _wall_at(stamps, at), "stopped": (

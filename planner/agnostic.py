@@ -236,7 +236,7 @@ def sample_scenario(base: Scenario, rng: np.random.Generator) -> Scenario:
 # -- serving -----------------------------------------------------------------------------------
 
 @dataclass
-class AgnosticPolicy:
+class AnySwarmPolicy:
     """The per-candidate scorer as numpy: tanh hidden layers, then one logit per candidate row."""
 
     layers: list[tuple[np.ndarray, np.ndarray]]  # (W, b), the last one maps to a single logit
@@ -266,7 +266,7 @@ class AgnosticPolicy:
         return int(np.argmax(z))
 
 
-def save(policy: AgnosticPolicy, path: str | Path) -> Path:
+def save(policy: AnySwarmPolicy, path: str | Path) -> Path:
     path = Path(path)
     arrays = {f"w{k}": w.astype(np.float32) for k, (w, _) in enumerate(policy.layers)}
     arrays.update({f"b{k}": b.astype(np.float32) for k, (_, b) in enumerate(policy.layers)})
@@ -275,7 +275,7 @@ def save(policy: AgnosticPolicy, path: str | Path) -> Path:
     return path
 
 
-def load(path: str | Path) -> AgnosticPolicy:
+def load(path: str | Path) -> AnySwarmPolicy:
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -286,7 +286,7 @@ def load(path: str | Path) -> AgnosticPolicy:
                       for k in range(header["n_layers"])]
     except (ValueError, KeyError, OSError):
         raise UserError(f"{path} is not a splitinfer any-swarm policy file") from None
-    return AgnosticPolicy(layers, header)
+    return AnySwarmPolicy(layers, header)
 
 
 def bundled_path(algo: str, net: str) -> Path:

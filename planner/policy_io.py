@@ -104,34 +104,6 @@ def trained_by_file(path: str | Path) -> str:
     return trained_by(load(path).meta)
 
 
-def copy_into_linears(modules, layers) -> None:
-    """Copy numpy ``(weight, bias)`` pairs into the torch ``Linear`` modules among ``modules``, in
-    order: the inverse of reading a trained network out (:func:`from_sb3`); shapes must match."""
-    import torch
-
-    linear = [m for m in modules if isinstance(m, torch.nn.Linear)]
-    if [tuple(m.weight.shape) for m in linear] != [tuple(w.shape) for w, _ in layers]:
-        raise ValueError("the policy's layers do not match this network")
-    with torch.no_grad():
-        for mod, (w, b) in zip(linear, layers):
-            mod.weight.copy_(torch.as_tensor(w))
-            mod.bias.copy_(torch.as_tensor(b))
-
-
-def from_sb3(model, sig: dict, meta: dict) -> NumpyPolicy:
-    import torch
-
-    pol = model.policy
-    hidden = []
-    for mod in pol.mlp_extractor.policy_net:
-        if isinstance(mod, torch.nn.Linear):
-            hidden.append((mod.weight.detach().cpu().numpy().astype(np.float64),
-                           mod.bias.detach().cpu().numpy().astype(np.float64)))
-    head = (pol.action_net.weight.detach().cpu().numpy().astype(np.float64),
-            pol.action_net.bias.detach().cpu().numpy().astype(np.float64))
-    return NumpyPolicy(hidden, head, sig, meta)
-
-
 def save(policy: NumpyPolicy, path: str | Path) -> Path:
     path = Path(path)
     arrays = {f"w{k}": w for k, (w, _) in enumerate(policy.layers)}

@@ -19,11 +19,11 @@ from policy_dummies import FirstAllowed, MaskedRandom, served_mean
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    from planner.agnostic_training import AgnosticConfig, train
+    from planner.training.any_swarm_trainer import AnySwarmConfig, train
 
     out = tmp_path_factory.mktemp("agn") / "policy.npz"
     base = resolve_scenario(overrides={"net": "lenet"})
-    cfg = AgnosticConfig(base, imitation_slots=4, expert_moves=200, bc_epochs=2, steps=256, val_slots=3, n_envs=2,
+    cfg = AnySwarmConfig(base, imitation_slots=4, expert_moves=200, bc_epochs=2, steps=256, val_slots=3, n_envs=2,
                          dagger_rounds=1, dagger_slots=2, dagger_branches=2, dagger_moves=100,
                          dagger_formation_rounds=1, dagger_cache=out.parent / "dagger")
     train(cfg, out, log=lambda msg: None)
@@ -32,7 +32,7 @@ def tiny_run(tmp_path_factory):
 
 def test_dagger_round_labels_swarms_of_other_sizes_with_allowed_actions_and_caches_them(tiny_run):
     """The trainer's DAgger round drew its own swarms, labelled them with allowed actions and cached them."""
-    from planner.dagger import load_labels
+    from planner.training.dagger import load_labels
 
     base, out = tiny_run
     obs, masks, acts, _ = load_labels([out.parent / "dagger"])
@@ -46,8 +46,8 @@ def test_dagger_round_labels_swarms_of_other_sizes_with_allowed_actions_and_cach
 def test_formation_expert_labels_cells_no_worse_than_the_policys():
     """DAgger's positioning labels (``formation``): a hill climb from the policy's own formation,
     never worse by the climb's own score, and exactly the cells the positioning rows are labelled with."""
-    from planner.agnostic_training import expert_formation
-    from planner.dagger import label_slot
+    from planner.training.any_swarm_trainer import expert_formation
+    from planner.training.dagger import label_slot
     from planner.planners.learned import run_policy
     from planner.solvers.scoring import QueuedScorer
     from planner.solvers.list_scheduling import greedy_routes
@@ -114,14 +114,15 @@ def test_future_and_sim_views_add_to_the_plain_rows():
 def test_a_policy_loaded_into_the_sb3_scorer_serves_the_same_logits(tiny_run):
     from sb3_contrib import MaskablePPO
 
-    from planner.agnostic_training import AgnosticEnv, _policy_class, load_into, to_numpy
+    from planner.training.any_swarm_model import AnySwarmEnv, scorer_policy_class
+    from planner.training.sb3_weights import load_scorer, scorer_from_sb3
 
     base, path = tiny_run
     src = agnostic.load(path)
-    model = MaskablePPO(_policy_class(), AgnosticEnv(base), policy_kwargs={"ortho_init": False}, seed=1,
+    model = MaskablePPO(scorer_policy_class(), AnySwarmEnv(base), policy_kwargs={"ortho_init": False}, seed=1,
                         device="cpu", n_steps=64)
-    load_into(model, src)
-    back = to_numpy(model, {})
+    load_scorer(model, src)
+    back = scorer_from_sb3(model, {})
     assert all(np.allclose(w, w2) and np.allclose(b, b2) for (w, b), (w2, b2) in zip(src.layers, back.layers))
 
 
@@ -130,16 +131,16 @@ def test_numpy_forward_equals_the_trained_torch_scorer(tiny_run, view, hidden):
     """The served numpy scorer is a second implementation of the SB3 policy's logits, in either view."""
     import torch
 
-    from planner.agnostic_training import AgnosticEnv, _policy_class
+    from planner.training.any_swarm_model import AnySwarmEnv, scorer_policy_class
     from sb3_contrib import MaskablePPO
 
     base, _ = tiny_run
-    env = AgnosticEnv(base, view)
-    model = MaskablePPO(_policy_class(view, hidden), env, policy_kwargs={"ortho_init": False}, seed=3, device="cpu",
+    env = AnySwarmEnv(base, view)
+    model = MaskablePPO(scorer_policy_class(view, hidden), env, policy_kwargs={"ortho_init": False}, seed=3, device="cpu",
                         n_steps=64)
-    from planner.agnostic_training import to_numpy
+    from planner.training.sb3_weights import scorer_from_sb3
 
-    policy = to_numpy(model, {"view": view.name})
+    policy = scorer_from_sb3(model, {"view": view.name})
     assert policy.view is view
     obs, _ = env.reset(seed=4)
     for _ in range(15):

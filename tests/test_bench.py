@@ -92,7 +92,7 @@ def test_confidence_interval_and_verdict():
 def test_qos_term_shapes_replace_only_the_hot_cell_reward():
     import numpy as np
 
-    from planner.paper_env import PaperEnv
+    from planner.training.paper_env import PaperEnv
     from splitinfer.bench.qos_rewards import QosTerm, demand_served
 
     s = _scenario(uavs=3, requests=2, slots=1, n_hot_cells=2)

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from splitinfer.core.config import resolve_scenario
 from splitinfer.core.plan import violations
 
-from planner.env import LayerEnv, PaperEnv
+from planner.training.layer_env import LayerEnv
+from planner.training.paper_env import PaperEnv
 from planner.evaluation.respect import respect
 
 
@@ -30,7 +31,7 @@ def test_env_checkers_pass_without_warnings(make):
 def test_registered_ids_make_envs():
     import gymnasium as gym
 
-    import planner.env  # noqa: F401 - registers
+    import planner.training.registration  # noqa: F401 - registers
 
     env = gym.make("splitinfer/Layer-v0", net="lenet")
     obs, _ = env.reset(seed=1)

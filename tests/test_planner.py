@@ -135,7 +135,7 @@ def test_greedy_keeps_paths_static_and_search_is_no_worse():
 
 
 def test_tiny_training_run_completes_and_its_policy_loads(tmp_path):
-    from planner.training import TrainConfig, evaluate_policy_env, train
+    from planner.training.rl import TrainConfig, evaluate_policy_env, train
 
     s = resolve_scenario(overrides={"net": "lenet"})
     cfg = TrainConfig(s, steps=1024, imitation_slots=8, bc_epochs=2, out=tmp_path)
@@ -185,8 +185,8 @@ def test_ppo_after_imitation_starts_from_the_policy_file_exactly():
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from planner import policy_io
-    from planner.env import LayerEnv
-    from planner.finetune import load_actor
+    from planner.training.layer_env import LayerEnv
+    from planner.training.sb3_weights import from_sb3, load_actor
 
     s = resolve_scenario(overrides={"net": "lenet"})
     start = policy_io.resolve("ppo", s)[1]
@@ -194,7 +194,7 @@ def test_ppo_after_imitation_starts_from_the_policy_file_exactly():
     model = MaskablePPO("MlpPolicy", DummyVecEnv([lambda: LayerEnv(s, view=start.meta.get("view", "session"))]),
                         n_steps=64, batch_size=64, policy_kwargs={"net_arch": {"pi": h, "vf": h}}, device="cpu")
     load_actor(model, start)
-    again = policy_io.from_sb3(model, start.signature, {})
+    again = from_sb3(model, start.signature, {})
     session = start.view.new_session(sample_slot(s, np.random.default_rng(2)))
     for _ in range(12):
         mask = start.view.mask(session)
@@ -313,7 +313,7 @@ def test_ppo_polish_is_an_option_and_raw_is_the_policys_own_plan():
 def test_dagger_expert_keeps_what_was_decided_and_never_does_worse():
     from splitinfer.core.plan import in_fifo_order
 
-    from planner.dagger import expert_from, label_slot
+    from planner.training.dagger import expert_from, label_slot
     from planner.planners.learned import run_policy
     from planner.session import SessionView
 

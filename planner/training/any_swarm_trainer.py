@@ -1,16 +1,13 @@
-"""Training the any-swarm policy of :mod:`planner.agnostic`: imitation of the search expert, then MaskablePPO.
+"""Training the any-swarm policy of :mod:`planner.agnostic`: imitation of the search expert, then MaskablePPO and DAgger.
 
-The network is a custom SB3 policy (:class:`AgnosticActorCritic`): the actor is one MLP applied
-to every candidate row ``[global, row]`` giving that row's logit (SB3's ``action_net`` is the
-identity), the critic mean-pools a per-row embedding over the present rows; neither depends
-on the number of rows. Episodes (:class:`AgnosticEnv`) draw a new swarm each time
-(:func:`planner.agnostic.sample_scenario`: 3-20 UAVs, grids 4x4-10x10, device mixes, 1-3 hot
-cells), so one policy learns every size. :func:`train` warm-starts by behaviour cloning of the
-expert (:mod:`planner.imitation`), then optionally runs PPO and rounds of DAgger
-(:func:`planner.dagger.collect_round` over freshly drawn swarms: the policy plans, the expert
-finishes the slot from its branch points, the labels join the aggregate and the scorer is
-refitted), keeping whichever checkpoint plans best on held-out swarms (:func:`validate`, slots
-drawn from their own seed, never a table's), and writes the numpy policy.
+:func:`train` warm-starts the scorer (:mod:`planner.training.any_swarm_model`) by behaviour cloning
+of the expert (:mod:`planner.training.imitation`) on freshly drawn swarms, then optionally runs
+PPO and rounds of DAgger (:func:`planner.training.dagger.collect_round` over freshly drawn swarms:
+the policy plans, the expert finishes the slot from its branch points, the labels join the
+aggregate and the scorer is refitted), keeping whichever checkpoint plans best on held-out swarms
+(:func:`planner.training.held_out.mean_ratio` to greedy+search on
+:func:`~planner.training.held_out.random_swarm_slots`, slots drawn from their own seed, never a
+table's), and writes the numpy policy.
 """
 from __future__ import annotations
 
@@ -19,130 +16,19 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-from splitinfer.core.config import Scenario
+from splitinfer.core.config import DEVICE_KINDS, Scenario
 
 from planner import agnostic
 from planner.evaluation.episodes import sample_slot
-
-HIDDEN = 64
-
-
-class AgnosticEnv(gym.Env):
-    """One slot of a freshly drawn swarm per episode; actions are candidate rows (see :mod:`planner.agnostic`)."""
-
-    metadata = {"render_modes": []}
-
-    def __init__(self, base: Scenario, view: agnostic.View = agnostic.PLAIN) -> None:
-        self.base, self.view = base, view
-        self.observation_space = spaces.Box(-10.0, 10.0, shape=(view.obs_size(),), dtype=np.float32)
-        self.action_space = spaces.Discrete(agnostic.MAX_CAND)
-        self.session = None
-
-    def _obs(self):
-        return np.clip(self.view.observe(self.session), -10.0, 10.0)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        state = sample_slot(agnostic.sample_scenario(self.base, self.np_random), self.np_random)
-        self.session = agnostic.new_session(state)
-        return self._obs(), {}
-
-    def step(self, action):
-        reward = self.session.step(int(action))
-        return self._obs(), float(reward), bool(self.session.done), False, {}
-
-    def action_masks(self) -> np.ndarray:
-        return agnostic.mask(self.session)
-
-
-def _policy_class(view: agnostic.View = agnostic.PLAIN, hidden: int = HIDDEN):
-    import torch
-    from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
-    from torch import nn
-
-    width = view.n_global + view.n_cand
-
-    class Scorer(nn.Module):
-        latent_dim_pi = agnostic.MAX_CAND
-        latent_dim_vf = hidden
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.pi = nn.Sequential(nn.Linear(width, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(),
-                                    nn.Linear(hidden, 1))
-            self.vf_embed = nn.Sequential(nn.Linear(width, hidden), nn.Tanh())
-            self.vf_head = nn.Sequential(nn.Linear(hidden, hidden), nn.Tanh())
-
-        @staticmethod
-        def rows(obs):
-            g = obs[:, :view.n_global]
-            rows = obs[:, view.n_global:].reshape(-1, agnostic.MAX_CAND, view.n_cand)
-            return torch.cat([g.unsqueeze(1).expand(-1, agnostic.MAX_CAND, -1), rows], dim=-1), rows[..., :1]
-
-        def trimmed(self, obs):
-            """Rows up to the last one present anywhere in the batch (present rows are a prefix)."""
-            x, present = self.rows(obs)
-            n = max(int(present[..., 0].sum(-1).max()), 1)
-            return x[:, :n], present[:, :n]
-
-        def forward_actor(self, obs):
-            x, _ = self.trimmed(obs)
-            z = self.pi(x).squeeze(-1)
-            return torch.nn.functional.pad(z, (0, agnostic.MAX_CAND - z.shape[1]))  # absent rows: masked anyway
-
-        def forward_critic(self, obs):
-            x, present = self.trimmed(obs)
-            e = self.vf_embed(x) * present
-            return self.vf_head(e.sum(1) / present.sum(1).clamp(min=1.0))
-
-        def forward(self, obs):
-            return self.forward_actor(obs), self.forward_critic(obs)
-
-    class AgnosticActorCritic(MaskableActorCriticPolicy):
-        def _build_mlp_extractor(self) -> None:
-            self.mlp_extractor = Scorer()
-
-        def _build(self, lr_schedule) -> None:
-            super()._build(lr_schedule)
-            self.action_net = nn.Identity()  # the scorer already gives one logit per row
-            self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
-
-    return AgnosticActorCritic
-
-
-def load_into(model, policy: agnostic.AgnosticPolicy) -> None:
-    """Set the SB3 scorer's actor to ``policy``'s weights (the inverse of :func:`to_numpy`)."""
-    from planner.policy_io import copy_into_linears
-
-    copy_into_linears(model.policy.mlp_extractor.pi, policy.layers)
-
-
-def to_numpy(model, header: dict) -> agnostic.AgnosticPolicy:
-    import torch
-
-    layers = [(m.weight.detach().cpu().numpy().astype(np.float64), m.bias.detach().cpu().numpy().astype(np.float64))
-              for m in model.policy.mlp_extractor.pi if isinstance(m, torch.nn.Linear)]
-    return agnostic.AgnosticPolicy(layers, header)
-
-
-def validation_slots(base: Scenario, n: int, seed: int = 777):
-    rng = np.random.default_rng([seed, 31])
-    return [sample_slot(agnostic.sample_scenario(base, rng), rng) for _ in range(n)]
-
-
-def validate(policy, slots, reference: list[float]) -> float:
-    """Mean of (policy total / reference total) over ``slots``."""
-    from planner.planners.learned import served_total
-
-    return float(np.mean([served_total(policy, st) / ref for st, ref in zip(slots, reference)]))
+from planner.training.any_swarm_model import HIDDEN, AnySwarmEnv, scorer_policy_class
+from planner.training.held_out import mean_ratio, random_swarm_slots
+from planner.training.sb3_weights import load_scorer, scorer_from_sb3
 
 
 @dataclass
-class AgnosticConfig:
+class AnySwarmConfig:
     base: Scenario
     imitation_slots: int = 400
     expert_moves: int = 2000
@@ -153,7 +39,7 @@ class AgnosticConfig:
     seed: int = 0
     val_slots: int = 40
     expert_cache: Path | None = None  # keep the expert's steps here (and reuse them when present)
-    dagger_rounds: int = 0  # DAgger rounds after imitation/PPO (planner.dagger: the policy drives, the expert finishes)
+    dagger_rounds: int = 0  # DAgger rounds after imitation/PPO (planner.training.dagger: the policy drives, the expert finishes)
     dagger_slots: int = 100  # random swarms' slots per round
     dagger_branches: int = 6
     dagger_moves: int = 2000
@@ -167,13 +53,13 @@ class AgnosticConfig:
     hidden: int = HIDDEN  # the scorer's width (two tanh layers)
 
 
-def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
+def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
     import torch
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from planner.planners.greedy import GreedySearchPlanner
-    from planner.imitation import clone, collect
+    from planner.training.imitation import clone, collect
     from planner.solvers.scoring import QueuedScorer
 
     torch.set_num_threads(1)
@@ -181,9 +67,9 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
     start = agnostic.load(cfg.start) if cfg.start else None
     view = start.view if start else agnostic.VIEWS[cfg.view]
     hidden = start.layers[0][0].shape[0] if start else cfg.hidden
-    venv = DummyVecEnv([lambda: AgnosticEnv(cfg.base, view) for _ in range(cfg.n_envs)])
+    venv = DummyVecEnv([lambda: AnySwarmEnv(cfg.base, view) for _ in range(cfg.n_envs)])
     venv.seed(cfg.seed)
-    model = MaskablePPO(_policy_class(view, hidden), venv, learning_rate=cfg.learning_rate, n_steps=128, batch_size=128,
+    model = MaskablePPO(scorer_policy_class(view, hidden), venv, learning_rate=cfg.learning_rate, n_steps=128, batch_size=128,
                         n_epochs=4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=cfg.seed,
                         policy_kwargs={"ortho_init": False}, device="cpu", verbose=0)
     rng_sample = lambda g: sample_slot(agnostic.sample_scenario(cfg.base, g), g)  # noqa: E731
@@ -199,7 +85,7 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
         if cache is not None:
             np.savez(cache, obs=data[0], masks=data[1], acts=data[2], rtg=data[3])
     if cfg.start is not None:  # go on from a trained policy: its scorer's weights, the cached labels (if any) kept
-        load_into(model, start)
+        load_scorer(model, start)
         log(f"started from {cfg.start}" + (f" and {len(data[2])} cached expert steps" if data else ""))
     else:
         expert_s = time.perf_counter() - t0
@@ -207,16 +93,16 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
         acc = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed, groups=np.ceil(view.present(data[0]) / 10))
         bc_s = time.perf_counter() - t0 - expert_s
         log(f"imitation: {len(data[2])} steps, accuracy {acc:.3f}, expert {expert_s:.0f} s, cloning {bc_s:.0f} s")
-    slots = validation_slots(cfg.base, cfg.val_slots)
+    slots = random_swarm_slots(cfg.base, cfg.val_slots)
     gs = GreedySearchPlanner(cfg.base)
     reference = []
     for st in slots:
         p = gs.decide(st)
         reference.append(QueuedScorer(st, p.positions).total(p.routes))
     header = {"signature": agnostic.signature(cfg.base), "cover": agnostic.COVER,
-              "devices": sorted(agnostic.DEVICE_KINDS), "algo": "ppo", "view": view.name}
-    best = to_numpy(model, header)
-    best_score = validate(best, slots, reference)
+              "devices": sorted(DEVICE_KINDS), "algo": "ppo", "view": view.name}
+    best = scorer_from_sb3(model, header)
+    best_score = mean_ratio(best, slots, reference)
     chosen = "imitation" if cfg.start is None else "start"
     log(f"{chosen}: {best_score:.4f} x greedy+search on {len(slots)} held-out slots")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -239,14 +125,14 @@ def train(cfg: AgnosticConfig, out: Path, log=print) -> dict:
     save(best, chosen, best_score)  # usable now, even if PPO is stopped
     if cfg.steps:
         model.learn(total_timesteps=cfg.steps)
-        tuned = to_numpy(model, {**header})
-        score = validate(tuned, slots, reference)
+        tuned = scorer_from_sb3(model, {**header})
+        score = mean_ratio(tuned, slots, reference)
         log(f"after {cfg.steps} PPO steps: {score:.4f} x greedy+search")
         if score < best_score:
             best, best_score, chosen = tuned, score, "ppo"
             save(best, chosen, best_score)
     if cfg.dagger_rounds:
-        best, best_score, chosen = _dagger(cfg, model, data, best, best_score, chosen, header, slots, reference,
+        best, best_score, chosen = _dagger_rounds(cfg, model, data, best, best_score, chosen, header, slots, reference,
                                            save, log)
     save(best, chosen, best_score)
     log(f"saved {out} ({chosen}), {time.perf_counter() - t0:.0f} s")
@@ -265,22 +151,22 @@ def expert_formation(state, pos, rounds: int = 1, max_uavs: int = 8) -> dict[int
                             starts=starts)[0][1]
 
 
-def _dagger(cfg: AgnosticConfig, model, data, best, best_score, chosen, header, slots, reference, save, log):
-    """``cfg.dagger_rounds`` rounds of :mod:`planner.dagger` over random swarms, from ``model``
+def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, header, slots, reference, save, log):
+    """``cfg.dagger_rounds`` rounds of :mod:`planner.training.dagger` over random swarms, from ``model``
     (the imitation/PPO network); the best policy so far on the held-out ``slots`` is saved as it
     is found. Returns the (possibly) new ``(best, best_score, chosen)``."""
     import tempfile
 
-    from planner.dagger import collect_round, load_labels
-    from planner.imitation import clone
+    from planner.training.dagger import collect_round, load_labels
+    from planner.training.imitation import clone
 
     view = agnostic.view_of(header)
-    cache = Path(cfg.dagger_cache or tempfile.mkdtemp(prefix="agnostic-dagger-"))
+    cache = Path(cfg.dagger_cache or tempfile.mkdtemp(prefix="any-swarm-dagger-"))
     prior = load_labels(cfg.dagger_prior) if cfg.dagger_prior else None
     if prior is not None:
         data = prior if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, prior))
         log(f"{len(prior[2])} labels of earlier DAgger runs added")
-    policy = to_numpy(model, {**header})
+    policy = scorer_from_sb3(model, {**header})
     swarm_slot = lambda base, g: sample_slot(agnostic.sample_scenario(base, g), g)  # noqa: E731
     formation = None
     if cfg.dagger_formation_rounds:
@@ -292,8 +178,8 @@ def _dagger(cfg: AgnosticConfig, model, data, best, best_score, chosen, header, 
         data = new if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, new))
         acc = clone(model, data, epochs=cfg.dagger_epochs, seed=cfg.seed + 1 + k,
                     groups=np.ceil(view.present(data[0]) / 10))
-        policy = to_numpy(model, {**header})
-        score = validate(policy, slots, reference)
+        policy = scorer_from_sb3(model, {**header})
+        score = mean_ratio(policy, slots, reference)
         log(f"DAgger round {k}: {len(data[2])} labels, {100 * acc:.1f} % copied, {score:.4f} x greedy+search "
             f"(best {best_score:.4f})")
         if score < best_score:
@@ -303,7 +189,7 @@ def _dagger(cfg: AgnosticConfig, model, data, best, best_score, chosen, header, 
 
 
 def main(argv=None) -> int:
-    """``python -m planner.agnostic_training --net NET``: train and write the bundled any-swarm policy."""
+    """``python -m planner.training.any_swarm_trainer --net NET``: train and write the bundled any-swarm policy."""
     import argparse
 
     from splitinfer.core.config import resolve_scenario
@@ -338,7 +224,7 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     base = resolve_scenario(overrides={"net": a.net})
     out = a.out or agnostic.bundled_path("ppo", a.net)
-    cfg = AgnosticConfig(base, imitation_slots=a.imitation_slots, expert_moves=a.expert_moves,
+    cfg = AnySwarmConfig(base, imitation_slots=a.imitation_slots, expert_moves=a.expert_moves,
                          bc_epochs=a.bc_epochs, steps=a.steps, seed=a.seed, expert_cache=a.expert_cache,
                          val_slots=a.val_slots, dagger_rounds=a.dagger_rounds, dagger_slots=a.dagger_slots,
                          dagger_branches=a.dagger_branches, dagger_moves=a.dagger_moves,

@@ -30,11 +30,13 @@ import numpy as np
 
 from splitinfer.core.plan import SlotPlan, in_fifo_order
 
-from planner.solvers.budgets import SEARCH_MOVES
 from planner.evaluation.episodes import sample_slot, workload_slot
-from planner.imitation import clone, replay, returns_to_go
-from planner.solvers.scoring import QueuedScorer
+from planner.solvers.budgets import SEARCH_MOVES
 from planner.solvers.local_search import improve
+from planner.solvers.scoring import QueuedScorer
+from planner.training.held_out import mean_total, random_slots, workload_slots
+from planner.training.imitation import clone, replay, returns_to_go
+from planner.training.sb3_weights import from_sb3, scorer_from_sb3
 
 CHUNK = 25  # slots per cache file
 
@@ -103,12 +105,6 @@ def collect_round(policy, scenario, n_slots: int, seed: int, round_no: int, cach
     return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
 
 
-def mean_total(policy, slots) -> float:
-    from planner.planners.learned import served_total
-
-    return float(np.mean([served_total(policy, st) for st in slots]))
-
-
 def load_labels(dirs) -> tuple | None:
     """Every label cached under ``dirs`` (chunk files of :func:`collect_round`), or None."""
     parts = []
@@ -121,13 +117,9 @@ def load_labels(dirs) -> tuple | None:
 
 def held_out(scenario, slots_from: str, seed: int, n: int):
     """(held-out slots, the training sampler) for ``slots_from`` (see :func:`train`)."""
-    from planner.training import TrainConfig, validation_slots
-
     if slots_from == "random":
-        return validation_slots(TrainConfig(scenario=scenario, seed=seed, val_slots=n)), sample_slot
-    rng = np.random.default_rng([seed, 31])
-    return ([workload_slot(scenario, rng, seeds=(5000 + k, 5001 + k)) for k in range(n)],
-            lambda s, g: workload_slot(s, g))
+        return random_slots(scenario, n, seed), sample_slot
+    return workload_slots(scenario, n, seed), lambda s, g: workload_slot(s, g)
 
 
 #: the observation each MLP student is fitted on (:class:`planner.env.LayerEnv`'s ``view``)
@@ -145,20 +137,20 @@ class Student:
 
         self.arch, self.scenario = arch, scenario
         if arch in ("mlp", "mlp-future", "mlp-sim"):
-            from planner.env import LayerEnv
-            from planner.training import TrainConfig, _model
+            from planner.training.layer_env import LayerEnv
+            from planner.training.rl import TrainConfig, make_model
 
             cfg = TrainConfig(scenario=scenario, hidden=hidden, seed=seed, n_envs=1)
             env = LayerEnv(scenario, view=VIEWS[arch])  # its spaces only: fitted here, not stepped
-            self.model = _model(cfg, DummyVecEnv([lambda: env]))
+            self.model = make_model(cfg, DummyVecEnv([lambda: env]))
             self.view = env.view
         elif arch == "scorer":
             from sb3_contrib import MaskablePPO
 
             from planner import agnostic
-            from planner.agnostic_training import AgnosticEnv, _policy_class
+            from planner.training.any_swarm_model import AnySwarmEnv, scorer_policy_class
 
-            self.model = MaskablePPO(_policy_class(), DummyVecEnv([lambda: AgnosticEnv(scenario)]), n_steps=128,
+            self.model = MaskablePPO(scorer_policy_class(), DummyVecEnv([lambda: AnySwarmEnv(scenario)]), n_steps=128,
                                      batch_size=128, seed=seed, policy_kwargs={"ortho_init": False}, device="cpu")
             self.view = agnostic
         else:
@@ -176,14 +168,13 @@ class Student:
 
         if self.arch != "scorer":
             meta = {**meta, **({"view": VIEWS[self.arch]} if VIEWS[self.arch] != "session" else {})}
-            return policy_io.from_sb3(self.model, policy_io.signature(self.scenario), meta)
+            return from_sb3(self.model, policy_io.signature(self.scenario), meta)
         from planner import agnostic
-        from planner.agnostic_training import to_numpy
 
         s = self.scenario
         hot = len(s.hot_cells) or s.n_hot_cells
         cover = {"uavs": [s.uavs, s.uavs], "rows": [s.grid.rows] * 2, "cols": [s.grid.cols] * 2, "hot": [hot, hot]}
-        return to_numpy(self.model, {"signature": agnostic.signature(s), "cover": cover,
+        return scorer_from_sb3(self.model, {"signature": agnostic.signature(s), "cover": cover,
                                      "devices": sorted(set(s.devices)), "algo": "ppo", "meta": meta})
 
     def save(self, policy, path: Path) -> None:
@@ -264,46 +255,3 @@ def refit(scenario, cache_dirs, out: Path, arch: str = "mlp-future", hidden: int
     log(f"refit: {len(data[2])} labels, {100 * acc:.1f} % copied, held-out mean total {score:.6g} s, "
         f"{time.perf_counter() - t0:.0f} s")
     return meta
-
-
-def main(argv=None) -> int:
-    import argparse
-
-    from splitinfer.cli.options import add_scenario_options, scenario_from_args
-
-    from planner import policy_io
-
-    p = argparse.ArgumentParser(description="DAgger rounds for one scenario (the scenario options of splitinfer plan)")
-    add_scenario_options(p)
-    p.add_argument("--start", type=Path, help="policy the first round rolls out (default: the bundled one)")
-    p.add_argument("--rounds", type=int, default=3)
-    p.add_argument("--round-slots", type=int, default=200, help="slots per round")
-    p.add_argument("--branches", type=int, default=6)
-    p.add_argument("--moves", type=int, default=SEARCH_MOVES)
-    p.add_argument("--hidden", type=int, default=128)
-    p.add_argument("--epochs", type=int, default=20)
-    p.add_argument("--first-epochs", type=int, default=40)
-    p.add_argument("--student", choices=[*VIEWS, "scorer"], default="mlp")
-    p.add_argument("--refit", action="store_true", help="only fit a fresh network to every cached label")
-    p.add_argument("--slots-from", choices=["random", "workload"], default="random")
-    p.add_argument("--val-slots", type=int, default=60)
-    p.add_argument("--prior", type=Path, action="append", default=[], help="cache of an earlier run to start from")
-    p.add_argument("--cache", type=Path, required=True)
-    p.add_argument("--out", type=Path, required=True)
-    a = p.parse_args(argv)
-    scenario = scenario_from_args(a)
-    log = lambda s: print(time.strftime("%H:%M:%S"), s, flush=True)  # noqa: E731
-    if a.refit:
-        print(json.dumps(refit(scenario, [a.cache, *a.prior], a.out, a.student, a.hidden, a.epochs,
-                               val_slots=a.val_slots, slots_from=a.slots_from, log=log)))
-        return 0
-    start = policy_io.load(a.start) if a.start else policy_io.resolve("ppo", scenario)[1]
-    r = train(scenario, start, a.rounds, a.round_slots, a.cache, a.out, a.hidden, a.epochs, a.first_epochs,
-              a.branches, a.moves, val_slots=a.val_slots, arch=a.student, slots_from=a.slots_from,
-              prior=tuple(a.prior), log=log)
-    print(json.dumps(r))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

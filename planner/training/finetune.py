@@ -6,7 +6,7 @@ a copied choice does not weigh). PPO sees the queued latency itself. The served 
 only the actor, so:
 
 1. the actor's weights are loaded into a MaskablePPO actor of the same shape
-   (:func:`load_actor`), on :class:`planner.env.LayerEnv` with the policy's own observation;
+   (:func:`planner.training.sb3_weights.load_actor`), on :class:`planner.training.layer_env.LayerEnv` with the policy's own observation;
 2. the critic, which the file does not hold, is fitted to the actor's own returns-to-go on
    ``critic_slots`` rollouts before any actor update (a random critic's advantages would undo
    the imitation in the first updates);
@@ -25,17 +25,12 @@ import time
 import numpy as np
 
 from planner import policy_io
-
-
-def load_actor(model, policy: policy_io.NumpyPolicy) -> None:
-    """Copy ``policy``'s hidden layers and head into ``model``'s actor (same shapes)."""
-    policy_io.copy_into_linears([*model.policy.mlp_extractor.policy_net, model.policy.action_net],
-                                [*policy.layers, policy.head])
+from planner.training.sb3_weights import from_sb3, load_actor
 
 
 def own_returns(policy, slots, gamma: float):
     """(obs, return-to-go) at every step of ``policy``'s own plans of ``slots``."""
-    from planner.imitation import replay, returns_to_go
+    from planner.training.imitation import replay, returns_to_go
     from planner.planners.learned import run_policy
 
     obs, rtg = [], []
@@ -82,8 +77,8 @@ def finetune(scenario, start: policy_io.NumpyPolicy, steps: int, val_slots, *, s
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from planner.dagger import mean_total
-    from planner.env import LayerEnv
+    from planner.training.held_out import mean_total
+    from planner.training.layer_env import LayerEnv
     from planner.evaluation.episodes import sample_slot, workload_slot
 
     torch.set_num_threads(1)
@@ -112,7 +107,7 @@ def finetune(scenario, start: policy_io.NumpyPolicy, steps: int, val_slots, *, s
         meta = {**base, "trainer": f"{base.get('trainer', 'imitation')}+ppo", "ppo_steps": done,
                 "ppo": {"lr": learning_rate, "clip": clip_range, "gamma": gamma, "n_envs": n_envs, "n_steps": n_steps,
                         "slots": slots, "s": time.perf_counter() - t0}}
-        policy = policy_io.from_sb3(model, start.signature, copy.deepcopy(meta))
+        policy = from_sb3(model, start.signature, copy.deepcopy(meta))
         score = mean_total(policy, val_slots)
         if save_each:
             save_each(policy, done)

@@ -1,8 +1,9 @@
-"""Gymnasium environments: the per-layer one (``splitinfer/Layer-v0``, here) and the paper's MDP
-(``splitinfer/Paper-v0``, :mod:`planner.paper_env`), both with ``action_masks()`` for
+"""The per-layer Gymnasium environment (``splitinfer/Layer-v0``; the paper's MDP is
+``splitinfer/Paper-v0``, :mod:`planner.training.paper_env`), both with ``action_masks()`` for
 sb3-contrib's MaskablePPO, both walking one :class:`planner.session.SlotSession`.
 
-Importing this module registers both ids; ``gymnasium.make("splitinfer/Layer-v0", net="alexnet")``.
+Importing :mod:`planner.training.registration` registers both ids;
+``gymnasium.make("splitinfer/Layer-v0", net="alexnet")``.
 An episode is one time slot: a random slot of the scenario (:func:`planner.episodes.sample_slot`:
 random hot cells, start cells covering them, Poisson request count with the scenario's mean and
 uniform arrival offsets; lowered until the slot fits the caps, so a violation-free plan exists).
@@ -17,10 +18,7 @@ from splitinfer.core.config import Scenario
 from splitinfer.core.plan import SlotPlan
 
 from planner.evaluation.episodes import sample_slot, scenario_or_default, workload_slot
-from planner.paper_env import PaperEnv
 from planner.session import MAX_UAVS, N_FUTURE, FutureView, SessionView, SlotSession, n_actions, obs_size
-
-__all__ = ["LayerEnv", "PaperEnv", "register"]
 
 OBS_BOUND = 10.0
 
@@ -125,13 +123,3 @@ class LayerEnv(gym.Env):
 
     def plan(self) -> SlotPlan:
         return self.session.plan()
-
-
-def register() -> None:
-    for env_id, entry in (("splitinfer/Layer-v0", "planner.env:LayerEnv"),
-                          ("splitinfer/Paper-v0", "planner.paper_env:PaperEnv")):
-        if env_id not in gym.registry:
-            gym.register(env_id, entry_point=entry)
-
-
-register()

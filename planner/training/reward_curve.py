@@ -18,7 +18,7 @@ def baseline_returns(scenario, names=("greedy", "random"), episodes: int = 200, 
     """Mean Layer-env return of each planner over the same fresh random slots (what the curve is in)."""
     from planner.planners.registry import make_planner
     from planner.evaluation.episodes import sample_slot
-    from planner.imitation import replay
+    from planner.training.imitation import replay
 
     out = {}
     for name in names:

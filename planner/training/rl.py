@@ -61,7 +61,8 @@ class TrainConfig:
 
 
 def make_env(cfg: TrainConfig, masked: bool | None = None):
-    from planner.env import LayerEnv, PaperEnv
+    from planner.training.layer_env import LayerEnv
+    from planner.training.paper_env import PaperEnv
 
     masked = cfg.masked if masked is None else masked
     if cfg.env == "paper":
@@ -69,7 +70,8 @@ def make_env(cfg: TrainConfig, masked: bool | None = None):
     return LayerEnv(cfg.scenario, masked=masked, roster=cfg.roster)
 
 
-def _model(cfg: TrainConfig, venv):
+def make_model(cfg: TrainConfig, venv):
+    """The SB3 model ``cfg`` trains (MaskablePPO, PPO or A2C, Table 2's hyperparameters) on ``venv``."""
     h = cfg.hidden
     policy_kwargs = {"net_arch": {"pi": [h, h], "vf": [h, h]}}
     common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
@@ -92,7 +94,8 @@ def _model(cfg: TrainConfig, venv):
                clip_range=cfg.clip_range, **common)
 
 
-def _callback(curve: list, total: int, progress):
+def curve_callback(curve: list, total: int, progress):
+    """An SB3 callback appending each finished episode's (timestep, return, length) to ``curve``."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Curve(BaseCallback):
@@ -116,17 +119,18 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from planner import policy_io
+    from planner.training.sb3_weights import from_sb3
 
     torch.set_num_threads(1)
     run_dir.mkdir(parents=True, exist_ok=True)
     venv = DummyVecEnv([lambda k=k: Monitor(make_env(cfg)) for k in range(cfg.n_envs)])
     venv.seed(cfg.seed)
-    model = _model(cfg, venv)
+    model = make_model(cfg, venv)
     curve: list[tuple[int, float, int]] = []
     t0 = time.perf_counter()
     bc_accuracy = None
     if cfg.imitation_slots and cfg.env == "layer":
-        from planner.imitation import clone, collect
+        from planner.training.imitation import clone, collect
 
         cache = cfg.expert_cache
         if cache is not None and Path(cache).is_file():
@@ -146,10 +150,12 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
     if check:  # PPO may lose what imitation taught: keep the better of the two on held-out slots
         import copy
 
-        slots = validation_slots(cfg)
+        from planner.training.held_out import random_slots
+
+        slots = random_slots(cfg.scenario, cfg.val_slots, cfg.seed, cfg.roster)
         warm = copy.deepcopy(model.policy.state_dict())
         warm_score = held_out_score(model, cfg, slots)
-    model.learn(total_timesteps=cfg.steps, callback=_callback(curve, cfg.steps, progress))
+    model.learn(total_timesteps=cfg.steps, callback=curve_callback(curve, cfg.steps, progress))
     kept = "ppo"
     if check:
         score = held_out_score(model, cfg, slots)
@@ -163,30 +169,24 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
             "train_s": wall, "imitation_s": bc_s, "bc_accuracy": bc_accuracy,
             **({"kept": kept, "val_slots": cfg.val_slots, "val_mean_total_s": score} if check else {})}
     if cfg.env == "layer":
-        policy_io.save(policy_io.from_sb3(model, policy_io.signature(cfg.scenario), meta), run_dir / "policy.npz")
+        policy_io.save(from_sb3(model, policy_io.signature(cfg.scenario), meta), run_dir / "policy.npz")
     (run_dir / "config.json").write_text(json.dumps(cfg.to_json(), indent=2))
     write_curve(curve, run_dir, cfg, meta, progress)
-    return {"train_s": wall, "episodes": len(curve), "final_return": _tail_mean(curve), "meta": meta,
+    return {"train_s": wall, "episodes": len(curve), "final_return": tail_mean(curve), "meta": meta,
             "model": model}
-
-
-def validation_slots(cfg: TrainConfig) -> list:
-    """Held-out slots (their own seed stream, not the expert's nor PPO's)."""
-    from planner.evaluation.episodes import sample_slot
-
-    rng = np.random.default_rng([cfg.seed, 31])
-    return [sample_slot(cfg.scenario, rng, roster=cfg.roster) for _ in range(cfg.val_slots)]
 
 
 def held_out_score(model, cfg: TrainConfig, slots) -> float:
     """Mean total queued latency of the model's own plans (as served: numpy, masked argmax) over ``slots``."""
     from planner import policy_io
-    from planner.dagger import mean_total
+    from planner.training.held_out import mean_total
+    from planner.training.sb3_weights import from_sb3
 
-    return mean_total(policy_io.from_sb3(model, policy_io.signature(cfg.scenario), {}), slots)
+    return mean_total(from_sb3(model, policy_io.signature(cfg.scenario), {}), slots)
 
 
-def _tail_mean(curve, frac: float = 0.1) -> float | None:
+def tail_mean(curve, frac: float = 0.1) -> float | None:
+    """Mean return of the last ``frac`` of ``curve``'s episodes (None without any)."""
     if not curve:
         return None
     k = max(1, int(len(curve) * frac))
@@ -208,7 +208,7 @@ def plateau_step(curve: list[tuple[int, float, int]], window: int = 200, tol: fl
 
 def write_curve(curve, run_dir: Path, cfg: TrainConfig, meta: dict, progress=None) -> None:
     """``reward_curve.csv`` and its figure (:mod:`planner.training_figure`)."""
-    from planner.training_figure import baseline_returns, write_figure
+    from planner.training.reward_curve import baseline_returns, write_figure
 
     with open(run_dir / "reward_curve.csv", "w", newline="") as f:
         w = csv.writer(f)

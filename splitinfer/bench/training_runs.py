@@ -27,7 +27,8 @@ def _venv(make, n_envs: int, seed: int):
 def make_env(scenario: Scenario, env: str, masked: bool, s_f: float | None = None, qos: str = "paper"):
     """The per-layer env, or the paper's MDP with its QoS term shaped by ``qos``
     (:mod:`splitinfer.bench.qos_rewards`: the paper's own, or a demand baseline of Fig. 14)."""
-    from planner.env import LayerEnv, PaperEnv
+    from planner.training.layer_env import LayerEnv
+    from planner.training.paper_env import PaperEnv
 
     from splitinfer.bench.qos_rewards import QosTerm
 
@@ -44,24 +45,24 @@ class Run:
                  seed: int = 0, s_f: float | None = None, qos: str = "paper") -> None:
         import torch
 
-        from planner.training import TrainConfig, _model
+        from planner.training.rl import TrainConfig, make_model
 
         torch.set_num_threads(1)
         self.scenario, self.algo, self.masked, self.env, self.seed, self.s_f = scenario, algo, masked, env, seed, s_f
         self.qos = qos
         self.cfg = TrainConfig(scenario, algo=algo, masked=masked, env=env, seed=seed, imitation_slots=0)
         self.venv = _venv(lambda: make_env(scenario, env, masked, s_f, qos), self.cfg.n_envs, seed)
-        self.model = _model(self.cfg, self.venv)
+        self.model = make_model(self.cfg, self.venv)
         self.curve: list[tuple[int, float, int]] = []
         self.qos_curve: list[tuple[int, float, float]] = []  # paper MDP: (timestep, QoS return, fraction of hot cells covered)
         self.phases: list[tuple[int, str]] = [(0, f"{scenario.uavs} UAVs")]
 
     def learn(self, steps: int) -> "Run":
-        from planner.training import _callback
+        from planner.training.rl import curve_callback
 
         from stable_baselines3.common.callbacks import CallbackList
 
-        callbacks = CallbackList([_callback(self.curve, steps, None), _qos_callback(self.qos_curve)])
+        callbacks = CallbackList([curve_callback(self.curve, steps, None), _qos_callback(self.qos_curve)])
         self.model.learn(total_timesteps=steps, callback=callbacks, reset_num_timesteps=False)
         return self
 

@@ -30,7 +30,7 @@ FLAGS = {
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from dataclasses import fields
 
-    from planner.training import TrainConfig
+    from planner.training.rl import TrainConfig
 
     default = {f.name: f.default for f in fields(TrainConfig)}
     add_scenario_options(parser)
@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("only per-layer policies are served by the planners; --bundle needs --env layer")
 
     from planner import policy_io
-    from planner.training import TrainConfig, evaluate_policy_env, plateau_step, train
+    from planner.training.rl import TrainConfig, evaluate_policy_env, plateau_step, train
 
     cfg = TrainConfig(scenario, algo=args.planner, masked=args.masked, env=env, steps=args.steps,
                       seed=scenario.seed, learning_rate=args.learning_rate, imitation_slots=args.imitation_slots,

@@ -1,11 +1,14 @@
 """``splitinfer train --method dagger``: DAgger rounds from a start policy, then PPO steps.
 
-The rounds are :func:`planner.dagger.train` (the policy plans, the expert finishes the slot from
+The rounds are :func:`planner.training.dagger.train` (the policy plans, the expert finishes the slot from
 its decisions, labels aggregate, the network is refitted; the round with the lowest mean queued
 total on held-out slots is kept); then ``--steps`` MaskablePPO steps on the kept policy
-(:func:`planner.finetune.finetune`, kept only where they lower the held-out total; ``--steps 0``
+(:func:`planner.training.finetune.finetune`, kept only where they lower the held-out total; ``--steps 0``
 skips them). One run folder: ``policy.npz`` (``--policy RUN_DIR`` serves it), each round's
 policy, the labels (``cache/``), ``history.json``, ``args.json`` and ``eval.json``.
+
+``python -m splitinfer.cli.train_dagger`` (:func:`main`) runs the rounds alone, or refits a fresh
+network to a run's cached labels, with the scenario options of ``splitinfer plan``.
 """
 from __future__ import annotations
 
@@ -47,8 +50,10 @@ def check(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace, scenario) -> int:
     from splitinfer.core.errors import UserError
 
-    from planner import dagger, policy_io
-    from planner.finetune import finetune
+    from planner import policy_io
+    from planner.training import dagger
+    from planner.training.finetune import finetune
+    from planner.training.held_out import mean_total
 
     check(args)
     path, start = policy_io.resolve("ppo", scenario, args.start)
@@ -78,7 +83,7 @@ def run(args: argparse.Namespace, scenario) -> int:
                                                       indent=2, default=str))
         result = {"run_dir": str(run_dir), "train_s": time.perf_counter() - t0, "dagger_s": dagger_s,
                   "kept_round": res["kept_round"], "ppo_steps": kept.meta.get("ppo_steps", 0),
-                  "val_slots": args.val_slots, "val_mean_total_s": dagger.mean_total(kept, val),
+                  "val_slots": args.val_slots, "val_mean_total_s": mean_total(kept, val),
                   "respect": respect(kept, scenario, args.eval_episodes)}
         (run_dir / "eval.json").write_text(json.dumps(result, indent=2))
         if args.bundle:
@@ -122,3 +127,47 @@ def respect(policy, scenario, episodes: int, seed: int = 10_000) -> dict:
         total = r if total is None else total + r
     return {"episodes": episodes, "requests": total.requests, "respect_requests": total.requests_ok / max(total.requests, 1),
             "respect_steps": total.steps_ok / max(total.steps, 1)}
+
+
+def main(argv=None) -> int:
+    """DAgger rounds for one scenario, or (``--refit``) a fresh network fitted to every cached label."""
+    from splitinfer.cli.options import add_scenario_options, scenario_from_args
+
+    from planner import policy_io
+    from planner.solvers.budgets import SEARCH_MOVES
+    from planner.training.dagger import VIEWS, refit, train
+
+    p = argparse.ArgumentParser(description="DAgger rounds for one scenario (the scenario options of splitinfer plan)")
+    add_scenario_options(p)
+    p.add_argument("--start", type=Path, help="policy the first round rolls out (default: the bundled one)")
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--round-slots", type=int, default=200, help="slots per round")
+    p.add_argument("--branches", type=int, default=6)
+    p.add_argument("--moves", type=int, default=SEARCH_MOVES)
+    p.add_argument("--hidden", type=int, default=128)
+    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--first-epochs", type=int, default=40)
+    p.add_argument("--student", choices=[*VIEWS, "scorer"], default="mlp")
+    p.add_argument("--refit", action="store_true", help="only fit a fresh network to every cached label")
+    p.add_argument("--slots-from", choices=["random", "workload"], default="random")
+    p.add_argument("--val-slots", type=int, default=60)
+    p.add_argument("--prior", type=Path, action="append", default=[], help="cache of an earlier run to start from")
+    p.add_argument("--cache", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    a = p.parse_args(argv)
+    scenario = scenario_from_args(a)
+    log = lambda s: print(time.strftime("%H:%M:%S"), s, flush=True)  # noqa: E731
+    if a.refit:
+        print(json.dumps(refit(scenario, [a.cache, *a.prior], a.out, a.student, a.hidden, a.epochs,
+                               val_slots=a.val_slots, slots_from=a.slots_from, log=log)))
+        return 0
+    start = policy_io.load(a.start) if a.start else policy_io.resolve("ppo", scenario)[1]
+    r = train(scenario, start, a.rounds, a.round_slots, a.cache, a.out, a.hidden, a.epochs, a.first_epochs,
+              a.branches, a.moves, val_slots=a.val_slots, arch=a.student, slots_from=a.slots_from,
+              prior=tuple(a.prior), log=log)
+    print(json.dumps(r))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,44 @@
+"""Held-out slots that decide which checkpoint a training run keeps, and a policy's score on them.
+
+Each kind draws from its own seed stream, never the expert's, PPO's, nor the seeds the tables
+and tests report:
+
+- :func:`random_slots`: random slots of one scenario (the per-scenario trainers);
+- :func:`random_swarm_slots`: slots of random swarms within the any-swarm range (its trainer);
+- :func:`workload_slots`: slots as ``splitinfer plan`` plays them, from workload seeds 5000 up.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from planner import agnostic
+from planner.evaluation.episodes import sample_slot, workload_slot
+from planner.planners.learned import served_total
+
+
+def random_slots(scenario, n: int, seed: int, roster: tuple[int, int] | None = None) -> list:
+    """``n`` random slots of ``scenario`` (``roster``: UAV counts drawn as the training draws them)."""
+    rng = np.random.default_rng([seed, 31])
+    return [sample_slot(scenario, rng, roster=roster) for _ in range(n)]
+
+
+def random_swarm_slots(base, n: int, seed: int = 777) -> list:
+    """``n`` slots, each of a random swarm for ``base``'s net (:func:`planner.agnostic.sample_scenario`)."""
+    rng = np.random.default_rng([seed, 31])
+    return [sample_slot(agnostic.sample_scenario(base, rng), rng) for _ in range(n)]
+
+
+def workload_slots(scenario, n: int, seed: int) -> list:
+    """``n`` slots as ``splitinfer plan`` plays them, the k-th from workload seed 5000 + k."""
+    rng = np.random.default_rng([seed, 31])
+    return [workload_slot(scenario, rng, seeds=(5000 + k, 5001 + k)) for k in range(n)]
+
+
+def mean_total(policy, slots) -> float:
+    """Mean total queued latency of ``policy``'s own plans of ``slots``."""
+    return float(np.mean([served_total(policy, st) for st in slots]))
+
+
+def mean_ratio(policy, slots, reference: list[float]) -> float:
+    """Mean of (policy total / reference total) over ``slots``."""
+    return float(np.mean([served_total(policy, st) / ref for st, ref in zip(slots, reference)]))
