@@ -134,6 +134,21 @@ def test_the_server_replays_the_log_then_streams_new_events():
         server.stop()
 
 
+def test_a_port_in_use_is_one_line():
+    pytest.importorskip("aiohttp", reason="aiohttp is not installed (pip install 'splitinfer[dashboard]')")
+    from splitinfer.core.errors import UserError
+    from splitinfer.dashboard.feed import EventFeed
+    from splitinfer.dashboard.server import DashboardServer
+
+    first = DashboardServer(EventFeed(), "127.0.0.1", 0)
+    first.start()
+    try:
+        with pytest.raises(UserError, match=f"--dashboard cannot serve on 127.0.0.1:{first.port}: .*in use"):
+            DashboardServer(EventFeed(), "127.0.0.1", first.port).start()
+    finally:
+        first.stop()
+
+
 def _browser():
     """playwright and Chromium, or a skip saying which is missing."""
     pytest.importorskip("aiohttp", reason="aiohttp is not installed (pip install -e '.[test]')")

@@ -55,7 +55,8 @@ class DashboardServer:
         """Bind and serve in a daemon thread; the page's URL (a bind error is one line)."""
         self._thread = threading.Thread(target=self._serve, name="splitinfer-dashboard", daemon=True)
         self._thread.start()
-        self._started.wait(30)
+        if not self._started.wait(30):
+            raise UserError(f"--dashboard did not start serving on {self.host}:{self.port} within 30 s")
         if self._error is not None:
             raise UserError(f"--dashboard cannot serve on {self.host}:{self.port}: {self._error}")
         self.feed.on_append = self._notify
