@@ -6,7 +6,7 @@ as requests complete, and after the run the final state stays served until Ctrl-
 The browser test skips only where playwright, aiohttp or the system's Chromium is missing
 (.ci/run installs them). Two switches for a person at the terminal:
 
-- ``DASHBOARD_TEST_CUT_STREAM=1`` serves the page but cuts its event stream (the SSE handler sends
+- ``DASHBOARD_TEST_CUT_STREAM=1`` serves the page but cuts its event stream (the SSE feed sends
   nothing): the browser test must then fail, which shows it reads the page's live feed;
 - ``DASHBOARD_SCREENSHOT=docs/dashboard.png`` saves a screenshot of the page at the end of the run.
 """
@@ -31,19 +31,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = os.environ.get("CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 ARGS = ["--net", "lenet", "--uavs", "3", "--requests", "12", "--slots", "6", "--planner", "random", "--seed", "2"]
 
-# the launch under test; with the stream cut, its SSE handler answers and then sends nothing
-CUT = """
-import asyncio
-from splitinfer.dashboard.server import DashboardServer
-async def _silent(self, request):
-    from aiohttp import web
-    resp = web.StreamResponse(headers={"Content-Type": "text/event-stream"})
-    await resp.prepare(request)
-    while not self._closing:
-        await asyncio.sleep(0.2)
-    return resp
-DashboardServer._events = _silent
-"""
+# the launch under test; with the stream cut, the page is served but its event stream sends nothing
+CUT = "from splitinfer.dashboard.feed import EventFeed\nEventFeed.since = lambda self, index: []\n"
 LAUNCH = "import sys\n{patch}\nfrom splitinfer.cli import main\nsys.exit(main(['launch', *sys.argv[1:]]))\n"
 
 
