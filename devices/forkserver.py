@@ -1,12 +1,12 @@
 """A fork server for UAV worker processes: import torch and the runtime once, fork each worker.
 
-``import torch`` costs about 2.5 s and 0.65 GB per process on this machine kind (DESIGN.md §3);
+``import torch`` costs about 2.5 s and 0.65 GB per process on this machine kind;
 a worker forked from a process that already imported it starts in milliseconds and shares
 those pages copy-on-write. The server is started as ``python -m devices.forkserver`` by
 :class:`devices.launcher.ForkLauncher` and speaks JSON lines:
 
 - on stdin, commands: ``{"op": "fork", "id": N, "conf": {...}, "log": PATH}`` (a worker group,
-  see :class:`devices.worker.WorkerConfig`) and ``{"op": "signal", "id": N, "sig": S}``;
+  see :class:`devices.workerconf.WorkerConfig`) and ``{"op": "signal", "id": N, "sig": S}``;
 - on stdout, events: ``{"ev": "ready", "import_s": ...}`` once the imports are done,
   ``{"ev": "forked", "id": N, "pid": P}`` and ``{"ev": "exit", "id": N, "rc": R}``.
 
@@ -27,12 +27,13 @@ import signal
 import sys
 import time
 
-#: One thread per pool: the workers use one (DESIGN.md §3) and the server must not have threads at fork.
+#: One thread per pool: the workers use one (``torch.set_num_threads(1)``) and the server must not have threads at fork.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 #: What every worker needs, imported once here (torchvision is not: workers build units from torch.nn).
-PRELOAD = ("numpy", "torch", "zenoh", "devices.worker", "devices.uav", "devices.compute", "devices.radio",
-           "devices.queues", "devices.transport", "devices.clock", "devices.zconf", "splitinfer.core.nets", "splitinfer.core.wire", "splitinfer.core.channel", "splitinfer.core.config")
+PRELOAD = ("numpy", "torch", "zenoh", "devices.worker", "devices.hosted", "devices.uav", "devices.compute",
+           "devices.radio", "devices.queues", "devices.transport", "devices.clock", "devices.zconf",
+           "splitinfer.core.nets", "splitinfer.core.wire", "splitinfer.core.channel", "splitinfer.core.config")
 
 #: After stdin closes: how long children get between SIGTERM and SIGKILL.
 STOP_GRACE_S = 5.0
@@ -101,7 +102,8 @@ def _child(conf_json: dict, log: str, server_fds: tuple[int, ...]) -> None:
                 pass
         import dataclasses
 
-        from devices.worker import WorkerConfig, main
+        from devices.worker import main
+        from devices.workerconf import WorkerConfig
 
         # its parent is this server, which lives exactly as long as the launcher (stdin)
         rc = main(dataclasses.replace(WorkerConfig.from_json(conf_json), parent_pid=os.getppid()))
@@ -204,7 +206,7 @@ class Server:
             killed = not self.closing  # stdin ended without "close": the launcher was killed, nobody else cleans up
             if killed:
                 from devices.cleanup import remove_logdir
-                from devices.launcher import LOGDIR_ENV
+                from devices.worker_env import LOGDIR_ENV
 
                 remove_logdir(os.environ.get(LOGDIR_ENV))  # children keep their open log files
                 from devices.cleanup import own_segments

@@ -1,169 +1,43 @@
-"""How worker processes start: which UAVs share a process, and how each process is started.
+"""How worker processes start: forked from a fork server, or spawned as fresh interpreters.
 
-A *group* is one worker process hosting one or more UAVs (:class:`devices.worker.WorkerConfig`).
-Two launchers start groups and hand back a :class:`WorkerProcess` (``pid``, ``poll``,
-``signal``, ``wait``):
+Two launchers start groups (one worker process hosting one or more UAVs, see
+:class:`devices.workerconf.WorkerConfig`; which UAVs share one: :mod:`devices.grouping`) and hand
+back a :class:`devices.spawn.WorkerProcess` (``pid``, ``poll``, ``signal``, ``wait``):
 
 - :class:`ForkLauncher` (``launch --start-method fork``): a fork server (:mod:`devices.forkserver`) imports torch
   and the runtime once and forks each group from it, so a group starts in milliseconds and
   shares those pages copy-on-write instead of paying 2.5 s and 0.65 GB for its own ``import
   torch``;
-- :class:`SpawnLauncher`: ``python -m splitinfer worker ...`` as a fresh interpreter, behind an
+- :class:`devices.spawn.SpawnLauncher`: ``python -m splitinfer worker ...`` as a fresh interpreter, behind an
   optional prefix command (``ip netns exec NAME``, ``taskset -c 1``, ...). A forked child stays
   in the fork server's network namespace and cgroup, so a group that needs a prefix is always
   spawned: ``ForkLauncher.start(conf, log, prefix=[...])`` does that by itself.
 
-:func:`plan_groups` decides how many UAVs share a process from the core count and the memory
-available, unless the caller fixes ``uavs_per_process``.
-
-Why one module of over 300 lines: both launchers hand back the same process interface, and the
-grouping rule decides which one a group needs; apart, the rule and the launchers would drift.
+:func:`start_fork_server_early` starts a fork server before the caller knows it will need one,
+so that torch's import overlaps the caller's own preparation.
 """
 from __future__ import annotations
 
 import atexit
 import json
-import math
-import os
-import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Protocol, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
+
+from devices.spawn import Signals, SpawnLauncher, WorkerProcess
+from devices.worker_env import LOGDIR_ENV, worker_env
 
 if TYPE_CHECKING:
-    from devices.worker import WorkerConfig
-
-#: glibc malloc settings that keep 1-4 MB activations off the mmap/trim churn (DESIGN.md §4); malloc
-#: reads them at process start, so every worker process (and the fork server) starts with them.
-from splitinfer.runtime.worker_env import MALLOC_ENV  # noqa: E402  glibc malloc settings (DESIGN.md §4)
-#: the workers' log folder: whoever outlives a killed launch removes it (nobody else is left to)
-LOGDIR_ENV = "SPLITINFER_LOGDIR"
-
-#: Worker processes per core before UAVs start sharing processes: more processes than this only
-#: add Zenoh sessions (a full mesh) and private memory, not compute, on a small machine.
-PROCESSES_PER_CORE = 4
-#: Planning figure for one forked worker process's own memory (PSS, LeNet, 1 UAV; measured
-#: ~60-90 MB here by benchmarks/startup.py), and for each further UAV it hosts.
-PROCESS_BYTES = 120 << 20
-UAV_BYTES = 8 << 20
-#: Share of the memory available now that the workers may plan to use.
-MEMORY_SHARE = 0.5
-
-
-class WorkerProcess(Protocol):
-    pid: int | None
-
-    def poll(self) -> int | None: ...
-    def signal(self, sig: int) -> None: ...
-    def wait(self, timeout: float | None = None) -> int | None: ...
-
-
-class _Signals:
-    """``kill`` and ``terminate`` as on ``subprocess.Popen``."""
-
-    def kill(self) -> None:
-        self.signal(signal.SIGKILL)
-
-    def terminate(self) -> None:
-        self.signal(signal.SIGTERM)
-
-
-def worker_env() -> dict[str, str]:
-    """The environment of a worker: this one, the malloc settings, and this source tree importable."""
-    root = Path(__file__).resolve().parents[1]
-    path = os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])])
-    return {**os.environ, **MALLOC_ENV, "PYTHONPATH": path}
-
-
-def available_bytes() -> int:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return 4 << 30
-
-
-def plan_groups(uavs: Sequence[int], uavs_per_process: int | None = None, cores: int | None = None,
-                memory_bytes: int | None = None) -> list[list[int]]:
-    """Split ``uavs`` into worker processes: ``uavs_per_process`` each if given, else as few
-    processes as keep every core busy (``PROCESSES_PER_CORE`` per core) and fit the memory."""
-    uavs = list(uavs)
-    if not uavs:
-        return []
-    if uavs_per_process is None:
-        cores = cores or os.cpu_count() or 1
-        budget = (available_bytes() if memory_bytes is None else memory_bytes) * MEMORY_SHARE
-        fit = max(1, int((budget - len(uavs) * UAV_BYTES) // PROCESS_BYTES))
-        n_procs = max(1, min(len(uavs), PROCESSES_PER_CORE * cores, fit))
-    else:
-        n_procs = math.ceil(len(uavs) / uavs_per_process)
-    # contiguous, as even as possible: sizes differ by at most one
-    size, extra = divmod(len(uavs), n_procs)
-    groups, i = [], 0
-    for g in range(n_procs):
-        n = size + (g < extra)
-        groups.append(uavs[i:i + n])
-        i += n
-    return groups
-
-
-# --- spawn ---------------------------------------------------------------------------------------
-
-class _Spawned(_Signals):
-    def __init__(self, popen: subprocess.Popen) -> None:
-        self.popen = popen
-        self.pid = popen.pid
-
-    def poll(self) -> int | None:
-        return self.popen.poll()
-
-    def signal(self, sig: int) -> None:
-        if self.popen.poll() is None:
-            self.popen.send_signal(sig)
-
-    def wait(self, timeout: float | None = None) -> int | None:
-        try:
-            return self.popen.wait(timeout)
-        except subprocess.TimeoutExpired:
-            return None
-
-
-class SpawnLauncher:
-    """Each group as ``[*prefix] python -m splitinfer worker ...``: a fresh interpreter, no fork."""
-
-    def __init__(self, prefix: Sequence[str] = ()) -> None:
-        self.prefix = tuple(prefix)
-
-    def start(self, conf: WorkerConfig, log: Path, prefix: Sequence[str] | None = None,
-              extra: Sequence[str] = ()) -> WorkerProcess:
-        from splitinfer.cli.worker_cmd import PARENT_ENV
-        from splitinfer.core.secret import child_env
-
-        cmd = [*(self.prefix if prefix is None else prefix), sys.executable, "-m", "splitinfer", "worker",
-               *conf.argv(), *extra]
-        # the secret in the environment, never on the command line; the worker exits when we do
-        env = {**worker_env(), **child_env(conf.secret), PARENT_ENV: str(os.getpid()), LOGDIR_ENV: str(log.parent)}
-        with open(log, "ab") as fh:
-            return _Spawned(subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
-                                             env=env))
-
-    def status(self) -> str:
-        return "spawning worker interpreters"
-
-    def close(self) -> None:
-        pass
+    from devices.workerconf import WorkerConfig
 
 
 # --- fork server ---------------------------------------------------------------------------------
 
-class _Forked(_Signals):
+class _Forked(Signals):
     def __init__(self, server: "ForkLauncher", ident: int) -> None:
         self.server = server
         self.ident = ident
@@ -176,13 +50,14 @@ class _Forked(_Signals):
 
     def signal(self, sig: int) -> None:
         if self.returncode is None:
-            self.server._send({"op": "signal", "id": self.ident, "sig": int(sig)})
+            self.server.send({"op": "signal", "id": self.ident, "sig": int(sig)})
 
     def wait(self, timeout: float | None = None) -> int | None:
         self.done.wait(timeout)
         return self.returncode
 
-    def _ended(self, rc: int) -> None:
+    def ended(self, rc: int) -> None:
+        """The fork server reports this process exited with ``rc``."""
         self.returncode = rc
         self.done.set()
 
@@ -219,7 +94,7 @@ class ForkLauncher:
         import dataclasses
 
         conf = dataclasses.replace(conf, log_dir=self.logdir)
-        self._send({"op": "fork", "id": ident, "conf": conf.to_json(), "log": str(log)})
+        self.send({"op": "fork", "id": ident, "conf": conf.to_json(), "log": str(log)})
         return proc
 
     def status(self) -> str:
@@ -241,7 +116,8 @@ class ForkLauncher:
         if tell:
             self._on_event(self.status())
 
-    def _send(self, cmd: dict) -> None:
+    def send(self, cmd: dict) -> None:
+        """One command to the fork server (nothing, once it is gone)."""
         try:
             with self._lock:
                 self.server.stdin.write((json.dumps(cmd) + "\n").encode())
@@ -268,16 +144,16 @@ class ForkLauncher:
             if kind == "forked":
                 proc.pid = int(ev["pid"])
             elif kind == "exit":
-                proc._ended(int(ev["rc"]))
+                proc.ended(int(ev["rc"]))
         # the server is gone (it stops its children before it exits, and they die with it)
         rc = self.server.wait()
         for proc in self._procs.values():
             if proc.returncode is None:
-                proc._ended(rc if rc else -1)
+                proc.ended(rc if rc else -1)
 
     def close(self, timeout_s: float = 10.0) -> None:
         """Stop the server; it stops every child it forked first (SIGTERM, then SIGKILL)."""
-        self._send({"op": "close"})  # a clean end: the swarm removes its own folder
+        self.send({"op": "close"})  # a clean end: the swarm removes its own folder
         try:
             self.server.stdin.close()
         except OSError:

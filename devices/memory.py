@@ -1,4 +1,5 @@
-"""Memory a worker really holds: the bytes of its weight tensors, and its process's RSS and PSS.
+"""Memory a worker really holds (the bytes of its weight tensors, its process's RSS and PSS), and
+what the host has available.
 
 The cost model's m_j is bookkeeping (parameters x 4 bytes); this is what the process holds. PSS
 (``/proc/self/smaps_rollup``) counts a page shared by k processes as 1/k, so workers forked
@@ -38,6 +39,18 @@ def process_memory() -> dict[str, int | None]:
     except (OSError, ValueError, IndexError):
         pass
     return out
+
+
+def available_bytes() -> int | None:
+    """What the host has available now (``MemAvailable`` in /proc/meminfo), None where unreadable."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
 
 
 #: glibc's mallopt parameter for the number of malloc arenas

@@ -31,6 +31,9 @@ class ParentWatch:
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._run, name="parent-watch", daemon=True)
 
+    def start(self) -> None:
+        self._thread.start()
+
     def serving(self, on_gone: Callable[[str], None]) -> None:
         """From now on a gone parent calls ``on_gone(reason)`` (a clean stop) instead of exiting."""
         with self._lock:
@@ -65,5 +68,5 @@ def start(parent_pid: int, log_dir: str | None) -> ParentWatch:
     with _watch_lock:
         if _watch is None or _watch.parent_pid != parent_pid:
             _watch = ParentWatch(parent_pid, log_dir)
-            _watch._thread.start()
+            _watch.start()
         return _watch

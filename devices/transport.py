@@ -19,7 +19,7 @@ from devices.zconf import WARM_BYTES
 from splitinfer.core.wire import encode_msg, key_ctl, key_data, key_up
 
 #: The control subscriber's queue depth: small, so BLOCK back-pressure reaches the sender early
-#: (data chunks are handled in a callback, see devices.worker.HostedUav).
+#: (data chunks are handled in a callback, see devices.hosted.HostedUav).
 CTL_FIFO = 64
 
 

@@ -83,14 +83,12 @@ def fit_rate(layers: list[LayerTime]) -> float:
 
 def default_memory_bytes() -> int:
     """Half of what the host has available now: the rest is for the OS, torch and activations."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024 // 2
-    except OSError:
-        pass
-    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+    from devices.memory import available_bytes
+
+    available = available_bytes()
+    if available is None:  # no /proc/meminfo: half of the physical memory
+        available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    return available // 2
 
 
 # --- transport --------------------------------------------------------------------------------

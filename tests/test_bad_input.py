@@ -119,11 +119,11 @@ def test_a_coordinator_killed_while_its_workers_import_torch_leaves_nothing(sig)
 def test_a_crash_while_spawning_the_workers_leaves_no_worker_or_log_folder(monkeypatch):
     """The second worker's start fails (a stand-in for fork/exec failing): the one already
     started is stopped and the swarm's log folder removed before the error reaches the caller."""
-    from devices import launcher
+    from devices import spawn
     from splitinfer.core.config import resolve_scenario
     from splitinfer.runtime.coordinator import Coordinator, LaunchConfig
 
-    started, real = [], launcher.SpawnLauncher.start
+    started, real = [], spawn.SpawnLauncher.start
 
     def start(self, conf, log, prefix=None, extra=()):
         if started:
@@ -131,7 +131,7 @@ def test_a_crash_while_spawning_the_workers_leaves_no_worker_or_log_folder(monke
         started.append((real(self, conf, log, prefix, extra), log.parent))
         return started[-1][0]
 
-    monkeypatch.setattr(launcher.SpawnLauncher, "start", start)
+    monkeypatch.setattr(spawn.SpawnLauncher, "start", start)
     scenario = resolve_scenario("default", overrides={"net": "lenet", "uavs": 3, "requests": 3, "slots": 1})
     coordinator = Coordinator(LaunchConfig(scenario, planner="greedy", uavs_per_process=1, time_dilation=1.0,
                                            start_method="spawn"))

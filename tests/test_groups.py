@@ -156,7 +156,7 @@ def test_launch_starts_the_fork_server_before_its_later_checks(tmp_path, capsys)
 
 
 def test_plan_groups_follows_cores_memory_and_the_flag():
-    from devices.launcher import MEMORY_SHARE, PROCESS_BYTES, UAV_BYTES, plan_groups
+    from devices.grouping import MEMORY_SHARE, PROCESS_BYTES, UAV_BYTES, plan_groups
 
     big = 64 << 30
     assert plan_groups(range(5), cores=2, memory_bytes=big) == [[0], [1], [2], [3], [4]]
@@ -174,7 +174,7 @@ def test_a_spawned_group_gets_the_same_configuration_from_its_flags(monkeypatch)
     import argparse
 
     import devices.worker as worker
-    from devices.worker import UavSpec, WorkerConfig
+    from devices.workerconf import UavSpec, WorkerConfig
     from splitinfer.cli import worker_cmd
     from splitinfer.core.config import DEVICE_KINDS
 

@@ -98,13 +98,12 @@ print(faults(10))
 
 def test_a_workers_malloc_settings_reuse_warm_pages_for_its_layer_outputs_and_frames():
     """With glibc's defaults a 1.6 MB layer output and its frame fault their pages in anew each
-    time (a fifth of the layer's time here); in a worker's environment (devices.launcher.worker_env:
+    time (a fifth of the layer's time here); in a worker's environment (devices.worker_env.worker_env:
     large buffers from a heap that keeps what was freed) they do not."""
     import subprocess
     import sys
 
-    from devices.launcher import worker_env
-    from splitinfer.runtime.worker_env import MALLOC_ENV
+    from devices.worker_env import MALLOC_ENV, worker_env
 
     def per_round(env: dict) -> float:
         out = subprocess.run([sys.executable, "-c", _FAULTS], capture_output=True, text=True, timeout=120, env=env)

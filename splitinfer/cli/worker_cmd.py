@@ -9,8 +9,7 @@ import argparse
 import os
 import sys
 
-#: set by ``launch`` for the workers it starts: they exit as soon as that process is gone
-PARENT_ENV = "SPLITINFER_PARENT"
+from devices.worker_env import LOGDIR_ENV, MALLOC_ENV, PARENT_ENV
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,15 +40,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from splitinfer.runtime.worker_env import MALLOC_ENV
-
     started_as_command = sys.argv[1:2] == ["worker"]  # not when called in-process
     parent = os.environ.get(PARENT_ENV, "")
     if started_as_command and parent.isdigit():
         # first of all, before torch: a launch killed while this worker starts leaves no orphan
         from devices import parentwatch
 
-        parentwatch.start(int(parent), os.environ.get("SPLITINFER_LOGDIR"))
+        parentwatch.start(int(parent), os.environ.get(LOGDIR_ENV))
     if started_as_command and any(os.environ.get(k) != v for k, v in MALLOC_ENV.items()):
         # malloc reads these at process start only: start again with them set
         env = {**os.environ, **MALLOC_ENV}
@@ -67,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
 
 def config_from_args(args: argparse.Namespace):
     """The worker group's settings from its flags, checked (one-line errors)."""
-    from devices.worker import UavSpec, WorkerConfig
+    from devices.workerconf import UavSpec, WorkerConfig
     from devices.zconf import check_endpoint
     from splitinfer.core import secret
     from splitinfer.core.config.kinds import resolve_kind
@@ -96,7 +93,7 @@ def config_from_args(args: argparse.Namespace):
                         shared_memory=not args.no_shared_memory,
                         secret=key, lease_s=args.lease, grace_s=max(5.0, 3 * args.lease),
                         parent_pid=int(parent) if parent and parent.isdigit() else None,
-                        log_dir=os.environ.get("SPLITINFER_LOGDIR"))
+                        log_dir=os.environ.get(LOGDIR_ENV))
 
 
 def _per_uav(flag: str, values: list, n: int) -> list:

@@ -59,7 +59,7 @@ class LaunchConfig:
     join_timeout_s: float = 120.0
     slot_timeout_s: float | None = None  # None: derived from the slot's predictions
     start_method: str = "fork"  # "fork": from a fork server that imported torch once; "spawn": fresh interpreters
-    uavs_per_process: int | None = None  # None: decided from the cores and memory (devices.launcher.plan_groups)
+    uavs_per_process: int | None = None  # None: decided from the cores and memory (devices.grouping.plan_groups)
     secret: bytes | None = field(default=None, repr=False)  # None: $SPLITINFER_SECRET, or made up here
     lease_s: float = 2.0  # a worker frozen this long is dropped from the roster
     faults: list = field(default_factory=list)  # splitinfer.runtime.faults.Fault, from --fault
@@ -199,7 +199,7 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
     def _start_workers(self, hub: str, held_back: set[int]) -> None:
         """Every UAV in a worker process, grouped by ``plan_groups``; a UAV a fault kills, freezes
         or starts late gets a process of its own, so its fault hits it alone."""
-        from devices.launcher import plan_groups
+        from devices.grouping import plan_groups
 
         alone = {f.uav for f in self.conf.faults}
         start = [u for u in range(self.s.uavs) if u not in held_back]

@@ -31,7 +31,7 @@ FROM_WORKER = ("hello", "configured", "slot_ready", "located", "result", "failed
                "ready")
 
 if TYPE_CHECKING:
-    from devices.launcher import WorkerProcess
+    from devices.spawn import WorkerProcess
 
 
 def _first_line(exc: BaseException) -> str:
@@ -220,7 +220,7 @@ class Swarm:
 
     def _start(self, members: Sequence[tuple[int, str]], hub: str, extra: Sequence[str],
                prefix: Sequence[str]) -> None:
-        from devices.worker import UavSpec, WorkerConfig
+        from devices.workerconf import UavSpec, WorkerConfig
 
         conf = WorkerConfig(tuple(UavSpec(u, d) for u, d in members), (hub,), swarm=self.swarm,
                             shared_memory=self.shared_memory, secret=self.secret, lease_s=self.lease_s,
