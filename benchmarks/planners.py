@@ -147,7 +147,7 @@ def table(doc: dict) -> str:
                      f"{pct(r['gap_to_bound'])} | {ms(r['decision_ms_per_slot'])} |")
     notes = []
     if doc["policies"]:
-        from planner.policy_io import trained_by_file
+        from planner.policy.files import trained_by_file
 
         notes.append("Policies: " + ", ".join(f"{k} `{v}` ({trained_by_file(v)})"
                                               for k, v in sorted(doc["policies"].items())) + ".")

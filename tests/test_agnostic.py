@@ -10,7 +10,8 @@ from splitinfer.core.config import resolve_scenario
 from splitinfer.core.errors import UserError
 from splitinfer.core.plan import violations
 
-from planner import agnostic
+from planner.policy import any_swarm
+from planner.policy.files import any_swarm_path, load_any_swarm
 from planner.evaluation.episodes import sample_slot
 from planner.planners.registry import default_planner, make_planner, validate
 
@@ -37,9 +38,9 @@ def test_dagger_round_labels_swarms_of_other_sizes_with_allowed_actions_and_cach
     base, out = tiny_run
     obs, masks, acts, _ = load_labels([out.parent / "dagger"])
     assert len(acts) > 0 and masks[np.arange(len(acts)), acts].all()
-    assert obs.shape[1] == agnostic.obs_size()
-    assert set(np.round(obs[:, 7] * agnostic.MAX_UAVS).astype(int)) - {base.uavs}  # swarms drawn, not the base's
-    meta = agnostic.load(out).header["meta"]
+    assert obs.shape[1] == any_swarm.obs_size()
+    assert set(np.round(obs[:, 7] * any_swarm.MAX_UAVS).astype(int)) - {base.uavs}  # swarms drawn, not the base's
+    meta = load_any_swarm(out).header["meta"]
     assert meta["kept"] in ("imitation", "ppo", "dagger-round0") and meta["val_slots"] == 3
 
 
@@ -48,12 +49,12 @@ def test_formation_expert_labels_cells_no_worse_than_the_policys():
     never worse by the climb's own score, and exactly the cells the positioning rows are labelled with."""
     from planner.training.any_swarm_trainer import expert_formation
     from planner.training.dagger import label_slot
-    from planner.planners.learned import run_policy
+    from planner.policy.serving import run_policy
     from planner.solvers.scoring import QueuedScorer
     from planner.solvers.list_scheduling import greedy_routes
 
     s6 = resolve_scenario(overrides={"net": "lenet", "uavs": 6})
-    policy = agnostic.load(agnostic.bundled_path("ppo", "lenet"))
+    policy = load_any_swarm(any_swarm_path("ppo", "lenet"))
     rng = np.random.default_rng(12)
     chosen = []
 
@@ -64,12 +65,12 @@ def test_formation_expert_labels_cells_no_worse_than_the_policys():
 
     for _ in range(3):
         state = sample_slot(s6, rng)
-        rows = label_slot(policy, state, rng, branches=2, moves=100, view=agnostic, formation=formation)
+        rows = label_slot(policy, state, rng, branches=2, moves=100, view=any_swarm, formation=formation)
         st, own, got = chosen[-1]
         score = lambda p: QueuedScorer(st, p).total(greedy_routes(st, p))  # noqa: E731
         assert score(got) <= score(own) * (1 + 1e-12)
         n = len(state.uavs)
-        s = agnostic.new_session(state)
+        s = any_swarm.new_session(state)
         assert [r[2] for r in rows[-n:]] == [got[u] for u in s.ids]  # positioning rows: the climbed cells
         assert own == run_policy(policy, state).plan().positions
     assert any(own != got for _, own, got in chosen)  # the climb moved some UAV: the labels are not the policy's
@@ -82,22 +83,22 @@ def test_future_and_sim_views_add_to_the_plain_rows():
     s = resolve_scenario(overrides={"net": "lenet", "uavs": 6, "requests": 150})  # 6 a slot
     state = sample_slot(s, np.random.default_rng(3))
     assert len(state.requests) >= 3
-    session = agnostic.new_session(state)
-    P, F, S = agnostic.PLAIN, agnostic.FUTURE, agnostic.SIM
+    session = any_swarm.new_session(state)
+    P, F, S = any_swarm.PLAIN, any_swarm.FUTURE, any_swarm.SIM
     left, sources = [], []
     while not session.done:
-        m = agnostic.mask(session)
+        m = any_swarm.mask(session)
         plain, fut, sim = P.observe(session, m), F.observe(session, m), S.observe(session, m)
-        rows_s = sim[S.n_global:].reshape(agnostic.MAX_CAND, S.n_cand)
+        rows_s = sim[S.n_global:].reshape(any_swarm.MAX_CAND, S.n_cand)
         assert np.array_equal(sim[:F.n_global], fut[:F.n_global])
-        assert np.array_equal(rows_s[:, :F.n_cand], fut[F.n_global:].reshape(agnostic.MAX_CAND, F.n_cand))
+        assert np.array_equal(rows_s[:, :F.n_cand], fut[F.n_global:].reshape(any_swarm.MAX_CAND, F.n_cand))
         n = len(state.uavs)
         # SIM: simulate's finish of the layer on each allowed UAV row (> 0), nothing on forbidden or absent rows
         assert (rows_s[:n, F.n_cand] > 0).tolist() == ([False] * n if session.positioning else m[:n].tolist())
         assert not rows_s[n:, F.n_cand:].any()
-        assert fut.shape == (F.obs_size(),) and F.obs_size() == P.obs_size() + 4 + agnostic.MAX_CAND
-        rows_p = plain[P.n_global:].reshape(agnostic.MAX_CAND, P.n_cand)
-        rows_f = fut[F.n_global:].reshape(agnostic.MAX_CAND, F.n_cand)
+        assert fut.shape == (F.obs_size(),) and F.obs_size() == P.obs_size() + 4 + any_swarm.MAX_CAND
+        rows_p = plain[P.n_global:].reshape(any_swarm.MAX_CAND, P.n_cand)
+        rows_f = fut[F.n_global:].reshape(any_swarm.MAX_CAND, F.n_cand)
         assert np.array_equal(fut[:P.n_global], plain[:P.n_global]) and np.array_equal(rows_f[:, :P.n_cand], rows_p)
         if session.positioning:
             assert not fut[P.n_global:F.n_global].any() and not rows_f[:, -1].any()
@@ -118,7 +119,7 @@ def test_a_policy_loaded_into_the_sb3_scorer_serves_the_same_logits(tiny_run):
     from planner.training.sb3_weights import load_scorer, scorer_from_sb3
 
     base, path = tiny_run
-    src = agnostic.load(path)
+    src = load_any_swarm(path)
     model = MaskablePPO(scorer_policy_class(), AnySwarmEnv(base), policy_kwargs={"ortho_init": False}, seed=1,
                         device="cpu", n_steps=64)
     load_scorer(model, src)
@@ -126,7 +127,7 @@ def test_a_policy_loaded_into_the_sb3_scorer_serves_the_same_logits(tiny_run):
     assert all(np.allclose(w, w2) and np.allclose(b, b2) for (w, b), (w2, b2) in zip(src.layers, back.layers))
 
 
-@pytest.mark.parametrize("view,hidden", [(agnostic.PLAIN, 64), (agnostic.FUTURE, 128), (agnostic.SIM, 64)])
+@pytest.mark.parametrize("view,hidden", [(any_swarm.PLAIN, 64), (any_swarm.FUTURE, 128), (any_swarm.SIM, 64)])
 def test_numpy_forward_equals_the_trained_torch_scorer(tiny_run, view, hidden):
     """The served numpy scorer is a second implementation of the SB3 policy's logits, in either view."""
     import torch
@@ -187,9 +188,9 @@ def test_a_scenario_outside_the_trained_range_is_refused_before_any_work(tiny_ru
 def test_sampled_training_swarms_span_the_covered_range():
     base = resolve_scenario(overrides={"net": "lenet"})
     rng = np.random.default_rng(0)
-    drawn = [agnostic.sample_scenario(base, rng) for _ in range(300)]
+    drawn = [any_swarm.sample_scenario(base, rng) for _ in range(300)]
     uavs = [s.uavs for s in drawn]
-    assert min(uavs) == agnostic.COVER["uavs"][0] and max(uavs) == agnostic.COVER["uavs"][1]
+    assert min(uavs) == any_swarm.COVER["uavs"][0] and max(uavs) == any_swarm.COVER["uavs"][1]
     assert {s.grid.rows for s in drawn} == set(range(4, 11)) and {s.grid.cols for s in drawn} == set(range(4, 11))
     assert len({s.devices for s in drawn}) > 5
     assert all(replace(s, uavs=base.uavs, grid=base.grid, devices=base.devices, n_hot_cells=base.n_hot_cells,

@@ -99,7 +99,7 @@ def test_episode_return_is_minus_the_queued_latency_worked_by_hand():
     from splitinfer.core.costs import net_profile
     from splitinfer.core.plan import Request, SwarmState, UavState, evaluate
 
-    from planner.session import SlotSession
+    from planner.policy.session import SlotSession
 
     s = resolve_scenario(overrides={"net": "lenet", "uavs": 2, "grid.rows": 2, "grid.cols": 2, "hot_cells": "0"})
     kinds = s.device_kinds()

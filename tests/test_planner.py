@@ -158,7 +158,7 @@ def test_train_method_dagger_runs_rounds_then_ppo_and_its_policy_serves(tmp_path
     import json
 
     from splitinfer.cli import main
-    from planner import policy_io
+    from planner.policy import files
 
     assert main(["train", "--net", "lenet", "--uavs", "5", "--method", "dagger", "--rounds", "1", "--round-slots", "2",
                  "--val-slots", "2", "--expert-moves", "20", "--hidden", "16", "--bc-epochs", "1", "--steps", "256",
@@ -168,9 +168,9 @@ def test_train_method_dagger_runs_rounds_then_ppo_and_its_policy_serves(tmp_path
     history = json.loads((run / "history.json").read_text())
     assert [h["round"] for h in history] == [0] and history[0]["labels"] > 0
     assert sorted(p.name for p in (run / "cache").glob("round0-*.npz")) == ["round0-00000.npz"]
-    round0 = policy_io.load(run / "policy-round0.npz")
+    round0 = files.load(run / "policy-round0.npz")
     assert round0.meta["trainer"] == "dagger" and [w.shape[0] for w, _ in round0.layers] == [16, 16]
-    kept = policy_io.load(run / "policy.npz")
+    kept = files.load(run / "policy.npz")
     assert kept.meta["ppo_tried"]["steps"] == 256 and kept.meta["ppo_steps"] in (0, 256)
     assert out["respect"]["respect_requests"] == 1.0
     s = resolve_scenario(overrides={"net": "lenet"})
@@ -184,14 +184,14 @@ def test_ppo_after_imitation_starts_from_the_policy_file_exactly():
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from planner import policy_io
+    from planner.policy.serving import resolve
     from planner.training.layer_env import LayerEnv
     from planner.training.sb3_weights import from_sb3, load_actor
 
     s = resolve_scenario(overrides={"net": "lenet"})
-    start = policy_io.resolve("ppo", s)[1]
+    start = resolve("ppo", s)[1]
     h = [w.shape[0] for w, _ in start.layers]
-    model = MaskablePPO("MlpPolicy", DummyVecEnv([lambda: LayerEnv(s, view=start.meta.get("view", "session"))]),
+    model = MaskablePPO("MlpPolicy", DummyVecEnv([lambda: LayerEnv(s, view=start.meta.get("view", "plain"))]),
                         n_steps=64, batch_size=64, policy_kwargs={"net_arch": {"pi": h, "vf": h}}, device="cpu")
     load_actor(model, start)
     again = from_sb3(model, start.signature, {})
@@ -208,7 +208,7 @@ def test_plan_says_what_trained_each_policy(capsys):
     import json
 
     from splitinfer.cli import main
-    from planner.policy_io import trained_by, trained_by_file
+    from planner.policy.files import trained_by, trained_by_file
 
     assert trained_by({"trainer": "dagger+ppo", "rounds": 2, "ppo_steps": 32768}) == \
         "DAgger imitation (2 rounds), then 32,768 PPO steps"
@@ -229,7 +229,7 @@ def test_plan_says_what_trained_each_policy(capsys):
 
 
 def test_bundled_policies_fit_the_default_scenarios_and_refuse_others():
-    from planner.policy_io import find_bundled
+    from planner.policy.serving import find_bundled
 
     for net in ("lenet", "alexnet", "vgg16"):
         s = resolve_scenario(overrides={"net": net})
@@ -314,8 +314,8 @@ def test_dagger_expert_keeps_what_was_decided_and_never_does_worse():
     from splitinfer.core.plan import in_fifo_order
 
     from planner.training.dagger import expert_from, label_slot
-    from planner.planners.learned import run_policy
-    from planner.session import SessionView
+    from planner.policy.serving import run_policy
+    from planner.policy.views import PlainView
 
     s = resolve_scenario(overrides={"net": "lenet"})
     policy = make_planner("ppo-raw", s).policy
@@ -334,7 +334,7 @@ def test_dagger_expert_keeps_what_was_decided_and_never_does_worse():
             assert out.positions == plan.positions and violations(state, out) == []
             assert _total(state, out) <= _total(state, plan) * (1 + 1e-12)
         assert _total(state, expert_from(state, plan, n, moves=500)) == pytest.approx(_total(state, plan))
-        rows = label_slot(policy, state, rng, branches=3, moves=500, view=SessionView)
+        rows = label_slot(policy, state, rng, branches=3, moves=500, view=PlainView)
         assert len(rows) >= len(state.uavs) + L and all(r[1][r[2]] for r in rows)  # labels the masks allow
 
 

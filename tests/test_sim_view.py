@@ -8,7 +8,7 @@ from splitinfer.core.config import resolve_scenario
 from splitinfer.core.plan import SlotPlan, evaluate, in_fifo_order
 
 from planner.evaluation.episodes import workload_slot
-from planner.sim_view import SimView, sim_features
+from planner.policy.views import SimView, sim_features
 
 
 def _walk_to_last_layer(state):

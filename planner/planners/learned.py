@@ -23,28 +23,10 @@ from pathlib import Path
 from splitinfer.core.errors import UserError
 from splitinfer.core.plan import SlotPlan, SwarmState
 
-from planner import policy_io
 from planner.planners.base import Planner
+from planner.policy.serving import resolve, run_policy
 from planner.solvers.budgets import SEARCH_MOVES
 from planner.solvers.local_search import polish as polish_plan
-
-
-def run_policy(policy, state: SwarmState, masked: bool = True):
-    """The finished session of ``policy`` making every decision of ``state``'s slot (its own plan: ``.plan()``)."""
-    view = policy.view
-    session = view.new_session(state, masked=masked)
-    while not session.done:
-        mask = view.mask(session)
-        session.step(policy.act(view.observe(session, mask), mask))
-    return session
-
-
-def served_total(policy, state: SwarmState) -> float:
-    """Total queued latency of ``policy``'s own plan of ``state`` (no search), as the planners score it."""
-    from planner.solvers.scoring import QueuedScorer
-
-    plan = run_policy(policy, state).plan()
-    return QueuedScorer(state, plan.positions).total(plan.routes)
 
 
 class LearnedPlanner(Planner):
@@ -60,7 +42,7 @@ class LearnedPlanner(Planner):
         if not (isinstance(polish_moves, int) and polish_moves >= 0):
             raise UserError(f"the polish budget must be a whole number of moves >= 0, got {polish_moves}")
         self.polish_moves = polish_moves
-        self.path, self.policy = policy_io.resolve(self.algo, scenario, policy)
+        self.path, self.policy = resolve(self.algo, scenario, policy)
 
     def decide(self, state: SwarmState) -> SlotPlan:
         t0 = time.perf_counter()

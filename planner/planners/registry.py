@@ -68,13 +68,13 @@ def validate(names: Iterable[str], scenario, policies: Mapping[str, str | None] 
     user; without one the bundled policy for the scenario must exist and fit. Cheap: reads
     policy headers, solves nothing.
     """
-    from planner import policy_io
+    from planner.policy.serving import resolve
 
     policies = policies or {}
     for name in names:
         check_name(name)
         if name in LEARNED:
-            policy_io.resolve(LEARNED[name], scenario, policies.get(LEARNED[name]))
+            resolve(LEARNED[name], scenario, policies.get(LEARNED[name]))
 
 
 def available(scenario, policies: Mapping[str, str | None] | None = None) -> list[str]:
@@ -91,6 +91,6 @@ def available(scenario, policies: Mapping[str, str | None] | None = None) -> lis
 
 def default_planner(scenario) -> str:
     """``"ppo"`` when a bundled PPO policy fits ``scenario`` (same signature), else ``"greedy"``."""
-    from planner.policy_io import find_bundled
+    from planner.policy.serving import find_bundled
 
     return "ppo" if find_bundled("ppo", scenario) is not None else "greedy"

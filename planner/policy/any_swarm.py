@@ -31,23 +31,18 @@ served in order of readiness, where the plain rows' times book each radio in pla
 """
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
-from pathlib import Path
-
 import numpy as np
 
 from splitinfer.core.config import DEVICE_KINDS, Scenario
-from splitinfer.core.errors import UserError
 
-from planner.session import REF_MULTS_PER_S, SlotSession
+from planner.policy.session import REF_MULTS_PER_S, SlotSession
+from planner.policy.views import future_features, sim_features
 
 MAX_UAVS = 20
 MAX_CELLS = 100
 MAX_CAND = max(MAX_UAVS, MAX_CELLS)
 N_GLOBAL = 13
 N_CAND = 22
-FORMAT = "splitinfer-agnostic-policy-1"
 
 #: the range one policy is trained over and serves
 COVER = {"uavs": (3, MAX_UAVS), "rows": (4, 10), "cols": (4, 10), "hot": (1, 3)}
@@ -83,14 +78,14 @@ def observe(session: SlotSession, m: np.ndarray | None = None) -> np.ndarray:
         uav = ids[len(s.placed)]
         g[0] = 1.0
         g[9] = s.e[uav] / REF_MULTS_PER_S
-        g[10] = s._sources[uav]
+        g[10] = s.source_share[uav]
         g[11] = len(s.placed) / len(ids)
         n = s.n_cells
         rows[:n, 0] = 1.0
         rows[:n, 1] = m[:n]
         rows[:n, 14:19] = s.cell_features(m)
-        here = s._centers[st.positions()[uav]]
-        rows[:n, 19] = np.hypot(*(s._centers - here).T) / s._diag
+        here = s.centers[st.positions()[uav]]
+        rows[:n, 19] = np.hypot(*(s.centers - here).T) / s.diag
         if s.placed:
             dist, rate = _cell_tables(st)
             cols = list(s.placed.values())
@@ -155,8 +150,6 @@ class View:
         plain = observe(session, m)
         if not self.future:
             return plain
-        from planner.session import future_features
-
         obs = np.zeros(self.obs_size(), dtype=np.float32)
         obs[:N_GLOBAL] = plain[:N_GLOBAL]
         rows = obs[self.n_global:].reshape(MAX_CAND, self.n_cand)
@@ -167,8 +160,6 @@ class View:
             n = len(session.ids)
             rows[:n, N_CAND] = f[N_FUTURE_GLOBAL:N_FUTURE_GLOBAL + n]
             if self.sim:
-                from planner.sim_view import sim_features
-
                 rows[:n, N_CAND + 1:] = sim_features(session, m, MAX_UAVS).reshape(N_SIM_ROW, MAX_UAVS)[:, :n].T
         return obs
 
@@ -231,73 +222,3 @@ def sample_scenario(base: Scenario, rng: np.random.Generator) -> Scenario:
     return dataclasses.replace(base, uavs=uavs, grid=GridConfig(rows, cols, base.grid.cell_m), devices=mix,
                                hot_cells=(), n_hot_cells=hot,
                                requests=max(1, int(round(per_uav * uavs * base.slots))))
-
-
-# -- serving -----------------------------------------------------------------------------------
-
-@dataclass
-class AnySwarmPolicy:
-    """The per-candidate scorer as numpy: tanh hidden layers, then one logit per candidate row."""
-
-    layers: list[tuple[np.ndarray, np.ndarray]]  # (W, b), the last one maps to a single logit
-    header: dict
-
-    @property
-    def view(self) -> View:
-        return view_of(self.header)
-
-    @property
-    def signature(self) -> dict:
-        return self.header["signature"]
-
-    def logits(self, obs: np.ndarray, n_rows: int) -> np.ndarray:
-        v = self.view
-        g = obs[:v.n_global]
-        rows = obs[v.n_global:].reshape(MAX_CAND, v.n_cand)[:n_rows]
-        x = np.concatenate([np.broadcast_to(g, (n_rows, v.n_global)), rows], axis=1)
-        for w, b in self.layers[:-1]:
-            x = np.tanh(x @ w.T + b)
-        w, b = self.layers[-1]
-        return (x @ w.T + b)[:, 0]
-
-    def act(self, obs: np.ndarray, m: np.ndarray) -> int:
-        n = int(np.flatnonzero(m).max()) + 1
-        z = np.where(m[:n], self.logits(obs, n), -np.inf)
-        return int(np.argmax(z))
-
-
-def save(policy: AnySwarmPolicy, path: str | Path) -> Path:
-    path = Path(path)
-    arrays = {f"w{k}": w.astype(np.float32) for k, (w, _) in enumerate(policy.layers)}
-    arrays.update({f"b{k}": b.astype(np.float32) for k, (_, b) in enumerate(policy.layers)})
-    header = {**policy.header, "format": FORMAT, "n_layers": len(policy.layers)}
-    np.savez_compressed(path, header=np.array(json.dumps(header)), **arrays)
-    return path
-
-
-def load(path: str | Path) -> AnySwarmPolicy:
-    path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(str(z["header"]))
-            if header.get("format") != FORMAT or header.get("view", "plain") not in VIEWS:
-                raise ValueError
-            layers = [(z[f"w{k}"].astype(np.float64), z[f"b{k}"].astype(np.float64))
-                      for k in range(header["n_layers"])]
-    except (ValueError, KeyError, OSError):
-        raise UserError(f"{path} is not a splitinfer any-swarm policy file") from None
-    return AnySwarmPolicy(layers, header)
-
-
-def bundled_path(algo: str, net: str) -> Path:
-    from planner.policy_io import POLICY_DIR
-
-    return POLICY_DIR / f"{algo}-{net}-any.npz"
-
-
-def is_agnostic(path: str | Path) -> bool:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return json.loads(str(z["header"])).get("format") == FORMAT
-    except (ValueError, KeyError, OSError):
-        return False

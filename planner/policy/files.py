@@ -1,13 +1,14 @@
-"""Trained policies as small numpy files, and the scenario signature that says where they apply.
+"""Policy files (``.npz``): the per-scenario MLP's and the any-swarm scorer's, and what trained them.
 
-A policy file (``.npz``) holds the two-layer tanh MLP (2x64 or 2x128) of the actor (SB3's ``mlp_extractor.policy_net``
-and ``action_net``) and a JSON signature of the scenario it was trained for. Serving needs only
-numpy: a forward pass is a few microseconds, far below SB3's ``predict``.
+A per-scenario file holds the MLP's layers (:class:`~planner.policy.networks.NumpyPolicy`) and a
+JSON header with the :func:`signature` of the scenario it was trained for and its training meta;
+an any-swarm file holds the scorer's layers (:class:`~planner.policy.networks.AnySwarmPolicy`) and a
+header with its signature (:func:`planner.policy.any_swarm.signature`), the range it covers and its
+meta. The bundled files lie in :data:`POLICY_DIR`, named by :func:`bundled_name` and :func:`any_swarm_path`.
 """
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +16,13 @@ import numpy as np
 from splitinfer.core.config import Scenario
 from splitinfer.core.errors import UserError
 
-POLICY_DIR = Path(__file__).parent / "policies"
+from planner.policy.any_swarm import VIEWS as ANY_SWARM_VIEWS
+from planner.policy.networks import AnySwarmPolicy, NumpyPolicy
+
+#: the bundled policies (package data)
+POLICY_DIR = Path(__file__).parents[1] / "policies"
 FORMAT = "splitinfer-policy-1"
+ANY_SWARM_FORMAT = "splitinfer-agnostic-policy-1"  # the any-swarm files' format tag, as the bundled files hold it
 
 
 def signature(s: Scenario) -> dict:
@@ -30,78 +36,6 @@ def signature(s: Scenario) -> dict:
 
 def mismatch(trained: dict, wanted: dict) -> list[str]:
     return [f"{k} {trained.get(k)!r} (scenario has {wanted[k]!r})" for k in wanted if trained.get(k) != wanted[k]]
-
-
-@dataclass
-class NumpyPolicy:
-    layers: list[tuple[np.ndarray, np.ndarray]]  # hidden layers (W, b), tanh
-    head: tuple[np.ndarray, np.ndarray]
-    signature: dict
-    meta: dict
-
-    def logits(self, obs: np.ndarray) -> np.ndarray:
-        x = obs
-        for w, b in self.layers:
-            x = np.tanh(w @ x + b)
-        return self.head[0] @ x + self.head[1]
-
-    @property
-    def view(self):
-        """The observation it was trained on: :class:`~planner.session.SessionView`, or
-        :class:`~planner.session.FutureView` where its meta says ``"view": "future"``,
-        :class:`~planner.sim_view.SimView` where it says ``"sim"``."""
-        from planner.session import FutureView, SessionView
-
-        if self.meta.get("view") == "sim":
-            from planner.sim_view import SimView
-
-            return SimView
-        return FutureView if self.meta.get("view") == "future" else SessionView
-
-    def act(self, obs: np.ndarray, mask: np.ndarray) -> int:
-        z = self.logits(obs)
-        z = np.where(mask, z, -np.inf)
-        return int(np.argmax(z))
-
-
-def trained_by(meta: dict) -> str:
-    """How a policy file's network was trained, from its meta, as ``plan`` prints it: e.g.
-    "DAgger imitation (2 rounds), then 32,768 PPO steps" or "behaviour cloning, no PPO steps".
-    (The planner is named ``ppo`` for its MaskablePPO policy; this says what trained the weights.)
-    A run started from another policy (the any-swarm trainer's ``start_meta``) counts that one's
-    training first: "behaviour cloning, then DAgger imitation (2 runs), no PPO steps"."""
-    algo = str(meta.get("algo", "ppo")).upper()
-    chain = []
-    while meta:
-        chain.append(meta)
-        meta = meta.get("start_meta")
-    hows, steps = [], 0
-    for m in reversed(chain):
-        trainer, kept = str(m.get("trainer", "")), str(m.get("kept", ""))
-        if m.get("imitation_slots") or (m.get("bc_accuracy") is not None and not trainer.startswith("dagger")):
-            hows.append("behaviour cloning")
-        if trainer.startswith("dagger") or kept.startswith("dagger"):
-            hows.append(f"DAgger imitation ({m['rounds']} rounds)" if m.get("rounds") else "DAgger imitation")
-        if "ppo_steps" in m:
-            steps += int(m["ppo_steps"] or 0)
-        elif not (kept == "imitation" or trainer.startswith("dagger")):
-            steps += int(m.get("steps") or 0)
-    runs = [(h, hows.count(h)) for h in dict.fromkeys(hows)]
-    how = ", then ".join(h if n == 1 or "(" in h else f"{h} ({n} runs)" for h, n in runs)
-    rl = f"{steps:,} {algo} steps" if steps else f"no {algo} steps"
-    return f"{how}, then {rl}" if how and steps else f"{how}, {rl}" if how else rl
-
-
-def trained_by_file(path: str | Path) -> str:
-    """:func:`trained_by` of the policy in ``path`` (either format; a bare name is a bundled file)."""
-    from planner import agnostic
-
-    path = Path(path)
-    if not path.is_file() and (POLICY_DIR / path.name).is_file():
-        path = POLICY_DIR / path.name
-    if agnostic.is_agnostic(path):
-        return trained_by(agnostic.load(path).header.get("meta", {}))
-    return trained_by(load(path).meta)
 
 
 def save(policy: NumpyPolicy, path: str | Path) -> Path:
@@ -136,57 +70,76 @@ def bundled_name(algo: str, sig: dict) -> str:
     return f"{algo}-{sig['net']}-{sig['uavs']}uav.npz"
 
 
-def find_bundled(algo: str, scenario: Scenario) -> Path | None:
-    """The bundled policy that serves this scenario (:func:`resolve`), if any."""
+def any_swarm_path(algo: str, net: str) -> Path:
+    """The bundled any-swarm policy of ``algo`` for ``net``."""
+    return POLICY_DIR / f"{algo}-{net}-any.npz"
+
+
+def save_any_swarm(policy: AnySwarmPolicy, path: str | Path) -> Path:
+    path = Path(path)
+    arrays = {f"w{k}": w.astype(np.float32) for k, (w, _) in enumerate(policy.layers)}
+    arrays.update({f"b{k}": b.astype(np.float32) for k, (_, b) in enumerate(policy.layers)})
+    header = {**policy.header, "format": ANY_SWARM_FORMAT, "n_layers": len(policy.layers)}
+    np.savez_compressed(path, header=np.array(json.dumps(header)), **arrays)
+    return path
+
+
+def load_any_swarm(path: str | Path) -> AnySwarmPolicy:
+    path = Path(path)
     try:
-        return resolve(algo, scenario)[0]
-    except UserError:
-        return None
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(str(z["header"]))
+            if header.get("format") != ANY_SWARM_FORMAT or header.get("view", "plain") not in ANY_SWARM_VIEWS:
+                raise ValueError
+            layers = [(z[f"w{k}"].astype(np.float64), z[f"b{k}"].astype(np.float64))
+                      for k in range(header["n_layers"])]
+    except (ValueError, KeyError, OSError):
+        raise UserError(f"{path} is not a splitinfer any-swarm policy file") from None
+    return AnySwarmPolicy(layers, header)
 
 
-def _checked(path: Path, scenario: Scenario):
-    """The policy in ``path`` (either format: this module's MLP or :mod:`planner.agnostic`'s
-    scorer, which a per-scenario file may also hold) and why it does not fit ``scenario``."""
-    from planner import agnostic
-
-    if path.is_file() and agnostic.is_agnostic(path):
-        loaded = agnostic.load(path)
-        return loaded, agnostic.uncovered(loaded.header, scenario)
-    loaded = load(path)
-    return loaded, mismatch(loaded.signature, signature(scenario))
+def is_any_swarm(path: str | Path) -> bool:
+    """Whether ``path`` holds an any-swarm scorer (else it is a per-scenario file, or no policy)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return json.loads(str(z["header"])).get("format") == ANY_SWARM_FORMAT
+    except (ValueError, KeyError, OSError):
+        return False
 
 
-def resolve(algo: str, scenario: Scenario, policy: str | Path | None = None):
-    """The policy ``algo`` serves ``scenario`` with, loaded and checked: the one given, else the
-    bundled policy trained for exactly this scenario, else the bundled any-swarm policy of the net
-    (:mod:`planner.agnostic`) where its range covers the scenario. ``(path, policy)``, or a
-    one-line UserError saying what is missing or differs."""
-    from planner import agnostic
+def trained_by(meta: dict) -> str:
+    """How a policy file's network was trained, from its meta, as ``plan`` prints it: e.g.
+    "DAgger imitation (2 rounds), then 32,768 PPO steps" or "behaviour cloning, no PPO steps".
+    (The planner is named ``ppo`` for its MaskablePPO policy; this says what trained the weights.)
+    A run started from another policy (the any-swarm trainer's ``start_meta``) counts that one's
+    training first: "behaviour cloning, then DAgger imitation (2 runs), no PPO steps"."""
+    algo = str(meta.get("algo", "ppo")).upper()
+    chain = []
+    while meta:
+        chain.append(meta)
+        meta = meta.get("start_meta")
+    hows, steps = [], 0
+    for m in reversed(chain):
+        trainer, kept = str(m.get("trainer", "")), str(m.get("kept", ""))
+        if m.get("imitation_slots") or (m.get("bc_accuracy") is not None and not trainer.startswith("dagger")):
+            hows.append("behaviour cloning")
+        if trainer.startswith("dagger") or kept.startswith("dagger"):
+            hows.append(f"DAgger imitation ({m['rounds']} rounds)" if m.get("rounds") else "DAgger imitation")
+        if "ppo_steps" in m:
+            steps += int(m["ppo_steps"] or 0)
+        elif not (kept == "imitation" or trainer.startswith("dagger")):
+            steps += int(m.get("steps") or 0)
+    runs = [(h, hows.count(h)) for h in dict.fromkeys(hows)]
+    how = ", then ".join(h if n == 1 or "(" in h else f"{h} ({n} runs)" for h, n in runs)
+    rl = f"{steps:,} {algo} steps" if steps else f"no {algo} steps"
+    return f"{how}, then {rl}" if how and steps else f"{how}, {rl}" if how else rl
 
-    if policy is not None:
-        path = Path(policy)
-        if path.is_dir():
-            path = path / "policy.npz"
-        loaded, diff = _checked(path, scenario)
-        if diff:
-            raise UserError(f"policy {path.name} was trained for another scenario: " + "; ".join(diff))
-        return path, loaded
-    why = []  # per bundled file: why it does not serve this scenario
-    path = POLICY_DIR / bundled_name(algo, signature(scenario))
-    if path.is_file():
-        loaded, diff = _checked(path, scenario)
-        if not diff:
-            return path, loaded
-        why.append(f"{path.name} was trained for {', '.join(diff)}")
-    any_path = agnostic.bundled_path(algo, scenario.net)
-    if any_path.is_file():
-        loaded = agnostic.load(any_path)
-        diff = agnostic.uncovered(loaded.header, scenario)
-        if not diff:
-            return any_path, loaded
-        why.append(f"{any_path.name}: {', '.join(diff)}")
-    else:
-        why.append(f"no any-swarm {algo} policy {any_path.name} is bundled")
-    raise UserError(f"no bundled {algo} policy fits this scenario ({' and '.join(why)}); "
-                    f"train one: splitinfer train --net {scenario.net} --uavs {scenario.uavs} "
-                    f"--planner {algo}, then pass --policy RUN_DIR")
+
+def trained_by_file(path: str | Path) -> str:
+    """:func:`trained_by` of the policy in ``path`` (either format; a bare name is a bundled file)."""
+    path = Path(path)
+    if not path.is_file() and (POLICY_DIR / path.name).is_file():
+        path = POLICY_DIR / path.name
+    if is_any_swarm(path):
+        return trained_by(load_any_swarm(path).header.get("meta", {}))
+    return trained_by(load(path).meta)

@@ -67,15 +67,17 @@ class SlotSession:
         self.steps = 0
         self.step_ok = 0
         self._rates = None
-        self._tail = np.array([sum(l.mults for l in self.profile.layers[j - 1:]) for j in range(1, self.L + 2)]
+        #: mults of layers j..L at index j-1 (0 past the last layer)
+        self.tail_mults = np.array([sum(l.mults for l in self.profile.layers[j - 1:]) for j in range(1, self.L + 2)]
                               + [0.0])
         hot = list(state.hot_cells)
         centers = np.array([self.grid.center_m(c) for c in range(self.n_cells)])
-        self._centers = centers
-        self._diag = float(np.hypot(self.grid.rows, self.grid.cols) * self.grid.cell_m)
+        self.centers = centers
+        self.diag = float(np.hypot(self.grid.rows, self.grid.cols) * self.grid.cell_m)
         ref = centers[hot].mean(axis=0) if hot else centers.mean(axis=0)
-        self._dist_hot = np.hypot(*(centers - ref).T) / self._diag
-        self._sources = {u: sum(r.source == u for r in self.reqs) / max(len(self.reqs), 1) for u in self.ids}
+        self._dist_hot = np.hypot(*(centers - ref).T) / self.diag
+        #: each UAV's share of the slot's requests as their source
+        self.source_share = {u: sum(r.source == u for r in self.reqs) / max(len(self.reqs), 1) for u in self.ids}
         self._hot = np.zeros(self.n_cells)
         self._hot[hot] = 1.0
 
@@ -88,7 +90,8 @@ class SlotSession:
     def done(self) -> bool:
         return not self.positioning and self.look.done
 
-    def _current(self):
+    def current(self):
+        """The request and layer (1-based) the next placing step decides."""
         req = self.reqs[self.look.pos // self.L]
         return req, self.look.pos % self.L + 1
 
@@ -123,8 +126,9 @@ class SlotSession:
         return m
 
     # -- observation -----------------------------------------------------------------------
-    def _holder_ready(self):
-        req, j = self._current()
+    def holder_ready(self):
+        """The request and layer being placed, the UAV holding its input and when that input is ready."""
+        req, j = self.current()
         route = self.routes[req.request_id]
         if not route:
             return req, j, req.source, req.offset_s
@@ -150,7 +154,7 @@ class SlotSession:
             per_cell[:] = self.cell_features(mask)
             g[2] = self.e[uav] / REF_MULTS_PER_S
             g[3] = len(self.placed) / len(self.ids)
-            g[4] = self._sources[uav]
+            g[4] = self.source_share[uav]
             return obs
         self.layer_globals(g)
         per_uav[: len(self.ids), 2:] = self.uav_features(mask)
@@ -158,7 +162,7 @@ class SlotSession:
 
     def layer_globals(self, g: np.ndarray) -> None:
         """g[1:6] while placing: placing flag, j/L, c_j share, request progress, offset / slot."""
-        req, j, _, _ = self._holder_ready()
+        req, j, _, _ = self.holder_ready()
         g[1] = 1.0
         g[2] = j / self.L
         g[3] = self.profile.layers[j - 1].mults / self.profile.total_mults
@@ -175,15 +179,15 @@ class SlotSession:
         f[:, 2] = mask[: self.n_cells]
         f[:, 3] = self._dist_hot
         if self.placed:
-            pc = self._centers[list(self.placed.values())].mean(axis=0)
-            f[:, 4] = np.hypot(*(self._centers - pc).T) / self._diag
+            pc = self.centers[list(self.placed.values())].mean(axis=0)
+            f[:, 4] = np.hypot(*(self.centers - pc).T) / self.diag
         return f
 
     def uav_features(self, mask: np.ndarray) -> np.ndarray:
         """Per roster UAV (by id) for the next layer: holder, compute left / cap, memory left / budget,
         layer resident, allowed, and in units of ``scale``: finish of the layer there, finish of the
         request's rest there, queue ahead, transfer time from the holder (times clipped at 10)."""
-        req, j, holder, ready = self._holder_ready()
+        req, j, holder, ready = self.holder_ready()
         n_in = self.profile.in_bytes(j)
         c_j = self.profile.layers[j - 1].mults
         look = self.look
@@ -198,7 +202,7 @@ class SlotSession:
             link = 0.0 if u == holder else transfer_s(n_in, self.rates(holder, u))
             start = max(self.queues.arrival(holder, ready, u, j, self.rates), self.queues.cpu_free[u])
             f[5] = min((start + compute_s(c_j, self.e[u]) - ready) / self.scale, 10.0)
-            f[6] = min((start + compute_s(self._tail[j - 1], self.e[u]) - ready) / self.scale, 10.0)
+            f[6] = min((start + compute_s(self.tail_mults[j - 1], self.e[u]) - ready) / self.scale, 10.0)
             f[7] = min(max(0.0, self.queues.cpu_free[u] - ready) / self.scale, 10.0)
             f[8] = min(link / self.scale, 10.0)
         return out
@@ -217,7 +221,7 @@ class SlotSession:
             self.step_ok += ok
             self.place_cell(uav, action if action < self.n_cells else self.state.positions()[uav])
             return 0.0 if ok else -VIOLATION_PENALTY
-        req, j, holder, ready = self._holder_ready()
+        req, j, holder, ready = self.holder_ready()
         u = self.ids[action] if action < len(self.ids) else None
         ok = u is not None and self.look.ok(u)
         if not ok and (self.masked or u is None):
@@ -242,7 +246,7 @@ class SlotSession:
 
     def take(self, u: int) -> None:
         """The current layer runs on UAV ``u``: commit it to the look-ahead and the route."""
-        req, _ = self._current()
+        req, _ = self.current()
         self.look.take_next(u)
         self.routes[req.request_id].append(u)
 
@@ -253,64 +257,3 @@ class SlotSession:
 
     def plan(self) -> SlotPlan:
         return SlotPlan(self.positions(), {rid: tuple(r) for rid, r in self.routes.items()})
-
-
-class SessionView:
-    """How a policy sees a session: this module's fixed-size observation and mask (at most
-    :data:`MAX_UAVS` UAVs); :mod:`planner.agnostic` offers the same three functions for any swarm,
-    :class:`FutureView` this one with the slot's coming requests in view."""
-
-    @staticmethod
-    def new_session(state: SwarmState, masked: bool = True) -> SlotSession:
-        return SlotSession(state, masked=masked)
-
-    @staticmethod
-    def mask(session: SlotSession) -> np.ndarray:
-        return session.mask()
-
-    @staticmethod
-    def observe(session: SlotSession, mask: np.ndarray) -> np.ndarray:
-        return session.observation(mask)
-
-
-#: what :class:`FutureView` appends: 4 globals, then one value per UAV slot
-N_FUTURE = 4 + MAX_UAVS
-
-
-def future_features(session: SlotSession, size: int = N_FUTURE) -> np.ndarray:
-    """The requests still to come, seen from the layer being placed (zeros while positioning).
-
-    Why: the expert splits a request's layers over two UAVs when the next requests would
-    otherwise queue behind it (VGG16 slots of 5-8 requests); whether they will is not in
-    :meth:`SlotSession.observation`, which shows only the request at hand. Times are in units of
-    ``scale`` from the moment the current layer's input is ready: the next request's arrival
-    (clipped to -10..10; 10 when none), later requests already waiting / 5, later requests
-    arriving within 2 x scale / 5, requests left after this one / 10; per UAV slot, later requests
-    from that UAV arriving within 2 x scale / 3. ``size``: 4 + the most UAV slots (the any-swarm
-    view has 20).
-    """
-    out = np.zeros(size, dtype=np.float32)
-    if session.done or session.positioning:
-        return out
-    _, _, _, ready = session._holder_ready()
-    later = session.reqs[session.look.pos // session.L + 1:]
-    if later:
-        gap = (np.array([r.offset_s for r in later]) - ready) / session.scale
-        out[0] = np.clip(gap[0], -10.0, 10.0)
-        out[1] = (gap <= 0).sum() / 5.0
-        out[2] = ((gap > 0) & (gap <= 2.0)).sum() / 5.0
-        for r, g in zip(later, gap):
-            if g <= 2.0:
-                out[4 + session.slot_of[r.source]] += 1.0 / 3.0
-    else:
-        out[0] = 10.0
-    out[3] = len(later) / 10.0
-    return out
-
-
-class FutureView(SessionView):
-    """:class:`SessionView`'s observation followed by :func:`future_features` (``obs_size + N_FUTURE`` values)."""
-
-    @staticmethod
-    def observe(session: SlotSession, mask: np.ndarray) -> np.ndarray:
-        return np.concatenate([session.observation(mask), future_features(session)])

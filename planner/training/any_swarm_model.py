@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from splitinfer.core.config import Scenario
 
-from planner import agnostic
+from planner.policy import any_swarm
 from planner.evaluation.episodes import sample_slot
 
 #: the scorer's width (two tanh layers)
@@ -27,10 +27,10 @@ class AnySwarmEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, base: Scenario, view: agnostic.View = agnostic.PLAIN) -> None:
+    def __init__(self, base: Scenario, view: any_swarm.View = any_swarm.PLAIN) -> None:
         self.base, self.view = base, view
         self.observation_space = spaces.Box(-10.0, 10.0, shape=(view.obs_size(),), dtype=np.float32)
-        self.action_space = spaces.Discrete(agnostic.MAX_CAND)
+        self.action_space = spaces.Discrete(any_swarm.MAX_CAND)
         self.session = None
 
     def _obs(self):
@@ -38,8 +38,8 @@ class AnySwarmEnv(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        state = sample_slot(agnostic.sample_scenario(self.base, self.np_random), self.np_random)
-        self.session = agnostic.new_session(state)
+        state = sample_slot(any_swarm.sample_scenario(self.base, self.np_random), self.np_random)
+        self.session = any_swarm.new_session(state)
         return self._obs(), {}
 
     def step(self, action):
@@ -47,10 +47,10 @@ class AnySwarmEnv(gym.Env):
         return self._obs(), float(reward), bool(self.session.done), False, {}
 
     def action_masks(self) -> np.ndarray:
-        return agnostic.mask(self.session)
+        return any_swarm.mask(self.session)
 
 
-def scorer_policy_class(view: agnostic.View = agnostic.PLAIN, hidden: int = HIDDEN):
+def scorer_policy_class(view: any_swarm.View = any_swarm.PLAIN, hidden: int = HIDDEN):
     """The SB3 policy class of the any-swarm scorer for ``view``, ``hidden`` wide (see the module docstring)."""
     import torch
     from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
@@ -59,7 +59,7 @@ def scorer_policy_class(view: agnostic.View = agnostic.PLAIN, hidden: int = HIDD
     width = view.n_global + view.n_cand
 
     class Scorer(nn.Module):
-        latent_dim_pi = agnostic.MAX_CAND
+        latent_dim_pi = any_swarm.MAX_CAND
         latent_dim_vf = hidden
 
         def __init__(self) -> None:
@@ -72,8 +72,8 @@ def scorer_policy_class(view: agnostic.View = agnostic.PLAIN, hidden: int = HIDD
         @staticmethod
         def rows(obs):
             g = obs[:, :view.n_global]
-            rows = obs[:, view.n_global:].reshape(-1, agnostic.MAX_CAND, view.n_cand)
-            return torch.cat([g.unsqueeze(1).expand(-1, agnostic.MAX_CAND, -1), rows], dim=-1), rows[..., :1]
+            rows = obs[:, view.n_global:].reshape(-1, any_swarm.MAX_CAND, view.n_cand)
+            return torch.cat([g.unsqueeze(1).expand(-1, any_swarm.MAX_CAND, -1), rows], dim=-1), rows[..., :1]
 
         def trimmed(self, obs):
             """Rows up to the last one present anywhere in the batch (present rows are a prefix)."""
@@ -84,7 +84,7 @@ def scorer_policy_class(view: agnostic.View = agnostic.PLAIN, hidden: int = HIDD
         def forward_actor(self, obs):
             x, _ = self.trimmed(obs)
             z = self.pi(x).squeeze(-1)
-            return torch.nn.functional.pad(z, (0, agnostic.MAX_CAND - z.shape[1]))  # absent rows: masked anyway
+            return torch.nn.functional.pad(z, (0, any_swarm.MAX_CAND - z.shape[1]))  # absent rows: masked anyway
 
         def forward_critic(self, obs):
             x, present = self.trimmed(obs)

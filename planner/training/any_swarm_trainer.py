@@ -20,7 +20,8 @@ import numpy as np
 
 from splitinfer.core.config import DEVICE_KINDS, Scenario
 
-from planner import agnostic
+from planner.policy import any_swarm
+from planner.policy.files import any_swarm_path, load_any_swarm, save_any_swarm
 from planner.evaluation.episodes import sample_slot
 from planner.training.any_swarm_model import HIDDEN, AnySwarmEnv, scorer_policy_class
 from planner.training.held_out import mean_ratio, random_swarm_slots
@@ -64,15 +65,15 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    start = agnostic.load(cfg.start) if cfg.start else None
-    view = start.view if start else agnostic.VIEWS[cfg.view]
+    start = load_any_swarm(cfg.start) if cfg.start else None
+    view = start.view if start else any_swarm.VIEWS[cfg.view]
     hidden = start.layers[0][0].shape[0] if start else cfg.hidden
     venv = DummyVecEnv([lambda: AnySwarmEnv(cfg.base, view) for _ in range(cfg.n_envs)])
     venv.seed(cfg.seed)
     model = MaskablePPO(scorer_policy_class(view, hidden), venv, learning_rate=cfg.learning_rate, n_steps=128, batch_size=128,
                         n_epochs=4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=cfg.seed,
                         policy_kwargs={"ortho_init": False}, device="cpu", verbose=0)
-    rng_sample = lambda g: sample_slot(agnostic.sample_scenario(cfg.base, g), g)  # noqa: E731
+    rng_sample = lambda g: sample_slot(any_swarm.sample_scenario(cfg.base, g), g)  # noqa: E731
     cache = cfg.expert_cache
     data = acc = None
     if cache is not None and Path(cache).is_file():
@@ -99,7 +100,7 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
     for st in slots:
         p = gs.decide(st)
         reference.append(QueuedScorer(st, p.positions).total(p.routes))
-    header = {"signature": agnostic.signature(cfg.base), "cover": agnostic.COVER,
+    header = {"signature": any_swarm.signature(cfg.base), "cover": any_swarm.COVER,
               "devices": sorted(DEVICE_KINDS), "algo": "ppo", "view": view.name}
     best = scorer_from_sb3(model, header)
     best_score = mean_ratio(best, slots, reference)
@@ -109,7 +110,7 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
 
     def save(policy, kept, score):
         start = {} if cfg.start is None else {"start": Path(cfg.start).name,
-                                             "start_meta": agnostic.load(cfg.start).header.get("meta")}
+                                             "start_meta": load_any_swarm(cfg.start).header.get("meta")}
         policy.header["meta"] = {**start, "imitation_slots": cfg.imitation_slots if data is not None else 0,
                                  "expert_moves": cfg.expert_moves, "bc_accuracy": acc,
                                  "ppo_steps": cfg.steps if kept not in ("imitation", "start") else 0,
@@ -120,7 +121,7 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
                                      "dagger_formation_rounds": cfg.dagger_formation_rounds,
                                      "dagger_formation_max_uavs": cfg.dagger_formation_max_uavs}
                                     if kept.startswith("dagger") else {})}
-        agnostic.save(policy, out)
+        save_any_swarm(policy, out)
 
     save(best, chosen, best_score)  # usable now, even if PPO is stopped
     if cfg.steps:
@@ -160,14 +161,14 @@ def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, h
     from planner.training.dagger import collect_round, load_labels
     from planner.training.imitation import clone
 
-    view = agnostic.view_of(header)
+    view = any_swarm.view_of(header)
     cache = Path(cfg.dagger_cache or tempfile.mkdtemp(prefix="any-swarm-dagger-"))
     prior = load_labels(cfg.dagger_prior) if cfg.dagger_prior else None
     if prior is not None:
         data = prior if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, prior))
         log(f"{len(prior[2])} labels of earlier DAgger runs added")
     policy = scorer_from_sb3(model, {**header})
-    swarm_slot = lambda base, g: sample_slot(agnostic.sample_scenario(base, g), g)  # noqa: E731
+    swarm_slot = lambda base, g: sample_slot(any_swarm.sample_scenario(base, g), g)  # noqa: E731
     formation = None
     if cfg.dagger_formation_rounds:
         formation = functools.partial(expert_formation, rounds=cfg.dagger_formation_rounds,
@@ -217,13 +218,13 @@ def main(argv=None) -> int:
                    help="climb the formation only in swarms of up to this many UAVs")
     p.add_argument("--dagger-prior", type=Path, action="append", default=[],
                    help="DAgger cache of an earlier run whose labels join the aggregate (repeatable)")
-    p.add_argument("--view", choices=sorted(agnostic.VIEWS), default="plain",
+    p.add_argument("--view", choices=sorted(any_swarm.VIEWS), default="plain",
                    help="observation: plain, or future (adds the requests still to come; VGG16)")
     p.add_argument("--hidden", type=int, default=HIDDEN, help="the scorer's width (two tanh layers)")
     p.add_argument("--start", type=Path, default=None, help="go on from this any-swarm policy (no imitation)")
     a = p.parse_args(argv)
     base = resolve_scenario(overrides={"net": a.net})
-    out = a.out or agnostic.bundled_path("ppo", a.net)
+    out = a.out or any_swarm_path("ppo", a.net)
     cfg = AnySwarmConfig(base, imitation_slots=a.imitation_slots, expert_moves=a.expert_moves,
                          bc_epochs=a.bc_epochs, steps=a.steps, seed=a.seed, expert_cache=a.expert_cache,
                          val_slots=a.val_slots, dagger_rounds=a.dagger_rounds, dagger_slots=a.dagger_slots,

@@ -54,7 +54,7 @@ def label_slot(policy, state, rng, branches: int, moves: int, view, formation=No
 
     ``formation(state, positions)``: the expert's formation given the policy's; its cells label
     the positioning steps instead of the policy's own (e.g. a hill climb from them)."""
-    from planner.planners.learned import run_policy
+    from planner.policy.serving import run_policy
 
     plan = run_policy(policy, state).plan()
     n_pos = len(state.uavs)
@@ -123,7 +123,7 @@ def held_out(scenario, slots_from: str, seed: int, n: int):
 
 
 #: the observation each MLP student is fitted on (:class:`planner.env.LayerEnv`'s ``view``)
-VIEWS = {"mlp": "session", "mlp-future": "future", "mlp-sim": "sim"}
+VIEWS = {"mlp": "plain", "mlp-future": "future", "mlp-sim": "sim"}
 
 
 class Student:
@@ -147,43 +147,43 @@ class Student:
         elif arch == "scorer":
             from sb3_contrib import MaskablePPO
 
-            from planner import agnostic
+            from planner.policy import any_swarm
             from planner.training.any_swarm_model import AnySwarmEnv, scorer_policy_class
 
             self.model = MaskablePPO(scorer_policy_class(), DummyVecEnv([lambda: AnySwarmEnv(scenario)]), n_steps=128,
                                      batch_size=128, seed=seed, policy_kwargs={"ortho_init": False}, device="cpu")
-            self.view = agnostic
+            self.view = any_swarm
         else:
             raise ValueError(f"unknown student {arch!r}")
 
     def groups(self, obs):
         if self.arch != "scorer":
             return None
-        from planner import agnostic
+        from planner.policy import any_swarm
 
-        return np.ceil(obs[:, agnostic.N_GLOBAL::agnostic.N_CAND].sum(1) / 10)  # like-sized batches
+        return np.ceil(obs[:, any_swarm.N_GLOBAL::any_swarm.N_CAND].sum(1) / 10)  # like-sized batches
 
     def policy(self, meta: dict):
-        from planner import policy_io
+        from planner.policy import files
 
         if self.arch != "scorer":
-            meta = {**meta, **({"view": VIEWS[self.arch]} if VIEWS[self.arch] != "session" else {})}
-            return from_sb3(self.model, policy_io.signature(self.scenario), meta)
-        from planner import agnostic
+            meta = {**meta, **({"view": VIEWS[self.arch]} if VIEWS[self.arch] != "plain" else {})}
+            return from_sb3(self.model, files.signature(self.scenario), meta)
+        from planner.policy import any_swarm
 
         s = self.scenario
         hot = len(s.hot_cells) or s.n_hot_cells
         cover = {"uavs": [s.uavs, s.uavs], "rows": [s.grid.rows] * 2, "cols": [s.grid.cols] * 2, "hot": [hot, hot]}
-        return scorer_from_sb3(self.model, {"signature": agnostic.signature(s), "cover": cover,
+        return scorer_from_sb3(self.model, {"signature": any_swarm.signature(s), "cover": cover,
                                      "devices": sorted(set(s.devices)), "algo": "ppo", "meta": meta})
 
     def save(self, policy, path: Path) -> None:
-        from planner import agnostic, policy_io
+        from planner.policy import files
 
         if self.arch != "scorer":
-            policy_io.save(policy, path)
+            files.save(policy, path)
         else:
-            agnostic.save(policy, path)
+            files.save_any_swarm(policy, path)
 
 
 def train(scenario, start_policy, rounds: int, slots_per_round: int, cache_dir: Path, out: Path,

@@ -24,14 +24,14 @@ import time
 
 import numpy as np
 
-from planner import policy_io
+from planner.policy.networks import NumpyPolicy
 from planner.training.sb3_weights import from_sb3, load_actor
 
 
 def own_returns(policy, slots, gamma: float):
     """(obs, return-to-go) at every step of ``policy``'s own plans of ``slots``."""
     from planner.training.imitation import replay, returns_to_go
-    from planner.planners.learned import run_policy
+    from planner.policy.serving import run_policy
 
     obs, rtg = [], []
     for state in slots:
@@ -64,10 +64,10 @@ def fit_critic(model, obs, rtg, epochs: int, seed: int, batch: int = 256, lr: fl
         return float(torch.mean((pred - y) ** 2))
 
 
-def finetune(scenario, start: policy_io.NumpyPolicy, steps: int, val_slots, *, slots: str = "random",
+def finetune(scenario, start: NumpyPolicy, steps: int, val_slots, *, slots: str = "random",
              chunk: int = 16_384, learning_rate: float = 2e-5, clip_range: float = 0.1, gamma: float = 0.99,
              n_envs: int = 8, n_steps: int = 256, critic_slots: int = 200, critic_epochs: int = 30,
-             ent_coef: float = 0.0, seed: int = 0, log=print, save_each=None) -> policy_io.NumpyPolicy:
+             ent_coef: float = 0.0, seed: int = 0, log=print, save_each=None) -> NumpyPolicy:
     """``steps`` MaskablePPO steps from ``start`` (see the module docstring); returns the kept policy.
 
     ``slots``: the episodes' slots (``"random"`` or ``"workload"``, :class:`planner.env.LayerEnv`);
@@ -82,7 +82,7 @@ def finetune(scenario, start: policy_io.NumpyPolicy, steps: int, val_slots, *, s
     from planner.evaluation.episodes import sample_slot, workload_slot
 
     torch.set_num_threads(1)
-    view = start.meta.get("view", "session")
+    view = start.meta.get("view", "plain")
     hidden = [w.shape[0] for w, _ in start.layers]
     venv = DummyVecEnv([lambda: LayerEnv(scenario, view=view, slots=slots) for _ in range(n_envs)])
     venv.seed(seed)
@@ -117,9 +117,9 @@ def finetune(scenario, start: policy_io.NumpyPolicy, steps: int, val_slots, *, s
             best = (score, policy, done)
     score, kept, k = best
     if k == 0:
-        kept = policy_io.NumpyPolicy(start.layers, start.head, start.signature,
-                                     {**base, "ppo_steps": 0, "ppo_tried": {"steps": steps, "kept": "imitation",
-                                                                           "val_mean_total_s": score}})
+        kept = NumpyPolicy(start.layers, start.head, start.signature,
+                           {**base, "ppo_steps": 0, "ppo_tried": {"steps": steps, "kept": "imitation",
+                                                                 "val_mean_total_s": score}})
     else:
         kept.meta.update({"ppo_tried": {"steps": steps, "kept": k, "val_mean_total_s": score}})
     return kept

@@ -22,7 +22,7 @@ from planner.solvers.list_scheduling import greedy_routes
 from planner.solvers.budgets import SEARCH_MOVES
 from planner.solvers.scoring import QueuedScorer
 from planner.solvers.local_search import improve
-from planner.session import SessionView
+from planner.policy.views import PlainView
 
 EXPERTS = ("search", "milp")
 
@@ -42,7 +42,7 @@ def expert_plan(state: SwarmState, search_moves: int = SEARCH_MOVES, expert: str
     return SlotPlan(pos, routes)
 
 
-def replay(state: SwarmState, plan: SlotPlan, view=SessionView, start: int = 0, stop: int | None = None):
+def replay(state: SwarmState, plan: SlotPlan, view=PlainView, start: int = 0, stop: int | None = None):
     """(obs, mask, action, reward) for every step of ``plan`` in the per-layer formulation, from
     step ``start`` on (the steps before it are taken, not recorded) and before step ``stop``."""
     s = view.new_session(state)
@@ -71,7 +71,7 @@ def returns_to_go(rewards, gamma: float = 0.99) -> list[float]:
 
 
 def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, search_moves: int = SEARCH_MOVES,
-            expert: str = "search", sample=None, view=SessionView, formation_rounds=lambda state: 1):
+            expert: str = "search", sample=None, view=PlainView, formation_rounds=lambda state: 1):
     """Expert steps over ``n_slots`` random slots (``sample(rng)`` draws one; default
     :func:`~planner.episodes.sample_slot` of ``scenario``)."""
     rng = np.random.default_rng([seed, 99])

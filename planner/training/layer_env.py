@@ -18,19 +18,10 @@ from splitinfer.core.config import Scenario
 from splitinfer.core.plan import SlotPlan
 
 from planner.evaluation.episodes import sample_slot, scenario_or_default, workload_slot
-from planner.session import MAX_UAVS, N_FUTURE, FutureView, SessionView, SlotSession, n_actions, obs_size
+from planner.policy.session import MAX_UAVS, SlotSession, n_actions, obs_size
+from planner.policy.views import VIEWS
 
 OBS_BOUND = 10.0
-
-
-def _sim():
-    from planner.sim_view import N_EXTRA, SimView
-
-    return SimView, N_EXTRA
-
-
-#: observation name -> (view, values it appends to obs_size)
-VIEWS = {"session": lambda: (SessionView, 0), "future": lambda: (FutureView, N_FUTURE), "sim": _sim}
 
 
 class LayerEnv(gym.Env):
@@ -81,7 +72,7 @@ class LayerEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, scenario: Scenario | None = None, net: str = "lenet", uavs: int = 5, masked: bool = True,
-                 roster: tuple[int, int] | None = None, view: str = "session", slots: str = "random") -> None:
+                 roster: tuple[int, int] | None = None, view: str = "plain", slots: str = "random") -> None:
         self.scenario = scenario_or_default(scenario, net, uavs)
         if max(self.scenario.uavs, (roster or (0, 0))[1]) > MAX_UAVS:
             from splitinfer.core.errors import UserError
@@ -89,10 +80,10 @@ class LayerEnv(gym.Env):
             raise UserError(f"the learned formulation holds at most {MAX_UAVS} UAVs")
         self.masked = masked
         self.roster = roster
-        self.view, extra = VIEWS[view]()
+        self.view = VIEWS[view]
         self.slots = slots
         n_cells = self.scenario.grid.rows * self.scenario.grid.cols
-        n_obs = obs_size(n_cells) + extra
+        n_obs = obs_size(n_cells) + self.view.extra
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n_obs,), dtype=np.float32)
         self.action_space = spaces.Discrete(n_actions(n_cells))
         self.session: SlotSession | None = None

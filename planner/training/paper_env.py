@@ -18,7 +18,7 @@ from splitinfer.core.plan import SlotPlan, evaluate, rate_fn
 
 from planner.evaluation.episodes import sample_slot, scenario_or_default
 from planner.solvers.formations import allowed_cells
-from planner.session import SlotSession
+from planner.policy.session import SlotSession
 
 
 class PaperEnv(gym.Env):

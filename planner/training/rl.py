@@ -118,7 +118,7 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from planner import policy_io
+    from planner.policy import files
     from planner.training.sb3_weights import from_sb3
 
     torch.set_num_threads(1)
@@ -169,7 +169,7 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
             "train_s": wall, "imitation_s": bc_s, "bc_accuracy": bc_accuracy,
             **({"kept": kept, "val_slots": cfg.val_slots, "val_mean_total_s": score} if check else {})}
     if cfg.env == "layer":
-        policy_io.save(from_sb3(model, policy_io.signature(cfg.scenario), meta), run_dir / "policy.npz")
+        files.save(from_sb3(model, files.signature(cfg.scenario), meta), run_dir / "policy.npz")
     (run_dir / "config.json").write_text(json.dumps(cfg.to_json(), indent=2))
     write_curve(curve, run_dir, cfg, meta, progress)
     return {"train_s": wall, "episodes": len(curve), "final_return": tail_mean(curve), "meta": meta,
@@ -178,11 +178,11 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
 
 def held_out_score(model, cfg: TrainConfig, slots) -> float:
     """Mean total queued latency of the model's own plans (as served: numpy, masked argmax) over ``slots``."""
-    from planner import policy_io
+    from planner.policy import files
     from planner.training.held_out import mean_total
     from planner.training.sb3_weights import from_sb3
 
-    return mean_total(from_sb3(model, policy_io.signature(cfg.scenario), {}), slots)
+    return mean_total(from_sb3(model, files.signature(cfg.scenario), {}), slots)
 
 
 def tail_mean(curve, frac: float = 0.1) -> float | None:

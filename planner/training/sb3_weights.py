@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.agnostic import AnySwarmPolicy
-from planner.policy_io import NumpyPolicy
+from planner.policy.networks import AnySwarmPolicy
+from planner.policy.networks import NumpyPolicy
 
 
 def read_linears(modules) -> list[tuple[np.ndarray, np.ndarray]]:

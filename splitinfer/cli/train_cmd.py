@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     if args.bundle and env != "layer":
         raise UserError("only per-layer policies are served by the planners; --bundle needs --env layer")
 
-    from planner import policy_io
+    from planner.policy import files
     from planner.training.rl import TrainConfig, evaluate_policy_env, plateau_step, train
 
     cfg = TrainConfig(scenario, algo=args.planner, masked=args.masked, env=env, steps=args.steps,
@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
            "final_return": result["final_return"], "bc_accuracy": result["meta"].get("bc_accuracy"), **evals}
     (run_dir / "eval.json").write_text(json.dumps(out, indent=2))
     if args.bundle:
-        dest = policy_io.POLICY_DIR / policy_io.bundled_name(args.planner, policy_io.signature(scenario))
+        dest = files.POLICY_DIR / files.bundled_name(args.planner, files.signature(scenario))
         dest.parent.mkdir(exist_ok=True)
         shutil.copy(run_dir / "policy.npz", dest)
         out["bundled"] = str(dest)

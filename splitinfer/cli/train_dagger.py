@@ -50,14 +50,16 @@ def check(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace, scenario) -> int:
     from splitinfer.core.errors import UserError
 
-    from planner import policy_io
+    from planner.policy import files
+    from planner.policy.networks import NumpyPolicy
+    from planner.policy.serving import resolve
     from planner.training import dagger
     from planner.training.finetune import finetune
     from planner.training.held_out import mean_total
 
     check(args)
-    path, start = policy_io.resolve("ppo", scenario, args.start)
-    if not isinstance(start, policy_io.NumpyPolicy):
+    path, start = resolve("ppo", scenario, args.start)
+    if not isinstance(start, NumpyPolicy):
         raise UserError(f"--method dagger needs a start policy trained for this scenario ({path.name} is an any-swarm "
                         "policy): train one with --method rl and pass --start RUN_DIR")
     run_dir = Path(args.out) / (f"{time.strftime('%Y%m%d-%H%M%S')}-ppo-dagger-{scenario.net}-{scenario.uavs}uav"
@@ -72,13 +74,13 @@ def run(args: argparse.Namespace, scenario) -> int:
                            seed=scenario.seed, val_slots=args.val_slots, arch=args.student,
                            slots_from=args.slots_from, log=log)
         (run_dir / "policy-history.json").rename(run_dir / "history.json")
-        kept = policy_io.load(out) if out.is_file() else start
+        kept = files.load(out) if out.is_file() else start
         dagger_s = time.perf_counter() - t0
         val = dagger.held_out(scenario, args.slots_from, scenario.seed, args.val_slots)[0]
         if args.steps:
             kept = finetune(scenario, kept, args.steps, val, slots=args.slots_from, chunk=min(args.steps, 16_384),
                             seed=scenario.seed, log=log)
-        policy_io.save(kept, out)
+        files.save(kept, out)
         (run_dir / "args.json").write_text(json.dumps({k: v for k, v in vars(args).items() if not k.startswith("_")},
                                                       indent=2, default=str))
         result = {"run_dir": str(run_dir), "train_s": time.perf_counter() - t0, "dagger_s": dagger_s,
@@ -87,7 +89,7 @@ def run(args: argparse.Namespace, scenario) -> int:
                   "respect": respect(kept, scenario, args.eval_episodes)}
         (run_dir / "eval.json").write_text(json.dumps(result, indent=2))
         if args.bundle:
-            dest = policy_io.POLICY_DIR / policy_io.bundled_name("ppo", policy_io.signature(scenario))
+            dest = files.POLICY_DIR / files.bundled_name("ppo", files.signature(scenario))
             shutil.copy(out, dest)
             result["bundled"] = str(dest)
     except KeyboardInterrupt:
@@ -117,7 +119,7 @@ def respect(policy, scenario, episodes: int, seed: int = 10_000) -> dict:
     import numpy as np
 
     from planner.evaluation.episodes import sample_slot
-    from planner.planners.learned import run_policy
+    from planner.policy.serving import run_policy
     from planner.evaluation.respect import respect as slot_respect
 
     total = None
@@ -133,7 +135,8 @@ def main(argv=None) -> int:
     """DAgger rounds for one scenario, or (``--refit``) a fresh network fitted to every cached label."""
     from splitinfer.cli.options import add_scenario_options, scenario_from_args
 
-    from planner import policy_io
+    from planner.policy import files
+    from planner.policy.serving import resolve
     from planner.solvers.budgets import SEARCH_MOVES
     from planner.training.dagger import VIEWS, refit, train
 
@@ -161,7 +164,7 @@ def main(argv=None) -> int:
         print(json.dumps(refit(scenario, [a.cache, *a.prior], a.out, a.student, a.hidden, a.epochs,
                                val_slots=a.val_slots, slots_from=a.slots_from, log=log)))
         return 0
-    start = policy_io.load(a.start) if a.start else policy_io.resolve("ppo", scenario)[1]
+    start = files.load(a.start) if a.start else resolve("ppo", scenario)[1]
     r = train(scenario, start, a.rounds, a.round_slots, a.cache, a.out, a.hidden, a.epochs, a.first_epochs,
               a.branches, a.moves, val_slots=a.val_slots, arch=a.student, slots_from=a.slots_from,
               prior=tuple(a.prior), log=log)

@@ -1,0 +1,72 @@
+"""The served policies as numpy networks: a forward pass, then the argmax over the allowed actions.
+
+- :class:`NumpyPolicy`: the per-scenario actor, a two-layer tanh MLP (2x64 or 2x128; SB3's
+  ``mlp_extractor.policy_net`` and ``action_net``) over a fixed-size view (:mod:`planner.policy.views`).
+- :class:`AnySwarmPolicy`: the any-swarm scorer (:mod:`planner.policy.any_swarm`), one MLP that
+  gives each candidate row its logit, whatever the number of rows.
+
+Serving needs only numpy: a forward pass is a few microseconds, far below SB3's ``predict``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.policy.any_swarm import MAX_CAND, View, view_of
+from planner.policy.views import VIEWS, PlainView
+
+
+@dataclass
+class NumpyPolicy:
+    layers: list[tuple[np.ndarray, np.ndarray]]  # hidden layers (W, b), tanh
+    head: tuple[np.ndarray, np.ndarray]
+    signature: dict
+    meta: dict
+
+    def logits(self, obs: np.ndarray) -> np.ndarray:
+        x = obs
+        for w, b in self.layers:
+            x = np.tanh(w @ x + b)
+        return self.head[0] @ x + self.head[1]
+
+    @property
+    def view(self):
+        """The view it was trained on, as its meta's ``"view"`` names it (:class:`PlainView` without one)."""
+        return VIEWS.get(self.meta.get("view"), PlainView)
+
+    def act(self, obs: np.ndarray, mask: np.ndarray) -> int:
+        z = self.logits(obs)
+        z = np.where(mask, z, -np.inf)
+        return int(np.argmax(z))
+
+
+@dataclass
+class AnySwarmPolicy:
+    """The per-candidate scorer as numpy: tanh hidden layers, then one logit per candidate row."""
+
+    layers: list[tuple[np.ndarray, np.ndarray]]  # (W, b), the last one maps to a single logit
+    header: dict
+
+    @property
+    def view(self) -> View:
+        return view_of(self.header)
+
+    @property
+    def signature(self) -> dict:
+        return self.header["signature"]
+
+    def logits(self, obs: np.ndarray, n_rows: int) -> np.ndarray:
+        v = self.view
+        g = obs[:v.n_global]
+        rows = obs[v.n_global:].reshape(MAX_CAND, v.n_cand)[:n_rows]
+        x = np.concatenate([np.broadcast_to(g, (n_rows, v.n_global)), rows], axis=1)
+        for w, b in self.layers[:-1]:
+            x = np.tanh(x @ w.T + b)
+        w, b = self.layers[-1]
+        return (x @ w.T + b)[:, 0]
+
+    def act(self, obs: np.ndarray, m: np.ndarray) -> int:
+        n = int(np.flatnonzero(m).max()) + 1
+        z = np.where(m[:n], self.logits(obs, n), -np.inf)
+        return int(np.argmax(z))
