@@ -4,12 +4,12 @@ One slot of the default preset (seeded workload, all requests in the slot) is pl
 planner while one dimension grows from a base of 5 UAVs, 25 cells, 8 requests: UAVs (5 to 50,
 on 100 cells), cells (25 to 100) and requests per slot (2 to 32). Every planner of the registry
 runs: each heuristic beside its ``+search`` twin (the shared queue-aware search,
-``planner.budgets.SEARCH_MOVES`` evaluated moves), the learned ones where a policy fits (LeNet
+``planner.solvers.budgets.SEARCH_MOVES`` evaluated moves), the learned ones where a policy fits (LeNet
 and AlexNet have any-swarm PPO policies, so ``ppo`` runs at every size), ``search`` and the
 reference ``exact`` (exact by enumeration where the slot is small enough, else the best known
 plan with a MILP lower bound: "bounded"). Per point it reports the median ``plan()`` time over
 ``--repeats`` calls; for the reference's MILP bound alone its solve time, its branch-and-bound
-nodes and whether HiGHS proved it or stopped at its node limit (``planner.budgets.MILP_NODES``;
+nodes and whether HiGHS proved it or stopped at its node limit (``planner.solvers.budgets.MILP_NODES``;
 a 60 s time limit is only a safety net); and the cost of one evaluated move on this host (one
 FIFO-queued score of the slot, what every search budget counts). Writes a figure
 (``benchmarks/figures/planner_cost_<net>.png``) and the ``planner_cost_<net>`` section of RESULTS.md.
@@ -97,7 +97,7 @@ def reference_solve(state) -> dict:
 
 def move_cost(state, repeats: int = 20) -> float:
     """Seconds one evaluated move costs here: a FIFO-queued score of the whole slot
-    (:class:`planner.search.QueuedScorer`), what the searches' budgets count."""
+    (:class:`planner.solvers.scoring.QueuedScorer`), what the searches' budgets count."""
     from planner.planners.greedy import GreedyPlanner
     from planner.solvers.scoring import QueuedScorer
 
@@ -214,7 +214,7 @@ def markdown(rows: list[dict], net: str, fig_rel: str, load: str) -> str:
             "where small, else the best known plan with a MILP lower bound: \"bounded\"); \"reference MILP bound\" "
             f"is that bound's HiGHS solve alone, with its branch-and-bound nodes (limit {MILP_NODES}; "
             f"{MILP_TIME_LIMIT_S:.0f} s is only a safety net). \"one move\": one FIFO-queued score of the slot "
-            "(`planner.search.QueuedScorer.total`), the unit of every search budget.\n\n"
+            "(`planner.solvers.scoring.QueuedScorer.total`), the unit of every search budget.\n\n"
             f"What the times mean: every search is budgeted in work, not seconds ({SEARCH_MOVES} evaluated moves "
             f"per search, {MILP_NODES} MILP nodes per solve), so each planner's plan at a point is the same on any "
             "machine and at any load; only the time it takes is the host's (the stamp's): one Python thread "

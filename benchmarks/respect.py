@@ -1,8 +1,8 @@
 """Constraint respect of planners as served, over many fresh random slots (episodes).
 
 Each episode is one random feasible slot of the scenario (hot cells, start cells, Poisson
-requests; planner.episodes.sample_slot), planned through the same interface the runtime calls,
-then checked step by step and request by request (planner.metrics.respect: one UAV per cell,
+requests; planner.evaluation.episodes.sample_slot), planned through the same interface the runtime calls,
+then checked step by step and request by request (planner.evaluation.respect.respect: one UAV per cell,
 reachable cells, hot cells covered, every layer on a UAV with memory and compute left).
 
     python -m benchmarks.respect                          # ppo-raw on lenet, alexnet, vgg16, 1000 episodes

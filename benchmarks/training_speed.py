@@ -4,7 +4,7 @@ For each net it measures, side by side in one process:
 
 - raw env stepping (masked random actions, no learning) through ``DummyVecEnv`` with 1, 4 and
   16 envs and ``SubprocVecEnv`` with 2 and 4 (one process per env);
-- MaskablePPO learning (``planner.training``'s model, no imitation warm start) for
+- MaskablePPO learning (``planner.training.rl``'s model, no imitation warm start) for
   ``--learn-steps`` steps with the same vectorisations as ``splitinfer train`` could use;
 
 and then, with whichever vectorisation learned fastest, the time to plateau: MaskablePPO trains
@@ -194,7 +194,7 @@ def markdown(rows: list[dict], load: str, learn_steps: int) -> str:
                   + (" **best**" if k == best_learn else "") for k in lr]
         body.append(cells)
     header = ["net", *[f"env only: {k}" for k in rows[0]["raw"]], *[f"PPO learn: {k}" for k in rows[0]["learn"]]]
-    text = ("Env steps per second, 5 UAVs, default preset, per-layer masked env (`planner.env.LayerEnv`). "
+    text = ("Env steps per second, 5 UAVs, default preset, per-layer masked env (`planner.training.layer_env.LayerEnv`). "
             "\"env only\": masked random actions, no learning; \"PPO learn\": MaskablePPO as `splitinfer train` "
             f"builds it ({learn_steps:,} steps, no imitation warm start), ratio against DummyVecEnv x4 (train's "
             f"default). Other jobs may have shared the machine ({load}): compare within a row.\n\n")

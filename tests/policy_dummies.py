@@ -5,8 +5,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from planner.planners.registry import make_planner
 from planner.evaluation.episodes import run_planner
+from planner.planners.registry import make_planner
 
 
 class FirstAllowed:

@@ -10,10 +10,10 @@ from splitinfer.core.config import resolve_scenario
 from splitinfer.core.errors import UserError
 from splitinfer.core.plan import violations
 
-from planner.policy import any_swarm
-from planner.policy.files import any_swarm_path, load_any_swarm
 from planner.evaluation.episodes import sample_slot
 from planner.planners.registry import default_planner, make_planner, validate
+from planner.policy import any_swarm
+from planner.policy.files import any_swarm_path, load_any_swarm
 
 from policy_dummies import FirstAllowed, MaskedRandom, served_mean
 
@@ -47,11 +47,11 @@ def test_dagger_round_labels_swarms_of_other_sizes_with_allowed_actions_and_cach
 def test_formation_expert_labels_cells_no_worse_than_the_policys():
     """DAgger's positioning labels (``formation``): a hill climb from the policy's own formation,
     never worse by the climb's own score, and exactly the cells the positioning rows are labelled with."""
+    from planner.policy.serving import run_policy
+    from planner.solvers.list_scheduling import greedy_routes
+    from planner.solvers.scoring import QueuedScorer
     from planner.training.any_swarm_trainer import expert_formation
     from planner.training.dagger import label_slot
-    from planner.policy.serving import run_policy
-    from planner.solvers.scoring import QueuedScorer
-    from planner.solvers.list_scheduling import greedy_routes
 
     s6 = resolve_scenario(overrides={"net": "lenet", "uavs": 6})
     policy = load_any_swarm(any_swarm_path("ppo", "lenet"))

@@ -11,9 +11,9 @@ from hypothesis import strategies as st
 from splitinfer.core.config import resolve_scenario
 from splitinfer.core.plan import violations
 
+from planner.evaluation.respect import respect
 from planner.training.layer_env import LayerEnv
 from planner.training.paper_env import PaperEnv
-from planner.evaluation.respect import respect
 
 
 @pytest.mark.parametrize("make", [lambda: LayerEnv(net="lenet"), lambda: LayerEnv(net="alexnet", masked=False),

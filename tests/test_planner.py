@@ -13,8 +13,8 @@ from splitinfer.core.costs import net_profile
 from splitinfer.core.errors import UserError
 from splitinfer.core.plan import Request, SlotPlan, SwarmState, UavState, evaluate, violations
 
-from planner.planners.registry import make_planner
 from planner.evaluation.episodes import run_planner, sample_slot
+from planner.planners.registry import make_planner
 from planner.solvers.milp import solve_placement
 
 from policy_dummies import FirstAllowed, MaskedRandom, served_mean
@@ -179,7 +179,7 @@ def test_train_method_dagger_runs_rounds_then_ppo_and_its_policy_serves(tmp_path
 
 
 def test_ppo_after_imitation_starts_from_the_policy_file_exactly():
-    """planner.finetune puts the served actor into MaskablePPO unchanged (so PPO starts where
+    """planner.training.finetune puts the served actor into MaskablePPO unchanged (so PPO starts where
     imitation left off): the model's actor, served again, gives the file's logits."""
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -313,9 +313,9 @@ def test_ppo_polish_is_an_option_and_raw_is_the_policys_own_plan():
 def test_dagger_expert_keeps_what_was_decided_and_never_does_worse():
     from splitinfer.core.plan import in_fifo_order
 
-    from planner.training.dagger import expert_from, label_slot
     from planner.policy.serving import run_policy
     from planner.policy.views import PlainView
+    from planner.training.dagger import expert_from, label_slot
 
     s = resolve_scenario(overrides={"net": "lenet"})
     policy = make_planner("ppo-raw", s).policy

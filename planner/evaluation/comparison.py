@@ -2,14 +2,14 @@
 
 For each planner and seed: the scenario's workload is played slot by slot (:func:`run_planner`);
 per request the FIFO-queued latency the runtime is predicted to show (:func:`splitinfer.core.plan.evaluate`)
-and the paper's isolated latency; per slot constraint respect (:mod:`planner.metrics`), hot-cell
+and the paper's isolated latency; per slot constraint respect (:mod:`planner.evaluation.respect`), hot-cell
 coverage, shared bytes and decision time (for the learned planners also the policy's time per
 layer decision and the search's time per slot, reported apart).
 
 Two gaps per planner, both on the mean queued latency over the same seeded slots:
 ``gap_to_best`` against the best planner in the list, and ``gap_to_bound`` against ``exact``'s
 per-slot reference (when ``exact`` is in the list): its position-free lower bound, which holds
-for every planner's plan of the same slot (:mod:`planner.exact_planner`). ``reference`` says
+for every planner's plan of the same slot (:mod:`planner.planners.exact`). ``reference`` says
 ``"exact"`` when every slot was solved exactly (then the gap is to the optimum), else ``"bound"``.
 """
 from __future__ import annotations
@@ -20,9 +20,9 @@ import numpy as np
 
 from splitinfer.core.config import Scenario
 
-from planner.planners.registry import make_planner
 from planner.evaluation.episodes import run_planner
 from planner.evaluation.respect import Respect, respect
+from planner.planners.registry import make_planner
 
 
 @dataclass

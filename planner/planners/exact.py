@@ -2,14 +2,14 @@
 
 - **Exact** (``status == "exact"``): when every legal formation times every placement is at
   most ``enumerate_limit`` plans, all of them are scored on the runtime's FIFO-queued latency
-  (:func:`planner.search.enumerate_routes`) and the least is returned: the queued optimum.
+  (:func:`planner.solvers.enumeration.enumerate_routes`) and the least is returned: the queued optimum.
 - **Bounded** (``status == "bounded"``): otherwise the plan is the best known one
-  (:class:`planner.best_known.SearchPlanner`), and ``bound_s`` is a proven lower bound on the
+  (:class:`planner.planners.search.SearchPlanner`), and ``bound_s`` is a proven lower bound on the
   mean queued latency of *every* plan for the slot, whatever formation it flies: queueing only
   adds delay, so a request's queued latency is at least its isolated latency, and the isolated
   optimum with every link at the best rate the grid allows (adjacent cells, no interference;
   rates only fall with distance) is at most the isolated optimum of any formation. It is the
-  MILP's dual bound (:func:`planner.exact.solve_placement`), valid even where its node limit stops it.
+  MILP's dual bound (:func:`planner.solvers.milp.solve_placement`), valid even where its node limit stops it.
 
 ``info``: ``status``, ``mean_s``, ``bound_s``, ``gap`` = (mean - bound) / mean, and
 ``free_bound_s``: a bound that holds whatever the slot's start positions were (equal to
@@ -23,10 +23,10 @@ from splitinfer.core.plan import SlotPlan, SwarmState
 from planner.planners.base import Planner
 from planner.planners.search import SearchPlanner
 from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
-from planner.solvers.milp import best_rate_fn, solve_placement
-from planner.solvers.formations import all_formations
-from planner.solvers.scoring import QueuedScorer
 from planner.solvers.enumeration import count_routes, enumerate_routes
+from planner.solvers.formations import all_formations
+from planner.solvers.milp import best_rate_fn, solve_placement
+from planner.solvers.scoring import QueuedScorer
 
 
 def free_bound_s(state: SwarmState, node_limit: int = MILP_NODES, time_limit_s: float = 60.0) -> float:

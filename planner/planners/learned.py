@@ -1,17 +1,18 @@
 """``ppo`` and ``a2c``: trained policies making every decision of the slot.
 
-The planner runs a :class:`~planner.session.SlotSession` on the runtime's state: one cell per
-UAV, then one UAV per layer of every request, each chosen by the trained actor (numpy forward
-of the two-layer tanh MLP, argmax over the actions the masks allow; :mod:`planner.policy_io`). The policy
-comes from ``policy=PATH`` (a run folder or ``.npz``) or from the bundled policies; one trained
-for another scenario is refused with a one-line error saying what differs.
+The planner runs a :class:`~planner.policy.session.SlotSession` on the runtime's state: one cell
+per UAV, then one UAV per layer of every request, each chosen by the trained actor (numpy forward
+pass, argmax over the actions the masks allow; :mod:`planner.policy.networks`). The policy comes
+from ``policy=PATH`` (a run folder or ``.npz``) or from the bundled policies
+(:func:`planner.policy.serving.resolve`); one trained for another scenario is refused with a
+one-line error saying what differs.
 
 With ``polish=True`` (the default, ``ppo``/``a2c``) the policy's finished plan is then polished by
-the queue-aware local search every ``+search`` planner and ``search`` also use (:func:`planner.search.polish`):
-positions kept, layers moved only where that lowers the slot's FIFO-queued total and keeps every
-cap, within ``polish_moves`` evaluated moves (default :data:`planner.search.SEARCH_MOVES`, the
-budget every planner's search gets; a count, not seconds, so seeded results do not depend on
-the machine's load).
+the queue-aware local search every ``+search`` planner and ``search`` also use
+(:func:`planner.solvers.local_search.polish`): positions kept, layers moved only where that
+lowers the slot's FIFO-queued total and keeps every cap, within ``polish_moves`` evaluated moves
+(default :data:`planner.solvers.budgets.SEARCH_MOVES`, the budget every planner's search gets; a
+count, not seconds, so seeded results do not depend on the machine's load).
 ``ppo-raw``/``a2c-raw`` serve the policy's own plan. ``info``: ``per_layer_s`` (the policy's time
 per decision, polish excluded), ``polish_s`` and ``polish_gain``.
 """

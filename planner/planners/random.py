@@ -11,9 +11,9 @@ import numpy as np
 from splitinfer.core.plan import SlotPlan, SwarmState, in_fifo_order
 
 from planner.planners.base import Planner
+from planner.planners.base import Searched
 from planner.solvers.formations import random_formation
 from planner.solvers.resources import Lookahead
-from planner.planners.base import Searched
 
 
 class RandomPlanner(Planner):

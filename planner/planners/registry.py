@@ -2,7 +2,7 @@
 
 ``PLANNERS`` maps each ``--planner`` name to its class (modules load on first use). A planner
 that uses the shared queue-aware search has a twin without it, with the same move budget
-(:data:`planner.budgets.SEARCH_MOVES`): ``greedy`` / ``greedy+search``, ``random`` /
+(:data:`planner.solvers.budgets.SEARCH_MOVES`): ``greedy`` / ``greedy+search``, ``random`` /
 ``random+search``, ``static`` / ``static+search``, ``ppo`` / ``ppo-raw``, ``a2c`` / ``a2c-raw``.
 ``search`` is the best plan the searches find (a heuristic); ``exact`` is the reference
 (exact where small, else the best known plan with a proven lower bound).

@@ -3,13 +3,13 @@
 Formation: a hill climb over legal formations (move one UAV, swap two) from the current and a
 compact formation, scored by greedy placement (:func:`climb_formations`); the best two get the
 placement step. Placement at given positions (:func:`place_at`): the flow MILP of
-:mod:`planner.exact` (HiGHS, warm-started by the greedy routes) solves the paper's *isolated*
-objective, then the queue-aware local search (:mod:`planner.search`) polishes the MILP's and
+:mod:`planner.solvers.milp` (HiGHS, warm-started by the greedy routes) solves the paper's *isolated*
+objective, then the queue-aware local search (:mod:`planner.solvers.local_search`) polishes the MILP's and
 greedy's plans on the *queued* objective the runtime shows. Every budget is a count (formation
 rounds, MILP nodes, evaluated moves), so a seeded run gives the same plan on any machine.
 
 Queued latency is what it optimises and no method here proves a queued optimum; ``exact``
-(:mod:`planner.exact_planner`) is the reference with a proven bound. ``info``: ``milp_status``
+(:mod:`planner.planners.exact`) is the reference with a proven bound. ``info``: ``milp_status``
 and the MILP's isolated optimum at the chosen formation (``isolated_opt_s``).
 This planner was called ``optimal`` until its name was found to promise more than it does.
 """

@@ -1,9 +1,9 @@
 """``static`` and ``static+search``: OULD (Jouhari et al.), paths fixed at start, placement optimised.
 
 The UAVs hold the cells they start the run in (which cover the hot cells), so the trajectory is
-never optimised. ``static`` places each slot's layers by the flow MILP of :mod:`planner.exact`
+never optimised. ``static`` places each slot's layers by the flow MILP of :mod:`planner.solvers.milp`
 (exact for the paper's isolated latency, warm-started by greedy); ``static+search`` also runs
-the queue-aware local search on the MILP's and greedy's plans (:func:`planner.best_known.place_at`)
+the queue-aware local search on the MILP's and greedy's plans (:func:`planner.solvers.placement.place_at`)
 with the same move budget every searching planner gets.
 """
 from __future__ import annotations
@@ -11,9 +11,9 @@ from __future__ import annotations
 from splitinfer.core.plan import SlotPlan, SwarmState
 
 from planner.planners.base import Planner
-from planner.solvers.placement import place_at
 from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
 from planner.solvers.list_scheduling import greedy_routes
+from planner.solvers.placement import place_at
 
 
 class StaticPlanner(Planner):

@@ -1,6 +1,6 @@
 """One policy for any swarm: a shared per-candidate scorer, whatever the UAV or cell count.
 
-Every decision of a :class:`~planner.session.SlotSession` picks one *candidate*: a cell while
+Every decision of a :class:`~planner.policy.session.SlotSession` picks one *candidate*: a cell while
 the UAVs take their positions, a UAV while layers are placed. The observation is a global
 vector (what is being decided) and one feature row per candidate, padded to :data:`MAX_CAND`
 rows with absent rows zero; the action is a row index. The network scores each row with the
@@ -21,11 +21,11 @@ requests per UAV, UAVs/20, cells/100, the positioned UAV's speed and share of so
 placed, slot load (the slot's compute over the swarm's cap).
 
 :data:`FUTURE` (a policy whose header says ``"view": "future"``) adds the requests still to come,
-as :func:`planner.session.future_features` sees them from the layer being placed: its 4 globals
+as :func:`planner.policy.views.future_features` sees them from the layer being placed: its 4 globals
 after the 13, and one column after the 22 per UAV row (later requests from that UAV arriving
 soon). VGG16's expert splits a request over two UAVs when later ones would queue behind it, which
 the plain rows do not show; :data:`PLAIN` is the layout of the LeNet and AlexNet policies.
-:data:`SIM` adds, per UAV row, :func:`planner.sim_view.sim_features`: the layer's finish there, the
+:data:`SIM` adds, per UAV row, :func:`planner.policy.views.sim_features`: the layer's finish there, the
 rest's, and the delay to the requests already placed, from ``simulate`` (the cost model's queues,
 served in order of readiness, where the plain rows' times book each radio in placement order).
 """
@@ -127,7 +127,7 @@ def _cell_tables(state) -> tuple[np.ndarray, np.ndarray]:
 
 class View:
     """One observation layout of the shared scorer: ``n_global`` values, then :data:`MAX_CAND`
-    rows of ``n_cand``; the interface :func:`planner.learned.run_policy` and the trainers use."""
+    rows of ``n_cand``; the interface :func:`planner.policy.serving.run_policy` and the trainers use."""
 
     def __init__(self, name: str, future: bool, sim: bool = False) -> None:
         self.name, self.future, self.sim = name, future, sim
@@ -165,7 +165,7 @@ class View:
 
 
 N_FUTURE_GLOBAL = 4
-N_SIM_ROW = 3  # planner.sim_view's finish, finish of the rest and delay to the placed requests, per UAV row
+N_SIM_ROW = 3  # sim_features' finish, finish of the rest and delay to the placed requests, per UAV row
 PLAIN = View("plain", future=False)
 FUTURE = View("future", future=True)
 SIM = View("sim", future=True, sim=True)
@@ -179,7 +179,7 @@ def view_of(header: dict) -> View:
 # -- coverage ----------------------------------------------------------------------------------
 
 def signature(s: Scenario) -> dict:
-    """What an agnostic policy depends on: the net and everything but the swarm's size and mix."""
+    """What an any-swarm policy depends on: the net and everything but the swarm's size and mix."""
     ch = s.channel
     return {"net": s.net, "cell_m": s.grid.cell_m, "slot_s": s.slot_s, "memory_mode": s.memory_mode,
             "channel": [ch.bandwidth_hz, ch.tx_power_w, ch.noise_w, ch.h0, ch.interference_activity]}

@@ -4,7 +4,7 @@ A :class:`SlotSession` walks a :class:`~splitinfer.core.plan.SwarmState` through
 formulation: first one *cell* decision per UAV (positions once per slot), then one *UAV*
 decision per layer of every request in arrival order. At each step it gives the observation
 vector, the action mask (no constraint violation is reachable through allowed actions; see
-:mod:`planner.formation` and :class:`planner.resources.Lookahead`) and, after an action, the
+:mod:`planner.solvers.formations` and :class:`planner.solvers.resources.Lookahead`) and, after an action, the
 reward: minus the latency the step adds, in units of ``scale`` (one request's compute on the
 fastest device), using the same FIFO queues as :func:`splitinfer.core.latency.simulate` in request
 order; the last step adds the exact correction, so an episode's rewards sum to minus the

@@ -42,7 +42,7 @@ def improve(scorer: QueuedScorer, routes: Mapping[int, tuple[int, ...]], moves: 
     """First-improvement local search on the queued total, at most ``moves`` evaluated moves.
 
     ``frozen`` (request id -> layer count): layers already decided that no move may change (the
-    imitation expert completing a partly made plan, :mod:`planner.dagger`).
+    imitation expert completing a partly made plan, :mod:`planner.training.dagger`).
 
     A move is evaluated when it is scored (moves that would break a cap of a feasible start are
     skipped unscored). Keeps feasibility if it starts feasible. Deterministic: no clock involved.

@@ -1,10 +1,10 @@
-"""The SB3 side of the any-swarm policy (:mod:`planner.agnostic`): its environment and its network.
+"""The SB3 side of the any-swarm policy (:mod:`planner.policy.any_swarm`): its environment and its network.
 
 The network is a custom SB3 policy (:func:`scorer_policy_class`): the actor is one MLP applied
 to every candidate row ``[global, row]`` giving that row's logit (SB3's ``action_net`` is the
 identity), the critic mean-pools a per-row embedding over the present rows; neither depends
 on the number of rows. Episodes (:class:`AnySwarmEnv`) draw a new swarm each time
-(:func:`planner.agnostic.sample_scenario`: 3-20 UAVs, grids 4x4-10x10, device mixes, 1-3 hot
+(:func:`planner.policy.any_swarm.sample_scenario`: 3-20 UAVs, grids 4x4-10x10, device mixes, 1-3 hot
 cells), so one policy learns every size.
 """
 from __future__ import annotations
@@ -15,15 +15,15 @@ from gymnasium import spaces
 
 from splitinfer.core.config import Scenario
 
-from planner.policy import any_swarm
 from planner.evaluation.episodes import sample_slot
+from planner.policy import any_swarm
 
 #: the scorer's width (two tanh layers)
 HIDDEN = 64
 
 
 class AnySwarmEnv(gym.Env):
-    """One slot of a freshly drawn swarm per episode; actions are candidate rows (see :mod:`planner.agnostic`)."""
+    """One slot of a freshly drawn swarm per episode; actions are candidate rows (:mod:`planner.policy.any_swarm`)."""
 
     metadata = {"render_modes": []}
 

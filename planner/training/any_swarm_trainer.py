@@ -1,4 +1,5 @@
-"""Training the any-swarm policy of :mod:`planner.agnostic`: imitation of the search expert, then MaskablePPO and DAgger.
+"""Training the any-swarm policy (:mod:`planner.policy.any_swarm`): imitation of the search expert, then
+MaskablePPO and DAgger.
 
 :func:`train` warm-starts the scorer (:mod:`planner.training.any_swarm_model`) by behaviour cloning
 of the expert (:mod:`planner.training.imitation`) on freshly drawn swarms, then optionally runs
@@ -20,9 +21,9 @@ import numpy as np
 
 from splitinfer.core.config import DEVICE_KINDS, Scenario
 
+from planner.evaluation.episodes import sample_slot
 from planner.policy import any_swarm
 from planner.policy.files import any_swarm_path, load_any_swarm, save_any_swarm
-from planner.evaluation.episodes import sample_slot
 from planner.training.any_swarm_model import HIDDEN, AnySwarmEnv, scorer_policy_class
 from planner.training.held_out import mean_ratio, random_swarm_slots
 from planner.training.sb3_weights import load_scorer, scorer_from_sb3
@@ -40,7 +41,7 @@ class AnySwarmConfig:
     seed: int = 0
     val_slots: int = 40
     expert_cache: Path | None = None  # keep the expert's steps here (and reuse them when present)
-    dagger_rounds: int = 0  # DAgger rounds after imitation/PPO (planner.training.dagger: the policy drives, the expert finishes)
+    dagger_rounds: int = 0  # DAgger rounds after imitation/PPO (the policy drives, the expert finishes)
     dagger_slots: int = 100  # random swarms' slots per round
     dagger_branches: int = 6
     dagger_moves: int = 2000
@@ -50,7 +51,7 @@ class AnySwarmConfig:
     dagger_formation_rounds: int = 0  # >0: positioning labelled by a hill climb from the policy's formation
     dagger_formation_max_uavs: int = 8  # climb only in swarms this small (a round costs seconds at 14-20 UAVs)
     dagger_prior: tuple[Path, ...] = ()  # DAgger caches of earlier runs, added to the aggregate first
-    view: str = "plain"  # the observation (agnostic.VIEWS); "future" adds the requests still to come
+    view: str = "plain"  # the observation (any_swarm.VIEWS); "future" adds the requests still to come
     hidden: int = HIDDEN  # the scorer's width (two tanh layers)
 
 
@@ -60,8 +61,8 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from planner.planners.greedy import GreedySearchPlanner
-    from planner.training.imitation import clone, collect
     from planner.solvers.scoring import QueuedScorer
+    from planner.training.imitation import clone, collect
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -70,9 +71,9 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
     hidden = start.layers[0][0].shape[0] if start else cfg.hidden
     venv = DummyVecEnv([lambda: AnySwarmEnv(cfg.base, view) for _ in range(cfg.n_envs)])
     venv.seed(cfg.seed)
-    model = MaskablePPO(scorer_policy_class(view, hidden), venv, learning_rate=cfg.learning_rate, n_steps=128, batch_size=128,
-                        n_epochs=4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=cfg.seed,
-                        policy_kwargs={"ortho_init": False}, device="cpu", verbose=0)
+    model = MaskablePPO(scorer_policy_class(view, hidden), venv, learning_rate=cfg.learning_rate, n_steps=128,
+                        batch_size=128, n_epochs=4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
+                        seed=cfg.seed, policy_kwargs={"ortho_init": False}, device="cpu", verbose=0)
     rng_sample = lambda g: sample_slot(any_swarm.sample_scenario(cfg.base, g), g)  # noqa: E731
     cache = cfg.expert_cache
     data = acc = None

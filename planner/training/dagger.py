@@ -1,22 +1,22 @@
 """DAgger for the learned planners: the policy drives, the expert says what it should have done.
 
-Plain behaviour cloning (:mod:`planner.imitation`) shows the policy only the expert's own
+Plain behaviour cloning (:mod:`planner.training.imitation`) shows the policy only the expert's own
 states; one wrong layer early in a slot puts the policy where it never saw a label, and the
 errors compound (VGG16: 86 % of the expert's actions copied, its own plans +17.5 % over the
 best known). DAgger (Ross, Gordon and Bagnell, AISTATS 2011) trains on the states the policy
 itself reaches:
 
-1. roll the current policy out on a random slot (:func:`~planner.episodes.sample_slot`);
+1. roll the current policy out on a random slot (:func:`~planner.evaluation.episodes.sample_slot`);
 2. at ``branches`` of its layer decisions, let the expert finish the slot from there: the
    layers already decided stay (``frozen``), the rest is the policy's own completion improved by
-   the queue-aware search (:func:`planner.search.improve`, ``moves`` evaluated moves), and every
+   the queue-aware search (:func:`planner.solvers.local_search.improve`, ``moves`` evaluated moves), and every
    step from the branch on is labelled with the expert's choice;
 3. add those labels to everything gathered so far, fit the actor again (masked cross-entropy,
-   :func:`planner.imitation.clone`), and repeat.
+   :func:`planner.training.imitation.clone`), and repeat.
 
 Positions: the policy's own cells are its labels (its formation, polished, is within 0.4 % of
 the best known on VGG16; the error is in the layers). The policy kept is the round with the
-lowest mean queued total on held-out slots (:func:`planner.training.validation_slots`), never
+lowest mean queued total on held-out slots (:func:`planner.training.held_out.random_slots`), never
 on the seeds ``splitinfer plan`` reports. Each round's labels are written to ``cache_dir`` as
 they come, so a stopped run loses at most one chunk.
 """
@@ -122,15 +122,16 @@ def held_out(scenario, slots_from: str, seed: int, n: int):
     return workload_slots(scenario, n, seed), lambda s, g: workload_slot(s, g)
 
 
-#: the observation each MLP student is fitted on (:class:`planner.env.LayerEnv`'s ``view``)
+#: the observation each MLP student is fitted on (:class:`planner.training.layer_env.LayerEnv`'s ``view``)
 VIEWS = {"mlp": "plain", "mlp-future": "future", "mlp-sim": "sim"}
 
 
 class Student:
     """The network DAgger fits: ``"mlp"`` (the 5-UAV policies' 2-layer MLP over
-    :class:`~planner.session.SessionView`; ``"mlp-future"``/``"mlp-sim"`` over
-    :class:`~planner.session.FutureView`/:class:`~planner.sim_view.SimView`) or ``"scorer"`` (the shared per-candidate scorer of
-    :mod:`planner.agnostic`, here trained on one scenario and saved as covering only it)."""
+    :class:`~planner.policy.views.PlainView`; ``"mlp-future"``/``"mlp-sim"`` over
+    :class:`~planner.policy.views.FutureView`/:class:`~planner.policy.views.SimView`) or ``"scorer"``
+    (the shared per-candidate scorer of :mod:`planner.policy.any_swarm`, here trained on one scenario
+    and saved as covering only it)."""
 
     def __init__(self, arch: str, scenario, hidden: int, seed: int) -> None:
         from stable_baselines3.common.vec_env import DummyVecEnv
@@ -192,9 +193,9 @@ def train(scenario, start_policy, rounds: int, slots_per_round: int, cache_dir: 
           prior: tuple[Path, ...] = (), log=print) -> dict:
     """``rounds`` of DAgger from ``start_policy``; writes the best round's policy to ``out``.
 
-    ``slots_from``: ``"random"`` slots (:func:`~planner.episodes.sample_slot`, held-out slots
-    :func:`planner.training.validation_slots`) or ``"workload"`` slots as ``splitinfer plan``
-    plays them (:func:`~planner.episodes.workload_slot`: training seeds from 10,000 up, held-out
+    ``slots_from``: ``"random"`` slots (:func:`~planner.evaluation.episodes.sample_slot`, held-out slots
+    :func:`planner.training.held_out.random_slots`) or ``"workload"`` slots as ``splitinfer plan``
+    plays them (:func:`~planner.evaluation.episodes.workload_slot`: training seeds from 10,000 up, held-out
     seeds 5000-5000+val_slots; the tables report 0-9, the tests 1000-2001). ``prior``: caches of
     earlier runs whose labels start the aggregate."""
     import torch

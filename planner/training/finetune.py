@@ -6,7 +6,8 @@ a copied choice does not weigh). PPO sees the queued latency itself. The served 
 only the actor, so:
 
 1. the actor's weights are loaded into a MaskablePPO actor of the same shape
-   (:func:`planner.training.sb3_weights.load_actor`), on :class:`planner.training.layer_env.LayerEnv` with the policy's own observation;
+   (:func:`planner.training.sb3_weights.load_actor`), on :class:`planner.training.layer_env.LayerEnv`
+   with the policy's own observation;
 2. the critic, which the file does not hold, is fitted to the actor's own returns-to-go on
    ``critic_slots`` rollouts before any actor update (a random critic's advantages would undo
    the imitation in the first updates);
@@ -30,8 +31,8 @@ from planner.training.sb3_weights import from_sb3, load_actor
 
 def own_returns(policy, slots, gamma: float):
     """(obs, return-to-go) at every step of ``policy``'s own plans of ``slots``."""
-    from planner.training.imitation import replay, returns_to_go
     from planner.policy.serving import run_policy
+    from planner.training.imitation import replay, returns_to_go
 
     obs, rtg = [], []
     for state in slots:
@@ -70,16 +71,16 @@ def finetune(scenario, start: NumpyPolicy, steps: int, val_slots, *, slots: str 
              ent_coef: float = 0.0, seed: int = 0, log=print, save_each=None) -> NumpyPolicy:
     """``steps`` MaskablePPO steps from ``start`` (see the module docstring); returns the kept policy.
 
-    ``slots``: the episodes' slots (``"random"`` or ``"workload"``, :class:`planner.env.LayerEnv`);
+    ``slots``: the episodes' slots (``"random"`` or ``"workload"``, :class:`planner.training.layer_env.LayerEnv`);
     ``val_slots``: the held-out slots the chunks are scored on (never the tables' seeds);
     ``save_each(policy, k)`` hears every chunk's policy."""
     import torch
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    from planner.evaluation.episodes import sample_slot, workload_slot
     from planner.training.held_out import mean_total
     from planner.training.layer_env import LayerEnv
-    from planner.evaluation.episodes import sample_slot, workload_slot
 
     torch.set_num_threads(1)
     view = start.meta.get("view", "plain")

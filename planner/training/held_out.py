@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.policy import any_swarm
 from planner.evaluation.episodes import sample_slot, workload_slot
+from planner.policy import any_swarm
 from planner.policy.serving import served_total
 
 
@@ -23,7 +23,7 @@ def random_slots(scenario, n: int, seed: int, roster: tuple[int, int] | None = N
 
 
 def random_swarm_slots(base, n: int, seed: int = 777) -> list:
-    """``n`` slots, each of a random swarm for ``base``'s net (:func:`planner.agnostic.sample_scenario`)."""
+    """``n`` slots, each of a random swarm for ``base``'s net (:func:`planner.policy.any_swarm.sample_scenario`)."""
     rng = np.random.default_rng([seed, 31])
     return [sample_slot(any_swarm.sample_scenario(base, rng), rng) for _ in range(n)]
 

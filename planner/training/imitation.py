@@ -1,12 +1,13 @@
 """Warm start for the learned planners: behaviour cloning of a fast queue-aware expert.
 
 The expert plans a sampled slot the way ``search`` does, cheaper: a formation hill climb scored
-by greedy placement, then the queue-aware local search of :mod:`planner.search` from the greedy
-routes (``expert="search"``) or from both the greedy routes and the flow MILP's (``expert="milp"``,
-as ``static+search``/``search`` place, with a small MILP node limit; slower, better on VGG16); its plan is replayed through a :class:`~planner.session.SlotSession` to record
-(observation, mask, action, return-to-go) at every step. The policy's actor is fitted to the
+by greedy placement, then the queue-aware local search of :mod:`planner.solvers.local_search` from
+the greedy routes (``expert="search"``) or from both the greedy routes and the flow MILP's
+(``expert="milp"``, as ``static+search``/``search`` place, with a small MILP node limit; slower,
+better on VGG16); its plan is replayed through a :class:`~planner.policy.session.SlotSession` to
+record (observation, mask, action, return-to-go) at every step. The policy's actor is fitted to the
 expert's actions (masked cross-entropy) and its critic to the returns, then PPO takes over
-from there (:func:`planner.training.train`), so the shipped policy is still an RL policy whose
+from there (:func:`planner.training.rl.train`), so the shipped policy is still an RL policy whose
 every decision comes from the network.
 """
 from __future__ import annotations
@@ -15,14 +16,14 @@ import numpy as np
 
 from splitinfer.core.plan import SlotPlan, SwarmState, in_fifo_order
 
-from planner.solvers.formation_climb import climb_formations
-from planner.solvers.placement import place_at
 from planner.evaluation.episodes import sample_slot
-from planner.solvers.list_scheduling import greedy_routes
-from planner.solvers.budgets import SEARCH_MOVES
-from planner.solvers.scoring import QueuedScorer
-from planner.solvers.local_search import improve
 from planner.policy.views import PlainView
+from planner.solvers.budgets import SEARCH_MOVES
+from planner.solvers.formation_climb import climb_formations
+from planner.solvers.list_scheduling import greedy_routes
+from planner.solvers.local_search import improve
+from planner.solvers.placement import place_at
+from planner.solvers.scoring import QueuedScorer
 
 EXPERTS = ("search", "milp")
 
@@ -73,7 +74,7 @@ def returns_to_go(rewards, gamma: float = 0.99) -> list[float]:
 def collect(scenario, n_slots: int, seed: int, roster=None, progress=None, search_moves: int = SEARCH_MOVES,
             expert: str = "search", sample=None, view=PlainView, formation_rounds=lambda state: 1):
     """Expert steps over ``n_slots`` random slots (``sample(rng)`` draws one; default
-    :func:`~planner.episodes.sample_slot` of ``scenario``)."""
+    :func:`~planner.evaluation.episodes.sample_slot` of ``scenario``)."""
     rng = np.random.default_rng([seed, 99])
     sample = sample or (lambda g: sample_slot(scenario, g, roster=roster))
     obs, masks, acts, rtg = [], [], [], []

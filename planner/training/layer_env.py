@@ -1,10 +1,10 @@
 """The per-layer Gymnasium environment (``splitinfer/Layer-v0``; the paper's MDP is
 ``splitinfer/Paper-v0``, :mod:`planner.training.paper_env`), both with ``action_masks()`` for
-sb3-contrib's MaskablePPO, both walking one :class:`planner.session.SlotSession`.
+sb3-contrib's MaskablePPO, both walking one :class:`planner.policy.session.SlotSession`.
 
 Importing :mod:`planner.training.registration` registers both ids;
 ``gymnasium.make("splitinfer/Layer-v0", net="alexnet")``.
-An episode is one time slot: a random slot of the scenario (:func:`planner.episodes.sample_slot`:
+An episode is one time slot: a random slot of the scenario (:func:`planner.evaluation.episodes.sample_slot`:
 random hot cells, start cells covering them, Poisson request count with the scenario's mean and
 uniform arrival offsets; lowered until the slot fits the caps, so a violation-free plan exists).
 """
@@ -48,10 +48,10 @@ class LayerEnv(gym.Env):
 
     UAVs beyond the roster read as absent (zeros), so a policy serves rosters of 1..8 UAVs
     (UAVs joining and leaving, as in the paper's Fig. 19). ``view="future"`` appends
-    :func:`planner.session.future_features` (the observation of the ``mlp-future`` policies),
-    ``view="sim"`` also :func:`planner.sim_view.sim_features`;
+    :func:`planner.policy.views.future_features` (the observation of the ``mlp-future`` policies),
+    ``view="sim"`` also :func:`planner.policy.views.sim_features`;
     ``slots="workload"`` draws slots as ``splitinfer plan`` plays them
-    (:func:`~planner.episodes.workload_slot`, seeds far from the tables') instead of random ones.
+    (:func:`~planner.evaluation.episodes.workload_slot`, seeds far from the tables') instead of random ones.
 
     **Reward**: minus the latency each step adds (FIFO queues as in
     :func:`splitinfer.core.latency.simulate`, requests in arrival order), in units of ``scale`` = one
@@ -63,7 +63,7 @@ class LayerEnv(gym.Env):
 
     **Masks** (``action_masks()``, one flat bool vector): cells that keep one UAV per cell, the
     mobility limit, and hot-cell coverage reachable (bipartite matching); UAVs that keep the
-    rest of the slot packable within memory and compute (:class:`planner.resources.Lookahead`).
+    rest of the slot packable within memory and compute (:class:`planner.solvers.resources.Lookahead`).
     With masks no violation can be reached.
 
     **Version history**: v0, first release.

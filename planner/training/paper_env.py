@@ -1,6 +1,6 @@
 """The paper's MDP as a Gymnasium environment (``splitinfer/Paper-v0``), for comparison.
 
-It walks the same :class:`planner.session.SlotSession` the per-layer env (:mod:`planner.env`)
+It walks the same :class:`planner.policy.session.SlotSession` the per-layer env (:mod:`planner.training.layer_env`)
 and the learned planners use: the session holds the slot (requests in FIFO order, positions,
 routes, the look-ahead over memory and compute, the latency scale) and gives the plan; this
 module only adds the paper's step order, observation, reward and masks.
@@ -17,8 +17,8 @@ from splitinfer.core.latency import compute_s
 from splitinfer.core.plan import SlotPlan, evaluate, rate_fn
 
 from planner.evaluation.episodes import sample_slot, scenario_or_default
-from planner.solvers.formations import allowed_cells
 from planner.policy.session import SlotSession
+from planner.solvers.formations import allowed_cells
 
 
 class PaperEnv(gym.Env):
@@ -47,7 +47,7 @@ class PaperEnv(gym.Env):
 
     **Masks**: allocate only where the look-ahead allows and only once per layer; "not
     allocate" is masked out for the last UAV that can still take the layer; cells as in
-    :class:`planner.env.LayerEnv`. MaskablePPO needs the factorised form, which these are.
+    :class:`planner.training.layer_env.LayerEnv`. MaskablePPO needs the factorised form, which these are.
 
     **Version history**: v0, first release.
     """

@@ -16,8 +16,8 @@ import numpy as np
 def baseline_returns(scenario, names=("greedy", "random"), episodes: int = 200, seed: int = 50_000,
                      progress=None) -> dict:
     """Mean Layer-env return of each planner over the same fresh random slots (what the curve is in)."""
-    from planner.planners.registry import make_planner
     from planner.evaluation.episodes import sample_slot
+    from planner.planners.registry import make_planner
     from planner.training.imitation import replay
 
     out = {}

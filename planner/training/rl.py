@@ -47,8 +47,8 @@ class TrainConfig:
     val_slots: int = 40  # held-out slots deciding whether PPO's result or the imitation start is kept (0: keep PPO's)
     hidden: int = 64  # width of the actor's and critic's two tanh layers (the paper: 64)
     expert_cache: Path | None = None  # keep the expert's steps here, and reuse them when present
-    expert_search_moves: int = SEARCH_MOVES  # the expert's queue-aware search per slot, evaluated moves (planner.search)
-    expert: str = "search"  # "search" (greedy + search) or "milp" (also the flow MILP; planner.imitation)
+    expert_search_moves: int = SEARCH_MOVES  # the expert's local search per slot, evaluated moves
+    expert: str = "search"  # "search" (greedy + search) or "milp" (also the flow MILP; planner.training.imitation)
     eval_episodes: int = 200
     out: Path = field(default_factory=lambda: Path("runs"))
 
@@ -207,7 +207,7 @@ def plateau_step(curve: list[tuple[int, float, int]], window: int = 200, tol: fl
 
 
 def write_curve(curve, run_dir: Path, cfg: TrainConfig, meta: dict, progress=None) -> None:
-    """``reward_curve.csv`` and its figure (:mod:`planner.training_figure`)."""
+    """``reward_curve.csv`` and its figure (:mod:`planner.training.reward_curve`)."""
     from planner.training.reward_curve import baseline_returns, write_figure
 
     with open(run_dir / "reward_curve.csv", "w", newline="") as f:

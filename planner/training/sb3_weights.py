@@ -1,8 +1,8 @@
 """Weights between SB3 models and the served numpy policies, both ways.
 
-- The per-scenario MLP (:class:`planner.policy_io.NumpyPolicy`): :func:`from_sb3` reads SB3's
+- The per-scenario MLP (:class:`planner.policy.networks.NumpyPolicy`): :func:`from_sb3` reads SB3's
   ``mlp_extractor.policy_net`` and ``action_net`` out, :func:`load_actor` writes them back.
-- The any-swarm scorer (:class:`planner.agnostic.AnySwarmPolicy`): :func:`scorer_from_sb3` and
+- The any-swarm scorer (:class:`planner.policy.networks.AnySwarmPolicy`): :func:`scorer_from_sb3` and
   :func:`load_scorer`, over the scorer's ``pi`` (:mod:`planner.training.any_swarm_model`).
 """
 from __future__ import annotations
@@ -42,13 +42,14 @@ def from_sb3(model, sig: dict, meta: dict) -> NumpyPolicy:
 
 
 def load_actor(model, policy: NumpyPolicy) -> None:
-    """Copy ``policy``'s hidden layers and head into ``model``'s actor (same shapes): the inverse of :func:`from_sb3`."""
+    """Copy ``policy``'s hidden layers and head into ``model``'s actor (same shapes): :func:`from_sb3` reversed."""
     copy_into_linears([*model.policy.mlp_extractor.policy_net, model.policy.action_net],
                       [*policy.layers, policy.head])
 
 
 def scorer_from_sb3(model, header: dict) -> AnySwarmPolicy:
-    """The served any-swarm scorer of an SB3 model built on :func:`planner.training.any_swarm_model.scorer_policy_class`."""
+    """The served any-swarm scorer of an SB3 model made with
+    :func:`planner.training.any_swarm_model.scorer_policy_class`."""
     return AnySwarmPolicy(read_linears(model.policy.mlp_extractor.pi), header)
 
 

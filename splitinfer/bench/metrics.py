@@ -3,7 +3,7 @@
 Latency figures pool every completed request of every repeat; the confidence interval is over
 the repeats' mean latencies (Student's t, 95 %), so it measures run-to-run noise of the runtime
 on the identical workload. Constraint respect and hot-cell coverage come from
-:func:`planner.metrics.respect` on each slot's state and plan, the same check ``splitinfer plan``
+:func:`planner.evaluation.respect.respect` on each slot's state and plan, the same check ``splitinfer plan``
 reports; predictions are the shared cost model's (:func:`splitinfer.core.plan.evaluate`).
 """
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The QoS reward term of the paper's MDP, and the two demand baselines its Fig. 14 compares with.
 
 The paper (eq. 15, after liu2020path) rewards a UAV that lands on a hot cell with
-``R_Omega = S_f / (1 + uncovered hot cells)``; :class:`planner.paper_env.PaperEnv` computes it
+``R_Omega = S_f / (1 + uncovered hot cells)``; :class:`planner.training.paper_env.PaperEnv` computes it
 and reports it per step as ``info["qos"]``. Fig. 14 compares coverage against two baselines
 whose demand models come from ground-user papers ([chang2021multi]: sigmoid demand;
 [liu2020path]: linear demand). They are not specified for hot cells; this is our reading, the

@@ -1,10 +1,10 @@
 """Short training runs for the paper suite's learning figures, and the checks run on their agents.
 
-Each run trains with :mod:`planner.training`'s own model factory (the paper's Table 2
+Each run trains with :mod:`planner.training.rl`'s own model factory (the paper's Table 2
 hyperparameters), records one point per finished episode, and can continue on another
 environment (a UAV joining or leaving: the per-layer observation pads to 8 UAVs, so one policy
 keeps serving). The agents are then checked over fresh random slots with
-:func:`planner.metrics.respect`, the same check ``splitinfer plan`` reports.
+:func:`planner.evaluation.respect.respect`, the same check ``splitinfer plan`` reports.
 """
 from __future__ import annotations
 

@@ -63,9 +63,9 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer.core.errors import UserError
 
     from planner.evaluation.comparison import evaluate_planners
-    from planner.policy.serving import resolve
-    from planner.policy.files import trained_by_file
     from planner.planners.registry import LEARNED, available, validate
+    from planner.policy.files import trained_by_file
+    from planner.policy.serving import resolve
 
     scenario = scenario_from_args(args)
     writable_path(args.out)

@@ -1,7 +1,7 @@
 """``splitinfer train``: train a PPO/A2C planner and save a run folder (policy, config, curve, eval).
 
 ``--method dagger`` (:mod:`splitinfer.cli.train_dagger`) trains by DAgger instead, then PPO.
-Every training default is written once, in :class:`planner.training.TrainConfig`; the flags
+Every training default is written once, in :class:`planner.training.rl.TrainConfig`; the flags
 below read theirs from it. Progress: one bar per phase (imitation, cloning, PPO, evaluation) on
 stderr. Ctrl-C removes the unfinished run folder.
 """

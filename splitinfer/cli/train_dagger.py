@@ -119,8 +119,8 @@ def respect(policy, scenario, episodes: int, seed: int = 10_000) -> dict:
     import numpy as np
 
     from planner.evaluation.episodes import sample_slot
-    from planner.policy.serving import run_policy
     from planner.evaluation.respect import respect as slot_respect
+    from planner.policy.serving import run_policy
 
     total = None
     for ep in range(episodes):

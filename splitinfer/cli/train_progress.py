@@ -1,6 +1,6 @@
 """One progress bar per training phase on stderr, with honest counts.
 
-``update(phase, done, total)`` is the callback :func:`planner.training.train` and
+``update(phase, done, total)`` is the callback :func:`planner.training.rl.train` and
 ``evaluate_policy_env`` call: "imitation" (expert slots), "cloning" (total None: no count to
 give), "ppo" (environment steps, SB3 rounds up to whole rollouts), "baselines" (the figure's
 planner slots), "evaluation" (episodes). A
