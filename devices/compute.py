@@ -1,22 +1,31 @@
 """A UAV's compute: real torch layers, throttled to the device's e_i multiplications per second.
 
-One compute thread serves *jobs* (a request's run of consecutive layers on this UAV) in order
-of readiness, each run to completion; every layer is computed for real with torch, then the
-thread waits until the job's modeled end, sum c_j / e_i after it started; a layer whose real
-compute took longer than c_j / e_i is an *overrun* (counted, and the timeline slips).
+One compute thread serves *jobs* (a request's run of consecutive layers on this UAV) from the
+UAV's compute queue (:class:`devices.staging.Staging`) in order of readiness, each run to
+completion; every layer is computed for real with torch, then the thread waits until the job's
+modeled end, sum c_j / e_i after it started; a layer whose real compute took longer than
+c_j / e_i is an *overrun* (counted, and the timeline slips).
 
-:class:`Compute` is a part of :class:`devices.uav.Uav`: it uses the UAV's ``_cpu`` queue,
-``_cpu_free``, ``units``, ``mults``, ``in_shapes``, ``kind``, ``clock``, ``counters``,
-``transport``, ``_transmit`` (where finished activations go) and ``_fail``.
+:class:`Compute` owns the compute thread's work (:meth:`Compute.serve`; the UAV starts the
+thread), the time the compute is free again, the layers' multiplications c_j and input shapes,
+and the jobs already run (a second copy is dropped). It runs the layers :class:`devices.layers.Layers` holds, follows a request's route and notes its
+progress in :class:`devices.custody.Custody`, and sends what a job makes: an activation to the
+``transmit`` it was given (the radio's), a decision and the acknowledgement of the frame it
+served through the transport, a failure to ``fail``.
 """
 from __future__ import annotations
 
 import threading
 import time
 import traceback
-from typing import Any
+from typing import Any, Callable
 
+from devices.counters import Counters
+from devices.custody import Custody
+from devices.layers import Layers
 from devices.queues import Job, Task, Transfer
+from devices.staging import Staging
+from splitinfer.core.config import DeviceKind
 from splitinfer.core.latency import compute_s
 from splitinfer.core.wire import FrameHeader, WireError, bytes_tensor, encode_msg, hop_records, tensor_bytes
 
@@ -41,13 +50,39 @@ def prime_torch() -> None:
 
 
 class Compute:
-    """The compute thread's work: warm-up, jobs, and the decision at a request's last layer."""
+    """The compute thread: warm-up, jobs, and the decision at a request's last layer."""
 
-    def _prime(self) -> None:
-        """Pay torch's one-time set-up before the first slot (see :func:`prime_torch`)."""
-        prime_torch()
+    def __init__(self, uav_id: int, kind: DeviceKind, counters: Counters, layers: Layers, custody: Custody,
+                 staging: Staging, transport, transmit: Callable[[Transfer], None],
+                 fail: Callable[[FrameHeader, str], None], log: Callable[[str], None]) -> None:
+        self.uav_id = uav_id
+        self.kind = kind
+        self.counters = counters
+        self.layers = layers
+        self.custody = custody
+        self.staging = staging  # its compute queue is this thread's; a job rerouted away goes to_radio
+        self.queue = staging.compute
+        self.transport = transport  # send_ctl (acks), send_up (decisions)
+        self.transmit = transmit  # where a finished activation goes
+        self.fail = fail
+        self.log = log
+        self.clock = None  # set by the UAV with every part's
+        self.mults: dict[int, float] = {}  # c_j
+        self.in_shapes: dict[int, tuple[int, ...]] = {}  # layer j's input shape, batch 1 left out
+        self._free_at = 0.0
+        self._ran: dict[tuple, None] = {}  # (request, first layer, route) of the jobs run, the latest RAN_KEPT
 
-    def _warm_up(self, units: dict[int, Any], timeout_s: float = 30.0) -> None:
+    def configure(self, mults: dict[int, float], in_shapes: dict[int, tuple[int, ...]]) -> None:
+        """A new net (a configure): its layers' costs and shapes; no job of before counts as run."""
+        self.mults = mults
+        self.in_shapes = in_shapes
+        self._ran.clear()
+
+    def reset_timeline(self) -> None:
+        """The emulated timeline starts again: the compute is free from t = 0."""
+        self._free_at = 0.0
+
+    def warm_up(self, units: dict[int, Any], timeout_s: float = 30.0) -> None:
         """Untimed passes of new layers *on the compute thread*, before the slot is confirmed.
 
         torch's lazy first-call set-up is per thread too: warmed on the control thread, a
@@ -64,22 +99,23 @@ class Compute:
 
         if units:
             done = threading.Event()
-            self._cpu.put(float("-inf"), Task(passes, done))
+            self.queue.put(float("-inf"), Task(passes, done))
             done.wait(timeout_s)
 
-    def _compute_loop(self) -> None:
+    def serve(self) -> None:
+        """The compute thread: jobs and warm-ups in order of readiness, until the queue closes."""
         while True:
-            job = self._cpu.get()
+            job = self.queue.get()
             if job is None:
                 return
             if isinstance(job, Task):
                 job.run()
                 continue
             try:
-                self._run_job(job)
+                self.run_job(job)
             except Exception as exc:  # a failing layer fails its request, never the worker
                 self.log(traceback.format_exc())
-                self._fail(job.header, f"UAV {self.uav_id} failed computing: {type(exc).__name__}: {exc}")
+                self.fail(job.header, f"UAV {self.uav_id} failed computing: {type(exc).__name__}: {exc}")
             finally:
                 self._ack(job)
 
@@ -101,19 +137,20 @@ class Compute:
         """False for a second job of one request from one layer on one route: after a reroute two
         living UAVs may both resume a request (the sender still held the frame its next hop had
         already queued, and each sends it on to the new UAV), and only the first copy runs."""
-        if key in self.ran:
+        if key in self._ran:
             self.counters.duplicate_jobs += 1
             return False
-        self.ran[key] = None
-        if len(self.ran) > RAN_KEPT:
-            del self.ran[next(iter(self.ran))]
+        self._ran[key] = None
+        if len(self._ran) > RAN_KEPT:
+            del self._ran[next(iter(self._ran))]
         return True
 
-    def _run_job(self, job: Job) -> None:
+    def run_job(self, job: Job) -> None:
+        """One job: the run of this UAV's layers from ``job.first``, then its output on its way."""
         import torch
 
         h = job.header
-        route = self.route_of(h)
+        route = self.custody.route_of(h)
         layers = []
         j = job.first
         while j <= len(route) and route[j - 1] == self.uav_id:
@@ -125,20 +162,20 @@ class Compute:
                 # rerouted away while it waited here (its layers went to a living UAV that is not
                 # this one): the activation goes on to its new UAV, as a transfer in readiness order
                 out = h.chunk(0, route=route, dest=owner, sender=self.uav_id)
-                self._enqueue(self._radio, job.ready_t, Transfer(out, job.data, job.ready_t, job.hops))
+                self.staging.to_radio(Transfer(out, job.data, job.ready_t, job.hops))
                 return
             raise WireError(f"request {h.request}: layer {job.first} is not routed to UAV {self.uav_id}")
         if not self._first_run((h.request, job.first, tuple(route))):
             return
-        missing = [j for j in layers if j not in self.units]
+        missing = [j for j in layers if j not in self.layers.units]
         if missing:
-            self._fail(h, f"UAV {self.uav_id} does not hold layer(s) {missing}")
+            self.fail(h, f"UAV {self.uav_id} does not hold layer(s) {missing}")
             return
         x = bytes_tensor(h.dtype, h.shape, job.data)
         e = self.kind.mults_per_s
         clock = self.clock
         begun = clock.now()  # when the host really got to it (emulated seconds)
-        start = clock.begin(max(job.ready_t, self._cpu_free))
+        start = clock.begin(max(job.ready_t, self._free_at))
         # The job (this UAV's run of consecutive layers) is due sum c_j / e after it started, as
         # in the model (the same expression as splitinfer.core.latency.stages); nothing observes the
         # boundaries inside it, so it waits once, at its end.
@@ -148,7 +185,7 @@ class Compute:
             for j in layers:
                 modeled = compute_s(self.mults[j], e)
                 r0 = time.perf_counter()
-                x = self.units[j](x)
+                x = self.layers.units[j](x)
                 real = clock.host_s(time.perf_counter() - r0)
                 real_total += real
                 if real > modeled:  # the host is slower than the emulated device on this layer
@@ -156,7 +193,7 @@ class Compute:
                     overrun_s += real - modeled
         t, late = clock.finish(deadline)
         self.counters.late_jobs += late
-        self._cpu_free = t
+        self._free_at = t
         # Host lag this job's start absorbed: the host began it after the emulated timeline did,
         # and after its input really arrived (a late arrival is its transfer's lag, not this one's).
         lag = 0.0
@@ -176,14 +213,14 @@ class Compute:
         if last == len(route):
             self._ack(job)
             self._decide(h, x, t, hops)
-            self._done(h.request)
+            self.custody.done(h.request)
             return
-        self._note(h.request, last)
+        self.custody.note(h.request, last)
         dtype, shape, data = tensor_bytes(x)
         out = FrameHeader(run=h.run, request=h.request, source=h.source, route=route, layer=last,
                           dtype=dtype, shape=shape, length=len(data), sender=self.uav_id,
                           dest=route[last], capture_t=h.capture_t)
-        self._transmit(Transfer(out, data, t, hops))
+        self.transmit(Transfer(out, data, t, hops))
         self._ack(job)
 
     def _decide(self, h: FrameHeader, logits, end_t: float, hops: list) -> None:

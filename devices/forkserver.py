@@ -32,8 +32,9 @@ THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
 
 #: What every worker needs, imported once here (torchvision is not: workers build units from torch.nn).
 PRELOAD = ("numpy", "torch", "zenoh", "devices.worker", "devices.hosted", "devices.uav", "devices.compute",
-           "devices.radio", "devices.queues", "devices.transport", "devices.clock", "devices.zconf",
-           "splitinfer.core.nets", "splitinfer.core.wire", "splitinfer.core.channel", "splitinfer.core.config")
+           "devices.radio", "devices.receiver", "devices.staging", "devices.custody", "devices.layers",
+           "devices.queues", "devices.transport", "devices.clock", "devices.zconf", "splitinfer.core.nets",
+           "splitinfer.core.wire", "splitinfer.core.channel", "splitinfer.core.config")
 
 #: After stdin closes: how long children get between SIGTERM and SIGKILL.
 STOP_GRACE_S = 5.0

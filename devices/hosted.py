@@ -53,8 +53,7 @@ class HostedUav:
         self.signer = Signer(conf.secret, spec.uav_id)
         self.verifier = Verifier(conf.secret, self.rejections)
         self.transport = (transport_cls or ZenohTransport)(session, conf.swarm, spec.uav_id, self.signer, pool)
-        self.uav = Uav(spec.uav_id, self.kind, self.transport, spec.memory_bytes, self.log)
-        self.uav.rejections = self.rejections
+        self.uav = Uav(spec.uav_id, self.kind, self.transport, spec.memory_bytes, self.log, self.rejections)
         self.ctl_sub = session.declare_subscriber(key_ctl(conf.swarm, spec.uav_id),
                                                   zenoh.handlers.FifoChannel(CTL_FIFO))
         # activation chunks are opened, checked and reassembled in Zenoh's own receiving thread

@@ -1,25 +1,31 @@
-"""A UAV's radio: transfers paced at the channel's rate, and frames reassembled on arrival.
+"""A UAV's radio: transfers paced at the channel's data rate.
 
-One radio thread serves transfers in order of readiness; a transfer of K bytes takes 8 K / rho
-seconds, rho from :func:`splitinfer.core.channel.rate_table_bps` for the current cells; the bytes
-really flow at that rate: the frame goes out in chunks, each released when the emulated radio
-has had time to send it. Under ``radio_mode == "tc"`` the kernel shapes each link instead (see
+One radio thread serves transfers from the UAV's radio queue (:class:`devices.staging.Staging`)
+in order of readiness; a transfer of K bytes takes 8 K / rho seconds, rho from
+:func:`splitinfer.core.channel.rate_table_bps` for the current cells; the bytes really flow at
+that rate: the frame goes out in chunks, each released when the emulated radio has had time to
+send it. Under the ``tc`` radio the kernel shapes each link instead (see
 :mod:`splitinfer.runtime.shaping`): the frame goes out at once, and it is ready at the receiver
-when it really arrived. Arriving chunks are reassembled per (request, layer, sender) in a
-bounded :class:`~splitinfer.core.wire.Inbox` (shapes the net really produces, a few frames, a
-timeout) and the whole activation is queued for the compute thread at its modeled arrival.
+when it really arrived. Frames arrive at the other end's :mod:`devices.receiver`.
 
-:class:`Radio` is a part of :class:`devices.uav.Uav`: it uses the UAV's ``_radio`` and ``_cpu``
-queues, ``_tx_lock``, ``_tx_free``, ``rates``, ``held``, ``inbox``, ``run``, ``clock``, ``counters``,
-``rejections``, ``transport``, ``radio_mode`` and ``_fail``.
+:class:`Radio` owns the radio thread's work (:meth:`Radio.serve`; the UAV starts the thread),
+the channel and grid, the swarm's cells and the link rates they give this UAV this slot, the
+radio mode (``app``: paced here; ``tc``: by the kernel), and the time the radio is free again. What it sends it holds in :class:`devices.custody.Custody` until the
+next hop acknowledges it; a transfer whose request was rerouted to this UAV itself goes back to
+the compute queue; a failure goes to ``fail``.
 """
 from __future__ import annotations
 
+import threading
 import time
 import traceback
+from typing import Callable
 
+from devices.counters import Counters
+from devices.custody import Custody
 from devices.queues import Job, Transfer
-from splitinfer.core.channel import transfer_s
+from devices.staging import Staging
+from splitinfer.core.channel import Channel, Grid, rate_table_bps, transfer_s
 from splitinfer.core.wire import FrameHeader, WireError, chunk_bounds
 
 #: A frame goes out in chunks that each take about this long on the emulated radio ...
@@ -31,99 +37,81 @@ LATE_TOLERANCE_S = 0.0005
 
 
 class Radio:
-    """The radio thread's work (paced sending) and the receiving side (reassembly)."""
+    """The radio thread's work: transfers paced at this slot's link rates, or handed to the kernel."""
 
-    def on_chunk(self, attachment: bytes, payload: bytes, sender: int | None = None) -> None:
-        """One chunk (already unsealed: ``sender`` is who sealed it); nothing it holds can do
-        more than fail its request."""
-        try:
-            header = FrameHeader.from_bytes(attachment)
-        except WireError as exc:
-            self._reject("frame-header", f"rejected frame: {exc}")
-            return
-        if header.run != self.run or header.dest != self.uav_id or self.inbox is None:
-            self.counters.stale_frames += 1
-            self._reject("frame-stale")
-            return
-        if sender is not None and header.sender != sender:
-            self._reject("frame-sender", f"frame claims sender {header.sender}, sealed by {sender}")
-            return
-        self.counters.bytes_received += len(payload)
-        try:
-            asm = self.inbox.add(header, payload)
-        except WireError as exc:
-            self._reject("frame-bounds", f"rejected frame: {exc}")
-            self._fail(header, f"UAV {self.uav_id} rejected a frame: {exc}")
-            return
-        done = asm is not None
-        if not done:
-            return
-        self.counters.frames_received += 1
-        last = asm.header
-        self._note(last.request, last.layer)
-        clock = self.clock
-        # a kernel-shaped link delivers at the shaped time itself: the frame is ready when it is here
-        ready = clock.now() if self.radio_mode == "tc" else clock.arrival(last.ready_t)
-        hops = list(last.hops)
-        if hops and hops[-1].get("k") == "tx":
-            hop = hops[-1] = dict(hops[-1])  # the one record this UAV adds to (the others go on as they came)
-            hop["bytes_received"] = asm.received
-            if not clock.virtual:
-                hop["arrived"] = arrived = clock.now()  # real: when the last byte was here
-                # how late the bytes really arrived against the emulated radio: the timeline
-                # absorbs it (the frame is ready at its modeled end), the record counts it
-                hop["lag_s"] = max(0.0, arrived - hop["end"]) if clock.paced else 0.0
-        # the compute thread acknowledges it once it has served the job (Compute._ack): not here,
-        # in Zenoh's receiving thread, which a put blocked by back-pressure must never hold (two
-        # UAVs sending each other frames would each wait for the other's reader)
-        self._enqueue(self._cpu, ready, Job(last, asm.buffer, last.layer + 1, ready, hops, ack=True))
+    def __init__(self, uav_id: int, counters: Counters, custody: Custody, staging: Staging, transport,
+                 fail: Callable[[FrameHeader, str], None], log: Callable[[str], None]) -> None:
+        self.uav_id = uav_id
+        self.counters = counters
+        self.custody = custody
+        self.staging = staging  # its radio queue is this thread's; a transfer rerouted here goes to_compute
+        self.queue = staging.radio
+        self.transport = transport  # send_chunk
+        self.fail = fail
+        self.log = log
+        self.clock = None  # set by the UAV with every part's
+        self.channel: Channel | None = None
+        self.grid: Grid | None = None
+        self.cells: dict[int, int] = {}  # uav -> its cell, this slot
+        self.rates: dict[int, float] = {}  # dest uav -> bits per second, this slot
+        self.mode = "app"  # "app": chunks released at rho here; "tc": the kernel shapes the link
+        self._free_at = 0.0
+        self._lock = threading.Lock()  # one transfer at a time: the radio thread's, or an inline one
 
-    def _reject(self, reason: str, detail: str = "") -> None:
-        self.counters.rejected_frames += 1
-        if self.rejections is not None:
-            self.rejections.count(reason)
-        if detail:
-            self.log(detail)
+    def configure(self, channel: Channel, grid: Grid, mode: str) -> None:
+        self.channel, self.grid, self.mode = channel, grid, mode
 
-    def _radio_loop(self) -> None:
+    def move_to(self, cells: dict[int, int]) -> None:
+        """The swarm's cells this slot, and so the rate of every link from this UAV."""
+        self.cells = cells
+        table = rate_table_bps(self.channel, self.grid, cells)
+        self.rates = {k: r for (i, k), r in table.items() if i == self.uav_id}
+
+    def reset_timeline(self) -> None:
+        """The emulated timeline starts again: the radio is free from t = 0."""
+        self._free_at = 0.0
+
+    def serve(self) -> None:
+        """The radio thread: transfers in order of readiness, until the queue closes."""
         while True:
-            tr = self._radio.get()
+            tr = self.queue.get()
             if tr is None:
                 return
-            with self._tx_lock:
+            with self._lock:
                 self._send_logged(tr)
 
     def _send_logged(self, tr: Transfer) -> None:
         try:
-            self._send(tr)
+            self.send(tr)
         except Exception as exc:
             self.log(traceback.format_exc())
-            self._fail(tr.header, f"UAV {self.uav_id} failed sending: {type(exc).__name__}: {exc}")
+            self.fail(tr.header, f"UAV {self.uav_id} failed sending: {type(exc).__name__}: {exc}")
 
-    def _transmit(self, tr: Transfer) -> None:
+    def transmit(self, tr: Transfer) -> None:
         """A finished activation (or a captured image) goes out: with the native backend (no
         pacing) the calling thread sends it itself when the radio is idle, saving a thread
         hand-off (0.1-0.9 ms on 2 cores); otherwise (or when the radio is busy) it queues for the
         radio thread in readiness order. Inline, a frame may leave just before one the radio
         thread has taken but not begun."""
         clock = self.clock
-        if not clock.paced and not clock.virtual and self._tx_lock.acquire(blocking=False):
+        if not clock.paced and not clock.virtual and self._lock.acquire(blocking=False):
             try:
-                if not len(self._radio):
+                if not len(self.queue):
                     self._send_logged(tr)
                     return
             finally:
-                self._tx_lock.release()
-        self._enqueue(self._radio, tr.ready_t, tr)
+                self._lock.release()
+        self.staging.to_radio(tr)
 
-    def _send(self, tr: Transfer) -> None:
+    def send(self, tr: Transfer) -> None:
+        """One transfer, now: its chunks released at this slot's rate (or all at once)."""
         h = tr.header
-        route = self.route_of(h)
+        route = self.custody.route_of(h)
         if route != h.route:  # rerouted while it waited: the next hop may have changed
             h = h.chunk(0, route=route, dest=route[h.layer])
             tr = Transfer(h, tr.data, tr.ready_t, tr.hops)
             if h.dest == self.uav_id:  # ... to this UAV itself (a new stage: in readiness order)
-                self._enqueue(self._cpu, tr.ready_t, Job(h, tr.data, h.layer + 1, tr.ready_t, tr.hops))
+                self.staging.to_compute(Job(h, tr.data, h.layer + 1, tr.ready_t, tr.hops))
                 return
         dest = h.dest
         if dest not in self.rates:
@@ -131,15 +119,14 @@ class Radio:
         rate = self.rates[dest]
         total = len(tr.data)
         clock = self.clock
-        kernel = self.radio_mode == "tc"  # the kernel shapes this link: no pacing here
-        start = clock.now() if kernel else clock.begin(max(tr.ready_t, self._tx_free))
+        kernel = self.mode == "tc"  # the kernel shapes this link: no pacing here
+        start = clock.now() if kernel else clock.begin(max(tr.ready_t, self._free_at))
         end = start + transfer_s(total, rate)
         # chunks give the pacing its granularity; unpaced (native), the frame goes out whole: one
         # seal, one put, one verification instead of one per 2-64 kB
         chunk = int(min(MAX_CHUNK, max(MIN_CHUNK, rate / 8 * CHUNK_AIRTIME_S))) if clock.paced else max(total, 1)
         bounds = chunk_bounds(total, chunk)
-        with self._held_lock:
-            self.held[(h.request, h.layer)] = tr  # kept until the next hop acknowledges it
+        self.custody.hold(tr)  # kept until the next hop acknowledges it
         view = memoryview(tr.data)
         sent = 0
         for n, (a, b) in enumerate(bounds):
@@ -167,6 +154,6 @@ class Radio:
             # a frame sent whole goes as the bytes it is (a memoryview would be copied to bytes)
             self.transport.send_chunk(dest, att.to_bytes(), tr.data if (a, b) == (0, total) else view[a:b])
             sent += b - a
-        self._tx_free = end
+        self._free_at = end
         self.counters.bytes_sent += sent
         self.counters.frames_sent += 1

@@ -111,7 +111,7 @@ class Recorder:
 def _uav(clock, rate_bps: float = 20e6):
     transport = Recorder(clock)
     uav = Uav(0, DEVICE_KINDS["rpi-560"], transport)
-    uav.clock, uav.run, uav.rates = clock, "r", {1: rate_bps}
+    uav.clock, uav.receiver.run, uav.radio.rates = clock, "r", {1: rate_bps}
     return uav, transport
 
 
@@ -127,7 +127,7 @@ def test_radio_paces_a_long_frame_chunk_by_chunk_at_the_link_rate():
     # chunk k released when the link has carried its last byte: 2.0 s + 4 ms * (k + 1)
     uav, sent = _uav(StepClock())
     header, data = _frame(250_000)
-    uav._send(Transfer(header, data, 2.0, []))
+    uav.radio.send(Transfer(header, data, 2.0, []))
     assert len(sent.chunks) == 100
     assert b"".join(p for _, _, p in sent.chunks) == data
     for k, (t, h, payload) in enumerate(sent.chunks):
@@ -144,7 +144,7 @@ def test_radio_serves_transfers_in_turn_a_second_one_waits_for_the_first():
     uav, sent = _uav(StepClock())
     for request, ready in ((1, 0.0), (2, 0.1)):  # 400 KB = 160 ms at 20 Mbit/s; the second waits
         header, data = _frame(100_000, request)
-        uav._send(Transfer(header, data, ready, []))
+        uav.radio.send(Transfer(header, data, ready, []))
     ends = {h.request: h.hops[-1] for _, h, _ in sent.chunks if h.hops}
     assert (ends[1]["start"], ends[1]["end"]) == (0.0, pytest.approx(0.16))
     assert (ends[2]["start"], ends[2]["end"]) == (pytest.approx(0.16), pytest.approx(0.32))
@@ -153,7 +153,7 @@ def test_radio_serves_transfers_in_turn_a_second_one_waits_for_the_first():
 def test_a_radio_that_wakes_late_counts_the_transfer_late_and_records_when_it_left():
     uav, sent = _uav(StepClock(lag=0.01))  # the host schedules the radio 10 ms late
     header, data = _frame(2_500)  # 10 KB: 4 ms of airtime
-    uav._send(Transfer(header, data, 0.0, []))
+    uav.radio.send(Transfer(header, data, 0.0, []))
     hop = sent.chunks[-1][1].hops[-1]
     assert hop["late"] is True and uav.counters.late_transfers == 1
     assert hop["left"] == pytest.approx(0.014) and hop["end"] == pytest.approx(0.004)
@@ -173,15 +173,15 @@ def test_a_worker_counts_memory_the_way_the_scenario_reads_it(monkeypatch, mode,
 
     uav, sent = _uav(StepClock())
     uav.memory_bytes = 1000
-    uav.channel, uav.grid = ChannelConfig().channel(), GridConfig().grid()
-    uav._param_bytes, uav.memory_mode = {1: 600, 2: 100}, mode
-    uav.specs, uav.net, uav.seed, uav.state = {1: None, 2: None}, "lenet", 0, None
+    uav.radio.channel, uav.radio.grid = ChannelConfig().channel(), GridConfig().grid()
+    uav.layers.param_bytes, uav.layers.memory_mode = {1: 600, 2: 100}, mode
+    uav.layers.specs, uav.layers.net, uav.layers.seed, uav.layers.state = {1: None, 2: None}, "lenet", 0, None
     monkeypatch.setattr(splitinfer.core.nets, "build_unit", lambda *a: torch.nn.Linear(1, 1))  # 8 bytes of tensors
-    monkeypatch.setattr(uav, "_warm_up", lambda units: None)
+    monkeypatch.setattr(uav.compute, "warm_up", lambda units: None)
     uav.enter_slot({"slot": 0, "positions": {"0": 0, "1": 1}, "hold": sorted(set(uses)), "uses": uses})
     (reply,) = sent.up
     assert (reply["ok"], reply["weight_bytes"]) == (ok, need)
-    assert sorted(uav.units) == ([1, 2] if ok else [])
+    assert sorted(uav.layers.units) == ([1, 2] if ok else [])
 
 
 def test_a_second_copy_of_a_rerouted_stage_is_dropped_a_stage_on_another_route_runs():
@@ -193,8 +193,8 @@ def test_a_second_copy_of_a_rerouted_stage_is_dropped_a_stage_on_another_route_r
     uav, transport = _uav(StepClock())
     header, data = _frame(4)
     rerouted = header.chunk(0, route=(0, 0), layer=0)
-    uav._run_job(Job(rerouted, data, 1, 0.0, []))
-    uav._run_job(Job(rerouted, data, 1, 0.0, []))  # the other copy
+    uav.compute.run_job(Job(rerouted, data, 1, 0.0, []))
+    uav.compute.run_job(Job(rerouted, data, 1, 0.0, []))  # the other copy
     assert [m["type"] for m in transport.up] == ["failed"] and uav.counters.duplicate_jobs == 1
-    uav._run_job(Job(header.chunk(0, route=(0, 0, 0), layer=0), data, 1, 0.0, []))  # another route: runs
+    uav.compute.run_job(Job(header.chunk(0, route=(0, 0, 0), layer=0), data, 1, 0.0, []))  # another route: runs
     assert [m["type"] for m in transport.up] == ["failed", "failed"]

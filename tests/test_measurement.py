@@ -174,7 +174,7 @@ def test_a_worker_refuses_when_the_tensors_it_would_hold_exceed_its_budget():
         reply = t.up[-1]
         assert reply["type"] == "slot_ready" and reply["ok"] is False
         assert reply["weight_bytes"] == 0 and reply["real_weight_bytes"] == fc1.weight_bytes
-        assert "weight tensors" in reply["reason"] and not uav.units
+        assert "weight tensors" in reply["reason"] and not uav.layers.units
         uav.memory_bytes = fc1.weight_bytes  # now it fits
         uav.enter_slot({"slot": 1, "positions": {"0": 0}, "hold": [3], "uses": [3]})
         reply = t.up[-1]
@@ -206,15 +206,15 @@ def test_a_rerouted_frame_waits_its_turn_under_the_virtual_clock():
     uav.clock, uav.n_layers = VirtualClock(), 5
     h = FrameHeader(run="r", request=7, source=0, route=(0, 0, 1, 1, 1), layer=2, dtype="float32",
                     shape=(1, 4), length=16, sender=0, dest=1, capture_t=0.0, ready_t=0.25)
-    uav.held[(7, 2)] = Transfer(h, b"\0" * 16, 0.25, [])
+    uav.custody.held[(7, 2)] = Transfer(h, b"\0" * 16, 0.25, [])
     uav.reroute(7, (0, 0, 2, 2, 2))  # UAV 1 is gone: layer 3 on goes to UAV 2
-    assert not uav._radio._heap and not uav._cpu._heap  # parked, not queued
+    assert not uav.staging.radio._heap and not uav.staging.compute._heap  # parked, not queued
     ready = [m for m in uav.transport.up if m["type"] == "ready"]
     assert ready == [dict(ready[0], request=7, uav=0, ready_t=0.25)]
-    uav._release(7)  # the coordinator's "go"
-    assert len(uav._radio._heap) == 1 and uav._radio._heap[0].item.header.dest == 2
+    uav.staging.release(7)  # the coordinator's "go"
+    assert len(uav.staging.radio._heap) == 1 and uav.staging.radio._heap[0].item.header.dest == 2
     uav.reroute(7, (0, 0, 0, 0, 0))  # ... and if the rest is this UAV's own: a parked compute job
-    assert 7 in uav._parked and uav._parked[7][0] is uav._cpu
+    assert 7 in uav.staging.parked and uav.staging.parked[7][0] is uav.staging.compute
 
 
 def test_a_uav_lost_under_the_virtual_clock_recovery_keeps_readiness_order():
