@@ -18,9 +18,16 @@ from splitinfer.core.workload import make_workload
 from planner.solvers.resources import packable
 
 
+#: The episodes' workload where no scenario is given (the envs' keyword form, the any-swarm
+#: trainer): 5 slots of 4 requests, the workload the bundled policies were trained on.
+EPISODE_WORKLOAD = {"slots": 5, "requests": 20}
+
+
 def scenario_or_default(scenario: Scenario | None, net: str, uavs: int) -> Scenario:
-    """``scenario``, or the default scenario for ``net`` with ``uavs`` UAVs (the envs' keyword form)."""
-    return scenario if scenario is not None else resolve_scenario(overrides={"net": net, "uavs": uavs})
+    """``scenario``, or ``net`` with ``uavs`` UAVs and :data:`EPISODE_WORKLOAD` (the envs' keyword form)."""
+    if scenario is not None:
+        return scenario
+    return resolve_scenario(overrides={"net": net, "uavs": uavs, **EPISODE_WORKLOAD})
 
 
 def run_planner(planner, scenario: Scenario) -> list[tuple[SwarmState, SlotPlan, PlanCost]]:

@@ -196,6 +196,8 @@ def main(argv=None) -> int:
 
     from splitinfer.core.config import resolve_scenario
 
+    from planner.evaluation.episodes import EPISODE_WORKLOAD
+
     p = argparse.ArgumentParser(description=main.__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--net", default="lenet")
     p.add_argument("--imitation-slots", type=int, default=400, help="expert slots for behaviour cloning")
@@ -224,7 +226,7 @@ def main(argv=None) -> int:
     p.add_argument("--hidden", type=int, default=HIDDEN, help="the scorer's width (two tanh layers)")
     p.add_argument("--start", type=Path, default=None, help="go on from this any-swarm policy (no imitation)")
     a = p.parse_args(argv)
-    base = resolve_scenario(overrides={"net": a.net})
+    base = resolve_scenario(overrides={"net": a.net, **EPISODE_WORKLOAD})
     out = a.out or any_swarm_path("ppo", a.net)
     cfg = AnySwarmConfig(base, imitation_slots=a.imitation_slots, expert_moves=a.expert_moves,
                          bc_epochs=a.bc_epochs, steps=a.steps, seed=a.seed, expert_cache=a.expert_cache,
