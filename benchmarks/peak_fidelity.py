@@ -75,7 +75,7 @@ class Metered:
         bench.session = self
 
     def _pids(self) -> list[int]:
-        return [os.getpid()] + [h["pid"] for h in self.bench.coordinator.hello.values() if h.get("pid")]
+        return [os.getpid()] + [h["pid"] for h in self.bench.coordinator.worker_facts().values() if h.get("pid")]
 
     def __call__(self, *a, **kw):
         pids = self._pids()

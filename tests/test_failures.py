@@ -110,35 +110,38 @@ class _Joiners:
     """The coordinator's rejoin bookkeeping alone (a stand-in for the swarm and hooks)."""
 
     def __init__(self, lost):
-        from splitinfer.runtime.failures import Failures
         from splitinfer.runtime.faults import FaultPlan
+        from splitinfer.runtime.handshake import Handshake
+        from splitinfer.runtime.membership import Membership
 
-        self.f = Failures()
         self.sent = []
-        f = self.f
-        f._init_failures()
-        f.lost, f.configured, f.faults = set(lost), {}, FaultPlan()
-        f.hooks = type("H", (), {"worker": lambda *a: None})()
-        f.swarm = type("S", (), {"send": lambda _s, uav, msg: self.sent.append(uav)})()
-        f._configure_msg = lambda **kw: b"configure"
+        hooks = type("H", (), {"worker": lambda *a: None})()
+        swarm = type("S", (), {"send": lambda _s, uav, msg: self.sent.append(uav),
+                               "verifier": type("V", (), {"roster": {}})()})()
+        self.handshake = Handshake(swarm, None, None, None, None, type("C", (), {"scenario": None})(), hooks)
+        self.handshake.message = lambda roster, **kw: b"configure"
+        self.f = Membership(swarm, None, self.handshake, FaultPlan(), hooks, kinds=[None] * 4)
+        self.f.hold_back(set(lost))
 
 
 def test_a_joiner_that_missed_only_a_peer_lost_meanwhile_joins_one_missing_a_living_peer_waits_again():
     j = _Joiners(lost={1, 2, 3})
     f = j.f
-    f.running = True
-    f._on_hello(1)
-    f._on_hello(2)
-    f._on_hello(3)
+    f.serve()
+    f.on_hello(1)
+    f.on_hello(2)
+    f.on_hello(3)
     assert j.sent == [1, 2, 3]  # each configured again at its hello
-    f.configured = {1: {"uav": 1, "ok": False, "unmatched": ["splitinfer/swarm/data/3"]},  # 3 is lost too
-                    2: {"uav": 2, "ok": False, "unmatched": ["splitinfer/swarm/ctl/0"]},  # 0 is alive
-                    3: {"uav": 3, "ok": False, "reason": "UAV 3 could not load its net: no file"}}
-    assert f._admit_joiners() == [1]
+    configured = {1: {"uav": 1, "ok": False, "unmatched": ["splitinfer/swarm/data/3"]},  # 3 is lost too
+                  2: {"uav": 2, "ok": False, "unmatched": ["splitinfer/swarm/ctl/0"]},  # 0 is alive
+                  3: {"uav": 3, "ok": False, "reason": "UAV 3 could not load its net: no file"}}
+    for uav, answer in configured.items():
+        j.handshake.answered(uav, answer)
+    assert f.admit_joiners() == [1]
     assert f.lost == {2, 3} and j.sent == [1, 2, 3, 2]  # UAV 2 configured again, UAV 3 stays out
     assert 2 in f.joining and 3 not in f.joining
-    f.configured[2] = {"uav": 2, "ok": True}
-    assert f._admit_joiners() == [2]
+    j.handshake.answered(2, {"uav": 2, "ok": True})
+    assert f.admit_joiners() == [2]
 
 
 def test_a_restart_waits_for_the_killed_process_to_be_reaped():

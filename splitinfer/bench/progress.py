@@ -1,7 +1,7 @@
 """Progress of a bench run on stderr: a rich bar over planners x requests (a runtime ``Hooks``)."""
 from __future__ import annotations
 
-from splitinfer.runtime.coordinator import Hooks
+from splitinfer.runtime.hooks import Hooks
 
 
 class BenchProgress(Hooks):

@@ -46,6 +46,10 @@ class NetAssets:
     def specs(self):
         return self._specs
 
+    def image(self, image: int):
+        """The tensor of image ``image``, as a capture sends it."""
+        return self._images.images[image]
+
     def label(self, image: int) -> int | None:
         labels = self._images.labels
         return labels[image] if labels else None

@@ -1,24 +1,25 @@
 """The coordinator: starts (or waits for) the UAV workers, runs the time slots, measures.
 
-Per slot t: the planner gets a :class:`~splitinfer.core.plan.SwarmState` (roster, positions chosen
-for slot t-1, hot cells, the slot's requests) and returns a :class:`~splitinfer.core.plan.SlotPlan`;
-:func:`splitinfer.core.plan.evaluate` gives every request's predicted latency (FIFO queueing, the one
-cost model); workers learn the slot's positions and the layers to hold (refusing over-budget
-sets); each request is injected at its arrival offset by sending the capturing UAV its image;
-the slot ends when every request has completed or failed (bounded). Under the virtual clock the
-requests are injected one after another in capture order and carry modeled times.
+Per slot t the planner plans positions and routes, the cost model predicts every request, the
+workers enter the slot and each request is injected by sending the capturing UAV its image; the
+slot ends when every request has completed or failed (bounded). Under the virtual clock the
+requests carry modeled times and the swarm's stages are released in order of readiness. Every
+accepted request ends as a :class:`~splitinfer.runtime.records.RequestRecord`, completed or
+failed with a reason.
 
-Every accepted request ends as a :class:`~splitinfer.runtime.records.RequestRecord`, completed
-or failed with a reason.
-
-The jobs live in their own modules, each a part of :class:`Coordinator`: the start-up handshake
-(:mod:`~splitinfer.runtime.handshake`), the slot loop (:mod:`~splitinfer.runtime.slots`), its
-online twin for requests not known ahead (:mod:`~splitinfer.runtime.online`), one injector per
-clock (:mod:`~splitinfer.runtime.injectors`), the message handlers
-(:mod:`~splitinfer.runtime.handlers`) and the reference check (:mod:`~splitinfer.runtime.reference`).
-
-Why one module of over 300 lines: it holds the coordinator's life cycle (open, session, close)
-and the state every part shares; each job already lives in the module named above.
+:class:`Coordinator` owns the life cycle (:meth:`~Coordinator.open`, :meth:`~Coordinator.session`,
+:meth:`~Coordinator.online_session`, :meth:`~Coordinator.close`, :meth:`~Coordinator.run`): the
+swarm and its hosts, the start-up (its time, how often, how many worker processes
+:mod:`~splitinfer.runtime.starter` started), the scenario of the session, and the
+:class:`RunResult` it reads back from the parts. The work is the parts'
+(:mod:`~splitinfer.runtime.parts` says who calls whom): the session's records
+(:mod:`~splitinfer.runtime.session`), the prepared net (:mod:`~splitinfer.runtime.assets`),
+the time dilation (:mod:`~splitinfer.runtime.dilation`), membership and rejoins
+(:mod:`~splitinfer.runtime.membership`), the handshake (:mod:`~splitinfer.runtime.handshake`),
+the slot loops (:mod:`~splitinfer.runtime.slots`, :mod:`~splitinfer.runtime.online`), entering
+a slot (:mod:`~splitinfer.runtime.entry`), the injectors (:mod:`~splitinfer.runtime.injectors`),
+recovery from losses (:mod:`~splitinfer.runtime.recovery`) and the message table
+(:mod:`~splitinfer.runtime.handlers`), all over one event pump (:mod:`~splitinfer.runtime.pump`).
 """
 from __future__ import annotations
 
@@ -27,22 +28,17 @@ from dataclasses import dataclass, field
 
 from splitinfer.core.config import Scenario
 from splitinfer.core.errors import UserError
+from splitinfer.core.secret import resolve as resolve_secret
 from splitinfer.runtime.assets import NetAssets, weights_msg
-from splitinfer.runtime.failures import Failures
+from splitinfer.runtime.dilation import TimeDilation
 from splitinfer.runtime.faults import FaultPlan
-from splitinfer.runtime.dilation import AutoDilation
-from splitinfer.runtime.handlers import Handlers
-from splitinfer.runtime.handshake import Handshake
 from splitinfer.runtime.hooks import Hooks
 from splitinfer.runtime.hosts import HostsConfig
-from splitinfer.runtime.injectors import Injectors
-from splitinfer.runtime.online import OnlineSlots
-from splitinfer.runtime.prechecks import check_before_start
-from splitinfer.runtime.pump import EventPump
+from splitinfer.runtime.parts import Parts, build_parts
+from splitinfer.runtime.prechecks import check_before_start, check_hosts
 from splitinfer.runtime.records import RequestRecord, summarize
 from splitinfer.runtime.session import SessionRecords
-from splitinfer.runtime.slots import SlotLoop
-from splitinfer.core.secret import resolve as resolve_secret
+from splitinfer.runtime.starter import WorkerStarter, local_endpoint
 
 __all__ = ["Coordinator", "Hooks", "LaunchConfig", "RunResult", "run_launch"]
 
@@ -80,60 +76,63 @@ class RunResult:
         return {"config": self.config, "requests": [r.to_json() for r in self.records], "summary": self.summary}
 
 
-class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failures, AutoDilation):
-    """The glue of the handshake, slot loop, injectors, handlers and failure handling.
+class Coordinator:
+    """A swarm's life cycle and the result of each session on it.
 
     A launch is :meth:`run`: :meth:`open` the swarm, one :meth:`session`, :meth:`close`. A
     benchmark opens the swarm once and runs a session per planner on it: every session after
     the first reconfigures the workers under a fresh run id, which resets them (no loaded
     layers, no queued jobs or transfers, a fresh clock; frames of an earlier session are
-    dropped as stale), so no session inherits another's state. The swarm's own run id
-    (``swarm_run``: the coordinator's liveliness token and every seal) stays for its lifetime;
-    the first session runs under it.
+    dropped as stale), so no session inherits another's state. The swarm's own run id (its
+    liveliness token and every seal) stays for its lifetime; the first session runs under it.
     """
 
     def __init__(self, conf: LaunchConfig, hooks: Hooks | None = None) -> None:
         self.conf = conf
         self.s = conf.scenario
         self.hooks = hooks or Hooks()
-        self.hello: dict[int, dict] = {}
-        self.stats: dict[int, dict] = {}
-        self.lost: set[int] = set()
-        self.stopping = False
+        self.records = SessionRecords(self.hooks)
+        self.assets = NetAssets(conf.images_dir)
+        self.time_dilation = TimeDilation(conf, self.hooks)
+        self.faults = FaultPlan(conf.faults)
         self.swarm = None
         self.hosts = None  # the run's hosts (splitinfer.runtime.hosts), open while the swarm is
+        self.parts: Parts | None = None  # built once the swarm is open
+        self.kinds: list = []  # per UAV, its device kind (set at start-up)
+        self.listen: str | None = None  # the hub's endpoint
+        self._starter: WorkerStarter | None = None  # starts this coordinator's workers
         self._hosts_stack = None
         self._hosts_report: dict = {}
+        self._rejected: dict = {}
         self.startups = 0  # times workers were started and configured from scratch
         self.processes = 0  # worker processes this coordinator started at start-up
         self.startup_s: float | None = None
         self._used = False  # the workers have served a session since they were configured
-        self.records = SessionRecords(self.hooks)
-        self.assets = NetAssets(conf.images_dir)
-        self.running = False  # past start-up: a hello now is a (re)join
-        self.faults = FaultPlan(conf.faults)
-        self.slot_starts: list[float] = []
-        self._init_failures()
-        self.dilation = 1.0  # set by _check_backend / the start-up probe (--time-dilation auto)
-        self.dilation_why = ""
-        self.pongs: list[tuple[int, int, float]] = []
-        self.configured: dict[int, dict] = {}
-        self.slot_ready: dict[int, dict] = {}
-        self.ready_stage: dict[int, tuple[float, int]] = {}
-
-    @property
-    def profile(self):
-        return self.assets.profile
+        self.slot_starts: list[float] = []  # seconds after the first slot began (or the faults' clock)
 
     @property
     def images(self):
         return self.assets.images
 
-    def _new_session(self) -> None:
-        self.records.renew()
-        self.configured: dict[int, dict] = {}
-        self.slot_ready: dict[int, dict] = {}
-        self.ready_stage: dict[int, tuple[float, int]] = {}  # virtual clock: request -> (ready_t, uav)
+    @property
+    def dilation(self) -> float:
+        return self.time_dilation.factor
+
+    @property
+    def dilation_why(self) -> str:
+        return self.time_dilation.why
+
+    def figures_label(self) -> str:
+        return self.time_dilation.figures_label(self.s.clock)
+
+    def use_dilation(self, f: float | str) -> None:
+        """The dilation of the sessions from now on, ``"auto"`` or a factor (a benchmark compares
+        them on one swarm); the next session's reset gives the workers its clock."""
+        self.conf.time_dilation = f
+        self.time_dilation.reset(self.s.clock)
+
+    def worker_facts(self) -> dict:
+        return self.parts.membership.facts() if self.parts is not None else {}
 
     # --- the swarm -----------------------------------------------------------------------------
 
@@ -146,47 +145,38 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
 
         s, conf = self.s, self.conf
         t0 = time.monotonic()
-        self._check_backend()
+        self.time_dilation.check(s.clock)
         self.kinds = s.device_kinds()
         weights_msg(s)  # a missing weights file fails before anything starts
         check_before_start(s, conf.images_dir)  # so do a net that cannot fit and missing images
-        conf.hosts.check(s.clock)
-        if conf.hosts.radio == "tc" and conf.backend == "native":
-            raise UserError("--radio tc is an emulated radio: it does not go with --backend native")
-        if conf.hosts.hosts != "local" and (conf.external or conf.listen):
-            raise UserError("--hosts netns starts its own workers on its own links: drop --external and --listen")
+        check_hosts(conf)
         key = conf.secret if conf.secret is not None else resolve_secret(None, generate=not conf.external)
         self._hosts_stack = contextlib.ExitStack()
         try:
             self.hosts = hosts = self._hosts_stack.enter_context(open_hosts(conf.hosts, s.uavs))
             self.listen = conf.listen or hosts.hub_listen()
-            hub = _local_endpoint(self.listen)
             self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.records.swarm_run, conf.lease_s,
                                hosts.shared_memory,
                                start_method=None if conf.external else conf.start_method).open()
-            self.pump = EventPump(self.swarm, self.faults)
-            self.pump.connect(self._handle, self._exited, self._recover_pending)
+            self.parts = build_parts(conf, self.swarm, hosts, self.faults, self.records, self.assets,
+                                     self.time_dilation, self.hooks, self.kinds)
+            self._starter = WorkerStarter(self.swarm, hosts, self.kinds, local_endpoint(self.listen), self.hooks)
         except BaseException:
             self.close()
             raise
         held_back = self.faults.held_back()
-        self.lost |= held_back  # they join mid-run (--fault join:UAV@S)
-
-        def spawn(uav: int) -> None:
-            self.swarm.spawn(uav, self._device_arg(self.kinds[uav]), hub, hosts.worker_args(uav),
-                             prefix=hosts.prefix(uav))
-            self.hooks.worker(uav, "starting", self.kinds[uav].name)
-
-        self._spawn = spawn
+        self.parts.membership.hold_back(held_back)  # they join mid-run (--fault join:UAV@S)
         try:
-            if not conf.external:
-                self._start_workers(hub, held_back)
+            if not conf.external:  # a UAV a fault hits gets a process of its own
+                self.processes = self._starter.start([u for u in range(s.uavs) if u not in held_back],
+                                                     {f.uav for f in conf.faults}, conf.uavs_per_process,
+                                                     conf.start_method)
             # while the workers start (the fork server imports torch): the net, its costs and the images
             self.hooks.phase("preparing the net and images")
             self._prepare_net()
             self.hooks.phase(f"waiting for {s.uavs} UAV workers on {self.listen}"
                              + (" (start them with splitinfer worker)" if conf.external else ""))
-            self._wait_hellos(t0 + conf.join_timeout_s)
+            self.parts.membership.wait_hellos(t0 + conf.join_timeout_s, conf.join_timeout_s)
             self._configure(time.monotonic() + 60.0)
         except BaseException:
             self.close()
@@ -196,39 +186,26 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
         self.startup_s = time.monotonic() - t0
         return self
 
-    def _start_workers(self, hub: str, held_back: set[int]) -> None:
-        """Every UAV in a worker process, grouped by ``plan_groups``; a UAV a fault kills, freezes
-        or starts late gets a process of its own, so its fault hits it alone."""
-        from devices.grouping import plan_groups
-
-        alone = {f.uav for f in self.conf.faults}
-        start = [u for u in range(self.s.uavs) if u not in held_back]
-        groups = [[u] for u in start if u in alone]
-        groups += plan_groups([u for u in start if u not in alone], self.conf.uavs_per_process)
-        hosts = self.hosts
-        self.swarm.start_groups([[(u, self._device_arg(self.kinds[u])) for u in g] for g in groups], hub,
-                                {u: hosts.worker_args(u) for u in start}, {u: hosts.prefix(u) for u in start})
-        self.processes = len(self.swarm.procs)
-        for members in groups:
-            for u in members:
-                self.hooks.worker(u, "starting", f"{self.kinds[u].name}, process {self.swarm.group_of[u] + 1} of "
-                                                 f"{self.processes} ({self.conf.start_method})")
-
     def _prepare_net(self) -> None:
         self.assets.prepare(self.s)
         self.swarm.reserve(self.assets.profile.input_bytes)  # the captured images go out of its shared-memory pool
+
+    def _configure(self, deadline: float) -> None:
+        membership = self.parts.membership
+        self.parts.handshake.configure(membership.alive(), membership.roster(), deadline)
 
     def close(self) -> None:
         """Stop every worker (collecting their counters), close the session, remove the run's
         hosts; idempotent."""
         try:
             if self.swarm is not None:
+                membership = self.parts.membership
                 try:
-                    if not self.stopping:
+                    if not membership.stopping:
                         self.hooks.phase("stopping workers")
-                        self._stop_workers()
+                        membership.stop_workers(self.records.run_id)
                 finally:
-                    self._rejected = self._rejections()
+                    self._rejected = membership.rejections()
                     self.swarm.close()
                     self.swarm = None
         finally:
@@ -241,10 +218,6 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
                     self.hosts = None
                     stack.close()
 
-    def worker_facts(self) -> dict:
-        return {str(u): {k: h.get(k) for k in ("device", "pid", "host", "memory_bytes")}
-                for u, h in sorted(self.hello.items())}
-
     # --- sessions ------------------------------------------------------------------------------
 
     def session(self, planner, workload, issue: str = "at_offset", scenario: Scenario | None = None) -> RunResult:
@@ -254,10 +227,10 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
         (one at a time: the next when the previous has ended). ``scenario`` may change anything
         but the roster (UAV count and device kinds), e.g. the slots and requests of a sweep.
         """
-        self._begin_session(planner, workload, issue, scenario)
+        self._begin_session(planner, scenario)
         t0 = time.monotonic()
-        self._run_slots()
-        return self._run_result(planner.name, time.monotonic() - t0, time.monotonic() - t0, {})
+        self.slot_starts = self.parts.slots.run(self.s, planner, workload, issue, since=self.faults.t0)
+        return self._run_result(planner.name, workload, time.monotonic() - t0, time.monotonic() - t0, {})
 
     def online_session(self, planner, workload, arrivals, per_slot: float) -> RunResult:
         """Like :meth:`session`, but requests come from ``arrivals`` as they are issued (e.g. by
@@ -265,54 +238,57 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
         when it arrives (:mod:`splitinfer.runtime.online`). ``workload`` gives the hot and start cells."""
         if self.s.clock == "virtual":
             raise UserError("online requests arrive on the wall clock: they cannot run on the virtual clock")
-        self._begin_session(planner, workload, "at_offset", None)
+        self._begin_session(planner, None)
         t0 = time.monotonic()
-        self._run_online(arrivals, per_slot)
-        return self._run_result(planner.name, time.monotonic() - t0, time.monotonic() - t0, {})
+        self.slot_starts = self.parts.online.run(self.s, planner, workload, arrivals, per_slot)
+        return self._run_result(planner.name, workload, time.monotonic() - t0, time.monotonic() - t0, {})
 
-    def _begin_session(self, planner, workload, issue: str, scenario: Scenario | None) -> None:
-        """Workers reset (unless fresh from start-up), the session's planner and workload set."""
+    def _begin_session(self, planner, scenario: Scenario | None) -> None:
+        """Workers reset (unless fresh from start-up), the session's scenario set."""
         if self.swarm is None:
             raise RuntimeError("session() needs an open swarm")
+        parts = self.parts
         if scenario is not None:
             if scenario.uavs != self.s.uavs or [k.name for k in scenario.device_kinds()] != [k.name for k in self.kinds]:
                 raise UserError("a session cannot change the swarm's UAVs or their device kinds")
             self.s = scenario
+            parts.handshake.use(scenario)
         if self._used or self.assets.stale(self.s):
-            self._new_session()
+            self.records.renew()  # a fresh run id: the workers reset when configured under it
+            parts.handshake.reset()
+            parts.entry.reset()
+            parts.virtual.reset()
             if self.assets.stale(self.s):
                 self._prepare_net()
             self.hooks.phase("resetting the workers")
             self._configure(time.monotonic() + 60.0)
         self._used = True
-        self.running = True
-        self.planner, self.workload, self.issue = planner, workload, issue
+        parts.membership.serve()
         self.hooks.phase(f"running {self.s.slots} slots with {planner.name}")
 
-    def _run_result(self, planner_name: str, run_s: float, wall_s: float, worker_stats: dict) -> RunResult:
-        s = self.s
+    def _run_result(self, planner_name: str, workload, run_s: float, wall_s: float, worker_stats: dict) -> RunResult:
+        s, conf, parts = self.s, self.conf, self.parts
         self.hooks.phase("checking decisions against the unsplit model")
         records = self.records.finish(s, self.images.images)
         clock_label = self.figures_label()
         summary = summarize(records, clock_label, worker_stats, wall_s, self.startup_s or 0.0, self.dilation)
-        summary["backend"] = self.conf.backend
+        summary["backend"] = conf.backend
         summary["memory"] = self.records.memory()
         summary["dilation_why"] = self.dilation_why
         summary["run_s"] = run_s
         summary["processes"] = self.processes
         summary["images"] = self.images.source
         summary["planner"] = planner_name
-        summary["rejected"] = self._rejections() if self.swarm is not None else self._rejected
+        summary["rejected"] = parts.membership.rejections() if self.swarm is not None else self._rejected
         summary["faults"] = self.faults.summary()
-        summary["recovery"] = dict(self.recovery)
+        summary["recovery"] = parts.recovery.counters()
         summary["slot_starts_s"] = self.slot_starts  # seconds after the first slot began
         summary["hosts"] = self.hosts.report() if self.hosts is not None else self._hosts_report
         config = {"scenario": s.to_json(), "planner": planner_name, "run_id": self.records.run_id,
-                  "images": self.images.source, "hub": self.listen, "external_workers": self.conf.external,
-                  "hosts": self.conf.hosts.to_json(),
-                  "start_method": None if self.conf.external else self.conf.start_method,
-                  "processes": self.processes, "hot_cells": list(self.workload.hot_cells), "clock": s.clock,
-                  "figures": clock_label, "backend": self.conf.backend, "dilation": self.dilation,
+                  "images": self.images.source, "hub": self.listen, "external_workers": conf.external,
+                  "hosts": conf.hosts.to_json(), "start_method": None if conf.external else conf.start_method,
+                  "processes": self.processes, "hot_cells": list(workload.hot_cells), "clock": s.clock,
+                  "figures": clock_label, "backend": conf.backend, "dilation": self.dilation,
                   "workers": self.worker_facts()}
         return RunResult(config, records, summary, self.records.slots(), self.records.ready())
 
@@ -328,69 +304,24 @@ class Coordinator(Handshake, SlotLoop, OnlineSlots, Injectors, Handlers, Failure
         # an unknown planner, or a policy that does not fit, fails before anything starts
         planner = make_planner(conf.planner, self.s, **({"policy": conf.policy} if conf.policy else {}))
         self.open()
+        membership = self.parts.membership
         try:
             self.hooks.phase(f"swarm ready in {self.startup_s:.1f} s; running {self.s.slots} slots")
             self._used = True
-            self.planner, self.workload, self.issue = planner, make_workload(self.s, len(self.images)), "at_offset"
+            workload = make_workload(self.s, len(self.images))
             run_start = time.monotonic()
-            self.running = True
-            self.faults.begin(self._spawn, self.swarm.pid, lambda u: u not in self.lost)
+            membership.serve()
+            self.faults.begin(self._starter.spawn, self.swarm.pid, lambda u: not membership.is_lost(u))
             try:
-                self._run_slots()
+                self.slot_starts = self.parts.slots.run(self.s, planner, workload, since=self.faults.t0)
             finally:
                 self.faults.stop()
             run_s = time.monotonic() - run_start
         finally:
             self.close()
-        result = self._run_result(conf.planner, run_s, 0.0, self.stats)
+        result = self._run_result(conf.planner, workload, run_s, 0.0, membership.stats())
         result.summary["wall_s"] = time.monotonic() - t0
         return result
-
-
-    # --- backend and clock ---------------------------------------------------------------------
-
-    def _check_backend(self) -> None:
-        conf, s = self.conf, self.s
-        if conf.backend not in ("emulated", "native"):
-            raise UserError(f"--backend must be emulated or native, got {conf.backend!r}")
-        f = conf.time_dilation
-        if f != "auto" and not (isinstance(f, (int, float)) and 1 <= f < 1e6):
-            raise UserError(f"--time-dilation must be auto or a factor >= 1, got {f!r}")
-        if conf.backend == "native" and s.clock == "virtual":
-            raise UserError("--backend native runs on the wall clock; it cannot use the virtual clock")
-        if s.clock == "virtual" or conf.backend == "native" or f == "auto":
-            self.dilation = 1.0  # auto: chosen once the slots are planned and the workers measured
-        else:
-            self.dilation = float(f)
-            self.dilation_why = f"time dilation F = {self.dilation:g} (asked for)"
-
-    def _device_arg(self, kind) -> str:
-        """A spawned worker's ``--device``: a built-in kind's name, or a file holding the kind."""
-        from splitinfer.core.config import DEVICE_KINDS
-        from splitinfer.core.config.kinds import kind_table
-
-        if kind.name in DEVICE_KINDS:
-            return kind.name
-        return str(self.swarm.private_file(f"{kind.name}.toml", kind_table(kind)))
-
-    def worker_clock(self) -> str:
-        return "native" if self.conf.backend == "native" else self.s.clock
-
-    def figures_label(self) -> str:
-        if self.s.clock == "virtual":
-            return "modeled"
-        if self.conf.backend == "native":
-            return "native"
-        return "measured" if self.dilation == 1.0 else f"measured at {self.dilation:g}x dilation"
-
-
-def _local_endpoint(listen: str) -> str:
-    """Where workers on this host connect for a hub listening on ``listen``."""
-    proto, _, rest = listen.partition("/")
-    host, _, port = rest.rpartition(":")
-    if host in ("0.0.0.0", "[::]", "::"):
-        host = "127.0.0.1"
-    return f"{proto}/{host}:{port}"
 
 
 def run_launch(conf: LaunchConfig, hooks: Hooks | None = None) -> RunResult:

@@ -15,11 +15,20 @@ any of them. The probe's p95 round trip bounds the tail the same way: n h_p95 / 
 ``TAIL_SHARE`` (10 %) of L; F is the larger of the two. The rest of the target band (median
 1.05, p95 1.15) is left to jitter the idle probe does not see. A net's shortest *layer* does not enter: a stage of microseconds
 (LeNet's fc3) after one of a millisecond costs the request one h, not a hundred-fold F.
+
+:class:`TimeDilation` owns the sessions' F and the sentence that says why; :class:`WorkerClocks`
+owns the probe's round trips to the workers and tells them F once it is chosen.
 """
 from __future__ import annotations
 
 import math
-from typing import Iterable
+import statistics
+import time
+from typing import Callable
+
+from splitinfer.core.errors import UserError
+from splitinfer.core.wire import encode_msg
+from splitinfer.runtime.records import percentile
 
 #: Per request, the host's median per-stage cost times its stages must stay under this share of its
 #: modeled latency (the median target is 1.05) ...
@@ -74,49 +83,95 @@ def choose(overhead_s: float, per_stage: tuple[float, int, float] | None, share:
 PROBE_ROUND_TRIPS = 40
 
 
-class AutoDilation:
-    """The start-up probe and the choice; a part of :class:`splitinfer.runtime.coordinator.Coordinator`."""
+class TimeDilation:
+    """The sessions' F and the sentence that says why it is what it is."""
 
-    def _probe_overhead(self, n: int = PROBE_ROUND_TRIPS) -> tuple[float, float]:
+    def __init__(self, conf, hooks) -> None:
+        self._conf = conf  # its time_dilation (asked for: a factor or "auto") and its backend
+        self._hooks = hooks
+        self._factor = 1.0  # set by check, or chosen after the start-up probe (auto)
+        self._why = ""
+
+    @property
+    def factor(self) -> float:
+        return self._factor
+
+    @property
+    def why(self) -> str:
+        return self._why
+
+    def check(self, clock: str) -> None:
+        """The backend and the asked-for dilation, for a scenario on ``clock``; F when it is fixed."""
+        conf = self._conf
+        if conf.backend not in ("emulated", "native"):
+            raise UserError(f"--backend must be emulated or native, got {conf.backend!r}")
+        f = conf.time_dilation
+        if f != "auto" and not (isinstance(f, (int, float)) and 1 <= f < 1e6):
+            raise UserError(f"--time-dilation must be auto or a factor >= 1, got {f!r}")
+        if conf.backend == "native" and clock == "virtual":
+            raise UserError("--backend native runs on the wall clock; it cannot use the virtual clock")
+        if clock == "virtual" or conf.backend == "native" or f == "auto":
+            self._factor = 1.0  # auto: chosen once the slots are planned and the workers measured
+        else:
+            self._factor = float(f)
+            self._why = f"time dilation F = {self._factor:g} (asked for)"
+
+    def reset(self, clock: str) -> None:
+        """The asked-for dilation changed (a benchmark compares several on one swarm): check it
+        again and forget why the last F was chosen; the next session's reset gives the workers F."""
+        self._why = ""
+        self.check(clock)
+
+    def choose(self, state, plan, clock: str, clocks: "WorkerClocks") -> None:
+        """``--time-dilation auto``: measure, pick F from the first planned slot, say which and why."""
+        conf = self._conf
+        if conf.time_dilation != "auto" or clock == "virtual" or conf.backend == "native":
+            return
+        median, p95 = clocks.round_trip()
+        self._factor, self._why = choose(median, time_per_stage(state, plan), tail_s=p95)
+        self._hooks.phase(self._why)
+        clocks.run_at(self._factor)  # the workers' clocks run at F from the first slot on
+
+    def figures_label(self, clock: str) -> str:
+        """What the run's figures are: modeled, native, or measured (at F)."""
+        if clock == "virtual":
+            return "modeled"
+        if self._conf.backend == "native":
+            return "native"
+        return "measured" if self._factor == 1.0 else f"measured at {self._factor:g}x dilation"
+
+
+class WorkerClocks:
+    """The workers' clocks as the coordinator reaches them: the round trip to them, and their F.
+    ``alive()`` lists the UAVs in the roster."""
+
+    def __init__(self, swarm, pump, alive: Callable[[], list[int]]) -> None:
+        self._swarm = swarm
+        self._pump = pump
+        self._alive = alive
+        self._pongs: list[tuple[int, int, float]] = []  # (uav, n, when it came)
+
+    def pong(self, uav: int, n) -> None:
+        self._pongs.append((uav, n, time.monotonic()))
+
+    def round_trip(self, n: int = PROBE_ROUND_TRIPS) -> tuple[float, float]:
         """Median and p95 round trip coordinator -> worker (its control thread) -> coordinator, in
         seconds: one transport leg and one thread wake-up each way, the same costs a hop pays."""
-        import statistics
-        import time
-
-        from splitinfer.runtime.records import percentile
-        from splitinfer.core.wire import encode_msg
-
-        live = [u for u in range(self.s.uavs) if u not in self.lost]
+        live = self._alive()
         rtts = []
         for k in range(n + 5):
             u = live[k % len(live)]
-            self.pongs = []
+            self._pongs = []
             t0 = time.monotonic()
-            self.swarm.send(u, encode_msg("ping", n=k))
-            self.pump.until(lambda: any(p[1] == k for p in self.pongs), t0 + 5.0)
-            got = [p for p in self.pongs if p[1] == k]
+            self._swarm.send(u, encode_msg("ping", n=k))
+            self._pump.until(lambda: any(p[1] == k for p in self._pongs), t0 + 5.0)
+            got = [p for p in self._pongs if p[1] == k]
             if got and k >= 5:
                 rtts.append(got[0][2] - t0)
         if not rtts:
             return 0.0, 0.0
         return statistics.median(rtts), percentile(rtts, 95)
 
-    def use_dilation(self, f: float | str) -> None:
-        """The dilation of the sessions from now on, ``"auto"`` or a factor (a benchmark compares
-        them on one swarm); the next session's reset gives the workers its clock."""
-        self.conf.time_dilation = f
-        self.dilation_why = ""
-        self._check_backend()
-
-    def _choose_dilation(self, state, plan) -> None:
-        """``--time-dilation auto``: measure, pick F from the first planned slot, say which and why."""
-        if self.conf.time_dilation != "auto" or self.s.clock == "virtual" or self.conf.backend == "native":
-            return
-        median, p95 = self._probe_overhead()
-        self.dilation, self.dilation_why = choose(median, time_per_stage(state, plan), tail_s=p95)
-        self.hooks.phase(self.dilation_why)
-        from splitinfer.core.wire import encode_msg
-
-        for u in range(self.s.uavs):  # the workers' clocks run at F from the first slot on
-            if u not in self.lost:
-                self.swarm.send(u, encode_msg("dilation", dilation=self.dilation))
+    def run_at(self, f: float) -> None:
+        for u in self._alive():
+            self._swarm.send(u, encode_msg("dilation", dilation=f))

@@ -1,14 +1,14 @@
-"""The coordinator's start-up handshake and its shut-down: join, configure, stop the workers.
+"""Configuring the workers: the ``configure`` message and the workers' ``configured`` answers.
 
-Workers say hello (each as the device kind the scenario gives it), their control publishers
-match, then each gets one ``configure`` message (net, weights, costs, channel, grid) and answers
-``configured``; at the end each gets ``stop`` and answers ``bye`` with its counters.
-
-:class:`Handshake` is a part of :class:`splitinfer.runtime.coordinator.Coordinator`.
+Once the workers have said hello (:mod:`splitinfer.runtime.membership`), each gets one
+``configure`` message (net, weights, costs, channel, grid, the roster) and answers
+``configured``; a session after the first configures them again under its run id, which resets
+them, and a UAV that joins mid-run is configured alone. :class:`Handshake` owns the scenario the
+workers are configured for and their answers to the latest ``configure``.
 """
 from __future__ import annotations
 
-import time
+import dataclasses
 
 from devices.zconf import WARM_BYTES
 from splitinfer.core.errors import UserError
@@ -23,89 +23,79 @@ PEER_MATCH_TIMEOUT_S = 45.0
 
 
 class Handshake:
-    """Bring the workers up to a configured swarm, and take them down."""
+    """Configure the swarm (or one UAV of it) and collect the answers."""
 
-    def _wait_hellos(self, deadline: float) -> None:
-        expected = [u for u in range(self.s.uavs) if u not in self.lost]  # not those joining later
-        self.pump.until(lambda: all(u in self.hello for u in expected), deadline, startup=True)
-        if not all(u in self.hello for u in expected):
-            missing = sorted(set(expected) - set(self.hello))
-            raise UserError(f"UAV worker(s) {missing} did not join within {self.conf.join_timeout_s:.0f} s")
-        for uav, h in sorted(self.hello.items()):
-            kind = self.kinds[uav].name
-            if h.get("device") != kind:
-                raise UserError(f"UAV {uav} joined as {h.get('device')}, the scenario has it as {kind}")
-        # control publishers must match before anything is put on them
-        pending = set(expected)
-        while pending and time.monotonic() < deadline:
-            pending = {u for u in pending if not self.swarm.matched(u)}
-            if pending:
-                self.pump.wait(0.01)
-        if pending:
-            raise UserError(f"UAV worker(s) {sorted(pending)} never subscribed to their control key")
+    def __init__(self, swarm, pump, assets, records, dilation, conf, hooks) -> None:
+        self._swarm = swarm
+        self._pump = pump
+        self._assets = assets  # the net's profile and unit specs
+        self._records = records  # the session's run id
+        self._dilation = dilation  # F, as it is when a message is made
+        self._conf = conf  # the backend and the radio
+        self._hooks = hooks
+        self._scenario = conf.scenario
+        self._answers: dict[int, dict] = {}  # uav -> its configured message
 
-    def _configure(self, deadline: float) -> None:
-        s = self.s
-        expected = [u for u in range(s.uavs) if u not in self.lost]
-        msg = self._configure_msg(warm=True)
+    def use(self, scenario) -> None:
+        """The scenario the workers are configured for from now on (a UAV joining is too)."""
+        self._scenario = scenario
+
+    def reset(self) -> None:
+        """A new session: the answers to the earlier ``configure`` are forgotten."""
+        self._answers = {}
+
+    def answered(self, uav: int, msg: dict) -> None:
+        self._answers[uav] = msg
+
+    def answer(self, uav: int) -> dict | None:
+        """UAV ``uav``'s answer to its latest ``configure``; None while it has not answered."""
+        return self._answers.get(uav)
+
+    def configure(self, expected: list[int], roster: dict[str, str], deadline: float) -> None:
+        """Configure the ``expected`` UAVs and wait for each to answer; a one-line error if one
+        cannot serve or the swarm did not form by ``deadline``."""
+        msg = self.message(roster, warm=True)
         for uav in expected:  # the blank payload maps the coordinator's shared memory in the worker now
-            self.swarm.send(uav, msg, bytes(WARM_BYTES))
-        self.pump.until(lambda: all(u in self.configured for u in expected), deadline)
-        bad = {u: c for u, c in self.configured.items() if not c.get("ok")}
+            self._swarm.send(uav, msg, bytes(WARM_BYTES))
+        self._pump.until(lambda: all(u in self._answers for u in expected), deadline)
+        bad = {u: c for u, c in self._answers.items() if not c.get("ok")}
         reasons = [c["reason"] for c in bad.values() if c.get("reason")]
         if reasons:
             raise UserError(reasons[0])
-        if not all(u in self.configured for u in expected) or bad:
-            missing = sorted(set(expected) - set(self.configured))
+        if not all(u in self._answers for u in expected) or bad:
+            missing = sorted(set(expected) - set(self._answers))
             first = (missing or sorted(bad))[0]
-            tail = self.swarm.log_tail(first, 2)
+            tail = self._swarm.log_tail(first, 2)
             raise UserError(f"swarm did not form: UAVs {missing or sorted(bad)} could not reach every peer"
                             + (f" ({next(iter(bad.values())).get('unmatched', [])[:2]})" if bad else "")
                             + (f"; UAV {first} said: {tail}" if tail else ""))
         for uav in expected:
-            self.hooks.worker(uav, "ready")
+            self._hooks.worker(uav, "ready")
 
-    def _configure_msg(self, match_timeout_s: float = PEER_MATCH_TIMEOUT_S, warm: bool = False) -> bytes:
-        """The ``configure`` message (net, weights, costs, channel, grid, the roster now). ``warm``
-        (the swarm's first configure, when every worker's roster names every peer): each worker
-        sends each peer a ``warm`` message, so no pair maps shared memory during a request; a
-        joiner does not (its peers learn its session at the next slot and would refuse it)."""
-        import dataclasses
+    def configure_one(self, uav: int, roster: dict[str, str], match_timeout_s: float) -> None:
+        """Configure UAV ``uav`` alone (it joins a running swarm); its answer comes in later."""
+        self._answers.pop(uav, None)
+        self._swarm.send(uav, self.message(roster, match_timeout_s=match_timeout_s))
 
-        s, specs = self.s, self.assets.specs
+    def message(self, roster: dict[str, str], match_timeout_s: float = PEER_MATCH_TIMEOUT_S,
+                warm: bool = False) -> bytes:
+        """The ``configure`` message (net, weights, costs, channel, grid, ``roster``: the UAVs in
+        the swarm now). ``warm`` (the swarm's first configure, when every worker's roster names
+        every peer): each worker sends each peer a ``warm`` message, so no pair maps shared memory
+        during a request; a joiner does not (its peers learn its session at the next slot and
+        would refuse it)."""
+        s, profile = self._scenario, self._assets.profile
         return encode_msg(
-            "configure", run=self.records.run_id, net=s.net, seed=s.seed, weights=weights_msg(s),
-            clock=self.worker_clock(), dilation=self.dilation,
-            specs=[sp.to_json() for sp in specs], mults={str(l.index): l.mults for l in self.profile.layers},
-            weight_bytes={str(l.index): l.weight_bytes for l in self.profile.layers},
-            in_shapes={str(l.index): list(self.profile.input_shape if l.index == 1 else
-                                          self.profile.layers[l.index - 2].out_shape) for l in self.profile.layers},
-            channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=self._roster(),
-            peers=list(range(s.uavs)), memory_mode=s.memory_mode, match_timeout_s=match_timeout_s, radio=self.conf.hosts.radio,
-            warm=warm,
+            "configure", run=self._records.run_id, net=s.net, seed=s.seed, weights=weights_msg(s),
+            clock=self.worker_clock(), dilation=self._dilation.factor,
+            specs=[sp.to_json() for sp in self._assets.specs], mults={str(l.index): l.mults for l in profile.layers},
+            weight_bytes={str(l.index): l.weight_bytes for l in profile.layers},
+            in_shapes={str(l.index): list(profile.input_shape if l.index == 1 else
+                                          profile.layers[l.index - 2].out_shape) for l in profile.layers},
+            channel=dataclasses.asdict(s.channel), grid=dataclasses.asdict(s.grid), roster=roster,
+            peers=list(range(s.uavs)), memory_mode=s.memory_mode, match_timeout_s=match_timeout_s,
+            radio=self._conf.hosts.radio, warm=warm,
         )
 
-    def _roster(self) -> dict[str, str]:
-        """UAV -> its live session id, for every UAV in the swarm now (workers accept only these)."""
-        sids = self.swarm.verifier.roster
-        return {str(u): sids[u] for u in sorted(sids) if u >= 0 and u not in self.lost}
-
-    def _rejections(self) -> dict[str, int]:
-        """Samples rejected by reason, the coordinator's and every worker's that said bye."""
-        from collections import Counter
-
-        total = Counter(self.swarm.rejections.to_json())
-        for st in self.stats.values():
-            total.update({k: int(v) for k, v in (st.get("rejected") or {}).items() if isinstance(v, int)})
-        return dict(sorted(total.items()))
-
-    def _stop_workers(self) -> None:
-        self.stopping = True
-        live = [u for u in range(self.s.uavs) if u not in self.lost and u in self.hello]
-        for u in live:
-            try:
-                self.swarm.send(u, encode_msg("stop", run=self.records.run_id))
-            except Exception:
-                pass
-        self.pump.until(lambda: all(u in self.stats for u in live), time.monotonic() + 5.0)
-        self.swarm.stop_processes()
+    def worker_clock(self) -> str:
+        return "native" if self._conf.backend == "native" else self._scenario.clock

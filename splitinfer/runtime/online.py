@@ -23,8 +23,8 @@ record's, from capture, does not). Once a slot has ended its real requests are s
 :func:`splitinfer.core.plan.evaluate` (the one cost model): every record's prediction is that.
 
 Arrival sources are drawn from the scenario's seed, apart from the system under test, so every
-planner sees the same k-th source. :class:`OnlineSlots` is a part of
-:class:`splitinfer.runtime.coordinator.Coordinator`.
+planner sees the same k-th source. :class:`OnlineSlots` owns, while it runs, the requests not yet
+answered to the arrival source (by the source's key).
 """
 from __future__ import annotations
 
@@ -36,6 +36,7 @@ from typing import Protocol
 import numpy as np
 
 from splitinfer.core.plan import Request, RequestCost, SlotPlan, SwarmState, UavState, evaluate, rate_fn
+from splitinfer.runtime.slots import plan_slot
 
 
 class Arrivals(Protocol):
@@ -73,52 +74,68 @@ def soonest(queues, reservations: list[tuple[int, ...]], options, source: int, r
 class OnlineSlots:
     """Slots planned ahead for positions, requests placed as they arrive."""
 
-    def _run_online(self, arrivals: Arrivals, per_slot: float) -> None:
+    def __init__(self, pump, membership, entry, records, assets, dilation, clocks, capture, wall, hooks) -> None:
+        self._pump = pump
+        self._membership = membership
+        self._entry = entry
+        self._records = records
+        self._assets = assets
+        self._dilation = dilation
+        self._clocks = clocks  # measured for --time-dilation auto
+        self._capture = capture
+        self._wall = wall  # how long a slot's requests may take
+        self._hooks = hooks
+        self._scenario = None  # of the run going on
+        self._keys: dict[int, int] = {}  # request id -> the arrival source's key, until answered
+
+    def run(self, scenario, planner, workload, arrivals: Arrivals, per_slot: float) -> list[float]:
+        """Slots until ``arrivals`` has finished and every request was answered; when each slot
+        started, in seconds after the first."""
         from splitinfer.core.latency import QueueTracker
 
-        s = self.s
+        s = self._scenario = scenario
+        records, membership, hooks = self._records, self._membership, self._hooks
         f0 = None
-        positions = dict(self.workload.start_cells)
+        positions = dict(workload.start_cells)
         rng = np.random.default_rng([s.seed, 29])  # the k-th arrival's camera UAV, the same for every planner
         waiting: deque = deque()  # (key, image, source) issued, not yet in a slot
-        self.online_keys: dict[int, int] = {}  # request id -> the arrival source's key
+        self._keys = {}
         next_id = 0
         t = 0
-        self.slot_starts = []
+        starts = []
         base = time.monotonic()
         while True:
             self._take_arrivals(arrivals, waiting, rng, f0)
-            if f0 is not None and arrivals.finished() and not waiting and not self.online_keys:
-                return
-            self.slot_starts.append(round(time.monotonic() - base, 4))
-            self._admit_joiners()
-            alive = [u for u in range(s.uavs) if u not in self.lost]
+            if f0 is not None and arrivals.finished() and not waiting and not self._keys:
+                return starts
+            starts.append(round(time.monotonic() - base, 4))
+            membership.admit_joiners()
+            alive = membership.alive()
             if not alive:
                 for key, image, src in waiting:
-                    rec = self.records.add(Request(next_id, src, t, 0.0, image), t, None, None,
-                                           self.assets.label(image))
-                    self.online_keys[rec.id] = key
-                    self.records.fail(rec, f"slot {t + 1}: no UAV left in the swarm")
+                    rec = records.add(Request(next_id, src, t, 0.0, image), t, None, None, self._assets.label(image))
+                    self._keys[rec.id] = key
+                    records.fail(rec, f"slot {t + 1}: no UAV left in the swarm")
                     next_id += 1
                 waiting.clear()
                 self._answer(arrivals)
                 t += 1
                 continue
-            uavs = tuple(UavState(u, self.uav_kind(u), positions[u]) for u in alive)
-            self.hooks.slot(t, s.slots, len(waiting))
-            ahead = SwarmState(s, self.profile, t, uavs, tuple(self.workload.hot_cells),
+            uavs = tuple(UavState(u, membership.kind(u), positions[u]) for u in alive)
+            hooks.slot(t, s.slots, len(waiting))
+            ahead = SwarmState(s, self._assets.profile, t, uavs, tuple(workload.hot_cells),
                                forecast(t, alive, per_slot, s.slot_s))
-            plan, _ = self._plan(ahead, t)
+            plan, _ = plan_slot(planner, s, ahead, t, hooks)
             if f0 is None:  # --time-dilation auto: from the first planned stages, before any query
-                self._choose_dilation(ahead, plan)
-            refused = self._enter_slot(t, plan, ahead.requests)
+                self._dilation.choose(ahead, plan, s.clock, self._clocks)
+            refused = self._entry.enter(t, plan, ahead.requests, s, self._dilation.factor)
             if f0 is None:
-                f0 = self.dilation
+                f0 = self._dilation.factor
                 arrivals.start(f0)
-            blocked = set(refused) | self.lost
+            blocked = set(refused) | membership.lost
             reservations = [r for r in plan.routes.values() if not blocked & set(r)]
             rates, e = rate_fn(ahead, plan.positions), ahead.mults_per_s()
-            queues = QueueTracker(self.profile, alive)
+            queues = QueueTracker(self._assets.profile, alive)
             used: set[int] = set()
             real: list[Request] = []
             routes: dict[int, tuple[int, ...]] = {}
@@ -135,16 +152,16 @@ class OnlineSlots:
                     t0 = time.perf_counter()
                     rec = self._place(req, reservations, used, queues, rates, e, plan.positions, t)
                     place_s += time.perf_counter() - t0
-                    self.online_keys[req.request_id] = key
+                    self._keys[req.request_id] = key
                     if rec.status == "pending":
                         real.append(req)
                         routes[req.request_id] = tuple(rec.route)
                         rec.issued_s = req.offset_s
-                        self._capture(rec)
+                        self._capture.capture(rec)
                 self._answer(arrivals)
                 if now >= end:
                     break
-                self.pump.wait(min(POLL_S, end - now))
+                self._pump.wait(min(POLL_S, end - now))
                 self._take_arrivals(arrivals, waiting, rng, f0)
             self._drain(arrivals, waiting, rng, f0, [r.request_id for r in real])
             self._score(ahead, plan, real, routes, place_s)
@@ -155,13 +172,15 @@ class OnlineSlots:
         if started is None:
             return
         for key, image in arrivals.poll():
-            waiting.append((key, image % max(len(self.images), 1), int(rng.integers(0, self.s.uavs))))
+            waiting.append((key, image % max(len(self._assets.images), 1),
+                            int(rng.integers(0, self._scenario.uavs))))
 
     def _place(self, req: Request, reservations, used: set, queues, rates, e, positions, t: int):
         """The request's record, with the reservation it takes (or failed: none is usable)."""
+        label = self._assets.label(req.image)
         if not reservations:
-            rec = self.records.add(req, t, None, None, self.assets.label(req.image))
-            self.records.fail(rec, f"slot {t + 1}: every planned route crosses a UAV that refused the slot or left")
+            rec = self._records.add(req, t, None, None, label)
+            self._records.fail(rec, f"slot {t + 1}: every planned route crosses a UAV that refused the slot or left")
             return rec
         options = [k for k in range(len(reservations)) if k not in used] or range(len(reservations))
         k = soonest(queues, reservations, options, req.source, req.offset_s, rates, e)
@@ -172,27 +191,27 @@ class OnlineSlots:
             ready = queues.place(holder, ready, u, j, rates, e[u])
             holder = u
         estimate = RequestCost(req.request_id, 0.0, ready - req.offset_s, 0)  # replaced once the slot is scored
-        return self.records.add(req, t, SlotPlan(dict(positions), {req.request_id: route}), estimate,
-                                self.assets.label(req.image))
+        return self._records.add(req, t, SlotPlan(dict(positions), {req.request_id: route}), estimate, label)
 
     def _drain(self, arrivals: Arrivals, waiting: deque, rng, f: float, ids: list[int]) -> None:
         """Wait for the slot's requests to end (bounded); arrivals meanwhile wait for the next slot."""
-        longest = max((self.records[i].predicted_s for i in ids), default=0.0)
-        deadline = time.monotonic() + self._slot_limit_s(longest)
-        while any(self.records[i].status == "pending" for i in ids) and time.monotonic() < deadline:
-            self.pump.wait(POLL_S)
+        records = self._records
+        longest = max((records[i].predicted_s for i in ids), default=0.0)
+        deadline = time.monotonic() + self._wall.limit_s(longest)
+        while any(records[i].status == "pending" for i in ids) and time.monotonic() < deadline:
+            self._pump.wait(POLL_S)
             self._take_arrivals(arrivals, waiting, rng, f)
             self._answer(arrivals)
         for i in ids:
-            if self.records[i].status == "pending":
-                self.records.fail(self.records[i], f"timeout: no decision within {self._slot_limit_s(longest):.1f} s "
-                                            "after the slot's last arrival")
+            if records[i].status == "pending":
+                records.fail(records[i], f"timeout: no decision within {self._wall.limit_s(longest):.1f} s "
+                                         "after the slot's last arrival")
         self._answer(arrivals)
 
     def _answer(self, arrivals: Arrivals) -> None:
         """Tell the arrival source about every request that ended since the last call."""
-        for rid in [i for i in self.online_keys if self.records[i].status != "pending"]:
-            arrivals.complete(self.online_keys.pop(rid), self.records[rid])
+        for rid in [i for i in self._keys if self._records[i].status != "pending"]:
+            arrivals.complete(self._keys.pop(rid), self._records[rid])
 
     def _score(self, ahead: SwarmState, plan: SlotPlan, real: list[Request], routes: dict, place_s: float) -> None:
         """The slot as it ran (its real requests, captured when they were): predictions from the
@@ -205,6 +224,6 @@ class OnlineSlots:
         for r in real:
             c = cost.requests.get(r.request_id)
             if c is not None:
-                rec = self.records[r.request_id]
+                rec = self._records[r.request_id]
                 rec.predicted_s, rec.isolated_s, rec.predicted_bytes = c.predicted_s, c.isolated_s, c.shared_bytes
-        self.records.log_slot(state, ran, self.slot_ready)
+        self._records.log_slot(state, ran, self._entry.answers())

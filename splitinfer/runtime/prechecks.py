@@ -41,3 +41,13 @@ def check_images(scenario, images_dir) -> None:
 def check_before_start(scenario, images_dir=None) -> None:
     check_fits(scenario)
     check_images(scenario, images_dir)
+
+
+def check_hosts(conf) -> None:
+    """Where the workers run goes with the clock, the backend and who starts the workers
+    (``conf``: a :class:`~splitinfer.runtime.coordinator.LaunchConfig`)."""
+    conf.hosts.check(conf.scenario.clock)
+    if conf.hosts.radio == "tc" and conf.backend == "native":
+        raise UserError("--radio tc is an emulated radio: it does not go with --backend native")
+    if conf.hosts.hosts != "local" and (conf.external or conf.listen):
+        raise UserError("--hosts netns starts its own workers on its own links: drop --external and --listen")
