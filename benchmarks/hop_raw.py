@@ -93,8 +93,8 @@ def raw_zenoh(sizes: dict, repeats: int, idle: dict | None = None) -> dict:
     import torch
     import zenoh
 
-    from devices.launcher import worker_env
     from devices.shm import ShmPool
+    from devices.worker_env import worker_env
     from devices.zconf import free_tcp_port, peer_config
 
     hub = f"tcp/127.0.0.1:{free_tcp_port()}"

@@ -127,7 +127,7 @@ def markdown(summary: list[dict], load: str) -> str:
             "coordinator had its net, costs and images and began waiting for workers. PSS (proportional set "
             "size: pages shared copy-on-write are divided among their sharers) of all worker processes and the "
             "fork server at the ready line, per UAV; the coordinator's own PSS apart. Worker grouping automatic "
-            "(`devices.launcher.plan_groups`). Runs alternate between the start methods. "
+            "(`devices.grouping.plan_groups`). Runs alternate between the start methods. "
             f"Other jobs may have shared the machine ({load}).\n\n")
     text += table(["net", "UAVs", "start", "processes", "ready (median)", "runs (s)", "coordinator ready",
                    "vs spawn", "PSS per UAV", "coordinator PSS"], rows)
