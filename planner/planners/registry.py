@@ -7,8 +7,13 @@ that uses the shared queue-aware search has a twin without it, with the same mov
 ``search`` is the best plan the searches find (a heuristic); ``exact`` is the reference
 (exact where small, else the best known plan with a proven lower bound).
 
-:func:`validate` is what ``plan``, ``launch`` and ``bench`` call first: every name known, every
-learned planner's policy present and trained for this scenario, a one-line
+Beside these names a planner may be a class of one's own (:mod:`planner.planners.loader`):
+``package.module:Class``, ``path/to/file.py:Class``, or a name an installed package adds to the
+``splitinfer.planners`` entry-point group.
+
+:func:`validate` is what ``plan``, ``launch`` and ``bench`` call first: every name known (a
+class given by module or file loaded and checked to be a Planner), every learned planner's
+policy present and trained for this scenario, a one-line
 :class:`~splitinfer.core.errors.UserError` otherwise.
 """
 from __future__ import annotations
@@ -42,23 +47,45 @@ RENAMED = {"optimal": "planner 'optimal' was a heuristic and is now called 'sear
 
 
 def check_name(name: str) -> None:
+    """A one-line UserError unless ``name`` is a planner: a built-in name, an installed one, or a
+    Planner class given as ``module:Class`` or ``file.py:Class`` (loaded here, so checked)."""
     if name in RENAMED:
         raise UserError(RENAMED[name])
-    if name not in PLANNERS:
-        raise UserError(f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}")
+    if name not in PLANNERS:  # a built-in's module loads when it is made
+        planner_class(name)
+
+
+def planner_class(name: str) -> type:
+    """The class ``--planner name`` stands for."""
+    from planner.planners.loader import installed, is_spec, load_class
+
+    if name in RENAMED:
+        raise UserError(RENAMED[name])
+    if name in PLANNERS:
+        module_name, _, cls_name = PLANNERS[name].partition(":")
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == module_name:
+                raise UserError(f"planner {name!r} is not available in this build") from None
+            raise
+        return getattr(module, cls_name)
+    if is_spec(name):
+        return load_class(name)
+    added = installed()
+    if name in added:
+        return load_class(added[name])
+    extra = f"; installed: {', '.join(added)}" if added else ""
+    raise UserError(f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}{extra}, "
+                    "or give a class of your own: package.module:Class or path/to/file.py:Class")
 
 
 def make_planner(name: str, scenario, **kwargs):
     """A planner by name, as ``--planner`` gives it."""
-    check_name(name)
-    module_name, _, cls_name = PLANNERS[name].partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        if exc.name == module_name:
-            raise UserError(f"planner {name!r} is not available in this build") from None
-        raise
-    return getattr(module, cls_name)(scenario, **kwargs)
+    planner = planner_class(name)(scenario, **kwargs)
+    if planner.name == "base":  # a class of one's own that sets no name: its plans carry the class's
+        planner.name = type(planner).__name__
+    return planner
 
 
 def validate(names: Iterable[str], scenario, policies: Mapping[str, str | None] | None = None) -> None:
