@@ -136,10 +136,15 @@ def trained_by(meta: dict) -> str:
 
 
 def trained_by_file(path: str | Path) -> str:
-    """:func:`trained_by` of the policy in ``path`` (either format; a bare name is a bundled file)."""
+    """:func:`trained_by` of the policy in ``path`` (either format, or an SB3 ``model.zip``; a bare
+    name is a bundled file)."""
     path = Path(path)
     if not path.is_file() and (POLICY_DIR / path.name).is_file():
         path = POLICY_DIR / path.name
+    if path.suffix == ".zip":
+        from planner.policy.sb3_zip import trained_by_zip
+
+        return trained_by_zip(path)
     if is_any_swarm(path):
         return trained_by(load_any_swarm(path).header.get("meta", {}))
     return trained_by(load(path).meta)

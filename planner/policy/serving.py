@@ -12,6 +12,7 @@ from splitinfer.core.plan import SwarmState
 from planner.policy.any_swarm import uncovered
 from planner.policy.files import (POLICY_DIR, any_swarm_path, bundled_name, is_any_swarm, load, load_any_swarm,
                                   mismatch, signature)
+from planner.policy.sb3_zip import is_zip, load_zip
 from planner.solvers.scoring import QueuedScorer
 
 
@@ -34,7 +35,8 @@ def _checked(path: Path, scenario: Scenario):
 
 
 def resolve(algo: str, scenario: Scenario, policy: str | Path | None = None):
-    """The policy ``algo`` serves ``scenario`` with, loaded and checked: the one given, else the
+    """The policy ``algo`` serves ``scenario`` with, loaded and checked: the one given (a run folder,
+    its ``.npz``, or a stable-baselines3 ``model.zip``: :mod:`planner.policy.sb3_zip`), else the
     bundled policy trained for exactly this scenario, else the bundled any-swarm policy of the net
     (:mod:`planner.policy.any_swarm`) where its range covers the scenario. ``(path, policy)``, or a
     one-line UserError saying what is missing or differs."""
@@ -42,6 +44,8 @@ def resolve(algo: str, scenario: Scenario, policy: str | Path | None = None):
         path = Path(policy)
         if path.is_dir():
             path = path / "policy.npz"
+        if is_zip(path):  # trained with stable-baselines3's own API: checked by its spaces
+            return path, load_zip(path, scenario, signature(scenario))
         loaded, diff = _checked(path, scenario)
         if diff:
             raise UserError(f"policy {path.name} was trained for another scenario: " + "; ".join(diff))
