@@ -132,7 +132,7 @@ def serve_unsplit(requests: int, seed: int) -> None:
     import torch
 
     from splitinfer.core.images import image_set
-    from splitinfer.core.nets import build_split_net
+    from splitinfer.core.split_net import build_split_net
 
     torch.set_num_threads(1)
     images = image_set(NET, seed, None).images

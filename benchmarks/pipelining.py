@@ -60,7 +60,7 @@ def layer_times(seed: int, passes: int) -> list[float]:
     import torch
 
     from splitinfer.core.images import image_set
-    from splitinfer.core.nets import build_split_net
+    from splitinfer.core.split_net import build_split_net
 
     net = build_split_net(NET, seed, None)
     x0 = image_set(NET, seed, None).images[0]

@@ -27,7 +27,8 @@ from devices.queues import Job, Task, Transfer
 from devices.staging import Staging
 from splitinfer.core.config import DeviceKind
 from splitinfer.core.latency import compute_s
-from splitinfer.core.wire import FrameHeader, WireError, bytes_tensor, encode_msg, hop_records, tensor_bytes
+from splitinfer.core.messages import encode_msg
+from splitinfer.core.wire import FrameHeader, WireError, bytes_tensor, hop_records, tensor_bytes
 
 #: how many (request, first layer, route) keys of jobs run a UAV remembers to drop a second copy
 RAN_KEPT = 4096
@@ -41,7 +42,7 @@ def prime_torch() -> None:
     import torch
     from torch import nn
 
-    from splitinfer.core.nets import materialize
+    from splitinfer.core.split_net import materialize
 
     for module, shape in ((nn.Conv2d(3, 4, 3, device="meta"), (1, 3, 8, 8)), (nn.Linear(8, 4, device="meta"), (1, 8))):
         m = materialize(module)

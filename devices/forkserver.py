@@ -34,7 +34,7 @@ THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
 PRELOAD = ("numpy", "torch", "zenoh", "devices.worker", "devices.hosted", "devices.uav", "devices.compute",
            "devices.radio", "devices.receiver", "devices.staging", "devices.custody", "devices.layers",
            "devices.queues", "devices.transport", "devices.clock", "devices.zconf", "splitinfer.core.nets",
-           "splitinfer.core.wire", "splitinfer.core.channel", "splitinfer.core.config")
+           "splitinfer.core.wire", "splitinfer.core.keys", "splitinfer.core.messages", "splitinfer.core.channel", "splitinfer.core.config")
 
 #: After stdin closes: how long children get between SIGTERM and SIGKILL.
 STOP_GRACE_S = 5.0

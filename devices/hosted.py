@@ -23,7 +23,9 @@ import time
 from devices.workerconf import UavSpec, WorkerConfig
 from splitinfer.core.auth import COORD, Rejected, Rejections, Signer, Verifier
 from splitinfer.core.config.kinds import resolve_kind
-from splitinfer.core.wire import WireError, check_msg, decode_msg, encode_msg, key_alive, key_ctl, key_data
+from splitinfer.core.keys import key_alive, key_ctl, key_data
+from splitinfer.core.messages import check_msg, decode_msg, encode_msg
+from splitinfer.core.wire import WireError
 
 #: control messages each kind of sender may send a worker
 FROM_COORD = ("configure", "slot", "capture", "stop", "reroute", "locate", "ping", "dilation", "go")

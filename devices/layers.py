@@ -30,7 +30,8 @@ class Layers:
 
     def configure(self, msg: dict) -> None:
         """The net of a ``configure`` message: its specs, weights and accounting; nothing held."""
-        from splitinfer.core.nets import UnitSpec, default_weights, read_state_dict
+        from splitinfer.core.nets import UnitSpec
+        from splitinfer.core.weights import default_weights, read_state_dict
 
         self.net = msg["net"]
         self.seed = int(msg["seed"])
@@ -58,7 +59,7 @@ class Layers:
 
     def build(self, hold: list[int]) -> dict[int, Any]:
         """The layers of ``hold`` not held yet, built (not held until :meth:`add`)."""
-        from splitinfer.core.nets import build_unit
+        from splitinfer.core.split_net import build_unit
 
         fresh = {}
         for j in hold:

@@ -18,7 +18,8 @@ import threading
 from typing import Callable
 
 from devices.queues import Job, ReadyQueue, Transfer
-from splitinfer.core.wire import WireError, encode_msg
+from splitinfer.core.messages import encode_msg
+from splitinfer.core.wire import WireError
 
 
 class Staging:

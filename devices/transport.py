@@ -16,7 +16,8 @@ from typing import Iterable
 
 from devices.shm import ShmPool
 from devices.zconf import WARM_BYTES
-from splitinfer.core.wire import encode_msg, key_ctl, key_data, key_up
+from splitinfer.core.keys import key_ctl, key_data, key_up
+from splitinfer.core.messages import encode_msg
 
 #: The control subscriber's queue depth: small, so BLOCK back-pressure reaches the sender early
 #: (data chunks are handled in a callback, see devices.hosted.HostedUav).

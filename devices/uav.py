@@ -49,7 +49,8 @@ from devices.radio import Radio
 from devices.receiver import Receiver
 from devices.staging import Staging
 from splitinfer.core.config import DeviceKind
-from splitinfer.core.wire import FrameHeader, WireError, encode_msg
+from splitinfer.core.messages import encode_msg
+from splitinfer.core.wire import FrameHeader, WireError
 
 
 class Transport(Protocol):

@@ -21,7 +21,8 @@ import time
 
 from devices.hosted import HostedUav
 from devices.workerconf import WorkerConfig
-from splitinfer.core.wire import WireError, key_coord, run_from_key
+from splitinfer.core.keys import key_coord, run_from_key
+from splitinfer.core.wire import WireError
 
 
 def main(conf: WorkerConfig, transport_cls=None) -> int:

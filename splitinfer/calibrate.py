@@ -44,7 +44,8 @@ def time_layers(net: str, min_passes: int = 5, budget_s: float = 0.5, seed: int 
     import torch
 
     from splitinfer.core.costs import net_profile
-    from splitinfer.core.nets import build_unit, unit_specs
+    from splitinfer.core.nets import unit_specs
+    from splitinfer.core.split_net import build_unit
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)

@@ -53,7 +53,7 @@ def _session(hub: str, password: bool):
 @pytest.fixture(scope="module")
 def attacked(tmp_path_factory):
     from splitinfer.core.auth import Signer
-    from splitinfer.core.wire import encode_msg
+    from splitinfer.core.messages import encode_msg
 
     tmp = tmp_path_factory.mktemp("attack")
     secret_file = tmp / "secret"
@@ -165,7 +165,7 @@ def _unsplit_classes(reqs: list[dict], seed: int) -> list[int]:
     import torch
 
     from splitinfer.core.images import image_set
-    from splitinfer.core.nets import build_split_net
+    from splitinfer.core.split_net import build_split_net
 
     images = image_set("lenet", seed).images
     net = build_split_net("lenet", seed, None)

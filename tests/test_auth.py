@@ -7,7 +7,8 @@ import time
 import pytest
 
 from splitinfer.core.auth import COORD, TAG_BYTES, WINDOW, Rejected, Rejections, Signer, Verifier
-from splitinfer.core.wire import FrameHeader, Inbox, WireError, check_msg, decode_msg, encode_msg
+from splitinfer.core.messages import check_msg, decode_msg, encode_msg
+from splitinfer.core.wire import FrameHeader, Inbox, WireError
 
 SECRET = b"0123456789abcdef-test-secret"
 

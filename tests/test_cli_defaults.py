@@ -62,7 +62,7 @@ def test_every_command_defaults_to_the_same_net():
 
 def test_the_defaults_table_has_a_row_for_every_net_and_no_other():
     from splitinfer.core.defaults import DEFAULT_NET, NET_DEFAULTS
-    from splitinfer.core.nets import NET_NAMES
+    from splitinfer.core.netnames import NET_NAMES
 
     assert set(NET_DEFAULTS) == set(NET_NAMES) and DEFAULT_NET in NET_DEFAULTS
 

@@ -11,7 +11,8 @@ from devices.clock import RealClock
 from devices.queues import ReadyQueue, Transfer
 from devices.uav import Uav
 from splitinfer.core.config import DEVICE_KINDS, ChannelConfig, GridConfig
-from splitinfer.core.wire import FrameHeader, decode_msg
+from splitinfer.core.messages import decode_msg
+from splitinfer.core.wire import FrameHeader
 
 
 # --- ReadyQueue -------------------------------------------------------------------------------
@@ -169,14 +170,14 @@ def test_a_radio_that_wakes_late_counts_the_transfer_late_and_records_when_it_le
 def test_a_worker_counts_memory_the_way_the_scenario_reads_it(monkeypatch, mode, uses, ok, need):
     import torch
 
-    import splitinfer.core.nets
+    import splitinfer.core.split_net
 
     uav, sent = _uav(StepClock())
     uav.memory_bytes = 1000
     uav.radio.channel, uav.radio.grid = ChannelConfig().channel(), GridConfig().grid()
     uav.layers.param_bytes, uav.layers.memory_mode = {1: 600, 2: 100}, mode
     uav.layers.specs, uav.layers.net, uav.layers.seed, uav.layers.state = {1: None, 2: None}, "lenet", 0, None
-    monkeypatch.setattr(splitinfer.core.nets, "build_unit", lambda *a: torch.nn.Linear(1, 1))  # 8 bytes of tensors
+    monkeypatch.setattr(splitinfer.core.split_net, "build_unit", lambda *a: torch.nn.Linear(1, 1))  # 8 bytes of tensors
     monkeypatch.setattr(uav.compute, "warm_up", lambda units: None)
     uav.enter_slot({"slot": 0, "positions": {"0": 0, "1": 1}, "hold": sorted(set(uses)), "uses": uses})
     (reply,) = sent.up

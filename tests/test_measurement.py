@@ -143,7 +143,7 @@ def test_a_worker_refuses_when_the_tensors_it_would_hold_exceed_its_budget():
     from splitinfer.core.config import DEVICE_KINDS
     from splitinfer.core.costs import net_profile
     from splitinfer.core.nets import unit_specs
-    from splitinfer.core.wire import decode_msg
+    from splitinfer.core.messages import decode_msg
 
     class Recorder:
         def __init__(self):
@@ -193,7 +193,8 @@ def test_a_rerouted_frame_waits_its_turn_under_the_virtual_clock():
     from devices.queues import Transfer
     from devices.uav import Uav
     from splitinfer.core.config import DEVICE_KINDS
-    from splitinfer.core.wire import FrameHeader, decode_msg
+    from splitinfer.core.messages import decode_msg
+    from splitinfer.core.wire import FrameHeader
 
     class Recorder:
         def __init__(self):

@@ -6,8 +6,10 @@ from torch import nn
 
 from splitinfer.core.costs import net_profile
 from splitinfer.core.errors import UserError
-from splitinfer.core.nets import (NET_NAMES, LeNet5, UnitSpec, build_split_net, build_unit, unit_specs,
-                             validate_weights)
+from splitinfer.core.netnames import NET_NAMES
+from splitinfer.core.nets import LeNet5, UnitSpec, unit_specs
+from splitinfer.core.split_net import build_split_net, build_unit
+from splitinfer.core.weights import validate_weights
 
 TOTALS = {  # the figures: sum c_j, parameters
     "lenet": (651_720, 62_006),
@@ -211,7 +213,7 @@ def test_profiling_and_building_layers_import_neither_dynamo_nor_sympy():
             "resolve_scenario('default', overrides={'net': 'lenet'})\n"
             "assert 'torch' not in sys.modules, 'checking a scenario imported torch'\n"
             "from splitinfer.core.costs import net_profile\n"
-            "from splitinfer.core.nets import build_split_net\n"
+            "from splitinfer.core.split_net import build_split_net\n"
             "net_profile('lenet'); build_split_net('lenet', seed=1)\n"
             "from devices.compute import prime_torch\n"
             "prime_torch()\n"

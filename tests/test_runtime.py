@@ -139,7 +139,7 @@ def test_the_reference_check_catches_one_tampered_logit():
 
     from splitinfer.core.config import resolve_scenario
     from splitinfer.core.images import image_set
-    from splitinfer.core.nets import build_split_net
+    from splitinfer.core.split_net import build_split_net
     from splitinfer.runtime.records import RequestRecord
     from splitinfer.runtime.reference import check_reference
 

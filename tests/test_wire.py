@@ -11,8 +11,8 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from splitinfer.core.wire import (WIRE_VERSION, FrameHeader, Reassembly, WireError, bytes_tensor, chunk_bounds,
-                             decode_msg, encode_msg, tensor_bytes)
+from splitinfer.core.messages import decode_msg, encode_msg
+from splitinfer.core.wire import FrameHeader, Reassembly, WIRE_VERSION, WireError, bytes_tensor, chunk_bounds, tensor_bytes
 
 
 def header(**kw) -> FrameHeader:

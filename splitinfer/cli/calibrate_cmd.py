@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from splitinfer.cli.options import writable_path
     from splitinfer.core.errors import UserError
-    from splitinfer.core.nets import NET_NAMES
+    from splitinfer.core.netnames import NET_NAMES
 
     if args.echo:
         if not args.listen:

@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     writable_path(args.out, make_parents=True)
     hosts = hosts_from_args(args, scenario.clock)  # refuses netns without root, in one line
     if scenario.weights:  # on this host; workers on other hosts check their own copy
-        from splitinfer.core.nets import validate_weights
+        from splitinfer.core.weights import validate_weights
 
         validate_weights(scenario.net, scenario.weights)
     if args.listen:

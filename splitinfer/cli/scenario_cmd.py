@@ -45,7 +45,7 @@ def derived(s) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from splitinfer.cli.options import scenario_from_args
-    from splitinfer.core.nets import validate_weights
+    from splitinfer.core.weights import validate_weights
     from splitinfer.core.report import human_bytes, print_table
 
     s = scenario_from_args(args)

@@ -17,7 +17,8 @@ from functools import lru_cache
 import torch
 from torch import nn
 
-from splitinfer.core.nets import INPUT_SHAPES, UnitSpec, unit_specs
+from splitinfer.core.netnames import INPUT_SHAPES
+from splitinfer.core.nets import UnitSpec, unit_specs
 
 ACTIVATION_BYTES = 4  # float32 on the wire
 

@@ -17,7 +17,8 @@ import torch
 import torch.nn.functional as F
 
 from splitinfer.core.errors import UserError
-from splitinfer.core.nets import INPUT_SHAPES, check_net_name
+from splitinfer.core.netnames import INPUT_SHAPES
+from splitinfer.core.nets import check_net_name
 
 HELDOUT_DIGITS = Path(__file__).parents[1] / "data" / "digits_heldout.npz"
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")

@@ -11,8 +11,8 @@ rebuild exactly its own units with ``torch.nn`` alone, without importing torchvi
 them with the same weights: either from a per-unit seed (:func:`init_unit`) or from a state-dict
 file in torchvision's key format (:func:`load_unit_weights`).
 
-Why one module of over 300 lines: the three nets' cuts and their plain-data specs are one
-contract (a spec must rebuild exactly the unit it was cut from); apart, they would drift.
+Building a whole net with its weights is :mod:`splitinfer.core.split_net`; weight files are
+:mod:`splitinfer.core.weights`.
 """
 from __future__ import annotations
 
@@ -25,9 +25,7 @@ import torch
 from torch import nn
 
 from splitinfer.core.errors import UserError
-from splitinfer.core.netnames import INPUT_SHAPES, NET_NAMES  # noqa: F401  (re-exported)
-#: Weights the package ships (LeNet trained on scikit-learn's digits; see splitinfer.lenet_training).
-BUNDLED_WEIGHTS = {"lenet": Path(__file__).parents[1] / "data" / "lenet_digits.pt"}
+from splitinfer.core.netnames import NET_NAMES
 
 _WEIGHTED = (nn.Conv2d, nn.Linear)
 _LEADS_FC = (nn.AdaptiveAvgPool2d, nn.Flatten, nn.Dropout)
@@ -84,22 +82,6 @@ class UnitSpec:
         return cls(d["index"], d["name"], tuple(ModuleSpec.from_json(m) for m in d["modules"]))
 
 
-@dataclass
-class SplitNet:
-    """A network as its ordered paper layers, plus the unsplit reference model sharing their modules."""
-
-    name: str
-    input_shape: tuple[int, int, int]
-    specs: list[UnitSpec]
-    units: list[nn.Sequential]
-    reference: nn.Module
-
-    def forward_split(self, x: torch.Tensor) -> torch.Tensor:
-        for unit in self.units:
-            x = unit(x)
-        return x
-
-
 def _jsonable(v: Any) -> Any:
     return list(v) if isinstance(v, tuple) else v
 
@@ -137,7 +119,7 @@ class LeNet5(nn.Module):
         return self.classifier(torch.flatten(self.features(x), 1))
 
 
-def _torch_model(name: str) -> nn.Module:
+def torch_model(name: str) -> nn.Module:
     with torch.device("meta"):
         if name == "lenet":
             return LeNet5()
@@ -196,7 +178,7 @@ def derive_unit_specs(name: str) -> list[UnitSpec]:
     check_net_name(name)
     counts: dict[str, int] = {}
     specs = []
-    for j, group in enumerate(_group_units(_ordered_modules(_torch_model(name))), start=1):
+    for j, group in enumerate(_group_units(_ordered_modules(torch_model(name))), start=1):
         specs.append(UnitSpec(j, _unit_name(group, counts), tuple(_module_spec(m, k) for k, m in group)))
     return specs
 
@@ -255,121 +237,6 @@ def init_unit(unit: nn.Sequential, seed: int, net: str, index: int) -> None:
         for module in unit:
             if hasattr(module, "reset_parameters"):
                 module.reset_parameters()
-
-
-def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
-    """A state-dict file, memory-mapped so loading does not double peak memory."""
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"weights file not found: {path}")
-    try:
-        state = torch.load(path, map_location="cpu", mmap=True, weights_only=True)
-    except Exception as exc:  # torch raises many types for a bad file
-        first = str(exc).splitlines()[0] if str(exc).strip() else type(exc).__name__
-        if "mmap" in first or "zip" in first.lower() or "magic" in first.lower():
-            first = "not a PyTorch checkpoint (a state dict saved with torch.save)"
-        raise UserError(f"cannot read weights file {path}: {first}") from None
-    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise UserError(f"weights file {path} is not a state dict of tensors")
-    return state
-
-
-def load_unit_weights(unit: nn.Sequential, spec: UnitSpec, state: dict[str, torch.Tensor], source: str) -> None:
-    """Copy this layer's tensors from a torchvision-format state dict, checking names and shapes."""
-    for module, mspec in zip(unit, spec.modules):
-        if mspec.key is None:
-            continue
-        for pname, param in module.named_parameters(recurse=False):
-            key = f"{mspec.key}.{pname}"
-            if key not in state:
-                raise UserError(f"weights file {source} has no tensor {key!r} (layer {spec.name})")
-            tensor = state[key]
-            if tuple(tensor.shape) != tuple(param.shape):
-                raise UserError(
-                    f"weights file {source}: {key} has shape {tuple(tensor.shape)}, "
-                    f"layer {spec.name} needs {tuple(param.shape)}"
-                )
-            with torch.no_grad():
-                param.copy_(tensor)
-
-
-def materialize(module: nn.Module) -> nn.Module:
-    """Give a module built on the meta device uninitialised CPU storage, in place; returns it.
-
-    What ``module.to_empty(device="cpu")`` does, but through ``torch.empty``: ``to_empty`` goes
-    through torch's Python reference ops, whose first call imports sympy and
-    ``torch.fx.experimental.symbolic_shapes`` (about 1 s in every fresh process)."""
-    for sub in module.modules():
-        for name, p in list(sub.named_parameters(recurse=False)):
-            setattr(sub, name, nn.Parameter(torch.empty(p.shape, dtype=p.dtype), requires_grad=p.requires_grad))
-        for name, b in list(sub.named_buffers(recurse=False)):
-            setattr(sub, name, torch.empty(b.shape, dtype=b.dtype))
-    return module
-
-
-def build_unit(spec: UnitSpec, net: str, seed: int, state: dict[str, torch.Tensor] | None = None,
-               source: str = "") -> nn.Sequential:
-    """One layer, ready to run: built on the meta device, then materialised once with its weights."""
-    unit = materialize(spec.build("meta"))
-    if state is None:
-        init_unit(unit, seed, net, spec.index)
-    else:
-        load_unit_weights(unit, spec, state, source)
-    return unit.eval()
-
-
-def default_weights(net: str) -> Path | None:
-    return BUNDLED_WEIGHTS.get(net)
-
-
-def build_split_net(name: str, seed: int = 0, weights: str | Path | None = None) -> SplitNet:
-    """The whole network: its layers (with weights) and the unsplit reference using the same modules.
-
-    ``weights=None`` takes the bundled file where one exists (LeNet), else seeded weights;
-    ``weights="seed"`` forces seeded weights.
-    """
-    check_net_name(name)
-    specs = unit_specs(name)
-    path = default_weights(name) if weights is None else (None if weights == "seed" else Path(weights))
-    state = read_state_dict(path) if path is not None else None
-    units = [build_unit(s, name, seed, state, str(path)) for s in specs]
-    reference = materialize(_torch_model(name))
-    _share_modules(reference, specs, units)
-    if state is not None:
-        _check_no_extra_keys(reference, state, str(path))
-    return SplitNet(name, INPUT_SHAPES[name], specs, units, reference.eval())
-
-
-def _share_modules(reference: nn.Module, specs: list[UnitSpec], units: list[nn.Sequential]) -> None:
-    """Point the reference model's weighted modules at the units' modules (one copy of weights)."""
-    for spec, unit in zip(specs, units):
-        for mspec, module in zip(spec.modules, unit):
-            if mspec.key is not None:
-                parent_name, _, child = mspec.key.rpartition(".")
-                setattr(reference.get_submodule(parent_name), child, module)
-
-
-def _check_no_extra_keys(reference: nn.Module, state: dict, source: str) -> None:
-    extra = sorted(set(state) - set(reference.state_dict()))
-    if extra:
-        raise UserError(f"weights file {source} has tensors this net does not use, e.g. {extra[0]!r}")
-
-
-def validate_weights(net: str, path: str | Path) -> None:
-    """Check a state-dict file against every layer of ``net`` (names, shapes, no extras)."""
-    state = read_state_dict(path)
-    specs = unit_specs(net)
-    for spec in specs:
-        load_unit_weights(spec.build("meta"), spec, _MetaState(state), str(path))
-    reference = _torch_model(net)
-    _check_no_extra_keys(reference, state, str(path))
-
-
-class _MetaState(dict):
-    """A state dict view whose tensors only need names and shapes (copying into meta is a no-op)."""
-
-    def __init__(self, state: dict[str, torch.Tensor]) -> None:
-        super().__init__({k: torch.empty(v.shape, device="meta") for k, v in state.items()})
 
 
 if __name__ == "__main__":

@@ -1,29 +1,15 @@
-"""What travels between the coordinator and the UAV workers: key expressions, frames, messages.
+"""What carries an activation between UAVs: the frame header, its hop records, reassembly.
 
-Pure data, no Zenoh import, so both sides (and tests) share one definition.
-
-Keys (``P`` = ``splitinfer/<swarm>``):
-
-- ``P/alive/<uav>``: a worker's liveliness token; ``P/coord/<run>``: the coordinator's, which
-  names the run every sealed sample must carry.
-- ``P/ctl/<uav>``: control messages to one worker (configure, slot, capture, stop) and the
-  acknowledgements other workers send it for frames they received.
-- ``P/data/<uav>``: activation chunks for one worker (paced by the sender's radio).
-- ``P/up``: events from workers to the coordinator (hello, configured, slot_ready, result, failed, bye).
+Pure data, no Zenoh import, so both sides (and tests) share one definition. The key expressions
+are :mod:`splitinfer.core.keys`; control messages and their schemas :mod:`splitinfer.core.messages`.
 
 A *frame* is one activation (or the captured image) on its way to the next UAV. It is sent as
 one or more chunks; every chunk's attachment is the frame header (:class:`FrameHeader`) plus the
-chunk's offset, so the receiver can reassemble and check it. Control messages and events are
-JSON objects with a ``type`` and the protocol version ``v``; a message may carry a binary
-payload (an image, logits) described by its JSON part.
-
-Why one module of over 300 lines: it is the protocol's single definition (keys, frame header,
-message encoding and the schema of every message), which both sides and the fuzz tests import.
+chunk's offset, so the receiver can reassemble and check it.
 """
 from __future__ import annotations
 
 import functools
-import json
 import math
 import time
 import warnings
@@ -41,44 +27,6 @@ _ITEMSIZE = {name: np.dtype(t).itemsize for name, t in _DTYPES.items()}
 
 class WireError(ValueError):
     """A frame or message that is malformed, of another protocol version, or inconsistent."""
-
-
-def prefix(swarm: str) -> str:
-    return f"splitinfer/{swarm}"
-
-
-def key_alive(swarm: str, uav: int | str = "*") -> str:
-    return f"{prefix(swarm)}/alive/{uav}"
-
-
-def key_coord(swarm: str, run: str = "*") -> str:
-    return f"{prefix(swarm)}/coord/{run}"
-
-
-def run_from_key(key: str) -> str:
-    tail = str(key).rsplit("/", 1)[-1]
-    if not tail or len(tail) > 16 or not all(c in "0123456789abcdef" for c in tail):
-        raise WireError(f"no run id at the end of key {key!r}")
-    return tail
-
-
-def key_ctl(swarm: str, uav: int) -> str:
-    return f"{prefix(swarm)}/ctl/{uav}"
-
-
-def key_data(swarm: str, uav: int) -> str:
-    return f"{prefix(swarm)}/data/{uav}"
-
-
-def key_up(swarm: str) -> str:
-    return f"{prefix(swarm)}/up"
-
-
-def uav_from_key(key: str) -> int:
-    tail = str(key).rsplit("/", 1)[-1]
-    if not tail.isdigit():
-        raise WireError(f"no UAV id at the end of key {key!r}")
-    return int(tail)
 
 
 # --- tensors -----------------------------------------------------------------------------------
@@ -128,11 +76,11 @@ MAX_LAYERS = 64
 MAX_HOPS = 4 * MAX_LAYERS
 
 
-def _is_int(v) -> bool:
+def is_int(v) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def _is_num(v) -> bool:
+def is_num(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
@@ -250,23 +198,23 @@ class FrameHeader:
 
     def check(self) -> None:
         """Types and ranges of every field (a header comes from the wire: trust nothing)."""
-        if not isinstance(self.run, str) or not _is_int(self.request) or self.request < 0:
+        if not isinstance(self.run, str) or not is_int(self.request) or self.request < 0:
             raise WireError("frame header: run must be text and request an integer >= 0")
         if (not isinstance(self.route, tuple) or not 0 < len(self.route) <= MAX_LAYERS
-                or any(not _is_int(u) or u < 0 for u in self.route)):
+                or any(not is_int(u) or u < 0 for u in self.route)):
             raise WireError("frame header: route must be a non-empty list of UAV ids")
         for name in ("source", "sender", "dest", "layer", "length", "offset", "sent_bytes"):
-            if not _is_int(getattr(self, name)) or getattr(self, name) < 0:
+            if not is_int(getattr(self, name)) or getattr(self, name) < 0:
                 raise WireError(f"frame header: {name} must be an integer >= 0")
         for name in ("capture_t", "ready_t"):
-            if not _is_num(getattr(self, name)):
+            if not is_num(getattr(self, name)):
                 raise WireError(f"frame header: {name} must be a finite number")
         if not 0 <= self.layer < len(self.route):
             raise WireError(f"frame header: layer {self.layer} outside route of {len(self.route)} layers")
         if self.dtype not in _DTYPES:
             raise WireError(f"frame header: unsupported dtype {self.dtype!r}")
         if (not isinstance(self.shape, tuple) or not 0 < len(self.shape) <= 8
-                or any(not _is_int(d) or not 0 < d <= 1 << 31 for d in self.shape)):
+                or any(not is_int(d) or not 0 < d <= 1 << 31 for d in self.shape)):
             raise WireError(f"frame header: shape {self.shape!r} is not a list of positive sizes")
         hops = self.hops
         if not isinstance(hops, tuple) or len(hops) > MAX_HOPS:
@@ -394,100 +342,3 @@ def chunk_bounds(length: int, chunk: int) -> list[tuple[int, int]]:
     if chunk <= 0:
         raise ValueError("chunk size must be positive")
     return [(a, min(a + chunk, length)) for a in range(0, length, chunk)] or [(0, 0)]
-
-
-# --- control messages and events --------------------------------------------------------------
-
-def encode_msg(kind: str, **fields: Any) -> bytes:
-    return json.dumps({"v": WIRE_VERSION, "type": kind, **fields}, separators=(",", ":")).encode()
-
-
-def decode_msg(raw: bytes) -> dict:
-    try:
-        d = json.loads(raw)
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise WireError(f"message is not JSON: {exc}") from None
-    if not isinstance(d, dict) or not isinstance(d.get("type"), str):
-        raise WireError("message has no type")
-    if d.get("v") != WIRE_VERSION:
-        raise WireError(f"message version {d.get('v')!r}, this build speaks {WIRE_VERSION}")
-    return d
-
-
-# --- message schemas ---------------------------------------------------------------------------
-
-def _int(lo: int = 0, hi: int = 1 << 62):
-    return lambda v: _is_int(v) and lo <= v <= hi
-
-
-def _str(n: int = 4096):
-    return lambda v: isinstance(v, str) and len(v) <= n
-
-
-def _opt(check):
-    return lambda v: v is None or check(v)
-
-
-def _list(check, n: int = 4096):
-    return lambda v: isinstance(v, list) and len(v) <= n and all(check(x) for x in v)
-
-
-def _obj(v) -> bool:
-    return isinstance(v, dict)
-
-
-def _bool(v) -> bool:
-    return isinstance(v, bool)
-
-
-_ID, _NUM, _REQ = _int(0, 1 << 20), _is_num, _int()
-_ROUTE = _list(_ID, MAX_LAYERS)
-_SHAPE = _list(_int(1, 1 << 31), 8)
-
-#: type -> {field: check}; every listed field is required, others are ignored. Semantic checks
-#: (is that UAV in the roster, is that request pending) are the receiver's.
-SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
-    # coordinator -> worker
-    "configure": {"run": _str(16), "net": _str(64), "seed": _int(), "weights": _obj, "clock": _str(16),
-                  "specs": _list(_obj, MAX_LAYERS), "mults": _obj, "weight_bytes": _obj, "in_shapes": _obj,
-                  "channel": _obj, "grid": _obj, "roster": _obj, "memory_mode": _str(16)},
-    "slot": {"slot": _int(), "positions": _obj, "hold": _list(_int(1, MAX_LAYERS), MAX_LAYERS),
-             "uses": _list(_int(1, MAX_LAYERS), 1 << 20), "roster": _obj},  # uses: one entry per request's layer
-    "capture": {"run": _str(16), "request": _REQ, "route": _ROUTE, "dtype": _str(16), "shape": _SHAPE,
-                "capture_t": _opt(_NUM)},
-    "reroute": {"request": _REQ, "route": _ROUTE},
-    "locate": {"requests": _list(_REQ, 1 << 16)},
-    "stop": {},
-    "ping": {"n": _int()},  # the start-up overhead probe (--time-dilation auto)
-    "dilation": {"dilation": _NUM},
-    "go": {"run": _str(16), "request": _REQ},  # virtual clock: release a parked stage
-    # worker -> worker
-    "ack": {"request": _REQ, "layer": _int(0, MAX_LAYERS), "uav": _ID},
-    "warm": {"uav": _ID},  # its payload (devices.zconf.WARM_BYTES) makes Zenoh map the sender's shared memory now
-    # worker -> coordinator
-    "hello": {"uav": _ID, "device": _str(64), "pid": _int(), "memory_bytes": _int(), "mults_per_s": _NUM},
-    "configured": {"uav": _ID, "ok": _bool},
-    "slot_ready": {"slot": _int(), "uav": _ID, "hold": _list(_int(1, MAX_LAYERS), MAX_LAYERS), "ok": _bool},
-    "located": {"uav": _ID, "has": _obj},
-    "result": {"request": _REQ, "uav": _ID, "capture_t": _NUM, "decision_t": _NUM, "decided": _int(0, 1 << 20),
-               "dtype": _str(16), "shape": _SHAPE, "hops": _list(_obj, MAX_HOPS)},
-    "failed": {"request": _REQ, "uav": _ID, "reason": _str()},
-    "bye": {"uav": _ID},
-    "error": {"uav": _ID, "reason": _str()},
-    "pong": {"uav": _ID, "n": _int()},
-    "ready": {"run": _str(16), "request": _REQ, "uav": _ID, "ready_t": _NUM},  # virtual clock: a stage is ready
-}
-
-
-def check_msg(msg: dict, allowed: tuple[str, ...] | None = None) -> dict:
-    """``msg`` if its type is known (and ``allowed``) and its fields have the listed types."""
-    kind = msg.get("type")
-    schema = SCHEMAS.get(kind)
-    if schema is None or (allowed is not None and kind not in allowed):
-        raise WireError(f"unexpected message type {kind!r}")
-    for name, ok in schema.items():
-        if name not in msg:
-            raise WireError(f"{kind} message without {name!r}")
-        if not ok(msg[name]):
-            raise WireError(f"{kind} message: bad {name!r} ({str(msg[name])[:40]})")
-    return msg

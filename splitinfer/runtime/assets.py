@@ -67,7 +67,7 @@ def weights_msg(scenario) -> dict:
     """Where the workers load the weights from: bundled, made from the seed, or a file (which must exist)."""
     from pathlib import Path
 
-    from splitinfer.core.nets import default_weights
+    from splitinfer.core.weights import default_weights
 
     w = scenario.weights
     if w is None:

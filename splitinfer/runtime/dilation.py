@@ -27,7 +27,7 @@ import time
 from typing import Callable
 
 from splitinfer.core.errors import UserError
-from splitinfer.core.wire import encode_msg
+from splitinfer.core.messages import encode_msg
 from splitinfer.runtime.records import percentile
 
 #: Per request, the host's median per-stage cost times its stages must stay under this share of its

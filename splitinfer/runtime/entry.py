@@ -15,7 +15,7 @@ import time
 
 from splitinfer.core.channel import rate_table_bps
 from splitinfer.core.plan import layers_held
-from splitinfer.core.wire import encode_msg
+from splitinfer.core.messages import encode_msg
 
 
 class SlotEntry:

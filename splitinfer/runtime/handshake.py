@@ -12,7 +12,7 @@ import dataclasses
 
 from devices.zconf import WARM_BYTES
 from splitinfer.core.errors import UserError
-from splitinfer.core.wire import encode_msg
+from splitinfer.core.messages import encode_msg
 from splitinfer.runtime.assets import weights_msg
 
 

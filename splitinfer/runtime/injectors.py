@@ -15,7 +15,8 @@ from __future__ import annotations
 import time
 
 from splitinfer.core.plan import in_fifo_order
-from splitinfer.core.wire import encode_msg, tensor_bytes
+from splitinfer.core.messages import encode_msg
+from splitinfer.core.wire import tensor_bytes
 
 
 class Capture:

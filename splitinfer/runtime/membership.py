@@ -21,7 +21,7 @@ import time
 from typing import Callable
 
 from splitinfer.core.errors import UserError
-from splitinfer.core.wire import encode_msg
+from splitinfer.core.messages import encode_msg
 
 
 class Membership:
@@ -202,7 +202,8 @@ class Membership:
 
     def _unreached(self, answer: dict) -> list[int]:
         """The living peers a joiner's ``configured`` says it did not reach (-1: unreadable)."""
-        from splitinfer.core.wire import WireError, uav_from_key
+        from splitinfer.core.keys import uav_from_key
+        from splitinfer.core.wire import WireError
 
         keys = answer.get("unmatched") or []
         try:

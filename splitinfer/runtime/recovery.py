@@ -22,7 +22,7 @@ from __future__ import annotations
 import time
 
 from splitinfer.core.plan import layers_held
-from splitinfer.core.wire import encode_msg
+from splitinfer.core.messages import encode_msg
 from splitinfer.runtime.reroute import reroute
 
 

@@ -12,7 +12,7 @@ def check_reference(scenario: Scenario, records: Iterable[RequestRecord], images
     """Set ``matches_reference`` on every completed record: its logits equal the unsplit net's."""
     import torch
 
-    from splitinfer.core.nets import build_split_net
+    from splitinfer.core.split_net import build_split_net
 
     done = [r for r in records if r.status == "completed"]
     if not done:

@@ -24,7 +24,9 @@ from typing import TYPE_CHECKING, Sequence
 
 from splitinfer.core.auth import COORD, Rejected, Signer, Verifier
 from splitinfer.core.errors import UserError
-from splitinfer.core.wire import WireError, check_msg, decode_msg, key_alive, key_coord, key_ctl, key_up, uav_from_key
+from splitinfer.core.keys import key_alive, key_coord, key_ctl, key_up, uav_from_key
+from splitinfer.core.messages import check_msg, decode_msg
+from splitinfer.core.wire import WireError
 
 #: what workers may report to the coordinator
 FROM_WORKER = ("hello", "configured", "slot_ready", "located", "result", "failed", "bye", "error", "pong",
@@ -284,7 +286,7 @@ class Swarm:
     def close(self) -> None:
         try:
             if self.session is not None and any(p.poll() is None for p in self.procs.values()):
-                from splitinfer.core.wire import encode_msg
+                from splitinfer.core.messages import encode_msg
 
                 for uav in self._pubs:  # best effort: ask first, then signals
                     try:
