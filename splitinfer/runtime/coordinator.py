@@ -274,6 +274,7 @@ class Coordinator:
         summary = summarize(records, clock_label, worker_stats, wall_s, self.startup_s or 0.0, self.dilation)
         summary["backend"] = conf.backend
         summary["memory"] = self.records.memory()
+        summary["plans_refused"] = self.records.refused()
         summary["dilation_why"] = self.dilation_why
         summary["run_s"] = run_s
         summary["processes"] = self.processes

@@ -3,7 +3,8 @@
 :class:`SessionRecords` owns, for the session now running: its run id (beside the swarm's, which
 messages may carry too), every request's :class:`~splitinfer.runtime.records.RequestRecord`,
 the logits of those completed, when each capture was sent and the modeled time it carried, each
-slot as planned with the workers' answers to it, and per UAV the most memory any slot accounted.
+slot as planned with the workers' answers to it (or why its plan was refused), and per UAV the
+most memory any slot accounted.
 A record ends here only, completed or failed, and the hooks hear of it. :meth:`renew` starts
 the next session: a fresh run id and nothing recorded.
 """
@@ -31,6 +32,7 @@ class SessionRecords:
         self._sent: dict[int, tuple[float, float | None]] = {}  # request -> (when sent, modeled capture time)
         self._slots: list[tuple] = []  # per slot: (SwarmState, SlotPlan, {uav: slot_ready reply})
         self._memory: dict[int, dict] = {}  # per UAV, the most any slot accounted / really held
+        self._refused: list[dict] = []  # per slot whose plan was refused: slot, kind, reason
 
     def renew(self) -> None:
         """The next session: a fresh run id (which resets the workers), nothing recorded."""
@@ -115,6 +117,17 @@ class SessionRecords:
 
     def log_slot(self, state, plan, answers: dict) -> None:
         self._slots.append((state, plan, dict(answers)))
+
+    def refuse(self, slot: int, kind: str, reason: str) -> None:
+        """Slot ``slot``'s plan was refused (``kind``: which constraint, :mod:`planner.evaluation.refusal`)."""
+        self._refused.append({"slot": slot, "kind": kind, "reason": reason})
+
+    def refused(self) -> dict:
+        """The refused plans: how many, how many per kind, and each slot's reason."""
+        by_kind: dict[str, int] = {}
+        for r in self._refused:
+            by_kind[r["kind"]] = by_kind.get(r["kind"], 0) + 1
+        return {"count": len(self._refused), "by_kind": by_kind, "slots": list(self._refused)}
 
     def note_memory(self, uav: int, ready: dict) -> None:
         note_memory(self._memory, uav, ready)

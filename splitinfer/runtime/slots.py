@@ -2,7 +2,10 @@
 
 Per slot t: UAVs that rejoined since the last slot are admitted; the planner gets a
 :class:`~splitinfer.core.plan.SwarmState` (roster, positions chosen for slot t-1, hot cells, the
-slot's requests) and returns a :class:`~splitinfer.core.plan.SlotPlan`;
+slot's requests) and returns a :class:`~splitinfer.core.plan.SlotPlan`. A plan the swarm
+cannot fly (:mod:`planner.evaluation.refusal`: a cell taken twice, a UAV over its memory, a
+request without a route, ...) is refused: the slot's requests fail with the one-line reason,
+the UAVs stay where they were and the next slot follows. Otherwise
 :func:`splitinfer.core.plan.evaluate` predicts every request's latency (FIFO queueing, the one
 cost model) and the hooks see all three (``planned``); workers learn the slot's positions and
 the layers to hold (:mod:`splitinfer.runtime.entry`, refusing over-budget sets); requests whose
@@ -21,20 +24,26 @@ import time
 from splitinfer.core.errors import UserError
 
 
-def plan_slot(planner, scenario, state, t: int, hooks):
-    """The planner's plan for slot ``t`` and its evaluation; with UAVs missing, greedy's when the
-    planner cannot plan that many."""
+def planned(planner, scenario, state, t: int, hooks):
+    """The planner's plan for slot ``t``; with UAVs missing, greedy's when the planner cannot plan that many."""
     from planner.planners.registry import make_planner
-    from splitinfer.core.plan import evaluate
 
     try:
-        plan = planner.plan(state)
+        return planner.plan(state)
     except Exception as exc:
         if len(state.uavs) == scenario.uavs:
             raise
         hooks.phase(f"slot {t + 1}: planner {planner.name} cannot plan {len(state.uavs)} of "
                     f"{scenario.uavs} UAVs ({type(exc).__name__}); greedy plans this slot")
-        plan = make_planner("greedy", scenario).plan(state)
+        return make_planner("greedy", scenario).plan(state)
+
+
+def plan_slot(planner, scenario, state, t: int, hooks):
+    """The planner's plan for slot ``t`` (:func:`planned`) and its evaluation, for the online
+    slots; a plan leaving a request unrouted is a one-line error there."""
+    from splitinfer.core.plan import evaluate
+
+    plan = planned(planner, scenario, state, t, hooks)
     cost = evaluate(state, plan)
     if set(cost.requests) != {r.request_id for r in state.requests}:
         raise UserError(f"planner {planner.name} gave an unusable plan for slot {t + 1}: "
@@ -59,7 +68,8 @@ class SlotLoop:
     def run(self, scenario, planner, workload, issue: str = "at_offset", since: float | None = None) -> list[float]:
         """Every slot of ``workload`` with ``planner``; when each slot started, in seconds after
         ``since`` (the faults' clock; None: the first slot's start)."""
-        from splitinfer.core.plan import SwarmState, UavState
+        from planner.evaluation.refusal import refusal
+        from splitinfer.core.plan import SwarmState, UavState, evaluate
 
         s, records, membership, hooks = scenario, self._records, self._membership, self._hooks
         positions = dict(workload.start_cells)
@@ -81,7 +91,16 @@ class SlotLoop:
             reqs = tuple(r if r.source in alive else dataclasses.replace(r, source=alive[0]) for r in reqs)
             uavs = tuple(UavState(u, membership.kind(u), positions[u]) for u in alive)
             state = SwarmState(s, self._assets.profile, t, uavs, tuple(workload.hot_cells), reqs)
-            plan, cost = plan_slot(planner, s, state, t, hooks)
+            plan = planned(planner, s, state, t, hooks)
+            why = refusal(state, plan)
+            if why is not None:  # the swarm cannot fly it: the slot's requests fail, the run goes on
+                reason = f"slot {t + 1}: plan refused: {why}"
+                hooks.phase(reason)
+                records.refuse(t, why.kind, reason)
+                for r in reqs:
+                    records.fail(records.add(r, t, None, None, self._assets.label(r.image)), reason)
+                continue
+            cost = evaluate(state, plan)
             hooks.planned(t, state, plan, cost)
             for r in reqs:
                 records.add(r, t, plan, cost.requests[r.request_id], self._assets.label(r.image))
