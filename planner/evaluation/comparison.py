@@ -4,7 +4,9 @@ For each planner and seed: the scenario's workload is played slot by slot (:func
 per request the FIFO-queued latency the runtime is predicted to show (:func:`splitinfer.core.plan.evaluate`)
 and the paper's isolated latency; per slot constraint respect (:mod:`planner.evaluation.respect`), hot-cell
 coverage, shared bytes and decision time (for the learned planners also the policy's time per
-layer decision and the search's time per slot, reported apart).
+layer decision and the search's time per slot, reported apart). A slot whose plan the swarm would
+refuse (:mod:`planner.evaluation.refusal`) is counted by kind (``refused_slots``, ``refused_by``)
+and its requests (``refused_requests``) add no latency: on the swarm they fail.
 
 Two gaps per planner, both on the mean queued latency over the same seeded slots:
 ``gap_to_best`` against the best planner in the list, and ``gap_to_bound`` against ``exact``'s
@@ -21,6 +23,7 @@ import numpy as np
 from splitinfer.core.config import Scenario
 
 from planner.evaluation.episodes import run_planner
+from planner.evaluation.refusal import refused_for
 from planner.evaluation.respect import Respect, respect
 from planner.planners.registry import make_planner
 
@@ -39,12 +42,21 @@ class PlannerStats:
     polish_s: list[float] = field(default_factory=list)
     slot_totals: list[float] = field(default_factory=list)
     slot_info: list[dict] = field(default_factory=list)
+    refused: dict[str, int] = field(default_factory=dict)  # slots whose plan the swarm would refuse, by kind
+    refused_requests: int = 0  # their requests, which no latency counts
 
     def add(self, state, plan, cost) -> None:
         self.latencies += [r.predicted_s for r in cost.requests.values()]
         self.isolated += [r.isolated_s for r in cost.requests.values()]
         self.shared += cost.total_shared_bytes
-        r = respect(state, plan)
+        why = refused_for(cost.violations)
+        if why is not None:
+            self.refused[why.kind] = self.refused.get(why.kind, 0) + 1
+            self.refused_requests += len(state.requests)
+        if why is not None and why.kind == "plan":  # no cells or routes to check
+            r = Respect(0, 0, 0, len(state.requests), False)
+        else:
+            r = respect(state, plan)
         self.respect = self.respect + r
         self.slots += 1
         self.hot_ok += r.hot_covered
@@ -78,6 +90,9 @@ class PlannerStats:
             "decision_ms_per_slot": 1e3 * float(np.mean(self.decision_s)),
             "decision_ms_per_layer": 1e3 * float(np.mean(self.per_layer_s)) if self.per_layer_s else 0.0,
             "polish_ms_per_slot": 1e3 * float(np.mean(self.polish_s)) if self.polish_s else None,
+            "refused_slots": sum(self.refused.values()),
+            "refused_by": dict(self.refused),
+            "refused_requests": self.refused_requests,
             **({"slots": self.slot_info} if self.slot_info else {}),
         }
 

@@ -15,6 +15,7 @@ from splitinfer.core.costs import net_profile
 from splitinfer.core.plan import PlanCost, Request, SlotPlan, SwarmState, UavState, evaluate
 from splitinfer.core.workload import make_workload
 
+from planner.evaluation.refusal import refusal
 from planner.solvers.resources import packable
 
 
@@ -31,15 +32,19 @@ def scenario_or_default(scenario: Scenario | None, net: str, uavs: int) -> Scena
 
 
 def run_planner(planner, scenario: Scenario) -> list[tuple[SwarmState, SlotPlan, PlanCost]]:
-    """Every slot of the scenario's seeded workload, planned by ``planner`` and scored."""
+    """Every slot of the scenario's seeded workload, planned by ``planner`` and scored. A plan the
+    swarm would refuse (:func:`planner.evaluation.refusal.refusal`) scores no request, its one
+    violation saying why, and the UAVs stay where they were, as on the swarm."""
     w = make_workload(scenario, 1)
     cells = dict(w.start_cells)
     out = []
     for slot in range(scenario.slots):
         state = workload_state(scenario, w, slot, cells)
         plan = planner.plan(state)
-        out.append((state, plan, evaluate(state, plan)))
-        cells = {u: plan.positions.get(u, cells[u]) for u in cells}
+        why = refusal(state, plan)
+        out.append((state, plan, PlanCost({}, [why]) if why is not None else evaluate(state, plan)))
+        if why is None:
+            cells = {u: plan.positions.get(u, cells[u]) for u in cells}
     return out
 
 

@@ -19,7 +19,7 @@ from splitinfer.core.plan import SlotPlan, SwarmState, Violation, memory_use, vi
 from splitinfer.core.report import human_bytes
 
 #: the violation kinds (:class:`splitinfer.core.plan.Violation`) a plan is refused for
-REFUSED = ("positions", "grid", "shared_cell", "mobility", "route", "memory")
+REFUSED = ("plan", "positions", "grid", "shared_cell", "mobility", "route", "memory")
 
 
 def _shared_cell(state: SwarmState, plan: SlotPlan) -> str:
@@ -38,6 +38,12 @@ def _memory(state: SwarmState, plan: SlotPlan) -> str:
 
 #: kind -> the reason in the swarm's words (the others read as the cost model words them)
 WORDING = {"shared_cell": _shared_cell, "memory": _memory}
+
+
+def refused_for(violations_found) -> Violation | None:
+    """The violation among ``violations_found`` (a :class:`~splitinfer.core.plan.PlanCost`'s) the
+    plan was refused for, if any."""
+    return next((v for v in violations_found if v.kind in REFUSED), None)
 
 
 def refusal(state: SwarmState, plan: SlotPlan) -> Violation | None:
