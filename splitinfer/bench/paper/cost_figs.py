@@ -10,6 +10,7 @@ from splitinfer.core.errors import UserError
 
 from splitinfer.bench.figures import _plt
 from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario
+from splitinfer.bench.paper.verdicts import trend
 
 
 def _plan_runs(planner_name: str, scenario: Scenario, kinds: list[DeviceKind] | None = None):
@@ -77,7 +78,7 @@ def fig11(ctx: Ctx) -> list[Figure]:
 def fig12(ctx: Ctx) -> list[Figure]:
     budgets = [160, 256, 512] if ctx.quick else [160, 192, 224, 256, 320, 384, 448, 512]
     modes = ["resident", "per_request"]
-    rows, shared = [], {m: [] for m in modes}
+    rows, shared, feasible = [], {m: [] for m in modes}, {m: [] for m in modes}
     base = _scenario(net="alexnet", uavs=5, seed=ctx.seed, requests=12, slots=3)
     for mode in modes:
         for mib in budgets:
@@ -87,6 +88,7 @@ def fig12(ctx: Ctx) -> list[Figure]:
             b = sum(c.total_shared_bytes for _, _, c in runs)
             ok = all(c.feasible for _, _, c in runs)
             shared[mode].append(b)
+            feasible[mode].append(ok)
             rows.append([mode, mib, b, ok])
     f1 = _csv(ctx, "fig12_memory.csv", ["memory_mode", "budget_mib", "shared_bytes", "feasible"], rows)
     plt = _plt()
@@ -99,16 +101,21 @@ def fig12(ctx: Ctx) -> list[Figure]:
     ax.legend(fontsize=8)
     ax.set_title("fig12: AlexNet, 5 UAVs, planner greedy", fontsize=9)
     png = _save(fig, ctx, "fig12.png", "cost model (planner runs), default preset")
-    dec = {m: shared[m][0] >= shared[m][-1] for m in modes}
+    agree = {m: trend(shared[m], feasible[m]) for m in modes}
+
+    def feasible_points(m):
+        pts = [f"{b / 1e6:.2f} MB at {mib}" for mib, b, ok in zip(budgets, shared[m], feasible[m]) if ok]
+        return ", ".join(pts) + f" MiB ({sum(feasible[m])} of {len(budgets)} budgets feasible)"
     return [Figure("fig12", "Shared data vs memory capacity (AlexNet)",
                    "more memory, less shared data",
-                   f"shared data from {shared['resident'][0] / 1e6:.2f} MB at {budgets[0]} MiB to "
-                   f"{shared['resident'][-1] / 1e6:.2f} MB at {budgets[-1]} MiB (weights once per UAV); "
-                   f"{shared['per_request'][0] / 1e6:.2f} to {shared['per_request'][-1] / 1e6:.2f} MB (eq. 8a literal)",
-                   "yes" if all(dec.values()) else "partly", "cost model (planner runs)", [png, f1],
-                   "once a UAV can hold the whole net (244 MB of weights) memory stops forcing splits; the "
-                   "compute cap per slot and latency still do",
-                   {"budgets": budgets, "shared": shared})]
+                   f"weights once per UAV: {feasible_points('resident')}, falling at every feasible step: "
+                   f"{agree['resident']}; eq. 8a literal: {feasible_points('per_request')}, falling: "
+                   f"{agree['per_request']}",
+                   "yes" if all(a == "yes" for a in agree.values()) else "no", "cost model (planner runs)", [png, f1],
+                   "agree checks every feasible point, not the end points: shared data must never rise as memory "
+                   "grows. Once a UAV can hold the whole net (244 MB of weights) memory stops forcing splits; the "
+                   "compute cap per slot and latency still do, so the greedy plan may split more at a larger budget",
+                   {"budgets": budgets, "shared": shared, "feasible": feasible, "agree": agree})]
 
 
 def fig13(ctx: Ctx) -> list[Figure]:

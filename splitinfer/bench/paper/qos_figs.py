@@ -102,8 +102,13 @@ def _fig15(ctx: Ctx, run, steps: int) -> Figure:
 
 
 def _coverage_agrees(cov: dict, values: list) -> str:
-    """Paper: about 0.56 at S_f = 0 and full coverage at S_f = 1."""
+    """Paper: coverage grows with S_f, from about 0.56 at S_f = 0 to full coverage at S_f = 1:
+    "yes" when it never falls as S_f grows and reaches 0.9, "partly" when it never falls and rises
+    but stays below, "no" otherwise (:func:`splitinfer.bench.paper.verdicts.trend`)."""
+    from splitinfer.bench.paper.verdicts import trend
+
+    rising = trend([cov[v] for v in values], falling=False)
     at1 = max(v for k, v in cov.items() if k >= 1.0)
-    if at1 >= 0.9 and at1 > cov[values[0]]:
-        return "yes"
-    return "partly" if at1 > cov[values[0]] + 0.1 else "no"
+    if rising != "yes":
+        return "no"
+    return "yes" if at1 >= 0.9 else "partly"

@@ -9,6 +9,7 @@ from splitinfer.core.config import Scenario
 
 from splitinfer.bench.figures import _plt
 from splitinfer.bench.paper.common import Ctx, Figure, _csv, _pct, _save, _scenario
+from splitinfer.bench.paper.verdicts import order, ranking
 
 
 def _lenet_swarm(ctx: Ctx):
@@ -127,13 +128,12 @@ def fig16(ctx: Ctx) -> list[Figure]:
     png = _save(fig, ctx, "fig16.png", "real runtime, default preset (real clock), one swarm for every planner")
     pred = {r["planner"]: r["predicted_mean_s"] for r in rows}
     meas = {r["planner"]: r["measured_mean_s"] for r in rows}
-    best_p = min(pred, key=lambda k: pred[k] or 1e9)
-    best_m = min(meas, key=lambda k: meas[k] or 1e9)
+    agree = {"predicted": order(pred, names), "measured": order(meas, names)}
     return [Figure("fig16", "Ours vs static paths (OULD) vs greedy vs random",
                    "ours has the lowest latency; OULD (static) next, then greedy; random worst",
-                   f"lowest predicted: {best_p}; lowest measured: {best_m}; random measured "
-                   f"{1e3 * (meas['random'] or 0):.2f} ms vs ppo {1e3 * (meas['ppo'] or 0):.2f} ms per request",
-                   "yes" if best_p == "ppo" and best_m == "ppo" else "partly",
+                   f"predicted: {ranking(pred)}; measured: {ranking(meas)} (paper: {' < '.join(names)}); "
+                   + ", ".join(f"{n} {1e3 * (meas[n] or 0):.3f}" for n in names) + " ms per request measured",
+                   "yes" if all(a == "yes" for a in agree.values()) else "no",
                    "real runtime (LeNet swarm)", [png, f1],
                    "without interference the tightest formation covering the hot cells is best, so moving "
                    "UAVs gains little over static paths; differences between ppo, static and greedy are small",
