@@ -72,6 +72,13 @@ def train(epochs: int = 40, seed: int = 0, batch: int = 64, lr: float = 1e-3) ->
 
 def main(argv: list[str] | None = None) -> int:
     from splitinfer.cli import DefaultsFormatter
+    from splitinfer.core.extras import MissingExtra, require
+
+    try:
+        require("retraining LeNet", "sklearn")
+    except MissingExtra as exc:
+        print(f"lenet_training: error: {exc}", file=sys.stderr)
+        return 2
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=DefaultsFormatter)
     p.add_argument("--epochs", type=int, default=40, help="passes over the 1,437 training images")

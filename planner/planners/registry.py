@@ -22,6 +22,7 @@ import importlib
 from typing import Iterable, Mapping
 
 from splitinfer.core.errors import UserError
+from splitinfer.core.extras import require
 
 #: planner name -> "module:Class"
 PLANNERS = {
@@ -88,6 +89,10 @@ def make_planner(name: str, scenario, **kwargs):
     return planner
 
 
+#: planners that solve the flow MILP with HiGHS (the ``[solver]`` extra)
+SOLVER = ("search", "static", "static+search", "exact")
+
+
 def validate(names: Iterable[str], scenario, policies: Mapping[str, str | None] | None = None) -> None:
     """Raise a one-line UserError unless every planner in ``names`` can plan ``scenario``.
 
@@ -100,6 +105,8 @@ def validate(names: Iterable[str], scenario, policies: Mapping[str, str | None] 
     policies = policies or {}
     for name in names:
         check_name(name)
+        if name in SOLVER:
+            require(f"planner {name!r}", "highspy")
         if name in LEARNED:
             resolve(LEARNED[name], scenario, policies.get(LEARNED[name]))
 

@@ -44,10 +44,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from splitinfer.core.errors import UserError
+    from splitinfer.core.extras import require
 
+    require("bench", "matplotlib")  # it draws its figures
     if args.suite:
         if args.dashboard is not None:
             raise UserError("--dashboard watches one swarm: not with --suite")
+        # the suite trains policies and runs the MILP reference besides drawing
+        require("the paper suite", "stable_baselines3", "sb3_contrib", "gymnasium", "highspy", extra="all")
         from splitinfer.bench.suite import run_suite
 
         return run_suite(args)

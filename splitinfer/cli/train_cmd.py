@@ -88,7 +88,9 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer.cli.options import scenario_from_args
     from splitinfer.cli.train_progress import PhaseBars
     from splitinfer.core.errors import UserError
+    from splitinfer.core.extras import require
 
+    require("training", "stable_baselines3", "sb3_contrib", "gymnasium")
     scenario = scenario_from_args(args)
     if args.method == "dagger":
         return train_dagger.run(args, scenario)

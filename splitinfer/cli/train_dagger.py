@@ -133,6 +133,13 @@ def respect(policy, scenario, episodes: int, seed: int = 10_000) -> dict:
 
 def main(argv=None) -> int:
     """DAgger rounds for one scenario, or (``--refit``) a fresh network fitted to every cached label."""
+    from splitinfer.core.extras import MissingExtra, require
+
+    try:
+        require("DAgger training", "stable_baselines3", "sb3_contrib", "gymnasium")
+    except MissingExtra as exc:
+        print(f"train_dagger: error: {exc}", file=sys.stderr)
+        return 2
     from splitinfer.cli.options import add_scenario_options, scenario_from_args
 
     from planner.policy import files
