@@ -15,6 +15,7 @@ Used by tests/test_light_install.py and benchmarks/install_footprint.py.
 """
 from __future__ import annotations
 
+import functools
 import os
 import subprocess
 import sys
@@ -82,16 +83,22 @@ def _tops(dist: Distribution) -> list[tuple[str, ...]]:
     return [tuple(Path(str(f)).parts) for f in dist.files or [] if not str(f).startswith((".." + os.sep, "/"))]
 
 
-def link_farm(dists: dict[str, Distribution], dest: Path) -> Path:
-    """A folder of symlinks to the files of ``dists`` (see the module's docstring)."""
-    owners: dict[tuple[str, ...], set[str]] = {}  # a path prefix (1 or 2 parts) -> who has files under it
-    site = None
+@functools.lru_cache(maxsize=1)
+def _owners() -> dict[tuple[str, ...], frozenset[str]]:
+    """A path prefix (1 or 2 parts) inside site-packages -> the distributions with files under it."""
+    owners: dict[tuple[str, ...], set[str]] = {}
     for d in distributions():
         name = _canon(d.metadata["Name"])
         for parts in _tops(d):
             for depth in (1, 2):
                 if len(parts) >= depth:
                     owners.setdefault(parts[:depth], set()).add(name)
+    return {k: frozenset(v) for k, v in owners.items()}
+
+
+def link_farm(dists: dict[str, Distribution], dest: Path) -> Path:
+    """A folder of symlinks to the files of ``dists`` (see the module's docstring)."""
+    owners = _owners()
     dest.mkdir(parents=True, exist_ok=True)
     ours = set(dists)
     for name, d in dists.items():

@@ -82,7 +82,8 @@ class HostedUav:
     def hello(self, conf: WorkerConfig) -> None:
         self.joined_at = time.monotonic()
         self.log(f"joined swarm {conf.swarm!r}: coordinator at {', '.join(conf.connect)}, run {self.verifier.run}, "
-                 f"as UAV {self.uid} ({self.kind.name}), listening on {', '.join(conf.listen)}")
+                 f"as UAV {self.uid} ({self.kind.name}), "
+                 + (f"listening on {', '.join(conf.listen)}" if conf.listen else "through the hub alone"))
         self.transport.send_up(encode_msg("hello", uav=self.uid, device=self.kind.name, pid=os.getpid(),
                                           host=os.uname().nodename, memory_bytes=self.uav.memory_bytes,
                                           mults_per_s=self.kind.mults_per_s))

@@ -34,6 +34,7 @@ class WorkerConfig:
     grace_s: float = 10.0  # how long the coordinator may be away before this worker gives up
     parent_pid: int | None = None  # exit at once when this process is gone (launch's workers)
     log_dir: str | None = None  # the launch's worker log folder, removed if the parent died
+    mode: str = "peer"  # "client": a star's member, connected to the router at ``connect`` alone, listening nowhere
 
     def to_json(self) -> dict:
         """Everything, the secret included: for a private pipe (the fork server's), never a command line."""
@@ -41,14 +42,15 @@ class WorkerConfig:
                 "listen": list(self.listen), "swarm": self.swarm, "join_timeout_s": self.join_timeout_s,
                 "verbose": self.verbose, "shared_memory": self.shared_memory, "secret": self.secret.decode(),
                 "lease_s": self.lease_s, "grace_s": self.grace_s, "parent_pid": self.parent_pid,
-                "log_dir": self.log_dir}
+                "log_dir": self.log_dir, "mode": self.mode}
 
     @classmethod
     def from_json(cls, d: dict) -> "WorkerConfig":
         return cls(tuple(UavSpec(int(i), str(dev), None if m is None else int(m)) for i, dev, m in d["uavs"]),
                    tuple(d["connect"]), tuple(d["listen"]), d["swarm"], float(d["join_timeout_s"]),
                    bool(d["verbose"]), bool(d["shared_memory"]), str(d["secret"]).encode(), float(d["lease_s"]),
-                   float(d["grace_s"]), None if d["parent_pid"] is None else int(d["parent_pid"]), d.get("log_dir"))
+                   float(d["grace_s"]), None if d["parent_pid"] is None else int(d["parent_pid"]), d.get("log_dir"),
+                   mode=d.get("mode", "peer"))
 
     def argv(self) -> list[str]:
         """The ``splitinfer worker`` flags that give this configuration (the secret goes in the
@@ -61,7 +63,7 @@ class WorkerConfig:
                 m = resolve_kind(u.device).memory_bytes if u.memory_bytes is None else u.memory_bytes
                 out += ["--memory-mib", repr(m / (1 << 20))]
         for e in self.connect:
-            out += ["--connect", e]
+            out += ["--hub" if self.mode == "client" else "--connect", e]
         for e in self.listen:
             out += ["--listen", e]
         out += ["--swarm", self.swarm, "--join-timeout", repr(self.join_timeout_s), "--lease", repr(self.lease_s)]

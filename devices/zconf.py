@@ -11,6 +11,12 @@ With a swarm secret every session authenticates its links with Zenoh's user/pass
 (user ``splitinfer``, a password derived from the secret): a session that lacks it cannot open a
 link to the hub or to any worker, so it can neither publish nor subscribe. The link lease is
 short (``lease_s``) so a frozen peer is dropped, and its liveliness token with it, within it.
+
+Where members cannot all reach each other (UAVs that reach only the ground station), the swarm
+is a star instead: one session in ``router`` mode (``splitinfer hub``, or the coordinator's own
+with ``launch --router``) listens, and every other session is a ``client`` that connects to it
+alone and listens nowhere; the router relays everything between them and checks the same
+credentials on every link.
 """
 from __future__ import annotations
 
@@ -42,9 +48,13 @@ def zenoh_password(secret: bytes) -> str:
     return derive(secret, "zenoh").hex()
 
 
+#: Zenoh session modes: a mesh member, a star's centre, a star's member
+MODES = ("peer", "router", "client")
+
+
 def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_memory: bool = True,
                 dictionary_file: str | None = None, password: str | None = None, lease_s: float | None = None,
-                autoconnect: bool = True):
+                autoconnect: bool = True, mode: str = "peer"):
     """``shared_memory=False`` keeps every payload on the TCP link; otherwise Zenoh moves payloads
     of :data:`SHM_THRESHOLD` and more between processes of one host through /dev/shm, whatever
     the endpoint.
@@ -52,11 +62,16 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_
     Of two peers that learn of each other by gossip only the one with the greater id opens the
     link, and the hub (``autoconnect=False``) opens none: with user/password authentication,
     Zenoh 1.x rejects the second of two links opened at once in both directions
-    (``Close(INVALID)``, eclipse-zenoh/zenoh#2577), which left workers unable to reach a peer."""
+    (``Close(INVALID)``, eclipse-zenoh/zenoh#2577), which left workers unable to reach a peer.
+
+    ``mode`` (:data:`MODES`): ``router`` relays between the clients connected to it, ``client``
+    talks only through the router it connects to."""
     import zenoh
 
+    if mode not in MODES:
+        raise ValueError(f"Zenoh mode must be one of {MODES}, got {mode!r}")
     conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "true")
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
@@ -82,8 +97,10 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_
 
 
 def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (), secret: bytes | None = None,
-                 lease_s: float | None = LEASE_S, shared_memory: bool = True, autoconnect: bool = True):
-    """A peer session; with ``secret``, every link in and out is password-authenticated.
+                 lease_s: float | None = LEASE_S, shared_memory: bool = True, autoconnect: bool = True,
+                 mode: str = "peer"):
+    """A session (a peer unless ``mode`` says otherwise); with ``secret``, every link in and out
+    is password-authenticated.
 
     Zenoh reads the accepted credentials from a file: it exists, readable by this user only,
     for the duration of ``zenoh.open`` and is removed right after.
@@ -91,14 +108,26 @@ def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (), secret
     import zenoh
 
     if secret is None:
-        return zenoh.open(peer_config(listen, connect, shared_memory, lease_s=lease_s, autoconnect=autoconnect))
+        return zenoh.open(peer_config(listen, connect, shared_memory, lease_s=lease_s, autoconnect=autoconnect,
+                                      mode=mode))
     password = zenoh_password(secret)
     with tempfile.TemporaryDirectory(prefix="splitinfer-auth-") as tmp:
         path = os.path.join(tmp, "users")
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
         with contextlib.closing(os.fdopen(fd, "w")) as fh:
             fh.write(f"{ZENOH_USER}:{password}\n")
-        return zenoh.open(peer_config(listen, connect, shared_memory, path, password, lease_s, autoconnect))
+        return zenoh.open(peer_config(listen, connect, shared_memory, path, password, lease_s, autoconnect,
+                                      mode=mode))
+
+
+def error_line(exc: BaseException) -> str:
+    """Zenoh's message in one line, without the Rust source paths it appends."""
+    import re
+
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    if "Address already in use" in text:
+        return "the address is already in use (another process listens there; pick another port)"
+    return re.sub(r"\s*at \S+\.rs:\d+\.?", "", text)
 
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:

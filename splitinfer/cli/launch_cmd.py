@@ -27,6 +27,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--listen", metavar="ENDPOINT",
                    help="the hub endpoint workers connect to (default tcp/127.0.0.1 on a free port; "
                         "for other hosts e.g. tcp/0.0.0.0:7447)")
+    g.add_argument("--router", action="store_true",
+                   help="a star: this coordinator is the swarm's Zenoh router and every worker connects to it "
+                        "alone (UAVs need not reach each other; with --hosts netns none can)")
+    g.add_argument("--hub", metavar="ENDPOINT",
+                   help="a star through a Zenoh router run elsewhere (splitinfer hub), e.g. tcp/10.0.0.5:7447: "
+                        "this coordinator and its workers connect to it alone")
     g.add_argument("--swarm", default="swarm", help="swarm name (key prefix); workers must use the same")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout instead of a table")
     g.add_argument("--join-timeout", type=float, default=120.0, metavar="S",
@@ -67,8 +73,9 @@ def run(args: argparse.Namespace) -> int:
         from splitinfer.core.weights import validate_weights
 
         validate_weights(scenario.net, scenario.weights)
-    if args.listen:
-        check_endpoint(args.listen)
+    for endpoint in (args.listen, args.hub):
+        if endpoint:
+            check_endpoint(endpoint)
     if args.join_timeout <= 0 or (args.slot_timeout is not None and args.slot_timeout <= 0):
         raise UserError("--join-timeout and --slot-timeout must be positive")
     if args.uavs_per_process is not None and args.uavs_per_process < 1:
@@ -77,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--lease must be between 0.1 and 60 s, got {args.lease}")
     from splitinfer.core import secret
 
-    key = secret.resolve(args.secret_file, generate=not args.external)
+    key = secret.resolve(args.secret_file, generate=not args.external and not args.hub)  # a hub holds one already
     from splitinfer.runtime.faults import parse_fault
 
     faults = [parse_fault(f, scenario.uavs) for f in args.fault]
@@ -102,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
                         listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
                         slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults,
                         backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation), hosts=hosts,
-                        start_method=args.start_method, uavs_per_process=args.uavs_per_process)
+                        start_method=args.start_method, uavs_per_process=args.uavs_per_process,
+                        router=args.router, hub=args.hub)
     from splitinfer.dashboard.option import open_dashboard
     from splitinfer.runtime.hooks import HookFanout
 
@@ -240,8 +248,13 @@ def _hosts_rows(h: dict, human_bytes) -> list[list[str]]:
         return []
     rows = [["hosts", "local (loopback)" if h["hosts"] == "local" else f"netns, one namespace per UAV ({h['subnet']})"],
             ["radio", h["label"]]]
+    if h.get("star"):
+        rows.append(["links", "a star: every UAV connects to the hub's Zenoh router alone"])
     if "link_bytes" in h:
         rows.append(["bytes on the UAV-to-UAV kernel links", human_bytes(h["link_bytes"])])
+    if "uplink_bytes" in h:
+        rows.append(["bytes on the UAVs' kernel links to the hub, up / down",
+                     f"{human_bytes(h['uplink_bytes'])} / {human_bytes(h['downlink_bytes'])}"])
     if h.get("loss"):
         rows.append(["packets dropped by the lossy radio", str(h.get("dropped_packets", 0))])
     return rows

@@ -1,7 +1,9 @@
 """``splitinfer worker``: one emulated UAV, or a group of them in one process, that joins a swarm over Zenoh.
 
 ``launch`` starts its workers with this very command; on another machine, run it by hand with
-``--connect tcp/COORDINATOR_HOST:PORT --listen tcp/THIS_HOST_IP:0`` (see README, multi-host).
+``--connect tcp/COORDINATOR_HOST:PORT --listen tcp/THIS_HOST_IP:0`` (a mesh: every UAV reaches
+every other), or with ``--hub tcp/HUB_HOST:PORT`` alone where UAVs reach only the ground station
+(a star through ``splitinfer hub`` or ``launch --router``; see README, multi-host).
 """
 from __future__ import annotations
 
@@ -20,8 +22,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", action="append", required=True, metavar="KIND|FILE.toml",
                         help=f"emulated device kind ({', '.join(DEVICE_KINDS)}) or a kind file "
                              "(splitinfer calibrate --out FILE.toml): one for every --uav-id, or one per --uav-id")
-    parser.add_argument("--connect", action="append", required=True, metavar="ENDPOINT",
-                        help="the coordinator's hub, e.g. tcp/10.0.0.5:7447 (repeatable)")
+    reach = parser.add_mutually_exclusive_group(required=True)
+    reach.add_argument("--connect", action="append", metavar="ENDPOINT",
+                       help="the coordinator's hub, e.g. tcp/10.0.0.5:7447 (repeatable); this worker listens too "
+                            "and every other UAV must reach it")
+    reach.add_argument("--hub", metavar="ENDPOINT",
+                       help="the swarm's Zenoh router (splitinfer hub, or launch --router), e.g. tcp/10.0.0.5:7447: "
+                            "this worker connects to it alone and listens nowhere")
     parser.add_argument("--listen", action="append", metavar="ENDPOINT",
                         help="where other UAVs reach this one (default tcp/127.0.0.1:0; "
                              "across hosts give this host's address, e.g. tcp/10.0.0.7:0)")
@@ -84,8 +91,10 @@ def config_from_args(args: argparse.Namespace):
         raise UserError("--memory-mib must be >= 0")
     if not 0.1 <= args.lease <= 60:
         raise UserError(f"--lease must be between 0.1 and 60 s, got {args.lease}")
-    connect = tuple(check_endpoint(e) for e in args.connect)
-    listen = tuple(check_endpoint(e) for e in (args.listen or ["tcp/127.0.0.1:0"]))
+    if args.hub and args.listen:
+        raise UserError("--listen is for a mesh (--connect): a worker behind --hub listens nowhere")
+    connect = tuple(check_endpoint(e) for e in ([args.hub] if args.hub else args.connect))
+    listen = () if args.hub else tuple(check_endpoint(e) for e in (args.listen or ["tcp/127.0.0.1:0"]))
     key = secret.resolve(args.secret_file, generate=False)
     parent = os.environ.get(PARENT_ENV)
     uavs = tuple(UavSpec(i, d, None if m is None else int(m * (1 << 20))) for i, d, m in zip(ids, devices, memory))
@@ -93,7 +102,7 @@ def config_from_args(args: argparse.Namespace):
                         shared_memory=not args.no_shared_memory,
                         secret=key, lease_s=args.lease, grace_s=max(5.0, 3 * args.lease),
                         parent_pid=int(parent) if parent and parent.isdigit() else None,
-                        log_dir=os.environ.get(LOGDIR_ENV))
+                        log_dir=os.environ.get(LOGDIR_ENV), mode="client" if args.hub else "peer")
 
 
 def _per_uav(flag: str, values: list, n: int) -> list:

@@ -62,6 +62,13 @@ class LaunchConfig:
     backend: str = "emulated"  # "emulated": throttled compute, paced radio; "native": neither
     time_dilation: float | str = "auto"  # F >= 1, or "auto" (see splitinfer.runtime.dilation)
     hosts: HostsConfig = field(default_factory=HostsConfig)  # where workers run, what shapes their links
+    router: bool = False  # this coordinator is the swarm's Zenoh router: a star, workers connect to it alone
+    hub: str | None = None  # the endpoint of a Zenoh router run elsewhere (splitinfer hub): a star through it
+
+    @property
+    def zenoh_mode(self) -> str:
+        """The coordinator's Zenoh session: ``peer`` (a mesh), ``router`` or ``client`` (a star)."""
+        return "client" if self.hub else "router" if self.router else "peer"
 
 
 @dataclass
@@ -153,11 +160,12 @@ class Coordinator:
         key = conf.secret if conf.secret is not None else resolve_secret(None, generate=not conf.external)
         self._hosts_stack = contextlib.ExitStack()
         try:
-            self.hosts = hosts = self._hosts_stack.enter_context(open_hosts(conf.hosts, s.uavs))
-            self.listen = conf.listen or hosts.hub_listen()
+            star = conf.zenoh_mode != "peer"
+            self.hosts = hosts = self._hosts_stack.enter_context(open_hosts(conf.hosts, s.uavs, star))
+            self.listen = conf.hub or conf.listen or hosts.hub_listen()
             self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.records.swarm_run, conf.lease_s,
-                               hosts.shared_memory,
-                               start_method=None if conf.external else conf.start_method).open()
+                               hosts.shared_memory, start_method=None if conf.external else conf.start_method,
+                               mode=conf.zenoh_mode).open()
             self.parts = build_parts(conf, self.swarm, hosts, self.faults, self.records, self.assets,
                                      self.time_dilation, self.hooks, self.kinds)
             self._starter = WorkerStarter(self.swarm, hosts, self.kinds, local_endpoint(self.listen), self.hooks)

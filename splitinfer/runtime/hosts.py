@@ -11,6 +11,11 @@
   only; jitter needs the kernel's netem); the cost model does not predict them, the summary shows
   the drift.
 
+A star (``star=True``: the swarm talks through a Zenoh router, ``launch --router`` or
+``--hub``) has workers that connect to the hub alone and listen nowhere; across namespaces no
+UAV can then reach another, only the hub (:class:`~splitinfer.runtime.netns.Namespaces`), and
+the kernel's counters say what each UAV's link to the hub carried up and down.
+
 :func:`open_hosts` is the one entry point, for ``launch`` and for benchmarks alike: a context
 manager giving the hub endpoint, each worker's command prefix and flags, and a per-slot hook.
 """
@@ -65,8 +70,9 @@ class LocalHosts:
 
     shared_memory = True
 
-    def __init__(self, conf: HostsConfig) -> None:
+    def __init__(self, conf: HostsConfig, star: bool = False) -> None:
         self.conf = conf
+        self.star = star
 
     def hub_listen(self) -> str:
         from devices.zconf import free_tcp_port
@@ -83,7 +89,7 @@ class LocalHosts:
         """The slot's rho_ik for every ordered pair (``splitinfer.core.channel.rate_table_bps``)."""
 
     def report(self) -> dict:
-        return {**self.conf.to_json(), "label": self.conf.label()}
+        return {**self.conf.to_json(), "label": self.conf.label(), "star": self.star}
 
 
 class NetnsHosts(LocalHosts):
@@ -91,8 +97,8 @@ class NetnsHosts(LocalHosts):
 
     shared_memory = False
 
-    def __init__(self, conf: HostsConfig, spaces, shaper) -> None:
-        super().__init__(conf)
+    def __init__(self, conf: HostsConfig, spaces, shaper, star: bool = False) -> None:
+        super().__init__(conf, star)
         self.spaces = spaces
         self.shaper = shaper
 
@@ -106,6 +112,8 @@ class NetnsHosts(LocalHosts):
         return self.spaces.prefix(uav)
 
     def worker_args(self, uav: int) -> tuple[str, ...]:
+        if self.star:
+            return ("--no-shared-memory",)
         return ("--listen", f"tcp/{self.spaces.address(uav)}:0", "--no-shared-memory")
 
     def enter_slot(self, rates: Mapping[tuple[int, int], float]) -> None:
@@ -113,23 +121,27 @@ class NetnsHosts(LocalHosts):
         self.shaper.start_loss()
 
     def report(self) -> dict:
+        out = {**super().report(), "tag": self.spaces.tag, "subnet": str(self.spaces.subnet),
+               "namespaces": list(self.spaces.names),
+               "rate_changes": self.shaper.changes, "dropped_packets": self.shaper.dropped_packets()}
+        if self.star:  # every byte goes up to the hub and down from it: no UAV-to-UAV link exists
+            up_down = [self.spaces.link_bytes(u) for u in range(self.spaces.n_uavs)]
+            return {**out, "uplink_bytes": sum(u for u, _ in up_down), "downlink_bytes": sum(d for _, d in up_down)}
         links = self.shaper.link_bytes()
-        return {**super().report(), "tag": self.spaces.tag, "subnet": str(self.spaces.subnet),
-                "namespaces": list(self.spaces.names),
-                "link_bytes": sum(links.values()), "links": {f"{i}->{k}": b for (i, k), b in sorted(links.items())},
-                "rate_changes": self.shaper.changes, "dropped_packets": self.shaper.dropped_packets()}
+        return {**out, "link_bytes": sum(links.values()),
+                "links": {f"{i}->{k}": b for (i, k), b in sorted(links.items())}}
 
 
 @contextmanager
-def open_hosts(conf: HostsConfig, n_uavs: int) -> Iterator[LocalHosts]:
+def open_hosts(conf: HostsConfig, n_uavs: int, star: bool = False) -> Iterator[LocalHosts]:
     """The run's hosts, created on entry and removed on every exit (see :mod:`.netns`)."""
     if conf.hosts == "local":
-        yield LocalHosts(conf)
+        yield LocalHosts(conf, star)
         return
     from splitinfer.runtime.netns import Namespaces
     from splitinfer.runtime.shaping import LinkShaper
 
-    with Namespaces(n_uavs) as spaces:
+    with Namespaces(n_uavs, star=star) as spaces:
         shaper = LinkShaper(spaces, conf.radio == "tc", conf.loss, conf.jitter_ms)
         shaper.install()
-        yield NetnsHosts(conf, spaces, shaper)
+        yield NetnsHosts(conf, spaces, shaper, star)

@@ -6,6 +6,10 @@ Layout, for a run with tag T (the owner's pid in hex, then one hex digit of sequ
 - per UAV i a namespace ``splitinfer-PID-SEQ-uI`` holding ``eth0`` with 10.A.B.(10+i)/24, the
   other end of a veth pair whose host side ``sinfTvI`` is a port of the bridge; ``lo`` up.
 
+A star (``star=True``, for a swarm whose members reach only the hub's router): each UAV's
+address is a /32 with one route, to the bridge's address, and every port of the bridge is
+isolated, so no UAV namespace can reach another's, on the link or by a route; only the hub.
+
 10.A.B.0/24 is private and chosen not to overlap any address or route of the host; the
 namespaces have no default route, so nothing sent in them can leave the run's own links. IPv6
 address generation is off on every link the run makes, and GSO is capped at one packet on
@@ -178,6 +182,7 @@ class Namespaces:
     """The run's bridge and one namespace per UAV; :meth:`close` (or the reaper) removes them."""
 
     n_uavs: int
+    star: bool = False  # UAVs reach the bridge's address alone (isolated ports, /32 addresses)
     tag: str = ""
     subnet: ipaddress.IPv4Network | None = None
     names: list[str] = field(default_factory=list)
@@ -250,12 +255,26 @@ class Namespaces:
             run_cmd(["ip", "link", "add", host_end, "type", "veth", "peer", "name", "eth0", "netns", ns])
             run_cmd(["ip", "link", "set", host_end, "addrgenmode", "none"])
             run_cmd(["ip", "link", "set", host_end, "master", br, "up"])
+            if self.star:  # frames from one UAV's port never leave by another UAV's
+                run_cmd(["ip", "link", "set", "dev", host_end, "type", "bridge_slave", "isolated", "on"])
             inside = ["ip", "-n", ns]
             run_cmd([*inside, "link", "set", "eth0", "addrgenmode", "none"])
             run_cmd([*inside, "link", "set", "eth0", "gso_max_size", "1500", "gso_max_segs", "1"])
-            run_cmd([*inside, "addr", "add", f"{self.address(uav)}/{self.subnet.prefixlen}", "dev", "eth0"])
+            prefix = 32 if self.star else self.subnet.prefixlen
+            run_cmd([*inside, "addr", "add", f"{self.address(uav)}/{prefix}", "dev", "eth0"])
             run_cmd([*inside, "link", "set", "eth0", "up"])
             run_cmd([*inside, "link", "set", "lo", "up"])
+            if self.star:  # the one route a UAV has: to the hub
+                run_cmd([*inside, "route", "add", f"{self.hub_address}/32", "dev", "eth0"])
+
+    def link_bytes(self, uav: int) -> tuple[int, int]:
+        """Bytes UAV ``uav``'s ``eth0`` sent and received (its kernel's counters)."""
+        out = run_cmd(["ip", "-n", self.ns(uav), "-j", "-s", "link", "show", "eth0"], check=False).stdout
+        try:
+            stats = json.loads(out)[0]["stats64"]
+            return int(stats["tx"]["bytes"]), int(stats["rx"]["bytes"])
+        except (ValueError, LookupError, TypeError):
+            return 0, 0
 
     def close(self) -> None:
         """Remove everything (through the reaper, which also covers a killed owner); wait for it."""

@@ -51,3 +51,12 @@ def check_hosts(conf) -> None:
         raise UserError("--radio tc is an emulated radio: it does not go with --backend native")
     if conf.hosts.hosts != "local" and (conf.external or conf.listen):
         raise UserError("--hosts netns starts its own workers on its own links: drop --external and --listen")
+    if conf.hub and conf.router:
+        raise UserError("--hub joins a router run elsewhere, --router makes this coordinator the router: not both")
+    if conf.hub and conf.listen:
+        raise UserError("--listen is where this coordinator listens; behind --hub it listens nowhere")
+    if conf.hub and conf.hosts.hosts != "local":
+        raise UserError("--hosts netns makes its own links: for a star across namespaces use --router, not --hub")
+    if (conf.hub or conf.router) and (conf.hosts.radio == "tc" or conf.hosts.loss or conf.hosts.jitter_ms):
+        raise UserError("--radio tc, --loss and --jitter act on the links between UAVs; in a star every link "
+                        "ends at the hub: not with --router or --hub")

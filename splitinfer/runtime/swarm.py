@@ -36,16 +36,6 @@ if TYPE_CHECKING:
     from devices.spawn import WorkerProcess
 
 
-def _first_line(exc: BaseException) -> str:
-    """Zenoh's message without the Rust source paths it appends."""
-    import re
-
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    if "Address already in use" in text:
-        return "the address is already in use (another process listens there; pick another port)"
-    return re.sub(r"\s*at \S+\.rs:\d+\.?", "", text)
-
-
 @dataclass
 class Event:
     kind: str  # "up" (a worker's message), "alive", "gone" (liveliness), "launcher" (start-up progress)
@@ -59,8 +49,12 @@ class Swarm:
     """Session, worker processes and events; use as a context manager so everything is stopped."""
 
     def __init__(self, swarm: str, listen: str, n_uavs: int, secret: bytes, run: str,
-                 lease_s: float = 2.0, shared_memory: bool = True, start_method: str | None = None) -> None:
+                 lease_s: float = 2.0, shared_memory: bool = True, start_method: str | None = None,
+                 mode: str = "peer") -> None:
         self.swarm = swarm
+        # "peer": the hub of a mesh, listening on ``listen``; "router": the centre of a star,
+        # listening there; "client": a member of a star whose router (splitinfer hub) is at ``listen``
+        self.mode = mode
         self.shared_memory = shared_memory
         self.listen = listen
         self.n_uavs = n_uavs
@@ -89,7 +83,7 @@ class Swarm:
         import zenoh
 
         from devices.launcher import make_launcher
-        from devices.zconf import open_session
+        from devices.zconf import error_line, open_session
 
         if self.start_method is not None:  # first: a fork server imports while the session opens
             from devices.launcher import take_early_fork_server
@@ -102,11 +96,14 @@ class Swarm:
             else:
                 self.launcher = make_launcher(self.start_method, Path(self._logdir.name), self._launcher_event)
         zenoh.init_log_from_env_or("error")  # Zenoh's own warnings only with RUST_LOG=warn
+        client = self.mode == "client"
         try:
-            self.session = open_session([self.listen], secret=self.secret, lease_s=self.lease_s,
-                                        shared_memory=self.shared_memory, autoconnect=False)
+            self.session = open_session([] if client else [self.listen], [self.listen] if client else [],
+                                        secret=self.secret, lease_s=self.lease_s,
+                                        shared_memory=self.shared_memory, autoconnect=False, mode=self.mode)
         except zenoh.ZError as exc:
-            raise UserError(f"cannot listen on {self.listen}: {_first_line(exc)}") from None
+            where = "cannot reach the hub at" if client else "cannot listen on"
+            raise UserError(f"{where} {self.listen}: {error_line(exc)}") from None
         s = self.session
         from devices.shm import ShmPool
 
@@ -224,7 +221,8 @@ class Swarm:
                prefix: Sequence[str]) -> None:
         from devices.workerconf import UavSpec, WorkerConfig
 
-        conf = WorkerConfig(tuple(UavSpec(u, d) for u, d in members), (hub,), swarm=self.swarm,
+        star = {} if self.mode == "peer" else {"listen": (), "mode": "client"}  # a star's member listens nowhere
+        conf = WorkerConfig(tuple(UavSpec(u, d) for u, d in members), (hub,), swarm=self.swarm, **star,
                             shared_memory=self.shared_memory, secret=self.secret, lease_s=self.lease_s,
                             grace_s=max(5.0, 3 * self.lease_s))
         group = len(self.procs)
