@@ -183,7 +183,7 @@ def summary(res: dict) -> dict:
 
 def render(results: list[dict], wall: float) -> str:
     slots = ", ".join(f"{r['slots']} for {r['net']}" for r in results if _asked(r) == "auto")
-    lines = [f"`splitinfer bench --scenario server --find-peak` (the runner's `find_peak`), 5 UAVs, default preset, "
+    lines = [f"`splitinfer bench --loadgen-scenario server --find-peak` (the runner's `find_peak`), 5 UAVs, default preset, "
              "greedy; latency bound one slot (p99). One search with `--time-dilation auto` (as bench runs), one "
              "at F = 1 (no dilation: what the host itself sustains) where auto chose another F; each followed by "
              "the identical schedule again at its peak rate. measured/predicted per request against the cost model's "

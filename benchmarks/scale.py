@@ -1,6 +1,6 @@
 """Scale benchmark: ``splitinfer launch`` with 20 and 50 LeNet UAVs, as a user runs it.
 
-Runs ``python -m splitinfer launch --net lenet --uavs N --grid GxG --planner P --out run.json``
+Runs ``python -m splitinfer launch --net lenet --uavs N --grid GxG --planner P --record run.json``
 (LeNet's launch defaults for requests and slots) for each size, samples the PSS of the
 launch process and everything below it every half second, and reports wall time, start-up,
 requests completed, logits bitwise equal to the unsplit model, worker processes, peak memory
@@ -35,7 +35,7 @@ def run_size(uavs: int, grid: int, planner: str, extra: list[str]) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run.json"
         cmd = [sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", str(uavs),
-               "--grid", f"{grid}x{grid}", "--planner", planner, "--out", str(out), *extra]
+               "--grid", f"{grid}x{grid}", "--planner", planner, "--record", str(out), *extra]
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
         t0 = time.monotonic()
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
@@ -65,7 +65,7 @@ def run_bench(uavs: int, grid: int, planner: str, requests: int) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "splitinfer", "bench", "--net", "lenet", "--uavs", str(uavs),
-               "--grid", f"{grid}x{grid}", "--planners", planner, "--scenario", "offline",
+               "--grid", f"{grid}x{grid}", "--planners", planner, "--loadgen-scenario", "offline",
                "--requests", str(requests), "--slots", "5", "--out", tmp, "--json"]
         t0 = time.monotonic()
         proc = subprocess.Popen(cmd, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,

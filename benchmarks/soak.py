@@ -61,7 +61,7 @@ def main() -> int:
                "--requests", str(args.requests), "--slots", str(args.slots), "--slot-s", str(args.slot_s),
                "--planner", "random", "--seed", str(args.seed), "--lease", str(args.lease),
                "--start-method", args.start_method, "--time-dilation", "1",
-               "--set", "channel.bandwidth_hz=5e5", "--out", str(out)]
+               "--set", "channel.bandwidth_hz=5e5", "--record", str(out)]
         for f in plan:
             cmd += ["--fault", f]
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}

@@ -63,7 +63,7 @@ def attacked(tmp_path_factory):
     env.pop("SPLITINFER_SECRET", None)
     proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
                              "--requests", "60", "--slots", "30", "--slot-s", "1", "--planner", "random", "--time-dilation", "1",
-                             "--seed", "4", "--secret-file", str(secret_file), "--out", str(out),
+                             "--seed", "4", "--secret-file", str(secret_file), "--record", str(out),
                              "--start-method", "spawn"],  # _hub_of reads the spawned workers' command lines
                             env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)

@@ -47,8 +47,8 @@ def test_server_arrivals_are_poisson_at_the_rate():
 def test_bad_bench_input_is_one_line_and_exit_2(tmp_path, capsys):
     from splitinfer.cli import main
 
-    for args in (["--planners", "greedy,nosuch"], ["--scenario", "offline", "--rate", "3"],
-                 ["--find-peak", "--scenario", "offline"], ["--repeats", "0"], ["--quick"],
+    for args in (["--planners", "greedy,nosuch"], ["--loadgen-scenario", "offline", "--rate", "3"],
+                 ["--find-peak", "--loadgen-scenario", "offline"], ["--repeats", "0"], ["--quick"],
                  ["--suite", "paper", "--figures", "fig99"], ["--net", "vgg16", "--planners", "ppo", "--uavs", "21"],
                  ["--loadgen", "--find-peak"], ["--loadgen", "--preset", "paper"]):  # the any-swarm policies cover 3-20 UAVs
         try:
@@ -119,7 +119,7 @@ def test_qos_term_shapes_replace_only_the_hot_cell_reward():
 
 def test_two_planners_share_one_swarm_and_the_json_parses(tmp_path):
     r = cli("bench", "--net", "lenet", "--uavs", "3", "--planners", "greedy,random", "--requests", "6",
-            "--slots", "2", "--slot-s", "0.02", "--seed", "2", "--scenario", "offline", "--json", "--out", str(tmp_path),
+            "--slots", "2", "--slot-s", "0.02", "--seed", "2", "--loadgen-scenario", "offline", "--json", "--out", str(tmp_path),
             timeout=480)
     assert r.returncode == 0, r.stderr[-2000:]
     doc = json.loads(r.stdout)
@@ -171,7 +171,7 @@ def test_online_placement_takes_the_reservation_the_live_queues_finish_first():
 def test_loadgen_issues_the_queries_and_its_logs_are_kept(tmp_path):
     pytest.importorskip("mlperf_loadgen")
     r = cli("bench", "--net", "lenet", "--uavs", "3", "--planners", "greedy", "--requests", "10", "--slots", "2",
-            "--slot-s", "0.02", "--seed", "1", "--scenario", "server", "--loadgen", "--json", "--out", str(tmp_path),
+            "--slot-s", "0.02", "--seed", "1", "--loadgen-scenario", "server", "--loadgen", "--json", "--out", str(tmp_path),
             timeout=480)
     assert r.returncode == 0, r.stderr[-2000:]
     doc = json.loads(r.stdout)

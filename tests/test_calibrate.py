@@ -31,7 +31,7 @@ def test_layers_are_timed_for_real():
 def test_calibrate_writes_a_device_kind_toml_and_measures_a_peer(tmp_path):
     out = tmp_path / "host.toml"
     r = cli("calibrate", "--nets", "lenet", "--passes", "3", "--name", "this-host", "--memory-mib", "64",
-            "--out", str(out))
+            "--device-file", str(out))
     assert r.returncode == 0, r.stderr
     kind = tomllib.loads(out.read_text())["device_kinds"]["this-host"]
     assert kind["memory_bytes"] == 64 << 20 and kind["mults_per_s"] > 0
@@ -69,7 +69,7 @@ def test_a_swarm_runs_on_a_calibrated_kind(tmp_path):
     kind.write_text("[device_kinds.slowpi]\nmults_per_s = 1e8\nmemory_bytes = 10000000\n")
     out = tmp_path / "run.json"
     r = cli("launch", "--net", "lenet", "--uavs", "2", "--hot-cells", "1", "--devices", str(kind), "--requests", "3",
-            "--slots", "1", "--slot-s", "0.1", "--planner", "greedy", "--time-dilation", "1", "--out", str(out),
+            "--slots", "1", "--slot-s", "0.1", "--planner", "greedy", "--time-dilation", "1", "--record", str(out),
             timeout=240)
     assert r.returncode == 0, r.stderr[-2000:]
     d = json.loads(out.read_text())

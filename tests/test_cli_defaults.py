@@ -41,7 +41,7 @@ def test_scenario_json_is_the_config_launch_runs(tmp_path):
     preview = json.loads(shown.stdout)
     assert preview["requests"] == 8 and preview["slot_s"] == 0.01  # the table: 4 a slot, LeNet's slot
     out = tmp_path / "runs" / "run.json"
-    ran = run_cli("launch", *flags, "--out", str(out), "--json", cwd=tmp_path)
+    ran = run_cli("launch", *flags, "--record", str(out), "--json", cwd=tmp_path)
     assert ran.returncode == 0, ran.stderr[-2000:]
     config = json.loads(out.read_text())["config"]
     derived = preview.pop("derived")

@@ -153,7 +153,7 @@ class Launch:
 
     def __init__(self, out: Path, cut: bool) -> None:
         code = LAUNCH.format(patch=CUT if cut else "")
-        self.proc = subprocess.Popen([sys.executable, "-c", code, *ARGS, "--out", str(out), "--dashboard",
+        self.proc = subprocess.Popen([sys.executable, "-c", code, *ARGS, "--record", str(out), "--dashboard",
                                       "127.0.0.1:0"], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                      start_new_session=True)

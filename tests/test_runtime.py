@@ -228,7 +228,7 @@ def test_external_workers_join_and_the_planner_uses_the_budget_they_report(exter
 def test_launch_cli_runs_writes_json_and_leaves_nothing_running(tmp_path):
     out = tmp_path / "run.json"
     proc = cli("launch", "--net", "lenet", "--uavs", "3", "--requests", "6", "--slots", "2", "--seed", "2",
-               "--out", str(out), timeout=180)
+               "--record", str(out), timeout=180)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "6 completed, 0 failed" in proc.stdout
     assert "swarm ready" in proc.stderr
@@ -243,7 +243,7 @@ def test_virtual_clock_labels_modeled_figures_and_does_not_sleep(tmp_path):
     out = tmp_path / "paper.json"
     start = time.monotonic()
     proc = cli("launch", "--net", "lenet", "--uavs", "3", "--preset", "paper", "--planner", "random",
-               "--requests", "4", "--slots", "1", "--out", str(out), timeout=180)
+               "--requests", "4", "--slots", "1", "--record", str(out), timeout=180)
     wall = time.monotonic() - start
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "(modeled)" in proc.stdout

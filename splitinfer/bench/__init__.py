@@ -15,5 +15,5 @@ One job per module:
   one module per figure group.
 """
 
-#: LoadGen's scenarios, by the names ``--scenario`` takes (here so the CLI's parser stays light)
+#: LoadGen's scenarios, by the names ``--loadgen-scenario`` takes (here so the CLI's parser stays light)
 SCENARIOS = ("single-stream", "server", "offline")

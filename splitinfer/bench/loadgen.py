@@ -23,7 +23,7 @@ from pathlib import Path
 
 from splitinfer.core.errors import UserError
 
-#: the ``--scenario`` names in LoadGen's terms
+#: the ``--loadgen-scenario`` names in LoadGen's terms
 LOADGEN_SCENARIOS = {"single-stream": "SingleStream", "server": "Server", "offline": "Offline"}
 
 

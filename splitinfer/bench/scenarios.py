@@ -58,7 +58,7 @@ def make_schedule(s: Scenario, scenario: str, n_images: int, rate: float | None 
     n_images = max(n_images, 1)
     if scenario == "server":
         if rate is None or not (rate > 0 and np.isfinite(rate)):
-            raise UserError("--scenario server needs --rate R (requests per second, > 0)")
+            raise UserError("--loadgen-scenario server needs --rate R (requests per second, > 0)")
         horizon = s.slots * s.slot_s
         if rate * horizon > 1e6:
             raise UserError(f"--rate {rate:g} over {horizon:g} s is over a million requests")
@@ -71,7 +71,7 @@ def make_schedule(s: Scenario, scenario: str, n_images: int, rate: float | None 
         reqs = [_request(k, s, rng, n_images, min(int(t // s.slot_s), s.slots - 1), t) for k, t in enumerate(times)]
         return Schedule(scenario, Workload(base.hot_cells, base.start_cells, tuple(reqs)), "at_offset", rate)
     if rate is not None:
-        raise UserError(f"--rate is for --scenario server, not {scenario}")
+        raise UserError(f"--rate is for --loadgen-scenario server, not {scenario}")
     reqs = []
     per_slot = _spread(s.requests, s.slots)
     k = 0

@@ -11,22 +11,26 @@ import sys
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from splitinfer.bench import SCENARIOS
-    from splitinfer.cli.options import add_hosts_options, add_scenario_options
+    from splitinfer.cli.options import add_hosts_options, add_renamed, add_scenario_options
 
     add_scenario_options(parser)
     add_hosts_options(parser)
     g = parser.add_argument_group("bench")
     g.add_argument("--planners", metavar="P1,P2,..",
                    help="planners to compare (default: ppo,ppo-raw,greedy,random,static and the reference "
-                        "where affordable; learned ones only where a policy fits)")
-    g.add_argument("--scenario", choices=SCENARIOS, default="server",
+                        "where affordable; learned ones only where a policy fits); a class of your own is "
+                        "package.module:Class or path/to/file.py:Class")
+    g.add_argument("--loadgen-scenario", choices=SCENARIOS, default="server",
                    help="LoadGen scenario: one request at a time, Poisson arrivals (--rate), or all at once")
+    add_renamed(g, "--scenario", "--loadgen-scenario", "loadgen_scenario",
+                " (a scenario is the swarm's: splitinfer scenario, --config)", choices=SCENARIOS)
     g.add_argument("--find-peak", action="store_true",
                    help="server: search each planner's highest sustained rate (p99 within --latency-bound)")
     g.add_argument("--latency-bound", type=float, metavar="S",
                    help="server: the p99 latency a sustained rate keeps (default: one slot)")
     g.add_argument("--repeats", type=int, default=1, help="run the identical workload N times per planner")
-    g.add_argument("--policy", metavar="RUN_DIR|FILE.npz", help="trained policy for ppo and ppo-raw")
+    g.add_argument("--policy", metavar="RUN_DIR|FILE.npz|MODEL.zip",
+                   help="trained policy for ppo and ppo-raw (a stable-baselines3 model.zip too)")
     g.add_argument("--images", metavar="DIR", help="capture these pictures instead of the built-in set")
     g.add_argument("--out", metavar="DIR", default="bench-runs",
                    help="parent folder of the run folder <time>-<net>/ (default: ./bench-runs)")
@@ -65,12 +69,12 @@ def run(args: argparse.Namespace) -> int:
     hosts = hosts_from_args(args, scenario.clock)  # refuses netns without root, in one line
     if args.repeats < 1:
         raise UserError("--repeats must be >= 1")
-    if args.find_peak and args.scenario != "server":
-        raise UserError("--find-peak searches a server rate: use it with --scenario server")
+    if args.find_peak and args.loadgen_scenario != "server":
+        raise UserError("--find-peak searches a server rate: use it with --loadgen-scenario server")
     if args.latency_bound is not None and not args.latency_bound > 0:
         raise UserError("--latency-bound must be positive")
-    if args.rate is not None and args.scenario != "server":
-        raise UserError(f"--rate sets the server scenario's arrivals, not {args.scenario}'s")
+    if args.rate is not None and args.loadgen_scenario != "server":
+        raise UserError(f"--rate sets the server scenario's arrivals, not {args.loadgen_scenario}'s")
     if args.loadgen:
         from splitinfer.bench.loadgen import require_loadgen
 
@@ -81,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
             raise UserError("--find-peak searches with the built-in schedule: drop --loadgen")
     names = tuple(n.strip() for n in args.planners.split(",") if n.strip()) if args.planners else \
         default_planners(scenario)
-    conf = BenchConfig(scenario, names, schedule=args.scenario,
+    conf = BenchConfig(scenario, names, schedule=args.loadgen_scenario,
                        rate=None if args.rate is None else args.rate * scenario.uavs, find_peak=args.find_peak,
                        latency_bound_s=args.latency_bound, repeats=args.repeats, policy=args.policy,
                        images_dir=args.images, hosts=hosts, loadgen=args.loadgen)

@@ -1,8 +1,8 @@
 """``splitinfer calibrate``: measure this host and write it as a device kind the planner can use.
 
-    splitinfer calibrate --name laptop --out laptop.toml           # nets, transport to a local peer
+    splitinfer calibrate --name laptop --device-file laptop.toml   # nets, transport to a local peer
     splitinfer calibrate --echo --listen tcp/0.0.0.0:7450          # on another host: the echo peer
-    splitinfer calibrate --peer tcp/10.0.0.7:7450 --out pi.toml    # transport to that host
+    splitinfer calibrate --peer tcp/10.0.0.7:7450 --device-file pi.toml   # transport to that host
     splitinfer launch --devices laptop.toml ...                     # plan for the measured host
 """
 from __future__ import annotations
@@ -23,7 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-transport", action="store_true", help="skip the transport measurement")
     parser.add_argument("--echo", action="store_true", help="serve as the echo peer until interrupted")
     parser.add_argument("--listen", metavar="ENDPOINT", help="where --echo listens (e.g. tcp/0.0.0.0:7450)")
-    parser.add_argument("--out", metavar="FILE.toml", help="write the device kind here (default: print it)")
+    parser.add_argument("--device-file", metavar="FILE.toml",
+                        help="write the device kind here, for --devices FILE.toml (default: print it)")
+    from splitinfer.cli.options import OUT_IS_A_FOLDER, add_renamed
+
+    add_renamed(parser, "--out", "--device-file", "device_file", OUT_IS_A_FOLDER, metavar="FILE.toml")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         from devices.zconf import check_endpoint
 
         check_endpoint(args.peer)
-    writable_path(args.out)
+    writable_path(args.device_file, "--device-file")
     import os
 
     name = args.name or f"calibrated-{os.uname().nodename}"
@@ -70,13 +74,14 @@ def run(args: argparse.Namespace) -> int:
     transport = None if args.no_transport else _transport(args.peer)
     print_fit(name, rate, memory, layers, transport)
     text = kind_toml(name, rate, memory, layers, transport)
-    if args.out:
+    if args.device_file:
         try:
-            with open(args.out, "w") as fh:
+            with open(args.device_file, "w") as fh:
                 fh.write(text)
         except OSError as exc:
-            raise UserError(f"cannot write {args.out}: {exc.strerror}") from None
-        print(f"splitinfer calibrate: wrote {args.out}; use it with --devices {args.out}", file=sys.stderr)
+            raise UserError(f"cannot write {args.device_file}: {exc.strerror}") from None
+        print(f"splitinfer calibrate: wrote {args.device_file}; use it with --devices {args.device_file}",
+              file=sys.stderr)
     else:
         print(text, end="")
     return 0

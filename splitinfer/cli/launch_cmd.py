@@ -4,7 +4,7 @@ With no flags it runs the default scenario (``splitinfer scenario`` shows it; th
 workloads are :mod:`splitinfer.core.defaults`): AlexNet on a 5x5 grid of 20 m cells with two hot cells
 and mixed Raspberry-Pi-class devices, 24 requests over 6 slots of 4 s, about a minute including
 start-up. Progress goes to stderr, the summary to stdout (a table, or JSON with ``--json``);
-``--out FILE`` writes the config (the scenario and its derived values, as ``scenario --json``
+``--record FILE.json`` writes the config (the scenario and its derived values, as ``scenario --json``
 prints them), every request's record and the summary as JSON.
 """
 from __future__ import annotations
@@ -60,14 +60,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from devices.zconf import check_endpoint
-    from planner.planners.registry import default_planner, validate
+    from planner.planners.registry import LEARNED, default_planner, validate
     from splitinfer.cli.options import hosts_from_args, scenario_from_args, writable_path
     from splitinfer.cli.scenario_cmd import derived
     from splitinfer.core.errors import UserError
     from splitinfer.runtime.progress import RichProgress
 
     scenario = scenario_from_args(args)
-    writable_path(args.out, make_parents=True)
+    writable_path(args.record, "--record", make_parents=True)
     hosts = hosts_from_args(args, scenario.clock)  # refuses netns without root, in one line
     if scenario.weights:  # on this host; workers on other hosts check their own copy
         from splitinfer.core.weights import validate_weights
@@ -96,9 +96,9 @@ def run(args: argparse.Namespace) -> int:
         start_fork_server_early()  # it imports torch while this process imports and checks the rest
     from splitinfer.runtime.coordinator import LaunchConfig, run_launch  # imports torch
     planner = args.planner or ("ppo" if args.policy else default_planner(scenario))
-    if args.policy and planner not in ("ppo", "a2c"):
-        raise UserError(f"--policy is for --planner ppo or a2c, not {planner}")
-    validate([planner], scenario, {planner: args.policy})  # before any worker starts
+    if args.policy and planner not in LEARNED:
+        raise UserError(f"--policy is for --planner ppo or a2c (or their -raw twins), not {planner}")
+    validate([planner], scenario, {LEARNED.get(planner): args.policy})  # before any worker starts
     if args.planner is None and not args.policy:
         print(f"splitinfer launch: planner {planner} "
               + ("(a bundled policy fits this scenario)" if planner == "ppo" else
@@ -133,14 +133,14 @@ def run(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
         progress.close()
-    if args.out:
+    if args.record:
         doc = result.to_json()
         doc["config"]["derived"] = derived(scenario)
         try:
-            with open(args.out, "w") as fh:
+            with open(args.record, "w") as fh:
                 json.dump(doc, fh, indent=1)
         except OSError as exc:
-            raise UserError(f"cannot write {args.out}: {exc.strerror}") from None
+            raise UserError(f"cannot write {args.record}: {exc.strerror}") from None
     if args.json:
         print(json.dumps(result.summary, indent=1))
     else:
@@ -184,6 +184,10 @@ def print_summary(result) -> None:
         *_hosts_rows(s.get("hosts") or {}, human_bytes),
         ["wall time (start-up)", f"{s['wall_s']:.1f} s ({s['startup_s']:.1f} s)"],
     ]
+    refused = s.get("plans_refused") or {}
+    if refused.get("count"):
+        rows.append(["plans refused (slots)", f"{refused['count']}: "
+                     + ", ".join(f"{kind} {n}" for kind, n in refused["by_kind"].items())])
     for reason, n in s["failure_reasons"].items():
         rows.append([f"failed x{n}", reason])
     f, rec = s.get("faults") or {}, s.get("recovery") or {}

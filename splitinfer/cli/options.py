@@ -141,18 +141,56 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
+class Renamed(argparse.Action):
+    """An option's old spelling: it sets the new option and says so in one line on stderr.
+
+    One word means one thing in every command: ``--out DIR`` the folder results go into (bench,
+    train), ``--record FILE.json`` one run's record (launch, plan), ``--json`` JSON on stdout,
+    ``--loadgen-scenario`` LoadGen's scenario where ``--config`` and ``splitinfer scenario`` are
+    the swarm's."""
+
+    def __init__(self, option_strings, dest, new: str = "", why: str = "", **kwargs) -> None:
+        self.new, self.why = new, why
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        import sys
+
+        print(f"{parser.prog}: {option_string} is now {self.new}{self.why}; the old spelling works for now",
+              file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def add_renamed(parser, old: str, new: str, dest: str, why: str = "", **kwargs) -> None:
+    """``old`` kept working as ``new`` (same ``dest``), hidden from the help, with a notice when used."""
+    parser.add_argument(old, dest=dest, action=Renamed, new=new, why=why, help=argparse.SUPPRESS,
+                        default=argparse.SUPPRESS, **kwargs)
+
+
+#: why launch's and plan's --out became --record, as the notice says it
+OUT_IS_A_FOLDER = " (--out names a folder, as in bench and train)"
+
+
+def add_record_option(parser, what: str) -> None:
+    """``--record FILE.json`` (``what`` it holds), and its old spelling ``--out``."""
+    parser.add_argument("--record", metavar="FILE.json", help=f"write {what} as JSON")
+    add_renamed(parser, "--out", "--record", "record", OUT_IS_A_FOLDER, metavar="FILE.json")
+
+
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     """Flags of a run on the real runtime: which planner decides, which images, where results go."""
     from planner.planners.registry import PLANNERS
 
     g = parser.add_argument_group("run")
     g.add_argument("--planner", metavar="NAME",
-                   help=f"who decides positions and layer placement each slot: {', '.join(PLANNERS)} "
+                   help=f"who decides positions and layer placement each slot: {', '.join(PLANNERS)}, a name an "
+                        "installed package adds, or a class of your own: package.module:Class or path/to/file.py:Class "
                         "(default: ppo where a bundled policy fits the scenario, else greedy)")
-    g.add_argument("--policy", metavar="RUN_DIR|FILE.npz",
-                   help="trained policy for --planner ppo/a2c (default: the bundled one for the scenario)")
+    g.add_argument("--policy", metavar="RUN_DIR|FILE.npz|MODEL.zip",
+                   help="trained policy for --planner ppo/a2c: a 'splitinfer train' run folder, its policy.npz, or a "
+                        "stable-baselines3 model.zip trained on splitinfer/Layer-v0 (default: the bundled one)")
     g.add_argument("--images", metavar="DIR", help="capture these pictures (PNG/JPEG/BMP) instead of the built-in set")
-    g.add_argument("--out", metavar="FILE", help="write config, every request's record and the summary as JSON")
+    add_record_option(g, "config, every request's record and the summary")
     g.add_argument("--time-dilation", default="auto", metavar="auto|F",
                    help="run every modeled duration F times slower and divide measured ones by F (default "
                         "auto: the smallest F keeping the host's per-hop overhead under 2%% of the shortest stage)")

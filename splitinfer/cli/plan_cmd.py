@@ -6,7 +6,7 @@ import json
 import math
 
 from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
-from splitinfer.cli.options import add_scenario_options, writable_path
+from splitinfer.cli.options import add_record_option, add_scenario_options, writable_path
 
 #: table order: each planner beside its +search twin, the references last
 ORDER = ["greedy", "greedy+search", "random", "random+search", "static", "static+search",
@@ -17,9 +17,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_options(parser)
     p = parser.add_argument_group("evaluation")
     p.add_argument("--planners", default=None,
-                   help=f"comma-separated subset of {','.join(ORDER)} (default: all that can plan the scenario)")
+                   help=f"comma-separated subset of {','.join(ORDER)}, names installed packages add, or classes "
+                        "of your own: package.module:Class or path/to/file.py:Class (default: all built-in "
+                        "planners that can plan the scenario)")
     p.add_argument("--runs", type=int, default=10, help="seeded runs (seeds SEED..SEED+RUNS-1)")
-    p.add_argument("--policy", metavar="RUN_DIR|FILE.npz", help="policy for ppo (default: the bundled one)")
+    p.add_argument("--policy", metavar="RUN_DIR|FILE.npz|MODEL.zip",
+                   help="policy for ppo: a run folder, its policy.npz or a stable-baselines3 model.zip "
+                        "(default: the bundled one)")
     p.add_argument("--a2c-policy", metavar="RUN_DIR|FILE.npz", help="policy for a2c (default: the bundled one)")
     p.add_argument("--search-moves", type=int, default=SEARCH_MOVES,
                    help="queue-aware local search budget per search, in evaluated moves, for every planner that searches")
@@ -27,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="branch-and-bound nodes per MILP solve (static, search, exact)")
     p.add_argument("--time-limit", type=float, default=60.0,
                    help="safety time limit per MILP solve, seconds (a result that hits it depends on the machine)")
-    p.add_argument("--out", metavar="FILE.json", help="also write the results here")
+    add_record_option(p, "the results too")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
@@ -68,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from planner.policy.serving import resolve
 
     scenario = scenario_from_args(args)
-    writable_path(args.out)
+    writable_path(args.record, "--record")
     if args.runs < 1:
         raise UserError("--runs must be >= 1")
     if args.search_moves < 0 or args.milp_nodes < 1:
@@ -95,17 +99,27 @@ def run(args: argparse.Namespace) -> int:
            "milp_nodes": args.milp_nodes, "reference": reference, "results": results,
            "policies": used, "trained": trained,
            "command": "splitinfer " + " ".join(sys.argv[1:])}
-    if args.out:
+    if args.record:
         from pathlib import Path
 
-        Path(args.out).write_text(json.dumps(doc, indent=2))
+        Path(args.record).write_text(json.dumps(doc, indent=2))
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0
     print_results(scenario, seeds, results, reference, args.search_moves)
     for algo in sorted(used):  # what the learned planners' networks are: the name alone does not say
         print(f"{algo}: policy {used[algo]}, trained by {trained[algo]}")
+    for r in results:
+        print_refused(r, len(seeds) * scenario.slots)
     return 0
+
+
+def print_refused(r: dict, slots: int) -> None:
+    """A line for a planner some of whose plans the swarm would refuse (:mod:`planner.evaluation.refusal`)."""
+    if r.get("refused_slots"):
+        kinds = ", ".join(f"{kind} {n}" for kind, n in r["refused_by"].items())
+        print(f"{r['planner']}: {r['refused_slots']} of {slots} slots' plans refused ({kinds}); "
+              f"their {r['refused_requests']} requests are not in the mean (on the swarm they fail)")
 
 
 def print_results(scenario, seeds, results, reference, moves) -> None:
@@ -129,7 +143,7 @@ def print_results(scenario, seeds, results, reference, moves) -> None:
     for i, h in enumerate(["planner", f"mean {unit}", "gap best", gap_head, "ok", "ms/slot", "search ms"]):
         table.add_column(h, justify="left" if i == 0 else "right")
     for r in results:
-        table.add_row(r["planner"], fixed(scale * r["mean_s"]), pct(r["gap_to_best"]),
+        table.add_row(r["planner"].rpartition(":")[2], fixed(scale * r["mean_s"]), pct(r["gap_to_best"]),
                       pct(r["gap_to_bound"]), f"{100 * r['respect_requests']:.0f}%",
                       fixed(r["decision_ms_per_slot"], 3),
                       "-" if r["polish_ms_per_slot"] is None else fixed(r["polish_ms_per_slot"], 3))
