@@ -117,7 +117,7 @@ class _Joiners:
         self.sent = []
         hooks = type("H", (), {"worker": lambda *a: None})()
         swarm = type("S", (), {"send": lambda _s, uav, msg: self.sent.append(uav),
-                               "verifier": type("V", (), {"roster": {}})()})()
+                               "sessions": lambda _s: {}})()
         self.handshake = Handshake(swarm, None, None, None, None, type("C", (), {"scenario": None})(), hooks)
         self.handshake.message = lambda roster, **kw: b"configure"
         self.f = Membership(swarm, None, self.handshake, FaultPlan(), hooks, kinds=[None] * 4)

@@ -15,7 +15,7 @@ from __future__ import annotations
 class Messages:
     def __init__(self, swarm, records, assets, dilation, membership, handshake, entry, recovery, virtual, clocks,
                  hooks) -> None:
-        self._swarm = swarm  # its verifier counts rejected results
+        self._swarm = swarm  # it counts rejected results
         self._records = records
         self._assets = assets  # the shape of a result's logits
         self._dilation = dilation  # F, for the coordinator's stopwatch
@@ -73,14 +73,14 @@ class Messages:
                 self._recovery.count("duplicate_results")
             return
         if msg["uav"] != rec.route[-1]:
-            self._swarm.verifier.reject("result-sender")
+            self._swarm.reject("result-sender")
             return
         try:
             logits = bytes_tensor(msg["dtype"], tuple(msg["shape"]), payload)
             if tuple(logits.shape) != self._assets.output_shape():
                 raise WireError(f"logits of shape {list(logits.shape)}")
         except WireError as exc:
-            self._swarm.verifier.reject("result-shape")
+            self._swarm.reject("result-shape")
             self._records.fail(rec, f"UAV {msg['uav']} sent an unreadable result: {exc}")
             return
         self._records.complete(rec, msg, logits, self._dilation.factor)

@@ -12,8 +12,8 @@ gets it configured again (another bounded wait) at the next slot. At the end eac
 ``stop`` and answers ``bye`` with its counters.
 
 :class:`Membership` owns each UAV's hello, the lost set, the rejoining UAVs, the byes' counters
-and whether the swarm is stopping; the roster of admitted sessions is the swarm verifier's, and
-this is its one writer.
+and whether the swarm is stopping; the roster of admitted sessions is the swarm's
+(:meth:`~splitinfer.runtime.swarm.Swarm.sessions`), and this is its one writer.
 """
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ class Membership:
 
     def roster(self) -> dict[str, str]:
         """UAV -> its live session id, for every UAV in the swarm now (workers accept only these)."""
-        sids = self._swarm.verifier.roster
+        sids = self._swarm.sessions()
         return {str(u): sids[u] for u in sorted(sids) if u >= 0 and u not in self._lost}
 
     def kind(self, uav: int):
@@ -154,12 +154,12 @@ class Membership:
     def admit(self, ev) -> None:
         """A hello: the UAV's session joins the roster, unless another session of it is live."""
         uav, msg = ev.uav, ev.msg
-        roster = self._swarm.verifier.roster
+        roster = self._swarm.sessions()
         if uav in roster and roster[uav] != ev.sid and uav not in self._lost:
-            self._swarm.verifier.reject("duplicate-uav")
+            self._swarm.reject("duplicate-uav")
             self._hooks.phase(f"UAV {uav}: a second worker (pid {msg['pid']}) said hello; ignored")
             return
-        roster[uav] = ev.sid
+        self._swarm.admit_session(uav, ev.sid)
         self._hello[uav] = msg
         self._hooks.worker(uav, "alive", f"pid {msg['pid']} on {msg.get('host')}")
         self.on_hello(uav)
@@ -191,7 +191,7 @@ class Membership:
         """The roster shrinks now; the listeners hear of it (recovery runs when the pump is free)."""
         self._lost.add(uav)
         self._joining.pop(uav, None)
-        self._swarm.verifier.roster.pop(uav, None)
+        self._swarm.drop_session(uav)
         self._hooks.worker(uav, "gone", reason)
         self._faults.lost(uav, time.monotonic())
         for listener in self._listeners:

@@ -186,6 +186,22 @@ class Swarm:
             seal = self.signer.seal(message, payload)
             self._pubs[uav].put(self._pool.payload(payload), attachment=seal)
 
+    # --- the roster of admitted sessions (its one writer is the coordinator's membership) ---------
+
+    def sessions(self) -> dict[int, str]:
+        """UAV -> the session id the roster admitted for it."""
+        return dict(self.verifier.roster)
+
+    def admit_session(self, uav: int, sid: str) -> None:
+        self.verifier.roster[uav] = sid
+
+    def drop_session(self, uav: int) -> None:
+        self.verifier.roster.pop(uav, None)
+
+    def reject(self, reason: str) -> None:
+        """Count a sample rejected by the coordinator itself."""
+        self.verifier.reject(reason)
+
     def matched(self, uav: int) -> bool:
         return bool(self._pubs[uav].matching_status.matching)
 
