@@ -30,6 +30,19 @@ def alive(pid: int) -> bool:
         return False
 
 
+def exact_across_namespaces(result, requests: int) -> None:
+    """A run across namespaces that lost nothing: every request completed with the unsplit model's
+    logits, each hop's bytes counted equal by its sender and its receiver and equal to the
+    prediction, and the hub listening on the run's bridge."""
+    s, h = result.summary, result.summary["hosts"]
+    assert s["completed"] == requests, s["failure_reasons"]
+    assert all(r.matches_reference for r in result.records)
+    for r in result.records:
+        assert r.bytes_sent == r.bytes_received and len(r.bytes_sent) >= 1
+    assert s["shared_bytes_sent"] == s["shared_bytes_received"] == s["shared_bytes_predicted"]
+    assert h["hosts"] == "netns" and result.config["hub"].startswith(f"tcp/{h['subnet'].rsplit('.', 1)[0]}.1:")
+
+
 def stop_all(procs) -> None:
     """Every process here ends: asked with SIGTERM, killed after 10 s."""
     for p in procs:

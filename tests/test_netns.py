@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from conftest import ROOT, alive
+from conftest import ROOT, alive, exact_across_namespaces
 
 needs_root = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("ip") or not shutil.which("tc"),
                                 reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
@@ -143,12 +143,7 @@ def _no_trace_of(report: dict) -> None:
 def test_lenet_swarm_across_namespaces_completes_exactly_and_leaves_nothing(netns_lenet_run):
     result = netns_lenet_run
     s, h = result.summary, result.summary["hosts"]
-    assert s["completed"] == 12, s["failure_reasons"]
-    assert all(r.matches_reference for r in result.records)
-    for r in result.records:
-        assert r.bytes_sent == r.bytes_received and len(r.bytes_sent) >= 1
-    assert s["shared_bytes_sent"] == s["shared_bytes_received"] == s["shared_bytes_predicted"]
-    assert h["hosts"] == "netns" and result.config["hub"].startswith(f"tcp/{h['subnet'].rsplit('.', 1)[0]}.1:")
+    exact_across_namespaces(result, 12)
     # every shared byte crossed a kernel link between namespaces (not Zenoh's shared memory);
     # the links carry headers and control on top
     assert h["link_bytes"] >= s["shared_bytes_sent"] > 0

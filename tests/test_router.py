@@ -23,7 +23,7 @@ import time
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, exact_across_namespaces
 
 needs_root = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("ip") or not shutil.which("tc"),
                                 reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
@@ -198,12 +198,8 @@ def test_a_star_across_namespaces_completes_exactly_with_the_fidelity_of_the_mes
 
     (mesh, _), (star, _) = mesh_and_star
     s, h = star.summary, star.summary["hosts"]
-    assert s["completed"] == 12, s["failure_reasons"]
-    assert all(r.matches_reference for r in star.records)
-    for r in star.records:
-        assert r.bytes_sent == r.bytes_received and len(r.bytes_sent) >= 1
-    assert s["shared_bytes_sent"] == s["shared_bytes_received"] == s["shared_bytes_predicted"]
-    assert h["star"] and star.config["hub"].startswith(f"tcp/{h['subnet'].rsplit('.', 1)[0]}.1:")
+    exact_across_namespaces(star, 12)
+    assert h["star"]
     # every shared byte went up a UAV's link to the router and down another's
     assert h["uplink_bytes"] >= s["shared_bytes_sent"] > 0 and h["downlink_bytes"] >= s["shared_bytes_received"]
     m = mesh.summary
