@@ -81,9 +81,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{sys.platform}, Python {sys.version_info.major}.{sys.version_info.minor}; torch is PyPI's CUDA "
             "build, which pulls the CUDA libraries and triton). Disk: the files the distributions installed plus "
             "splitinfer's own packages. Worker memory: `splitinfer launch --net lenet --uavs 2 --start-method "
-            f"spawn` in that environment, the most RSS and PSS a worker held (median of {a.repeats} run(s)). "
+            f"spawn` in that environment, the most RSS and PSS a worker held (median of {a.repeats} "
+            f"run{'s' if a.repeats != 1 else ''}). "
             f"The extras add {(full['bytes'] - light['bytes']) / 1e6:.0f} MB of disk and "
-            f"{(full['rss_bytes'] - light['rss_bytes']) / 2**20:+.0f} MiB to a worker's RSS: a worker imports "
+            f"{round((full['rss_bytes'] - light['rss_bytes']) / 2**20):+d} MiB to a worker's RSS: a worker imports "
             "none of them. PyTorch's CPU-only builds (its own index) would drop the CUDA libraries; they were "
             "not reachable from this machine, so no figure here is for them, and CI does not test them.\n\n"
             + table(["install", "distributions", "disk", "of it torch", "of it CUDA libraries, triton",
