@@ -4,10 +4,9 @@ One slot of the default preset (seeded workload, all requests in the slot) is pl
 planner while one dimension grows from a base of 5 UAVs, 25 cells, 8 requests: UAVs (5 to 50,
 on 100 cells), cells (25 to 100) and requests per slot (2 to 32). Every planner of the registry
 runs: each heuristic beside its ``+search`` twin (the shared queue-aware search,
-``planner.solvers.budgets.SEARCH_MOVES`` evaluated moves), the learned ones where a policy fits (LeNet
-and AlexNet have any-swarm PPO policies, so ``ppo`` runs at every size), ``search`` and the
-reference ``exact`` (exact by enumeration where the slot is small enough, else the best known
-plan with a MILP lower bound: "bounded"). Per point it reports the median ``plan()`` time over
+``planner.solvers.budgets.SEARCH_MOVES`` evaluated moves), the learned ones where a policy fits,
+``search`` and the reference ``best-known`` (proven optimal by enumeration where the slot is small
+enough, else the best known plan with a MILP lower bound: "best known"). Per point it reports the median ``plan()`` time over
 ``--repeats`` calls; for the reference's MILP bound alone its solve time, its branch-and-bound
 nodes and whether HiGHS proved it or stopped at its node limit (``planner.solvers.budgets.MILP_NODES``;
 a 60 s time limit is only a safety net); and the cost of one evaluated move on this host (one
@@ -15,7 +14,7 @@ FIFO-queued score of the slot, what every search budget counts). Writes a figure
 (``benchmarks/figures/planner_cost_<net>.png``) and the ``planner_cost_<net>`` section of RESULTS.md.
 
     python -m benchmarks.planner_cost                     # LeNet, about 8 minutes here
-    python -m benchmarks.planner_cost --net alexnet --planners greedy,exact
+    python -m benchmarks.planner_cost --net alexnet --planners greedy,best-known
     python -m benchmarks.planner_cost --rows rows.jsonl   # render the rows an earlier run printed
 
 Not a test: the times depend on the host and on what else runs on it.
@@ -34,8 +33,8 @@ HERE = Path(__file__).resolve().parent
 BASE = {"uavs": 5, "cells": 25, "requests": 8}
 SWEEPS = {"uavs": [5, 10, 20, 50], "cells": [25, 49, 100], "requests": [2, 4, 8, 16, 32]}
 PLANNERS = ["greedy", "greedy+search", "random", "random+search", "static", "static+search", "ppo-raw", "ppo",
-            "search", "exact"]
-REFERENCE = "exact"
+            "search", "best-known"]
+REFERENCE = "best-known"
 BOUND = "reference MILP bound"
 
 
@@ -127,7 +126,7 @@ def sweep(net: str, planners: list[str], repeats: int, seed: int, budget_s: floa
                     rows.append({**point, "planner": name, "skipped": f"over {budget_s:.0f} s at a smaller size"})
                     print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
                     continue
-                slow_one = name in ("exact", "search") or name.endswith("+search") or name == "ppo"
+                slow_one = name in ("best-known", "search") or name.endswith("+search") or name == "ppo"
                 r = time_planner(name, scenario, state, 1 if slow_one else repeats)
                 rows.append({**point, **r})
                 if r.get("median_s", 0) > budget_s:
@@ -210,8 +209,8 @@ def markdown(rows: list[dict], net: str, fig_rel: str, load: str) -> str:
         body.append([p[0], p[1], p[2], n, *cells])
     text = (f"Decision time per slot, {net}, default preset, one seeded slot per point; base 5 UAVs / 25 cells / "
             "8 requests, one dimension grown at a time (the UAV sweep on 100 cells; \"requests\" is what the "
-            "seeded slot holds). Every planner of the registry; `exact` is the reference (exact by enumeration "
-            "where small, else the best known plan with a MILP lower bound: \"bounded\"); \"reference MILP bound\" "
+            "seeded slot holds). Every planner of the registry; `best-known` is the reference (proven optimal by "
+            "enumeration where small, else the best known plan with a MILP lower bound: \"best known\"); \"reference MILP bound\" "
             f"is that bound's HiGHS solve alone, with its branch-and-bound nodes (limit {MILP_NODES}; "
             f"{MILP_TIME_LIMIT_S:.0f} s is only a safety net). \"one move\": one FIFO-queued score of the slot "
             "(`planner.solvers.scoring.QueuedScorer.total`), the unit of every search budget.\n\n"
@@ -235,16 +234,16 @@ def markdown(rows: list[dict], net: str, fig_rel: str, load: str) -> str:
 
 
 def reference_limits(rows: list[dict]) -> str:
-    """Per sweep: the first size where the reference could not enumerate (bounded), and the first
+    """Per sweep: the first size where the reference could not enumerate (best known), and the first
     where its MILP bound stopped at its node (or time) limit instead of being proven."""
     out = []
     for dim in SWEEPS:
         ex = [r for r in rows if r["sweep"] == dim and r["planner"] == REFERENCE and "median_s" in r]
         bd = [r for r in rows if r["sweep"] == dim and r["planner"] == BOUND]
-        bounded = next((r for r in ex if r.get("status") == "bounded"), None)
+        bounded = next((r for r in ex if r.get("status") == "best known"), None)
         limited = next((r for r in bd if r.get("limit")), None)
         size = lambda r: f"{r[dim]} {dim}"  # noqa: E731
-        part = f"{dim} sweep: `exact` "
+        part = f"{dim} sweep: `best-known` "
         part += (f"enumerates up to {size(ex[-1])}" if ex and bounded is None else
                  f"needs its MILP bound from {size(bounded)} on" if bounded else "not measured")
         part += "; the MILP bound " + (f"first stops at its {limited['limit']} limit at {size(limited)} "

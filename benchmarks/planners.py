@@ -2,12 +2,13 @@
 
 For each scenario (LeNet, AlexNet, VGG16 with 5 UAVs on the default grid, then four swarms no
 bundled 5-UAV policy was trained on: other UAV counts, grids, device mixes and hot cells, where
-``ppo`` serves the net's any-swarm policy) it runs ``splitinfer plan --json`` once per planner,
-merges the rows and writes the whole ``planners`` section of ``benchmarks/RESULTS.md``: mean
-queued latency, gap to the best known plan and to ``exact``'s lower bound ("gap to exact" where
-every slot was solved exactly), decision time per slot, which policy ``ppo`` used, and whether
-the target for ``ppo-raw`` (:data:`TARGET`) is met. Budgets are counts (moves, MILP nodes), so the
-latencies and gaps reproduce on any machine at any load; the decision times do not.
+``imitation`` serves the net's any-swarm policy; no any-swarm policy has PPO steps, so ``ppo``
+is not run there) it runs ``splitinfer plan --json`` once per planner, merges the rows and writes the whole ``planners`` section of ``benchmarks/RESULTS.md``: mean
+queued latency, gap to ``best-known``'s proven lower bound first ("gap to exact" where every slot
+was solved exactly), then to the best known plan, how many slots were proven optimal, decision
+time per slot, which policy each learned planner used and what trained it, and whether
+the target for ``ppo-raw`` and ``imitation-raw`` (:data:`TARGET`) is met. Budgets are counts
+(moves, MILP nodes), so the latencies and gaps reproduce on any machine at any load; the decision times do not.
 
     python -m benchmarks.planners                          # every scenario (about an hour on 2 cores)
     python -m benchmarks.planners --json-dir runs/pl       # keep one JSON per scenario and planner ...
@@ -25,8 +26,8 @@ import sys
 import time
 from pathlib import Path
 
-ALL = ["greedy", "greedy+search", "random", "random+search", "static", "static+search",
-       "ppo-raw", "ppo", "a2c-raw", "a2c", "search", "exact"]
+ALL = ["greedy-placed", "greedy", "greedy+search", "random", "random+search", "static", "static+search",
+       "ppo-raw", "ppo", "imitation-raw", "imitation", "a2c-raw", "a2c", "search", "best-known"]
 
 #: name -> (plan arguments, planners, a note on the runs); 10 seeded runs each
 SCENARIOS = {
@@ -43,7 +44,7 @@ SCENARIOS = {
                        "MILP solves capped at 100 nodes, as for vgg16"),
 }
 
-#: the target for ppo-raw (no search): it beats greedy+search and is within this of the best known plan
+#: the target for ppo-raw and imitation-raw (no search): it beats greedy+search and is within this of the best known plan
 TARGET = {"lenet": 0.02, "alexnet": 0.02}
 TARGET_DEFAULT = 0.05
 
@@ -118,16 +119,21 @@ def ms(x: float) -> str:
 
 
 def verdict(doc: dict) -> str:
-    """The target for ppo-raw (:data:`TARGET`) on this scenario, from the rows."""
+    """The target for each learned planner's own plan (``ppo-raw``, ``imitation-raw``;
+    :data:`TARGET`) on this scenario, from the rows."""
     rows = {r["planner"]: r for r in doc["results"]}
-    if "ppo-raw" not in rows or "greedy+search" not in rows:
+    if "greedy+search" not in rows:
         return ""
     limit = TARGET.get(doc["scenario"]["net"], TARGET_DEFAULT)
-    raw, gs = rows["ppo-raw"], rows["greedy+search"]
-    ok = raw["mean_s"] < gs["mean_s"] and raw["gap_to_best"] <= limit
-    return (f"Target (ppo-raw beats greedy+search and is within {100 * limit:.0f} % of the best known): "
-            f"**{'met' if ok else 'not met'}** (ppo-raw {100 * raw['gap_to_best']:+.1f} %, "
-            f"greedy+search {100 * gs['gap_to_best']:+.1f} %).")
+    gs = rows["greedy+search"]
+    out = []
+    for name in (n for n in ("ppo-raw", "imitation-raw") if n in rows):
+        raw = rows[name]
+        ok = raw["mean_s"] < gs["mean_s"] and raw["gap_to_best"] <= limit
+        out.append(f"Target ({name} beats greedy+search and is within {100 * limit:.0f} % of the best known): "
+                   f"**{'met' if ok else 'not met'}** ({name} {100 * raw['gap_to_best']:+.1f} %, "
+                   f"greedy+search {100 * gs['gap_to_best']:+.1f} %).")
+    return " ".join(out)
 
 
 def table(doc: dict) -> str:
@@ -139,13 +145,20 @@ def table(doc: dict) -> str:
             f"{s['grid']['rows']}x{s['grid']['cols']}, devices {','.join(s['devices'])}, "
             f"hot cells {','.join(map(str, s['hot_cells'])) or s['n_hot_cells']}; {len(doc['seeds'])} runs x "
             f"{s['slots']} slots{'; ' + why if why else ''})")
-    lines = [head, "", f"| planner | mean ({unit}) | gap to best | {gap} | decision ms/slot |", "|---|---|---|---|---|"]
+    lines = [head, "", f"| planner | mean ({unit}) | {gap} | gap to best | decision ms/slot |", "|---|---|---|---|---|"]
+
+    def pct(x):
+        return "-" if x is None else f"{100 * x:+.1f} %"
+
     for r in doc["results"]:
-        def pct(x):
-            return "-" if x is None else f"{100 * x:+.1f} %"
-        lines.append(f"| `{r['planner']}` | {scale * r['mean_s']:.4g} | {pct(r['gap_to_best'])} | "
-                     f"{pct(r['gap_to_bound'])} | {ms(r['decision_ms_per_slot'])} |")
-    notes = []
+        lines.append(f"| `{r['planner']}` | {scale * r['mean_s']:.4g} | {pct(r['gap_to_bound'])} | "
+                     f"{pct(r['gap_to_best'])} | {ms(r['decision_ms_per_slot'])} |")
+    from planner.evaluation.comparison import bound_note, bound_summary
+
+    b = bound_summary(doc["results"])
+    if b and b["bound_s"]:
+        lines.append(f"| ({'optimum' if doc['reference'] == 'exact' else 'bound'}) | {scale * b['bound_s']:.4g} | | | |")
+    notes = [bound_note(b) + "."] if b else []
     if doc["policies"]:
         from planner.policy.files import trained_by_file
 
@@ -164,7 +177,7 @@ def table(doc: dict) -> str:
 
 
 def compact(docs: list[dict]) -> str:
-    """One table for the README: each planner's gap to the best known plan, per scenario."""
+    """One table for the README: each planner's gap to the proven bound (and to the best known plan), per scenario."""
     names = [n for n in ALL if any(r["planner"] == n for d in docs for r in d["results"])]
     head = [d["name"] for d in docs]
     lines = ["| planner | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
@@ -172,21 +185,25 @@ def compact(docs: list[dict]) -> str:
         cells = []
         for d in docs:
             r = next((r for r in d["results"] if r["planner"] == n), None)
-            cells.append("-" if r is None else f"{100 * r['gap_to_best']:+.1f} %")
+            cells.append("-" if r is None or r["gap_to_bound"] is None else
+                         f"{100 * r['gap_to_bound']:+.1f} % ({100 * r['gap_to_best']:+.1f} %)")
         lines.append(f"| `{n}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
 INTRO = ("Every planner beside its `+search` twin over the same seeded runs, scored on the cost model "
-         "(`splitinfer plan`, one run per planner, rows merged): mean FIFO-queued latency per request; gap "
-         "to the best plan any planner found; gap to `exact`'s lower bound (the isolated-latency MILP "
-         "optimum over every formation the slot allows, a valid bound on the queued total; \"gap to exact\" "
-         "only where every slot was solved exactly); decision time per slot. Every search is budgeted in "
+         "(`splitinfer plan`, one run per planner, rows merged): mean FIFO-queued latency per request; first "
+         "the gap to the proven lower bound (per slot the optimum where `best-known` could list every plan, "
+         "else the isolated-latency MILP optimum over every formation the slot allows, a valid bound on the "
+         "queued total; \"gap to exact\" only where every slot was solved exactly); then the gap to the best "
+         "plan any planner found (a heuristic's plan wherever a slot was not proven); decision time per slot. Every search is budgeted in "
          "evaluated moves ({moves}) and MILP nodes, never seconds, so the latencies and gaps are the same on "
          "any machine at any load; only the decision times depend on the machine and its load: load average "
          "{load} (1 min) over the runs. The default "
          "scenarios use the bundled 5-UAV policies; the \"unseen\" swarms fit no 5-UAV policy, so "
-         "`ppo` serves the net's any-swarm policy there (`a2c` has none). Wall time of the runs (each planner's own run, summed; a row reused with --reuse counts the run it came from, written {written}): {wall}.\n")
+         "`imitation` serves the net's any-swarm policy there (`ppo` and `a2c` have none). Learned planners are named for "
+         "what trained their weights: `ppo` has PPO steps, `imitation` imitated the search alone; under each table, "
+         "what trained each policy, and its wall time. Wall time of the runs (each planner's own run, summed; a row reused with --reuse counts the run it came from, written {written}): {wall}.\n")
 
 
 def main() -> int:
@@ -210,7 +227,8 @@ def main() -> int:
         loads += doc["loads"]
         wall.append(f"{name} {doc['wall_s'] / 60:.0f} min")
         print(parts[-1], flush=True)
-    summary = "Gap to the best known plan, per scenario (the tables below):\n\n" + compact(docs)
+    summary = ("Gap to the proven lower bound (in brackets: to the best known plan), per scenario "
+               "(the tables below):\n\n" + compact(docs))
     print(summary, flush=True)
     if a.no_write:
         return 0

@@ -54,7 +54,7 @@ def test_formation_expert_labels_cells_no_worse_than_the_policys():
     from planner.training.dagger import label_slot
 
     s6 = resolve_scenario(overrides={"net": "lenet", "uavs": 6})
-    policy = load_any_swarm(any_swarm_path("ppo", "lenet"))
+    policy = load_any_swarm(any_swarm_path("imitation", "lenet"))
     rng = np.random.default_rng(12)
     chosen = []
 
@@ -206,9 +206,9 @@ def test_bundled_any_swarm_policy_beats_dummies_on_a_swarm_it_never_saw(net, ove
     """On an unseen swarm (no 5-UAV policy fits), the bundled any-swarm policy's own plan is at
     least 20 % faster than the same planner with a dummy choosing."""
     s = resolve_scenario(overrides={"net": net, **over})
-    planner = make_planner("ppo-raw", s)
-    assert planner.path.name == f"ppo-{net}-any.npz"
-    assert default_planner(s) == "ppo"  # what launch serves by default
-    trained = served_mean(s, seeds)
+    planner = make_planner("imitation-raw", s)
+    assert planner.path.name == f"imitation-{net}-any.npz"
+    assert default_planner(s) == "imitation"  # what launch serves by default
+    trained = served_mean(s, seeds, name="imitation-raw")
     for dummy in (FirstAllowed(), MaskedRandom()):
-        assert trained * 1.2 < served_mean(s, seeds, dummy), type(dummy).__name__
+        assert trained * 1.2 < served_mean(s, seeds, dummy, name="imitation-raw"), type(dummy).__name__

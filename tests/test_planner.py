@@ -52,7 +52,7 @@ def brute_force(state):
 @pytest.mark.parametrize("kw", [{}, {"requests": ((1, 0.0), (1, 0.0001))}, {"net": "lenet", "slot_s": 0.0015}])
 def test_exact_equals_brute_force_on_tiny_instances(kw):
     state = tiny_state(**kw)
-    plan = make_planner("exact", state.scenario).plan(state)
+    plan = make_planner("best-known", state.scenario).plan(state)
     assert plan.info["status"] == "exact"
     assert violations(state, plan) == []
     assert evaluate(state, plan).mean_s == pytest.approx(brute_force(state), rel=1e-12)
@@ -78,9 +78,9 @@ def test_milp_equals_brute_force_on_the_papers_objective_with_binding_caps():
 def test_exact_reports_a_bound_and_gap_where_it_cannot_enumerate():
     s = resolve_scenario(overrides={"net": "vgg16"})
     state = sample_slot(s, np.random.default_rng(1), max_requests=4)
-    plan = make_planner("exact", s, node_limit=1, search_moves=50).plan(state)
+    plan = make_planner("best-known", s, node_limit=1, search_moves=50).plan(state)
     info = plan.info
-    assert info["status"] == "bounded"
+    assert info["status"] == "best known"
     assert 0.0 < info["bound_s"] <= evaluate(state, plan).mean_s
     assert info["gap"] == pytest.approx((info["mean_s"] - info["bound_s"]) / info["mean_s"])
     assert info["mean_s"] == pytest.approx(evaluate(state, plan).mean_s, rel=1e-9)
@@ -94,7 +94,7 @@ def test_exact_bound_is_below_every_planners_queued_total_on_every_slot(net):
     for seed in (3, 4):
         ss = replace(s, seed=seed)
         bounds = [p.info["free_bound_s"] * len(st.requests)
-                  for st, p, _ in run_planner(make_planner("exact", ss, search_moves=300), ss)]
+                  for st, p, _ in run_planner(make_planner("best-known", ss, search_moves=300), ss)]
         assert sum(bounds) > 0
         for name in names:
             for (state, plan, cost), bound in zip(run_planner(make_planner(name, ss), ss), bounds):
@@ -109,12 +109,12 @@ def test_optimal_is_refused_with_a_pointer_to_its_new_names():
 
 
 @pytest.mark.parametrize("name", ["greedy", "greedy+search", "random", "random+search", "static",
-                                  "static+search", "search", "exact", "ppo"])
+                                  "static+search", "search", "best-known", "ppo"])
 @pytest.mark.parametrize("net", ["lenet", "alexnet"])
 def test_every_planner_gives_legal_plans_for_any_roster(name, net):
     s = resolve_scenario(overrides={"net": net})
     rng = np.random.default_rng(7)
-    kw = {"node_limit": 50} if name.startswith("static") or name in ("search", "exact") else {}
+    kw = {"node_limit": 50} if name.startswith("static") or name in ("search", "best-known") else {}
     planner = make_planner(name, s, **kw)
     for roster in (None, (3, 7)):  # default roster, then UAVs joined/left (ids not contiguous)
         state = sample_slot(s, rng, roster=roster)
@@ -189,7 +189,7 @@ def test_ppo_after_imitation_starts_from_the_policy_file_exactly():
     from planner.training.sb3_weights import from_sb3, load_actor
 
     s = resolve_scenario(overrides={"net": "lenet"})
-    start = resolve("ppo", s)[1]
+    start = resolve("imitation", s)[1]
     h = [w.shape[0] for w, _ in start.layers]
     model = MaskablePPO("MlpPolicy", DummyVecEnv([lambda: LayerEnv(s, view=start.meta.get("view", "plain"))]),
                         n_steps=64, batch_size=64, policy_kwargs={"net_arch": {"pi": h, "vf": h}}, device="cpu")
@@ -220,7 +220,7 @@ def test_plan_says_what_trained_each_policy(capsys):
     dagger = {"imitation_slots": 0, "bc_accuracy": None, "ppo_steps": 0, "kept": "dagger-round2", "start_meta": cloned}
     assert trained_by({"imitation_slots": 0, "ppo_steps": 4096, "kept": "dagger-round0", "start_meta": dagger}) == \
         "behaviour cloning, then DAgger imitation (2 runs), then 4,096 PPO steps"
-    assert "DAgger" in trained_by_file("ppo-vgg16-any.npz")
+    assert "DAgger" in trained_by_file("imitation-vgg16-any.npz")
     assert main(["plan", "--net", "lenet", "--planners", "ppo-raw", "--runs", "1"]) == 0
     told = trained_by_file("ppo-lenet-5uav.npz")
     assert f"ppo: policy ppo-lenet-5uav.npz, trained by {told}" in capsys.readouterr().out
@@ -233,12 +233,14 @@ def test_bundled_policies_fit_the_default_scenarios_and_refuse_others():
 
     for net in ("lenet", "alexnet", "vgg16"):
         s = resolve_scenario(overrides={"net": net})
-        assert find_bundled("ppo", s) is not None
-        make_planner("ppo", s)
+        algo = "ppo" if net in ("lenet", "alexnet") else "imitation"
+        assert find_bundled(algo, s) is not None
+        make_planner(algo, s)
     # other swarms fall to the any-swarm policy where its range covers them, and are refused outside it
-    assert make_planner("ppo", resolve_scenario(overrides={"net": "lenet", "uavs": 4})).path.name == "ppo-lenet-any.npz"
-    with pytest.raises(UserError, match="no bundled ppo policy fits this scenario.*rows 3 outside"):
-        make_planner("ppo", resolve_scenario(overrides={"net": "lenet", "grid.rows": 3, "grid.cols": 3}))
+    assert make_planner("imitation", resolve_scenario(overrides={"net": "lenet", "uavs": 4})).path.name == \
+        "imitation-lenet-any.npz"
+    with pytest.raises(UserError, match="no bundled imitation policy fits this scenario.*rows 3 outside"):
+        make_planner("imitation", resolve_scenario(overrides={"net": "lenet", "grid.rows": 3, "grid.cols": 3}))
     with pytest.raises(UserError, match="no bundled"):
         make_planner("ppo", resolve_scenario(overrides={"net": "lenet", "slot_s": 0.02}))
 
@@ -342,7 +344,8 @@ def test_default_planner_is_ppo_only_where_a_bundled_policy_fits():
     from planner.planners.registry import default_planner
 
     assert default_planner(resolve_scenario(overrides={"net": "lenet"})) == "ppo"
-    assert default_planner(resolve_scenario(overrides={"net": "lenet", "uavs": 4})) == "ppo"  # any-swarm policy
+    assert default_planner(resolve_scenario(overrides={"net": "vgg16"})) == "imitation"  # no PPO-trained policy
+    assert default_planner(resolve_scenario(overrides={"net": "lenet", "uavs": 4})) == "imitation"  # any-swarm policy
     assert default_planner(resolve_scenario(overrides={"net": "lenet", "uavs": 4, "grid.rows": 3})) == "greedy"
     assert default_planner(resolve_scenario(overrides={"net": "lenet", "slot_s": 0.02})) == "greedy"
 
@@ -356,8 +359,8 @@ def test_gaps_of_planners_run_apart_equal_those_of_one_run():
     from planner.evaluation.comparison import evaluate_planners, with_gaps
 
     s = resolve_scenario(overrides={"net": "lenet", "requests": 9, "slots": 3})
-    names, seeds = ["greedy", "greedy+search", "exact"], [0, 1]
-    kw = {"exact": {"search_moves": 300}}
+    names, seeds = ["greedy", "greedy+search", "best-known"], [0, 1]
+    kw = {"best-known": {"search_moves": 300}}
 
     def numbers(rows):
         return [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in rows]
@@ -379,7 +382,7 @@ def test_plan_command_gives_the_same_numbers_on_a_slow_machine(capsys, monkeypat
 
     from splitinfer.cli import main
 
-    argv = ["plan", "--net", "lenet", "--planners", "ppo,greedy+search,static+search,search,exact", "--runs", "2",
+    argv = ["plan", "--net", "lenet", "--planners", "ppo,greedy+search,static+search,search,best-known", "--runs", "2",
             "--json"]
 
     def numbers():
@@ -397,11 +400,56 @@ UNSEEN_SEEDS = (1000, 1001, 1002)  # workloads no policy was trained or tuned on
 DUMMY_MARGIN = 0.20  # the trained policy's mean queued latency is at least 20 % below each dummy's
 
 
-@pytest.mark.parametrize("net", ["lenet", "alexnet", "vgg16"])
-def test_trained_policy_beats_dummy_policies_without_any_search(net):
-    """ppo-raw (no search) against the same planner with its policy replaced by a dummy: measured
-    margins 72-224 %; a policy that learned nothing useful cannot pass."""
+@pytest.mark.parametrize("net,name", [("lenet", "ppo-raw"), ("alexnet", "ppo-raw"), ("lenet", "imitation-raw"),
+                                      ("vgg16", "imitation-raw")])
+def test_trained_policy_beats_dummy_policies_without_any_search(net, name):
+    """ppo-raw (no search) against the same planner with its policy replaced by a dummy (the first
+    allowed action, a random allowed one), on the largest swarm a bundled PPO policy serves (5
+    UAVs: the any-swarm policies, up to 20 UAVs, are imitation policies): measured margins
+    72-224 %; a policy that learned nothing useful cannot pass."""
     s = resolve_scenario(overrides={"net": net})
-    trained = served_mean(s, UNSEEN_SEEDS)
+    trained = served_mean(s, UNSEEN_SEEDS, name=name)
     for dummy in (FirstAllowed(), MaskedRandom()):
-        assert trained * (1 + DUMMY_MARGIN) < served_mean(s, UNSEEN_SEEDS, dummy), type(dummy).__name__
+        assert trained * (1 + DUMMY_MARGIN) < served_mean(s, UNSEEN_SEEDS, dummy, name=name), type(dummy).__name__
+
+
+def bundled(prefix):
+    from planner.policy import files
+
+    return sorted(files.POLICY_DIR.glob(f"{prefix}-*.npz"))
+
+
+def test_bundled_policies_are_named_for_what_trained_them():
+    """A ppo-*.npz file has PPO steps; an imitation-*.npz file has none (imitation alone)."""
+    from planner.policy.files import trained_by_file
+
+    assert bundled("ppo") and bundled("imitation")
+    for path in bundled("ppo"):
+        assert "PPO steps" in trained_by_file(path) and "no PPO steps" not in trained_by_file(path), path.name
+    for path in bundled("imitation"):
+        assert "no PPO steps" in trained_by_file(path), path.name
+
+
+def ppo_claims():
+    """The bundled ppo files that say which imitation policy their PPO steps started from."""
+    from planner.policy import files
+
+    return [p for p in bundled("ppo") if "ppo_start" in files.load(p).meta] or [None]
+
+
+@pytest.mark.parametrize("path", ppo_claims())
+def test_a_ppo_policy_that_claims_to_beat_its_imitation_start_does(path):
+    """Where a bundled ppo file says it was fine-tuned from a bundled imitation policy, its own
+    plans (no search) are lower than the start's on 200 held-out slots no trainer drew or selected
+    by: the whole 95 % paired interval lies above zero, so the start itself cannot pass."""
+    if path is None:
+        pytest.skip("no bundled ppo policy claims PPO lowered its imitation start's latency")
+    from planner.evaluation.paired import paired
+    from planner.policy import files
+    from planner.training.held_out import test_slots
+
+    ppo = files.load(path)
+    start = files.load(files.POLICY_DIR / ppo.meta["ppo_start"])
+    s = resolve_scenario(overrides={"net": ppo.signature["net"], "uavs": ppo.signature["uavs"]})
+    r = paired(start, ppo, test_slots(s, 200))
+    assert r["ci95_s"][0] > 0, r

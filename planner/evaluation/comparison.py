@@ -9,10 +9,13 @@ refuse (:mod:`planner.evaluation.refusal`) is counted by kind (``refused_slots``
 and its requests (``refused_requests``) add no latency: on the swarm they fail.
 
 Two gaps per planner, both on the mean queued latency over the same seeded slots:
-``gap_to_best`` against the best planner in the list, and ``gap_to_bound`` against ``exact``'s
-per-slot reference (when ``exact`` is in the list): its position-free lower bound, which holds
-for every planner's plan of the same slot (:mod:`planner.planners.exact`). ``reference`` says
-``"exact"`` when every slot was solved exactly (then the gap is to the optimum), else ``"bound"``.
+``gap_to_bound`` against ``best-known``'s per-slot reference (when ``best-known`` is in the list):
+its position-free proven lower bound, the optimum itself on slots it solved exactly, which holds
+for every planner's plan of the same slot (:mod:`planner.planners.best_known`); and ``gap_to_best``
+against the best planner in the list (a heuristic's plan where no slot is exact). ``reference``
+says ``"exact"`` when every slot was solved exactly (then the gap is to the optimum), else
+``"bound"``; :func:`bound_summary` says how many slots were exact and how far the relaxation lies
+below the optimum where it is known.
 """
 from __future__ import annotations
 
@@ -71,7 +74,9 @@ class PlannerStats:
             n = len(state.requests)
             self.slot_info.append({"slot": state.slot, "requests": n, "status": plan.info["status"],
                                    "mean_s": plan.info["mean_s"], "bound_s": plan.info["bound_s"],
-                                   "free_bound_s": plan.info["free_bound_s"], "gap": plan.info["gap"]})
+                                   "free_bound_s": plan.info["free_bound_s"], "gap": plan.info["gap"],
+                                   **({"relaxed_bound_s": plan.info["relaxed_bound_s"]}
+                                      if "relaxed_bound_s" in plan.info else {})})
 
     def summary(self) -> dict:
         """Everything but the gaps (:func:`with_gaps` adds them, across planners)."""
@@ -112,6 +117,38 @@ def evaluate_planners(scenario: Scenario, planners: list[str], seeds: list[int],
     return with_gaps([stats[name].summary() for name in planners], scenario.mobility_cells)
 
 
+#: the planner whose per-slot bounds the gaps are measured against
+REFERENCE = "best-known"
+
+
+def bound_summary(results: list[dict]) -> dict | None:
+    """What the bound is made of over the reference's slots: ``slots``, ``exact`` (slots proven
+    optimal), ``bound_s`` (mean bound per request) and, over the exact slots with requests, how
+    far the MILP relaxation's bound lies below the optimum (``relaxation_gap``, None without any)."""
+    slots = next((r.get("slots") for r in results if r["planner"] == REFERENCE), None)
+    if not slots:
+        return None
+    n = sum(s["requests"] for s in slots)
+    exact = [s for s in slots if s["status"] == "exact" and s["requests"] and "relaxed_bound_s" in s]
+    opt = sum(s["mean_s"] * s["requests"] for s in exact)
+    relaxed = sum(s["relaxed_bound_s"] * s["requests"] for s in exact)
+    return {"slots": len(slots), "exact": sum(s["status"] == "exact" for s in slots),
+            "bound_s": sum(s["free_bound_s"] * s["requests"] for s in slots) / n if n else None,
+            "exact_requests": sum(s["requests"] for s in exact),
+            "relaxation_gap": (1.0 - relaxed / opt) if opt else None}
+
+
+def bound_note(b: dict) -> str:
+    """One line on what the bound is made of (:func:`bound_summary`)."""
+    line = (f"best-known: {b['exact']} of {b['slots']} slots proven optimal (listed exhaustively); the others are "
+            "the best plan the searches found, bounded by the MILP relaxation (isolated latency at the best "
+            "rate the grid allows, any formation)")
+    if b["relaxation_gap"] is not None:
+        line += (f"; on the {b['exact_requests']} requests of the proven slots the relaxation lies "
+                 f"{100 * b['relaxation_gap']:.1f} % below the optimum")
+    return line
+
+
 def with_gaps(results: list[dict], mobility_cells: int = 0) -> tuple[list[dict], str | None]:
     """``results`` (summaries of the same seeded slots) with ``gap_to_best`` and ``gap_to_bound``
     filled in, and what the bound is (``"exact"``, ``"bound"``, None): also for summaries from
@@ -119,7 +156,7 @@ def with_gaps(results: list[dict], mobility_cells: int = 0) -> tuple[list[dict],
     means = [r["mean_s"] for r in results if r["requests"]]
     best = min(means) if means else None
     bound, reference = None, None
-    slots = next((r.get("slots") for r in results if r["planner"] == "exact"), None)
+    slots = next((r.get("slots") for r in results if r["planner"] == REFERENCE), None)
     if slots:
         n = sum(s["requests"] for s in slots)
         bound = sum(s["free_bound_s"] * s["requests"] for s in slots) / n if n else None

@@ -1,10 +1,13 @@
-"""``exact``: the reference, exact where the slot is small enough to list, else bounded.
+"""``best-known``: the reference, the proven optimum where the slot is small enough to list,
+else the best known plan with a proven lower bound. Only the first kind of slot is exact.
 
 - **Exact** (``status == "exact"``): when every legal formation times every placement is at
-  most ``enumerate_limit`` plans, all of them are scored on the runtime's FIFO-queued latency
-  (:func:`planner.solvers.enumeration.enumerate_routes`) and the least is returned: the queued optimum.
-- **Bounded** (``status == "bounded"``): otherwise the plan is the best known one
-  (:class:`planner.planners.search.SearchPlanner`), and ``bound_s`` is a proven lower bound on the
+  most ``enumerate_limit`` plans (50,000 by default: in practice one or two requests of LeNet),
+  all of them are scored on the runtime's FIFO-queued latency
+  (:func:`planner.solvers.enumeration.enumerate_routes`) and the least is returned: the queued
+  optimum, which is then also the slot's bound.
+- **Best known** (``status == "best known"``): otherwise the plan is the best the searches find
+  (:class:`planner.planners.search.SearchPlanner`, a heuristic), and ``bound_s`` is a proven lower bound on the
   mean queued latency of *every* plan for the slot, whatever formation it flies: queueing only
   adds delay, so a request's queued latency is at least its isolated latency, and the isolated
   optimum with every link at the best rate the grid allows (adjacent cells, no interference;
@@ -15,6 +18,8 @@
 ``free_bound_s``: a bound that holds whatever the slot's start positions were (equal to
 ``bound_s`` except in an exact slot under a mobility limit, where the legal formations depend
 on where the UAVs start), so one bound serves every planner's run of the same seeded slots.
+``relaxed_bound_s`` (exact slots only): the MILP relaxation's bound of the same slot, so that
+how far the relaxation lies below the optimum is measured wherever the optimum is known.
 """
 from __future__ import annotations
 
@@ -38,8 +43,8 @@ def free_bound_s(state: SwarmState, node_limit: int = MILP_NODES, time_limit_s: 
     return res.bound / len(state.requests)
 
 
-class ExactPlanner(Planner):
-    name = "exact"
+class BestKnownPlanner(Planner):
+    name = "best-known"
 
     def __init__(self, scenario, seed=None, enumerate_limit: int = 50_000, time_limit_s: float = 60.0,
                  node_limit: int = MILP_NODES, search_moves: int = SEARCH_MOVES) -> None:
@@ -65,13 +70,15 @@ class ExactPlanner(Planner):
                     best = (total, pos, routes)
             if best is not None:
                 total, pos, routes = best
-                free = total / n if not state.scenario.mobility_cells else self._bound(state)
+                relaxed = self._bound(state)
+                free = total / n if not state.scenario.mobility_cells else relaxed
                 return SlotPlan(pos, routes, info={"status": "exact", "mean_s": total / n, "bound_s": total / n,
-                                                   "free_bound_s": free, "gap": 0.0, "formations": len(forms)})
+                                                   "free_bound_s": free, "relaxed_bound_s": relaxed, "gap": 0.0,
+                                                   "formations": len(forms)})
         plan = self.fallback.decide(state)
         mean = QueuedScorer(state, plan.positions).total(plan.routes) / n
         bound = self._bound(state)
-        plan.info.update({"status": "bounded", "mean_s": mean, "bound_s": bound, "free_bound_s": bound,
+        plan.info.update({"status": "best known", "mean_s": mean, "bound_s": bound, "free_bound_s": bound,
                           "gap": (mean - bound) / mean if mean > 0 else 0.0})
         return plan
 

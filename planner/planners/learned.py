@@ -1,4 +1,9 @@
-"""``ppo`` and ``a2c``: trained policies making every decision of the slot.
+"""``ppo``, ``imitation`` and ``a2c``: trained policies making every decision of the slot.
+
+Named for what trained them: ``ppo`` serves a policy with PPO steps (the bundled ``ppo-*.npz``),
+``imitation`` one trained by imitating the search alone (behaviour cloning or DAgger, no PPO
+steps: ``imitation-*.npz``), ``a2c`` one with A2C steps. :func:`planner.policy.files.trained_by`
+says how each file was trained, and every table that names the planner prints it.
 
 The planner runs a :class:`~planner.policy.session.SlotSession` on the runtime's state: one cell
 per UAV, then one UAV per layer of every request, each chosen by the trained actor (numpy forward
@@ -13,7 +18,7 @@ the queue-aware local search every ``+search`` planner and ``search`` also use
 lowers the slot's FIFO-queued total and keeps every cap, within ``polish_moves`` evaluated moves
 (default :data:`planner.solvers.budgets.SEARCH_MOVES`, the budget every planner's search gets; a
 count, not seconds, so seeded results do not depend on the machine's load).
-``ppo-raw``/``a2c-raw`` serve the policy's own plan. ``info``: ``per_layer_s`` (the policy's time
+``ppo-raw``/``imitation-raw``/``a2c-raw`` serve the policy's own plan. ``info``: ``per_layer_s`` (the policy's time
 per decision, polish excluded), ``polish_s`` and ``polish_gain``.
 """
 from __future__ import annotations
@@ -72,6 +77,18 @@ class PPORawPlanner(PPOPlanner):
     """The masked PPO policy's own plan, no polish."""
 
     name = "ppo-raw"
+    polish = False
+
+
+class ImitationPlanner(LearnedPlanner):
+    name = "imitation"
+    algo = "imitation"
+
+
+class ImitationRawPlanner(ImitationPlanner):
+    """The imitation policy's own plan, no polish."""
+
+    name = "imitation-raw"
     polish = False
 
 

@@ -3,9 +3,13 @@
 ``PLANNERS`` maps each ``--planner`` name to its class (modules load on first use). A planner
 that uses the shared queue-aware search has a twin without it, with the same move budget
 (:data:`planner.solvers.budgets.SEARCH_MOVES`): ``greedy`` / ``greedy+search``, ``random`` /
-``random+search``, ``static`` / ``static+search``, ``ppo`` / ``ppo-raw``, ``a2c`` / ``a2c-raw``.
-``search`` is the best plan the searches find (a heuristic); ``exact`` is the reference
-(exact where small, else the best known plan with a proven lower bound).
+``random+search``, ``static`` / ``static+search``, ``ppo`` / ``ppo-raw``, ``imitation`` /
+``imitation-raw``, ``a2c`` / ``a2c-raw``; ``greedy-placed`` is greedy with the queues booked in
+placement order, shown beside the repaired ``greedy``. Learned planners are named for what
+trained their policy: ``ppo`` has PPO steps, ``imitation`` imitated the search alone.
+``search`` is the best plan the searches find (a heuristic); ``best-known`` is the reference
+(the proven optimum where the slot is small enough to list, else the best known plan with a
+proven lower bound).
 
 Beside these names a planner may be a class of one's own (:mod:`planner.planners.loader`):
 ``package.module:Class``, ``path/to/file.py:Class``, or a name an installed package adds to the
@@ -28,23 +32,29 @@ from splitinfer.core.extras import require
 PLANNERS = {
     "greedy": "planner.planners.greedy:GreedyPlanner",
     "greedy+search": "planner.planners.greedy:GreedySearchPlanner",
+    "greedy-placed": "planner.planners.greedy:GreedyPlacedPlanner",
     "random": "planner.planners.random:RandomPlanner",
     "random+search": "planner.planners.random:RandomSearchPlanner",
     "static": "planner.planners.static:StaticPlanner",
     "static+search": "planner.planners.static:StaticSearchPlanner",
     "ppo": "planner.planners.learned:PPOPlanner",  # the policy's plan, then the shared search
     "ppo-raw": "planner.planners.learned:PPORawPlanner",  # the policy's own plan
+    "imitation": "planner.planners.learned:ImitationPlanner",  # the imitation policy's plan, then the search
+    "imitation-raw": "planner.planners.learned:ImitationRawPlanner",
     "a2c": "planner.planners.learned:A2CPlanner",
     "a2c-raw": "planner.planners.learned:A2CRawPlanner",
     "search": "planner.planners.search:SearchPlanner",
-    "exact": "planner.planners.exact:ExactPlanner",
+    "best-known": "planner.planners.best_known:BestKnownPlanner",
 }
 
 #: learned planner -> the policy algorithm it serves
-LEARNED = {"ppo": "ppo", "ppo-raw": "ppo", "a2c": "a2c", "a2c-raw": "a2c"}
+LEARNED = {"ppo": "ppo", "ppo-raw": "ppo", "imitation": "imitation", "imitation-raw": "imitation",
+           "a2c": "a2c", "a2c-raw": "a2c"}
 
-RENAMED = {"optimal": "planner 'optimal' was a heuristic and is now called 'search'; "
-                      "'exact' is the reference (exact where small, else bounded)"}
+RENAMED = {"optimal": "planner 'optimal' was a heuristic and is now called 'search'; the reference once "
+                      "called 'exact' is 'best-known' (proven optimal where small, else best known with a bound)",
+           "exact": "planner 'exact' is now called 'best-known': it is proven optimal only on slots small "
+                    "enough to list, elsewhere it is the best known plan with a proven lower bound"}
 
 
 def check_name(name: str) -> None:
@@ -90,7 +100,7 @@ def make_planner(name: str, scenario, **kwargs):
 
 
 #: planners that solve the flow MILP with HiGHS (the ``[solver]`` extra)
-SOLVER = ("search", "static", "static+search", "exact")
+SOLVER = ("search", "static", "static+search", "best-known")
 
 
 def validate(names: Iterable[str], scenario, policies: Mapping[str, str | None] | None = None) -> None:
@@ -124,7 +134,8 @@ def available(scenario, policies: Mapping[str, str | None] | None = None) -> lis
 
 
 def default_planner(scenario) -> str:
-    """``"ppo"`` when a bundled PPO policy fits ``scenario`` (same signature), else ``"greedy"``."""
+    """``"ppo"`` when a bundled PPO policy fits ``scenario``, else ``"imitation"`` when a bundled
+    imitation policy does, else ``"greedy"``."""
     from planner.policy.serving import find_bundled
 
-    return "ppo" if find_bundled("ppo", scenario) is not None else "greedy"
+    return next((algo for algo in ("ppo", "imitation") if find_bundled(algo, scenario) is not None), "greedy")

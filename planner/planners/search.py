@@ -8,8 +8,8 @@ objective, then the queue-aware local search (:mod:`planner.solvers.local_search
 greedy's plans on the *queued* objective the runtime shows. Every budget is a count (formation
 rounds, MILP nodes, evaluated moves), so a seeded run gives the same plan on any machine.
 
-Queued latency is what it optimises and no method here proves a queued optimum; ``exact``
-(:mod:`planner.planners.exact`) is the reference with a proven bound. ``info``: ``milp_status``
+Queued latency is what it optimises and no method here proves a queued optimum; ``best-known``
+(:mod:`planner.planners.best_known`) is the reference with a proven bound. ``info``: ``milp_status``
 and the MILP's isolated optimum at the chosen formation (``isolated_opt_s``).
 This planner was called ``optimal`` until its name was found to promise more than it does.
 """

@@ -131,8 +131,12 @@ def trained_by(meta: dict) -> str:
             steps += int(m.get("steps") or 0)
     runs = [(h, hows.count(h)) for h in dict.fromkeys(hows)]
     how = ", then ".join(h if n == 1 or "(" in h else f"{h} ({n} runs)" for h, n in runs)
+    if algo == "IMITATION":
+        algo = "PPO"
     rl = f"{steps:,} {algo} steps" if steps else f"no {algo} steps"
-    return f"{how}, then {rl}" if how and steps else f"{how}, {rl}" if how else rl
+    text = f"{how}, then {rl}" if how and steps else f"{how}, {rl}" if how else rl
+    wall = sum(float(m.get("train_s") or 0) + float((m.get("ppo") or {}).get("s") or 0) for m in chain)
+    return f"{text}; {wall:,.0f} s of training" if wall else text
 
 
 def trained_by_file(path: str | Path) -> str:

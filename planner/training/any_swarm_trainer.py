@@ -227,7 +227,7 @@ def main(argv=None) -> int:
     p.add_argument("--start", type=Path, default=None, help="go on from this any-swarm policy (no imitation)")
     a = p.parse_args(argv)
     base = resolve_scenario(overrides={"net": a.net, **EPISODE_WORKLOAD})
-    out = a.out or any_swarm_path("ppo", a.net)
+    out = a.out or any_swarm_path("ppo" if a.steps else "imitation", a.net)
     cfg = AnySwarmConfig(base, imitation_slots=a.imitation_slots, expert_moves=a.expert_moves,
                          bc_epochs=a.bc_epochs, steps=a.steps, seed=a.seed, expert_cache=a.expert_cache,
                          val_slots=a.val_slots, dagger_rounds=a.dagger_rounds, dagger_slots=a.dagger_slots,

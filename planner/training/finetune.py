@@ -68,12 +68,17 @@ def fit_critic(model, obs, rtg, epochs: int, seed: int, batch: int = 256, lr: fl
 def finetune(scenario, start: NumpyPolicy, steps: int, val_slots, *, slots: str = "random",
              chunk: int = 16_384, learning_rate: float = 2e-5, clip_range: float = 0.1, gamma: float = 0.99,
              n_envs: int = 8, n_steps: int = 256, critic_slots: int = 200, critic_epochs: int = 30,
-             ent_coef: float = 0.0, seed: int = 0, log=print, save_each=None) -> NumpyPolicy:
+             ent_coef: float = 0.0, seed: int = 0, log=print, save_each=None, curve_slots=None,
+             curve: list | None = None, temperature: float = 1.0) -> NumpyPolicy:
     """``steps`` MaskablePPO steps from ``start`` (see the module docstring); returns the kept policy.
 
     ``slots``: the episodes' slots (``"random"`` or ``"workload"``, :class:`planner.training.layer_env.LayerEnv`);
     ``val_slots``: the held-out slots the chunks are scored on (never the tables' seeds);
-    ``save_each(policy, k)`` hears every chunk's policy."""
+    ``save_each(policy, k)`` hears every chunk's policy; with ``curve_slots``, ``(steps, mean queued
+    latency per request)`` of the start and of every chunk's policy on them is appended to ``curve``
+    (:mod:`planner.training.learning_curve`; never used to choose). ``temperature``: the actor's
+    head is divided by it before PPO starts, so the sampled policy explores where the cloned one
+    is nearly deterministic, while the served (argmax) policy starts unchanged."""
     import torch
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -81,6 +86,7 @@ def finetune(scenario, start: NumpyPolicy, steps: int, val_slots, *, slots: str 
     from planner.evaluation.episodes import sample_slot, workload_slot
     from planner.training.held_out import mean_total
     from planner.training.layer_env import LayerEnv
+    from planner.training.learning_curve import mean_latency
 
     torch.set_num_threads(1)
     view = start.meta.get("view", "plain")
@@ -91,12 +97,18 @@ def finetune(scenario, start: NumpyPolicy, steps: int, val_slots, *, slots: str 
                         n_epochs=4, gamma=gamma, gae_lambda=0.95, clip_range=clip_range, ent_coef=ent_coef,
                         policy_kwargs={"net_arch": {"pi": hidden, "vf": hidden}}, seed=seed, verbose=0, device="cpu")
     load_actor(model, start)
+    if temperature != 1.0:
+        with torch.no_grad():
+            model.policy.action_net.weight.div_(temperature)
+            model.policy.action_net.bias.div_(temperature)
     t0 = time.perf_counter()
     rng = np.random.default_rng([seed, 53])
     draw = (lambda: workload_slot(scenario, rng)) if slots == "workload" else (lambda: sample_slot(scenario, rng))
     obs, rtg = own_returns(start, [draw() for _ in range(critic_slots)], gamma)
     mse = fit_critic(model, obs, rtg, critic_epochs, seed)
     best = (mean_total(start, val_slots), start, 0)
+    if curve_slots:
+        curve.append((0, mean_latency(start, curve_slots)))
     log(f"critic fitted to {len(rtg)} steps of the start policy's own returns (mse {mse:.3g}), "
         f"{time.perf_counter() - t0:.0f} s; start policy held-out mean total {best[0]:.6g} s")
     base = dict(start.meta)
@@ -107,9 +119,11 @@ def finetune(scenario, start: NumpyPolicy, steps: int, val_slots, *, slots: str 
         done += n
         meta = {**base, "trainer": f"{base.get('trainer', 'imitation')}+ppo", "ppo_steps": done,
                 "ppo": {"lr": learning_rate, "clip": clip_range, "gamma": gamma, "n_envs": n_envs, "n_steps": n_steps,
-                        "slots": slots, "s": time.perf_counter() - t0}}
+                        "temperature": temperature, "slots": slots, "s": time.perf_counter() - t0}}
         policy = from_sb3(model, start.signature, copy.deepcopy(meta))
         score = mean_total(policy, val_slots)
+        if curve_slots:
+            curve.append((done, mean_latency(policy, curve_slots)))
         if save_each:
             save_each(policy, done)
         log(f"ppo {done} steps: held-out mean total {score:.6g} s (best {best[0]:.6g} at {best[2]} steps), "

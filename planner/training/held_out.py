@@ -5,7 +5,10 @@ and tests report:
 
 - :func:`random_slots`: random slots of one scenario (the per-scenario trainers);
 - :func:`random_swarm_slots`: slots of random swarms within the any-swarm range (its trainer);
-- :func:`workload_slots`: slots as ``splitinfer plan`` plays them, from workload seeds 5000 up.
+- :func:`workload_slots`: slots as ``splitinfer plan`` plays them, from workload seeds 5000 up;
+- :func:`test_slots`: slots as ``splitinfer plan`` plays them, from workload seeds 3000-3999, which
+  no trainer draws nor selects by: the learning curve and the paired comparisons of a policy with
+  its starting point are measured on them.
 """
 from __future__ import annotations
 
@@ -32,6 +35,12 @@ def workload_slots(scenario, n: int, seed: int) -> list:
     """``n`` slots as ``splitinfer plan`` plays them, the k-th from workload seed 5000 + k."""
     rng = np.random.default_rng([seed, 31])
     return [workload_slot(scenario, rng, seeds=(5000 + k, 5001 + k)) for k in range(n)]
+
+
+def test_slots(scenario, n: int, seed: int = 0) -> list:
+    """``n`` (at most 1000) slots as ``splitinfer plan`` plays them, the k-th from workload seed 3000 + k."""
+    rng = np.random.default_rng([seed, 97])
+    return [workload_slot(scenario, rng, seeds=(3000 + k, 3001 + k)) for k in range(min(n, 1000))]
 
 
 def mean_total(policy, slots) -> float:

@@ -50,6 +50,8 @@ class TrainConfig:
     expert_search_moves: int = SEARCH_MOVES  # the expert's local search per slot, evaluated moves
     expert: str = "search"  # "search" (greedy + search) or "milp" (also the flow MILP; planner.training.imitation)
     eval_episodes: int = 200
+    curve_every: int = 10_000  # env steps between points of the held-out learning curve
+    curve_slots: int = 50  # held-out slots the curve is measured on (0: no curve)
     out: Path = field(default_factory=lambda: Path("runs"))
 
     def to_json(self) -> dict:
@@ -155,7 +157,17 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
         slots = random_slots(cfg.scenario, cfg.val_slots, cfg.seed, cfg.roster)
         warm = copy.deepcopy(model.policy.state_dict())
         warm_score = held_out_score(model, cfg, slots)
-    model.learn(total_timesteps=cfg.steps, callback=curve_callback(curve, cfg.steps, progress))
+    callbacks = [curve_callback(curve, cfg.steps, progress)]
+    held_out_points: list[tuple[int, float]] = []
+    if cfg.curve_slots and cfg.env == "layer" and not cfg.roster:
+        from planner.training import learning_curve
+        from planner.training.held_out import test_slots
+
+        test = test_slots(cfg.scenario, cfg.curve_slots, cfg.seed)
+        sig = files.signature(cfg.scenario)
+        callbacks.append(learning_curve.callback(test, cfg.curve_every, lambda m: from_sb3(m, sig, {}),
+                                                 held_out_points))
+    model.learn(total_timesteps=cfg.steps, callback=callbacks)
     kept = "ppo"
     if check:
         score = held_out_score(model, cfg, slots)
@@ -172,6 +184,12 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
         files.save(from_sb3(model, files.signature(cfg.scenario), meta), run_dir / "policy.npz")
     (run_dir / "config.json").write_text(json.dumps(cfg.to_json(), indent=2))
     write_curve(curve, run_dir, cfg, meta, progress)
+    if held_out_points:
+        s = cfg.scenario
+        start = (f"imitation ({cfg.imitation_slots} expert slots)" if bc_accuracy is not None else "from scratch")
+        learning_curve.write(run_dir, held_out_points, learning_curve.references(s, test, progress),
+                             f"{cfg.algo} on {s.net}, {s.uavs} UAVs: {cfg.steps:,} steps in {wall:.0f} s; "
+                             f"{len(test)} held-out slots", start, s.net == "lenet")
     return {"train_s": wall, "episodes": len(curve), "final_return": tail_mean(curve), "meta": meta,
             "model": model}
 

@@ -17,9 +17,9 @@ from splitinfer.bench.metrics import Session
 from splitinfer.bench.scenarios import Schedule, make_schedule
 
 #: the head-to-head's planners when none are named; the reference joins where affordable
-DEFAULT_PLANNERS = ("ppo", "ppo-raw", "greedy", "random", "static")
-#: the reference planner (exact where small, else the best plan found with a proven bound)
-REFERENCE_NAMES = ("exact",)
+DEFAULT_PLANNERS = ("ppo", "ppo-raw", "imitation", "greedy", "random", "static")
+#: the reference planner (proven optimal where small, else the best plan found with a proven bound)
+REFERENCE_NAMES = ("best-known",)
 #: the reference is affordable while a slot holds at most this many requests on average
 REFERENCE_MAX_PER_SLOT = 12
 
@@ -82,6 +82,15 @@ def validate_planners(conf: BenchConfig) -> dict:
             kw["policy"] = conf.policy
         out[name] = make_planner(name, conf.scenario, **kw)  # raises a one-line error if it cannot serve
     return out
+
+
+def policy_notes(planners: dict) -> str:
+    """A line per learned planner: its policy file and what trained it (the name alone does not say)."""
+    from planner.policy.files import trained_by_file
+
+    lines = [f"{name}: policy {p.path.name}, trained by {trained_by_file(p.path)}"
+             for name, p in planners.items() if getattr(p, "path", None) is not None and hasattr(p, "policy")]
+    return "".join("\n" + line for line in lines)
 
 
 def schedule_for(conf: BenchConfig, n_images: int, rate: float | None = None) -> Schedule:

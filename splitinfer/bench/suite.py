@@ -4,7 +4,9 @@ Every figure is one function (in :mod:`splitinfer.bench.paper`, one module per f
 that runs something (the real runtime on one LeNet swarm started once, planners on the shared
 cost model, or short training runs), writes one PNG and one CSV, and returns what the paper claims, what we got and whether they agree. REPORT.md is
 generated from those returns; nothing in it is typed by hand. ``--quick`` shrinks every run
-(CI: a few minutes); what cannot be done honestly is listed as not done.
+(CI: a few minutes); what cannot be done honestly is listed as not done. ``--update RUN_DIR``
+re-makes the ``--figures`` named into an earlier run folder and regenerates its REPORT.md from
+the figures it held and the new ones, each naming the command that made it.
 
 The paper's Table 2 bandwidth (1 kHz) makes one AlexNet hop take 16 minutes of modeled time;
 figures whose latencies come from the cost model state their preset, and the runtime figures
@@ -34,6 +36,23 @@ FIGURES = [(fig11, "11"), (fig12, "12"), (fig13, "13"), (fig09_10, "9, 10"), (fi
 NOT_DONE: dict[str, str] = {}
 
 
+def merged(out, new: dict, made: list) -> tuple[dict, list]:
+    """The earlier run's suite.json in ``out`` with the figures of ``made`` replacing theirs (same
+    key, in the earlier order; new keys last) and an entry in its ``updates``."""
+    from splitinfer.bench.paper.common import Figure
+
+    old = json.loads((out / "suite.json").read_text())
+    for f in made:
+        f.command = new["command"]
+    by_key = {f.key: f for f in made}
+    figures = [by_key.pop(d["key"], None) or Figure(**d) for d in old["figures"]] + list(by_key.values())
+    update = {"command": new["command"], "figures": [f.key for f in made], "seconds": new["seconds"],
+              "at": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+    doc = {**old, "figures": [dataclasses.asdict(f) for f in figures], "updates": [*old.get("updates", []), update],
+           "failed": {**old.get("failed", {}), **new["failed"]}}
+    return doc, figures
+
+
 def run_suite(args) -> int:
     from splitinfer.bench.report import command_line, make_run_dir
 
@@ -43,7 +62,15 @@ def run_suite(args) -> int:
     if unknown:
         raise UserError(f"unknown figure {sorted(unknown)[0]!r}; choose from "
                         + ", ".join(fn.__name__ for fn, _ in FIGURES))
-    out = make_run_dir(args.out, "paper-quick" if quick else "paper")
+    update = getattr(args, "update", None)
+    if update:
+        from pathlib import Path
+
+        out = Path(update)
+        if not (out / "suite.json").is_file() or not only:
+            raise UserError(f"--update needs a paper suite run folder ({out / 'suite.json'} missing) and --figures")
+    else:
+        out = make_run_dir(args.out, "paper-quick" if quick else "paper")
     ctx = Ctx(out, quick, args.seed or 0, command_line(),
               log=lambda t: print(f"suite: {t}", file=sys.stderr, flush=True))
     figures, failed = [], {}
@@ -70,6 +97,8 @@ def run_suite(args) -> int:
             startups = 0
     doc = {"command": ctx.command, "quick": quick, "seconds": time.monotonic() - t0, "swarm_startups": startups,
            "figures": [dataclasses.asdict(f) for f in figures], "failed": failed, "not_done": NOT_DONE}
+    if update:
+        doc, figures = merged(out, doc, figures)
     (out / "suite.json").write_text(json.dumps(doc, indent=1, default=str) + "\n")
     (out / "REPORT.md").write_text(report_md(figures, doc))
     if getattr(args, "json", False):

@@ -41,6 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--suite", choices=("paper",), help="regenerate the paper's evaluation (Figures 4-19)")
     g.add_argument("--quick", action="store_true", help="with --suite: a small version in a few minutes")
     g.add_argument("--figures", metavar="FN,..", help="with --suite: only these (e.g. fig11,fig12)")
+    g.add_argument("--update", metavar="RUN_DIR", help="with --suite and --figures: re-make those figures into an "
+                                                       "earlier suite run folder and regenerate its REPORT.md")
     from splitinfer.dashboard.option import add_dashboard_option
 
     add_dashboard_option(g)
@@ -98,11 +100,11 @@ def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = Non
     from splitinfer.bench.metrics import planner_row, verdict
     from splitinfer.bench.progress import BenchProgress
     from splitinfer.bench.report import command_line, make_run_dir, table_text, write_run
-    from splitinfer.bench.runner import run_head_to_head, validate_planners
+    from splitinfer.bench.runner import policy_notes, run_head_to_head, validate_planners
     from splitinfer.dashboard.option import Dashboard
     from splitinfer.runtime.hooks import HookFanout
 
-    validate_planners(conf)  # every planner and policy, before the run folder or the swarm
+    planners = validate_planners(conf)  # every planner and policy, before the run folder or the swarm
     s = conf.scenario
     n = len(conf.planners) * conf.repeats * max(s.requests, 1)
     page = None if dashboard is None else Dashboard(
@@ -139,7 +141,7 @@ def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = Non
     loads = [v for x in sessions for v in x.extra.get("host_load_1min", [])]
     if loads:
         config["host_load_1min"] = [round(min(loads), 2), round(max(loads), 2)]
-    text = verdict(rows)
+    text = verdict(rows) + policy_notes(planners)
     command = command_line(argv)
     note = "virtual clock: modeled times" if s.clock == "virtual" else ""
     figures = run_figures(run_dir, sessions, rows, label, note)

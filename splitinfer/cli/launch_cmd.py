@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     validate([planner], scenario, {LEARNED.get(planner): args.policy})  # before any worker starts
     if args.planner is None and not args.policy:
         print(f"splitinfer launch: planner {planner} "
-              + ("(a bundled policy fits this scenario)" if planner == "ppo" else
+              + ("(a bundled policy fits this scenario)" if planner in ("ppo", "imitation") else
                  "(no bundled ppo policy fits this scenario; pass --planner to choose)"), file=sys.stderr)
     from splitinfer.cli.options import time_dilation_arg
 
@@ -110,6 +110,14 @@ def run(args: argparse.Namespace) -> int:
                         slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults,
                         backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation), hosts=hosts,
                         start_method=args.start_method, uavs_per_process=args.uavs_per_process,
+    from planner.planners.registry import LEARNED
+
+    if planner in LEARNED:  # what the planner's network is: the name alone does not say
+        from planner.policy.files import trained_by_file
+        from planner.policy.serving import resolve
+
+        used = resolve(LEARNED[planner], scenario, args.policy)[0]
+        print(f"splitinfer launch: {planner}: policy {used.name}, trained by {trained_by_file(used)}", file=sys.stderr)
                         router=args.router, hub=args.hub)
     from splitinfer.dashboard.option import open_dashboard
     from splitinfer.runtime.hooks import HookFanout

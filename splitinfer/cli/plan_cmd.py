@@ -9,8 +9,8 @@ from planner.solvers.budgets import MILP_NODES, SEARCH_MOVES
 from splitinfer.cli.options import add_record_option, add_scenario_options, writable_path
 
 #: table order: each planner beside its +search twin, the references last
-ORDER = ["greedy", "greedy+search", "random", "random+search", "static", "static+search",
-         "ppo-raw", "ppo", "a2c-raw", "a2c", "search", "exact"]
+ORDER = ["greedy-placed", "greedy", "greedy+search", "random", "random+search", "static", "static+search",
+         "ppo-raw", "ppo", "imitation-raw", "imitation", "a2c-raw", "a2c", "search", "best-known"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,10 +40,10 @@ def planner_kwargs(args: argparse.Namespace) -> dict[str, dict]:
     milp = {"time_limit_s": args.time_limit, "node_limit": args.milp_nodes}
     kw: dict[str, dict] = {"static": dict(milp), "static+search": {**milp, "search_moves": args.search_moves},
                            "search": {**milp, "search_moves": args.search_moves},
-                           "exact": {**milp, "search_moves": args.search_moves},
+                           "best-known": {**milp, "search_moves": args.search_moves},
                            "greedy+search": {"polish_moves": args.search_moves},
                            "random+search": {"polish_moves": args.search_moves}}
-    for name, policy in (("ppo", args.policy), ("a2c", args.a2c_policy)):
+    for name, policy in (("ppo", args.policy), ("imitation", None), ("a2c", args.a2c_policy)):
         extra = {"policy": policy} if policy else {}
         kw[name] = {**extra, "polish_moves": args.search_moves}
         kw[f"{name}-raw"] = dict(extra)
@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         names = [n for n in ORDER if n in available(scenario, policies)]
     seeds = list(range(scenario.seed, scenario.seed + args.runs))
-    paths = {LEARNED[n]: resolve(LEARNED[n], scenario, policies[LEARNED[n]])[0] for n in names if n in LEARNED}
+    paths = {LEARNED[n]: resolve(LEARNED[n], scenario, policies.get(LEARNED[n]))[0] for n in names if n in LEARNED}
     used = {k: p.name for k, p in paths.items()}
     trained = {k: trained_by_file(p) for k, p in paths.items()}
 
@@ -134,17 +134,26 @@ def print_results(scenario, seeds, results, reference, moves) -> None:
     def pct(x):
         return "-" if x is None else f"{100 * x:.1f}%"
 
+    from planner.evaluation.comparison import bound_note, bound_summary
+
     gap_head = "gap exact" if reference == "exact" else "gap bound"
     table = Table(title=f"{scenario.net}, {scenario.uavs} UAVs, {len(seeds)} runs x {scenario.slots} slots: "
                         f"mean queued latency ({unit})",
                   caption=f"search budget {moves} moves; ok: requests within every cap; "
-                          f"{gap_head}: to exact's " + ("optimum" if reference == "exact" else "lower bound"),
+                          f"{gap_head}: to the " + ("optimum" if reference == "exact" else "proven lower bound")
+                          + "; gap best: to the best plan in the table",
                   box=box.SIMPLE_HEAD, pad_edge=False)
-    for i, h in enumerate(["planner", f"mean {unit}", "gap best", gap_head, "ok", "ms/slot", "search ms"]):
+    for i, h in enumerate(["planner", f"mean {unit}", gap_head, "gap best", "ok", "ms/slot", "search ms"]):
         table.add_column(h, justify="left" if i == 0 else "right")
     for r in results:
-        table.add_row(r["planner"].rpartition(":")[2], fixed(scale * r["mean_s"]), pct(r["gap_to_best"]),
-                      pct(r["gap_to_bound"]), f"{100 * r['respect_requests']:.0f}%",
+        table.add_row(r["planner"].rpartition(":")[2], fixed(scale * r["mean_s"]), pct(r["gap_to_bound"]),
+                      pct(r["gap_to_best"]), f"{100 * r['respect_requests']:.0f}%",
                       fixed(r["decision_ms_per_slot"], 3),
                       "-" if r["polish_ms_per_slot"] is None else fixed(r["polish_ms_per_slot"], 3))
+    b = bound_summary(results)
+    if b and b["bound_s"]:
+        table.add_row("(bound)" if reference != "exact" else "(optimum)", fixed(scale * b["bound_s"]), "", "", "", "", "")
     Console().print(table)
+    if b:
+        print(bound_note(b))
+

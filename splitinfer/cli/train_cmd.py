@@ -24,6 +24,8 @@ FLAGS = {
     "expert_search_moves": ("--expert-moves", "the imitation expert's queue-aware search per slot, in evaluated moves"),
     "eval_episodes": ("--eval-episodes", "fresh episodes for the constraint-respect check after training"),
     "val_slots": ("--val-slots", "held-out slots deciding which checkpoint is kept"),
+    "curve_every": ("--curve-every", "environment steps between points of the held-out learning curve"),
+    "curve_slots": ("--curve-slots", "held-out slots the learning curve is measured on (0: none)"),
 }
 
 
@@ -71,6 +73,8 @@ def _check(args: argparse.Namespace):
         raise UserError("--bc-epochs and --imitation-slots must be >= 0, --eval-episodes >= 1")
     if args.expert_search_moves < 0:
         raise UserError("--expert-moves must be >= 0")
+    if args.curve_every < 1 or args.curve_slots < 0:
+        raise UserError("--curve-every must be >= 1 and --curve-slots >= 0")
     if not args.roster:
         return None
     lo, _, hi = args.roster.partition("-")
@@ -108,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
                       seed=scenario.seed, learning_rate=args.learning_rate, imitation_slots=args.imitation_slots,
                       roster=roster, eval_episodes=args.eval_episodes, out=Path(args.out),
                       expert_search_moves=args.expert_search_moves, bc_epochs=args.bc_epochs, expert=args.expert,
-                      hidden=args.hidden, expert_cache=args.expert_cache)
+                      hidden=args.hidden, expert_cache=args.expert_cache, curve_every=args.curve_every,
+                      curve_slots=args.curve_slots)
     tag = f"{args.planner}-{'masked' if args.masked else 'unmasked'}-{env}"
     run_dir = Path(args.out) / f"{time.strftime('%Y%m%d-%H%M%S')}-{tag}-{scenario.net}-{scenario.uavs}uav-s{scenario.seed}"
     try:

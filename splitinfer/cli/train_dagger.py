@@ -1,5 +1,10 @@
 """``splitinfer train --method dagger``: DAgger rounds from a start policy, then PPO steps.
 
+``--rounds 0`` skips DAgger: PPO from the start policy (by default the bundled imitation policy)
+alone. Either way the start and the kept policy are compared, paired, on ``--test-slots`` held-out
+slots no trainer draws or selects by (:func:`planner.training.held_out.test_slots`), and the
+held-out learning curve (``learning_curve.png``) is drawn over the PPO steps.
+
 The rounds are :func:`planner.training.dagger.train` (the policy plans, the expert finishes the slot from
 its decisions, labels aggregate, the network is refitted; the round with the lowest mean queued
 total on held-out slots is kept); then ``--steps`` MaskablePPO steps on the kept policy
@@ -22,10 +27,19 @@ from pathlib import Path
 
 def add_arguments(t) -> None:
     """The DAgger flags, in the ``train`` command's training group."""
-    t.add_argument("--rounds", type=int, default=3, help="--method dagger: DAgger rounds")
+    t.add_argument("--rounds", type=int, default=3, help="--method dagger: DAgger rounds (0: PPO from the start policy alone)")
+    t.add_argument("--test-slots", type=int, default=200,
+                   help="--method dagger: held-out slots of the paired comparison of the start and kept policies")
+    t.add_argument("--ppo-lr", type=float, default=2e-5, help="--method dagger: learning rate of the PPO steps")
+    t.add_argument("--ppo-temperature", type=float, default=1.0,
+                   help="--method dagger: divide the start policy's logits by this before PPO (more exploration; "
+                        "the served argmax policy starts unchanged)")
+    t.add_argument("--ppo-chunk", type=int, default=16_384,
+                   help="--method dagger: PPO steps between held-out scores (the curve's points; the best is kept)")
     t.add_argument("--round-slots", type=int, default=200, help="--method dagger: slots the policy plans per round")
     t.add_argument("--start", type=Path, default=None, metavar="POLICY",
-                   help="--method dagger: policy the first round rolls out (a .npz or run folder; default: the bundled one)")
+                   help="--method dagger: policy the first round rolls out (a .npz or run folder; default: the "
+                        "bundled imitation policy)")
     t.add_argument("--student", choices=["mlp", "mlp-future", "mlp-sim"], default="mlp-future",
                    help="--method dagger: the network fitted (mlp-future also sees the slot's coming requests, "
                         "mlp-sim also each UAV's cost under the cost model's queues)")
@@ -40,8 +54,11 @@ def check(args: argparse.Namespace) -> None:
         raise UserError("--method dagger trains masked ppo policies on the layer env (no --planner a2c, --unmasked, --env paper)")
     if args.roster:
         raise UserError("--method dagger trains one roster; --roster is for --method rl")
-    if args.rounds < 1 or args.round_slots < 1:
-        raise UserError(f"--rounds and --round-slots must be >= 1, got {args.rounds} and {args.round_slots}")
+    if args.rounds < 0 or args.round_slots < 1 or args.test_slots < 2 or args.ppo_chunk < 1:
+        raise UserError(f"--rounds must be >= 0, --round-slots and --ppo-chunk >= 1, --test-slots >= 2; got "
+                        f"{args.rounds}, {args.round_slots}, {args.ppo_chunk}, {args.test_slots}")
+    if args.rounds == 0 and args.steps == 0:
+        raise UserError("--rounds 0 --steps 0 trains nothing")
     if args.steps < 0 or args.hidden < 1 or args.bc_epochs < 1 or args.val_slots < 1 or args.expert_search_moves < 0:
         raise UserError("--method dagger needs --steps >= 0, --hidden, --bc-epochs and --val-slots >= 1, "
                         "--expert-moves >= 0")
@@ -55,10 +72,12 @@ def run(args: argparse.Namespace, scenario) -> int:
     from planner.policy.serving import resolve
     from planner.training import dagger
     from planner.training.finetune import finetune
-    from planner.training.held_out import mean_total
+    from planner.evaluation.paired import describe, paired
+    from planner.training import learning_curve
+    from planner.training.held_out import mean_total, test_slots
 
     check(args)
-    path, start = resolve("ppo", scenario, args.start)
+    path, start = resolve("imitation", scenario, args.start)
     if not isinstance(start, NumpyPolicy):
         raise UserError(f"--method dagger needs a start policy trained for this scenario ({path.name} is an any-swarm "
                         "policy): train one with --method rl and pass --start RUN_DIR")
@@ -69,27 +88,48 @@ def run(args: argparse.Namespace, scenario) -> int:
     try:
         run_dir.mkdir(parents=True)
         out = run_dir / "policy.npz"
-        res = dagger.train(scenario, start, args.rounds, args.round_slots, run_dir / "cache", out, args.hidden,
-                           epochs=args.bc_epochs, first_epochs=args.bc_epochs, moves=args.expert_search_moves,
-                           seed=scenario.seed, val_slots=args.val_slots, arch=args.student,
-                           slots_from=args.slots_from, log=log)
-        (run_dir / "policy-history.json").rename(run_dir / "history.json")
+        res = {"kept_round": -1}
+        if args.rounds:
+            res = dagger.train(scenario, start, args.rounds, args.round_slots, run_dir / "cache", out, args.hidden,
+                               epochs=args.bc_epochs, first_epochs=args.bc_epochs, moves=args.expert_search_moves,
+                               seed=scenario.seed, val_slots=args.val_slots, arch=args.student,
+                               slots_from=args.slots_from, log=log)
+            (run_dir / "policy-history.json").rename(run_dir / "history.json")
         kept = files.load(out) if out.is_file() else start
         dagger_s = time.perf_counter() - t0
         val = dagger.held_out(scenario, args.slots_from, scenario.seed, args.val_slots)[0]
+        test = test_slots(scenario, args.test_slots, scenario.seed)
+        curve_slots, points = test[:args.curve_slots], []
+        before_ppo = kept
         if args.steps:
-            kept = finetune(scenario, kept, args.steps, val, slots=args.slots_from, chunk=min(args.steps, 16_384),
-                            seed=scenario.seed, log=log)
+            chunks = run_dir / "chunks"
+            chunks.mkdir()
+            kept = finetune(scenario, kept, args.steps, val, slots=args.slots_from, chunk=min(args.steps, args.ppo_chunk),
+                            seed=scenario.seed, log=log, curve_slots=curve_slots, curve=points,
+                            learning_rate=args.ppo_lr, temperature=args.ppo_temperature,
+                            save_each=lambda p, k: (files.save(p, chunks / f"ppo-{k}.npz"),
+                                                    (run_dir / "curve-points.json").write_text(json.dumps(points))))
+        comparison = paired(before_ppo, kept, test)
+        if kept.meta.get("ppo_steps"):  # what PPO started from, and what it gained on slots nobody chose by
+            kept.meta.update({"ppo_start": path.name if not args.rounds else "the DAgger rounds' policy",
+                              "paired_vs_start": comparison})
         files.save(kept, out)
         (run_dir / "args.json").write_text(json.dumps({k: v for k, v in vars(args).items() if not k.startswith("_")},
                                                       indent=2, default=str))
         result = {"run_dir": str(run_dir), "train_s": time.perf_counter() - t0, "dagger_s": dagger_s,
                   "kept_round": res["kept_round"], "ppo_steps": kept.meta.get("ppo_steps", 0),
+                  "trained_by": files.trained_by(kept.meta), "paired_start_vs_kept": comparison,
                   "val_slots": args.val_slots, "val_mean_total_s": mean_total(kept, val),
                   "respect": respect(kept, scenario, args.eval_episodes)}
         (run_dir / "eval.json").write_text(json.dumps(result, indent=2))
+        if points:
+            learning_curve.write(run_dir, points, learning_curve.references(scenario, curve_slots),
+                                 f"PPO from {path.name} on {scenario.net}, {scenario.uavs} UAVs: {args.steps:,} steps, "
+                                 f"{result['train_s']:.0f} s; {len(curve_slots)} held-out slots", "imitation policy",
+                                 scenario.net == "lenet")
         if args.bundle:
-            dest = files.POLICY_DIR / files.bundled_name("ppo", files.signature(scenario))
+            algo = "ppo" if result["ppo_steps"] else "imitation"  # named for what trained it
+            dest = files.POLICY_DIR / files.bundled_name(algo, files.signature(scenario))
             shutil.copy(out, dest)
             result["bundled"] = str(dest)
     except KeyboardInterrupt:
@@ -108,6 +148,8 @@ def run(args: argparse.Namespace, scenario) -> int:
         ["wall time", f"{result['train_s']:.0f} s ({dagger_s:.0f} s DAgger)"],
         ["DAgger", f"{args.rounds} rounds x {args.round_slots} slots, kept {kept_round}"],
         ["PPO steps after DAgger", f"{result['ppo_steps']:,} kept of {args.steps:,}"],
+        ["trained by", result["trained_by"]],
+        ["start against kept (paired)", describe(comparison, "start", "kept", scenario.net == "lenet")],
         [f"held-out mean queued total ({args.val_slots} slots)", f"{result['val_mean_total_s']:.6g} s"],
         ["requests respecting constraints", f"{100 * r['respect_requests']:.2f} % of {r['requests']} "
                                             f"({r['episodes']} episodes)"]])
@@ -171,7 +213,7 @@ def main(argv=None) -> int:
         print(json.dumps(refit(scenario, [a.cache, *a.prior], a.out, a.student, a.hidden, a.epochs,
                                val_slots=a.val_slots, slots_from=a.slots_from, log=log)))
         return 0
-    start = files.load(a.start) if a.start else resolve("ppo", scenario)[1]
+    start = files.load(a.start) if a.start else resolve("imitation", scenario)[1]
     r = train(scenario, start, a.rounds, a.round_slots, a.cache, a.out, a.hidden, a.epochs, a.first_epochs,
               a.branches, a.moves, val_slots=a.val_slots, arch=a.student, slots_from=a.slots_from,
               prior=tuple(a.prior), log=log)

@@ -24,6 +24,7 @@ class Figure:
     notes: str = ""
     data: dict = field(default_factory=dict)  # numbers for tests and the JSON summary
     seconds: float = 0.0  # wall time of the runs behind it
+    command: str = ""  # the command that made it, where a report mixes runs (--update)
 
 
 @dataclass

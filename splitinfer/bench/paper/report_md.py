@@ -15,14 +15,14 @@ def report_md(figures: list[Figure], doc: dict) -> str:
              f"{doc['seconds'] / 60:.1f} minutes{' (--quick: small runs)' if doc['quick'] else ''}. "
              "The machine was shared with other jobs, so wall-clock figures are noisy. Every number below "
              "comes from a run of this command; the real-runtime figures used one LeNet swarm, started "
-             f"{doc['swarm_startups']} time(s).", "",
+             f"{doc['swarm_startups']} time(s).", *_updates(doc), "",
              "| figure | paper | ours | agree | from |", "|---|---|---|---|---|"]
     for f in figures:
         lines.append(f"| {f.key} | {f.paper} | {f.ours} | {f.agree} | {f.backend} |")
     lines.append("")
     for f in figures:
         lines += [f"## {f.key}: {f.title}", "", f"- paper: {f.paper}", f"- ours: {f.ours}", f"- agree: {f.agree}",
-                  f"- from: {f.backend}; command: `{doc['command']}`"]
+                  f"- from: {f.backend}; command: `{f.command or doc['command']}`"]
         if f.notes:
             lines.append(f"- note: {f.notes}")
         lines.append("- files: " + ", ".join(f"[{x}]({x})" for x in f.files))
@@ -33,6 +33,12 @@ def report_md(figures: list[Figure], doc: dict) -> str:
     if not doc["not_done"] and not doc["failed"]:
         lines.append("- nothing: every figure of the paper's evaluation (4-19) was made by this run")
     return "\n".join(lines) + "\n"
+
+
+def _updates(doc: dict) -> list[str]:
+    """A line per later run that re-made some of the figures (``--update``)."""
+    return [f"Figures {', '.join(u['figures'])} were re-made by `{u['command']}` at {u['at']}, in "
+            f"{u['seconds'] / 60:.1f} minutes (each figure below names its command)." for u in doc.get("updates", [])]
 
 
 def _cores() -> int:
