@@ -6,9 +6,11 @@ subscribers and its liveliness token. It is throttled, paced, counted and fails 
 ``stop`` makes only this UAV leave (its token goes, its ``bye`` carries its counters); a frame
 two UAVs of one process exchange still crosses Zenoh and is paced by the sender's radio.
 
-Every sample is opened with the swarm secret (:class:`~splitinfer.core.auth.Verifier`) and checked
-against its message schema; the coordinator may send control messages, peers only acks and
-frames, and only from the session the roster names. Nothing a sample holds can end a loop.
+Every sample is opened with this UAV's own keys (:class:`~splitinfer.core.auth.Verifier` over a
+:class:`~splitinfer.core.keyring.MemberKeys`: its K_i from the worker's credential, and the pair
+keys the coordinator's ``keys`` message hands it) and checked against its message schema; the
+coordinator may send control messages, peers only acks and frames, and only from the session the
+roster names. Nothing a sample holds can end a loop.
 ``configure`` and ``stop`` are handled here (they concern the session: the roster, the peers'
 publishers, leaving); every other control message goes to :meth:`devices.uav.Uav.on_ctl`, every
 activation chunk to :meth:`devices.uav.Uav.on_chunk`.
@@ -21,14 +23,15 @@ import threading
 import time
 
 from devices.workerconf import UavSpec, WorkerConfig
-from splitinfer.core.auth import COORD, Rejected, Rejections, Signer, Verifier
+from splitinfer.core.auth import Rejected, Rejections, Signer, Verifier
 from splitinfer.core.config.kinds import resolve_kind
+from splitinfer.core.keyring import COORD, KEY_BYTES, MemberKeys
 from splitinfer.core.keys import key_alive, key_ctl, key_data
 from splitinfer.core.messages import check_msg, decode_msg, encode_msg
 from splitinfer.core.wire import WireError
 
 #: control messages each kind of sender may send a worker
-FROM_COORD = ("configure", "slot", "capture", "stop", "reroute", "locate", "ping", "dilation", "go")
+FROM_COORD = ("keys", "configure", "slot", "capture", "stop", "reroute", "locate", "ping", "dilation", "go")
 FROM_PEER = ("ack", "warm")
 
 
@@ -52,8 +55,9 @@ class HostedUav:
         self.log = uav_logger(spec.uav_id)
         self.kind = resolve_kind(spec.device)
         self.rejections = Rejections()
-        self.signer = Signer(conf.secret, spec.uav_id)
-        self.verifier = Verifier(conf.secret, self.rejections)
+        self.keys = MemberKeys(spec.uav_id, conf.credential.members[spec.uav_id])
+        self.signer = Signer(self.keys, spec.uav_id)
+        self.verifier = Verifier(self.keys, self.rejections, me=spec.uav_id)
         self.transport = (transport_cls or ZenohTransport)(session, conf.swarm, spec.uav_id, self.signer, pool)
         self.uav = Uav(spec.uav_id, self.kind, self.transport, spec.memory_bytes, self.log, self.rejections)
         self.ctl_sub = session.declare_subscriber(key_ctl(conf.swarm, spec.uav_id),
@@ -136,7 +140,9 @@ class HostedUav:
         msg = None
         try:
             msg = check_msg(decode_msg(sealed.body), allowed)
-            if msg["type"] == "configure":
+            if msg["type"] == "keys":
+                self._learn_keys(msg)
+            elif msg["type"] == "configure":
                 try:
                     uav.configure(msg)
                 except Exception as exc:  # e.g. a weights file missing on this host: say so now
@@ -177,6 +183,13 @@ class HostedUav:
 
             self.log(traceback.format_exc())
             transport.send_up(encode_msg("error", uav=uid, reason=f"{type(exc).__name__}: {exc}"))
+
+    def _learn_keys(self, msg: dict) -> None:
+        """The pair keys the coordinator derived for this UAV (``keys``, sealed under its K_i)."""
+        pairs = {int(j): bytes.fromhex(k) for j, k in msg["pairs"].items()}
+        if msg["uav"] != self.uid or any(len(k) != KEY_BYTES for k in pairs.values()):
+            raise WireError(f"keys for UAV {msg['uav']}, or of the wrong size")
+        self.keys.learn(pairs)
 
     def _ctl_loop(self) -> None:
         import zenoh

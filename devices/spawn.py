@@ -2,7 +2,7 @@
 
 :class:`SpawnLauncher` runs each group as ``[*prefix] python -m splitinfer worker ...`` behind an
 optional prefix command (``ip netns exec NAME``, ``taskset -c 1``, ...): the group's
-configuration as flags (:meth:`devices.workerconf.WorkerConfig.argv`), the swarm secret, the
+configuration as flags (:meth:`devices.workerconf.WorkerConfig.argv`), its UAVs' credential, the
 parent's pid and the log folder in its environment (:mod:`devices.worker_env`), never on its
 command line. Every launcher hands back a :class:`WorkerProcess` (``pid``, ``poll``, ``signal``,
 ``wait``; ``kill`` and ``terminate`` from :class:`Signals`).
@@ -67,12 +67,12 @@ class SpawnLauncher:
 
     def start(self, conf: WorkerConfig, log: Path, prefix: Sequence[str] | None = None,
               extra: Sequence[str] = ()) -> WorkerProcess:
-        from splitinfer.core.secret import child_env
+        from splitinfer.core.credential import child_env
 
         cmd = [*(self.prefix if prefix is None else prefix), sys.executable, "-m", "splitinfer", "worker",
                *conf.argv(), *extra]
-        # the secret in the environment, never on the command line; the worker exits when we do
-        env = {**worker_env(), **child_env(conf.secret), PARENT_ENV: str(os.getpid()), LOGDIR_ENV: str(log.parent)}
+        # the credential in the environment, never on the command line; the worker exits when we do
+        env = {**worker_env(), **child_env(conf.credential), PARENT_ENV: str(os.getpid()), LOGDIR_ENV: str(log.parent)}
         with open(log, "ab") as fh:
             return Spawned(subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
                                             env=env))

@@ -4,7 +4,8 @@ Data and control use ``CongestionControl.BLOCK`` and reliable delivery, so a slo
 slows its sender instead of losing messages; the control subscriber uses a small explicit FIFO.
 Every publisher waits (bounded) for a matching subscriber before anything is put on it: a put
 made before the receiver is known is lost. Everything put is sealed by the UAV's
-:class:`~splitinfer.core.auth.Signer` (a MAC over attachment and payload, session, sequence, run).
+:class:`~splitinfer.core.auth.Signer` for its one receiver (AES-GCM under the key of the channel
+between this UAV and the receiver: the payload authenticated, the header encrypted).
 Payloads of :data:`devices.zconf.SHM_THRESHOLD` bytes and more are written into the process's
 shared-memory pool (:class:`devices.shm.ShmPool`) and put from there.
 """
@@ -16,6 +17,7 @@ from typing import Iterable
 
 from devices.shm import ShmPool
 from devices.zconf import WARM_BYTES
+from splitinfer.core.keyring import COORD
 from splitinfer.core.keys import key_ctl, key_data, key_up
 from splitinfer.core.messages import encode_msg
 
@@ -95,14 +97,14 @@ class ZenohTransport:
 
     def send_chunk(self, dest: int, header: bytes, payload) -> None:
         payload = bytes(payload)
-        seal = self.signer.seal(header, payload)
+        seal = self.signer.seal(header, payload, dest)
         self.data[dest].put(self.pool.payload(payload), seal)
 
     def send_ctl(self, dest: int, message: bytes, payload: bytes | None = None) -> None:
         payload = payload if payload is not None else b""
-        seal = self.signer.seal(message, payload)
+        seal = self.signer.seal(message, payload, dest)
         self.ctl[dest].put(self.pool.payload(payload), seal)
 
     def send_up(self, message: bytes, payload: bytes | None = None) -> None:
         payload = payload if payload is not None else b""
-        self.up.put(payload, self.signer.seal(message, payload))
+        self.up.put(payload, self.signer.seal(message, payload, COORD))

@@ -51,6 +51,7 @@ def _main(conf: WorkerConfig, transport_cls=None) -> int:
     import zenoh
 
     from devices.shm import ShmPool
+    from devices.zacl import login
     from devices.zconf import open_session
 
     torch.set_num_threads(1)
@@ -75,8 +76,8 @@ def _main(conf: WorkerConfig, transport_cls=None) -> int:
     rejoin = threading.Event()
     tag = f"[uav {conf.uavs[0].uav_id}]" if len(conf.uavs) == 1 else f"[uavs {','.join(str(u.uav_id) for u in conf.uavs)}]"
 
-    with open_session(conf.listen, conf.connect, conf.secret, conf.lease_s, conf.shared_memory,
-                      mode=conf.mode) as session:
+    with open_session(conf.listen, conf.connect, None, conf.lease_s, conf.shared_memory, mode=conf.mode,
+                      **login(conf.credential, conf.swarm, conf.mode)) as session:
         coord_sub = session.liveliness().declare_subscriber(key_coord(conf.swarm), zenoh.handlers.FifoChannel(8),
                                                             history=True)
         pool = ShmPool(conf.shared_memory)  # one per process: its UAVs' large payloads

@@ -9,6 +9,9 @@
 - :data:`LOGDIR_ENV`: the workers' log folder, which whoever outlives a killed launch removes
   (nobody else is left to).
 
+The swarm's master secret (``$SPLITINFER_SECRET``) is not passed on: a worker gets its own
+UAVs' credential instead (:mod:`splitinfer.core.credential`).
+
 Importing this module pulls in nothing heavy.
 """
 from __future__ import annotations
@@ -22,7 +25,11 @@ LOGDIR_ENV = "SPLITINFER_LOGDIR"
 
 
 def worker_env() -> dict[str, str]:
-    """The environment of a worker: this one, the malloc settings, and this source tree importable."""
+    """The environment of a worker: this one less the master secret, the malloc settings, and this
+    source tree importable."""
+    from splitinfer.core.secret import ENV as SECRET_ENV
+
     root = Path(__file__).resolve().parents[1]
     path = os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])])
-    return {**os.environ, **MALLOC_ENV, "PYTHONPATH": path}
+    env = {k: v for k, v in os.environ.items() if k != SECRET_ENV}
+    return {**env, **MALLOC_ENV, "PYTHONPATH": path}

@@ -8,9 +8,12 @@ depends on these settings (the mesh a worker joins, the shared-memory threshold 
 timed with, the authentication every link needs).
 
 With a swarm secret every session authenticates its links with Zenoh's user/password scheme
-(user ``splitinfer``, a password derived from the secret): a session that lacks it cannot open a
-link to the hub or to any worker, so it can neither publish nor subscribe. The link lease is
-short (``lease_s``) so a frozen peer is dropped, and its liveliness token with it, within it.
+(user ``splitinfer``, a password derived from the secret, which every member's credential
+carries): a session that lacks it cannot open a link to the hub or to any worker, so it can
+neither publish nor subscribe. Under ``--tls`` every link is mutual TLS with the member's own
+certificate instead, and every session holds the swarm's access-control rules
+(:mod:`devices.zacl`). The link lease is short (``lease_s``) so a frozen peer is dropped, and
+its liveliness token with it, within it.
 
 Where members cannot all reach each other (UAVs that reach only the ground station), the swarm
 is a star instead: one session in ``router`` mode (``splitinfer hub``, or the coordinator's own
@@ -43,9 +46,35 @@ WARM_BYTES = SHM_THRESHOLD
 
 
 def zenoh_password(secret: bytes) -> str:
-    from splitinfer.core.auth import derive
+    from splitinfer.core.credential import link_password
 
-    return derive(secret, "zenoh").hex()
+    return link_password(secret)
+
+
+def tls_endpoint(endpoint: str) -> str:
+    """``tcp/HOST:PORT`` as a TLS endpoint (``tls/HOST:PORT``); a TLS one as it is."""
+    proto, sep, rest = endpoint.partition("/")
+    return f"tls/{rest}" if sep and proto == "tcp" else endpoint
+
+
+def _insert_tls(conf, tls, access) -> None:
+    """Mutual TLS on every link with the member's certificate (inline, base64), and the swarm's
+    access-control rules (:mod:`devices.zacl`), which name members by certificate."""
+    import base64
+
+    def b64(pem: str) -> str:
+        return base64.b64encode(pem.encode()).decode()
+
+    conf.insert_json5("transport/link/tls", json.dumps({
+        "root_ca_certificate_base64": b64(tls.ca_pem),
+        "listen_private_key_base64": b64(tls.key_pem), "listen_certificate_base64": b64(tls.cert_pem),
+        "connect_private_key_base64": b64(tls.key_pem), "connect_certificate_base64": b64(tls.cert_pem),
+        "enable_mtls": True,
+        # the chain to the swarm's CA is checked on both ends; members are named by certificate,
+        # not by the address their radio gives them
+        "verify_name_on_connect": False}))
+    if access is not None:
+        conf.insert_json5("access_control", json.dumps(access))
 
 
 #: Zenoh session modes: a mesh member, a star's centre, a star's member
@@ -54,7 +83,7 @@ MODES = ("peer", "router", "client")
 
 def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_memory: bool = True,
                 dictionary_file: str | None = None, password: str | None = None, lease_s: float | None = None,
-                autoconnect: bool = True, mode: str = "peer"):
+                autoconnect: bool = True, tls=None, access: dict | None = None, mode: str = "peer"):
     """``shared_memory=False`` keeps every payload on the TCP link; otherwise Zenoh moves payloads
     of :data:`SHM_THRESHOLD` and more between processes of one host through /dev/shm, whatever
     the endpoint.
@@ -90,6 +119,8 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_
         conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
     if dictionary_file is not None:  # links that do not present these credentials are refused
         conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(dictionary_file))
+    if tls is not None:
+        _insert_tls(conf, tls, access)
     if lease_s is not None:
         conf.insert_json5("transport/link/tx/lease", str(max(100, int(lease_s * 1000))))
         conf.insert_json5("transport/link/tx/keep_alive", "4")
@@ -98,19 +129,26 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = (), shared_
 
 def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (), secret: bytes | None = None,
                  lease_s: float | None = LEASE_S, shared_memory: bool = True, autoconnect: bool = True,
-                 mode: str = "peer"):
-    """A session (a peer unless ``mode`` says otherwise); with ``secret``, every link in and out
-    is password-authenticated.
+                 password: str | None = None, tls=None, access: dict | None = None, mode: str = "peer"):
+    """A session (a peer unless ``mode`` says otherwise); with ``secret`` (the master: the password
+    derived from it) or ``password`` (a member credential's), every link in and out is
+    password-authenticated. With ``tls`` (a :class:`splitinfer.core.pki.TlsIdentity`) every link
+    is mutual TLS instead, its endpoints ``tls/...``, and ``access``
+    (:func:`devices.zacl.access_control`) limits each member.
 
-    Zenoh reads the accepted credentials from a file: it exists, readable by this user only,
+    Zenoh reads the accepted passwords from a file: it exists, readable by this user only,
     for the duration of ``zenoh.open`` and is removed right after.
     """
     import zenoh
 
-    if secret is None:
+    if tls is not None:
+        return zenoh.open(peer_config(listen, connect, shared_memory, lease_s=lease_s, autoconnect=autoconnect,
+                                      tls=tls, access=access, mode=mode))
+    if secret is not None:
+        password = zenoh_password(secret)
+    if password is None:
         return zenoh.open(peer_config(listen, connect, shared_memory, lease_s=lease_s, autoconnect=autoconnect,
                                       mode=mode))
-    password = zenoh_password(secret)
     with tempfile.TemporaryDirectory(prefix="splitinfer-auth-") as tmp:
         path = os.path.join(tmp, "users")
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)

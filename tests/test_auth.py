@@ -6,7 +6,8 @@ import time
 
 import pytest
 
-from splitinfer.core.auth import COORD, TAG_BYTES, WINDOW, Rejected, Rejections, Signer, Verifier
+from splitinfer.core.auth import TAG_BYTES, WINDOW, Rejected, Rejections, Signer, Verifier
+from splitinfer.core.keyring import COORD
 from splitinfer.core.messages import check_msg, decode_msg, encode_msg
 from splitinfer.core.wire import FrameHeader, Inbox, WireError
 

@@ -19,6 +19,7 @@ COMMANDS = {
     "scenario": ("splitinfer.cli.scenario_cmd", "show the resolved scenario and what it implies"),
     "launch": ("splitinfer.cli.launch_cmd", "start a swarm of emulated UAV workers and run a scenario"),
     "worker": ("splitinfer.cli.worker_cmd", "run one emulated UAV that joins a swarm over Zenoh"),
+    "credential": ("splitinfer.cli.credential_cmd", "print one UAV's own credential, for a worker on another host"),
     "hub": ("splitinfer.cli.hub_cmd", "run the swarm's Zenoh router, for UAVs that reach only the hub (a star)"),
     "plan": ("splitinfer.cli.plan_cmd", "evaluate planners on the cost model over seeded scenarios"),
     "train": ("splitinfer.cli.train_cmd", "train a PPO/A2C planner and save a run folder"),

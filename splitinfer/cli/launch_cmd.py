@@ -48,6 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "worker process")
     g.add_argument("--secret-file", metavar="FILE",
                    help="the swarm secret (default: $SPLITINFER_SECRET; without --external, a fresh one)")
+    g.add_argument("--tls", action="store_true",
+                   help="encrypt every link: mutual TLS with a certificate per member from a CA made from the secret, "
+                        "and Zenoh access control limiting each UAV to its own keys (one UAV per worker process; "
+                        "external workers: splitinfer credential --tls)")
     g.add_argument("--lease", type=float, default=2.0, metavar="S",
                    help="a worker frozen this long leaves the roster (Zenoh link lease)")
     g.add_argument("--fault", action="append", default=[], metavar="SPEC",
@@ -80,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--join-timeout and --slot-timeout must be positive")
     if args.uavs_per_process is not None and args.uavs_per_process < 1:
         raise UserError(f"--uavs-per-process must be at least 1, got {args.uavs_per_process}")
+    if args.tls and (args.uavs_per_process or 1) > 1:
+        raise UserError("--tls runs one UAV per worker process (a certificate names one member): "
+                        "drop --uavs-per-process")
     if not 0.1 <= args.lease <= 60:
         raise UserError(f"--lease must be between 0.1 and 60 s, got {args.lease}")
     from splitinfer.core import secret
@@ -103,13 +110,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"splitinfer launch: planner {planner} "
               + ("(a bundled policy fits this scenario)" if planner in ("ppo", "imitation") else
                  "(no bundled ppo policy fits this scenario; pass --planner to choose)"), file=sys.stderr)
-    from splitinfer.cli.options import time_dilation_arg
-
-    conf = LaunchConfig(scenario, planner=planner, policy=args.policy, images_dir=args.images, external=args.external,
-                        listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
-                        slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults,
-                        backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation), hosts=hosts,
-                        start_method=args.start_method, uavs_per_process=args.uavs_per_process,
     from planner.planners.registry import LEARNED
 
     if planner in LEARNED:  # what the planner's network is: the name alone does not say
@@ -118,7 +118,14 @@ def run(args: argparse.Namespace) -> int:
 
         used = resolve(LEARNED[planner], scenario, args.policy)[0]
         print(f"splitinfer launch: {planner}: policy {used.name}, trained by {trained_by_file(used)}", file=sys.stderr)
-                        router=args.router, hub=args.hub)
+    from splitinfer.cli.options import time_dilation_arg
+
+    conf = LaunchConfig(scenario, planner=planner, policy=args.policy, images_dir=args.images, external=args.external,
+                        listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
+                        slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults,
+                        backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation), hosts=hosts,
+                        start_method=args.start_method, uavs_per_process=args.uavs_per_process,
+                        router=args.router, hub=args.hub, tls=args.tls)
     from splitinfer.dashboard.option import open_dashboard
     from splitinfer.runtime.hooks import HookFanout
 

@@ -40,8 +40,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--verbose", action="store_true", help="say why the worker stops")
     parser.add_argument("--no-shared-memory", action="store_true",
                         help="keep every payload on the TCP link (Zenoh otherwise uses /dev/shm on one host)")
+    parser.add_argument("--credential", metavar="FILE",
+                        help="this worker's own credential, made by splitinfer credential --uav I "
+                             "(default: $SPLITINFER_CREDENTIAL); never on a command line")
     parser.add_argument("--secret-file", metavar="FILE",
-                        help="the swarm secret (default: $SPLITINFER_SECRET); the coordinator's, never on a command line")
+                        help="the swarm's master secret instead of a credential (default: $SPLITINFER_SECRET): "
+                             "this host could then act as any member")
+    parser.add_argument("--tls", action="store_true",
+                        help="mutual TLS on every link with the credential's certificate "
+                             "(splitinfer credential --tls); tcp/ endpoints are used as tls/")
     parser.add_argument("--lease", type=float, default=2.0, metavar="S",
                         help="link lease: a frozen peer is dropped within about this long")
 
@@ -72,8 +79,8 @@ def run(args: argparse.Namespace) -> int:
 def config_from_args(args: argparse.Namespace):
     """The worker group's settings from its flags, checked (one-line errors)."""
     from devices.workerconf import UavSpec, WorkerConfig
-    from devices.zconf import check_endpoint
-    from splitinfer.core import secret
+    from devices.zconf import check_endpoint, tls_endpoint
+    from splitinfer.core import credential
     from splitinfer.core.config.kinds import resolve_kind
     from splitinfer.core.errors import UserError
 
@@ -95,12 +102,17 @@ def config_from_args(args: argparse.Namespace):
         raise UserError("--listen is for a mesh (--connect): a worker behind --hub listens nowhere")
     connect = tuple(check_endpoint(e) for e in ([args.hub] if args.hub else args.connect))
     listen = () if args.hub else tuple(check_endpoint(e) for e in (args.listen or ["tcp/127.0.0.1:0"]))
-    key = secret.resolve(args.secret_file, generate=False)
+    cred = credential.resolve(args.credential, ids, args.secret_file)
+    if args.tls != (cred.tls is not None):
+        raise UserError("--tls needs a credential with a certificate (splitinfer credential --tls)" if args.tls else
+                        "this credential holds a certificate: add --tls (its links are mutual TLS)")
+    if args.tls:
+        connect, listen = tuple(map(tls_endpoint, connect)), tuple(map(tls_endpoint, listen))
     parent = os.environ.get(PARENT_ENV)
     uavs = tuple(UavSpec(i, d, None if m is None else int(m * (1 << 20))) for i, d, m in zip(ids, devices, memory))
     return WorkerConfig(uavs, connect, listen, args.swarm, args.join_timeout, args.verbose,
                         shared_memory=not args.no_shared_memory,
-                        secret=key, lease_s=args.lease, grace_s=max(5.0, 3 * args.lease),
+                        credential=cred, lease_s=args.lease, grace_s=max(5.0, 3 * args.lease),
                         parent_pid=int(parent) if parent and parent.isdigit() else None,
                         log_dir=os.environ.get(LOGDIR_ENV), mode="client" if args.hub else "peer")
 

@@ -1,17 +1,25 @@
-"""Who may speak on the swarm: every attachment is sealed with a MAC and checked on arrival.
+"""Who may speak on the swarm: every attachment is sealed by its sender for its one receiver.
 
-A sealed attachment is ``tag | head | body``: ``head`` is fixed binary (magic and version, the
-sender's UAV id (:data:`COORD` for the coordinator), the sender's session id, its sequence
-number, the run id, the body's length), ``body`` the frame header or message JSON. ``tag`` is a
-GMAC tag (AES-256-GCM with the payload as its only authenticated data, NIST SP 800-38D) over the
-sample's payload under a one-time key that HMAC-SHA256 derives from the swarm's frame key and
-``head + body``: nothing in a frame or message (header, route, activation bytes, logits) can be
-changed or made up without the secret (another head or body gives another key; another payload
-a GMAC forgery). A head is never sealed twice (a random session id per signer, a counter per
-session), so no one-time key is used twice and GCM's fixed nonce is safe; a head that comes
-again is a replay and refused. Seal and verify each pass over every byte of an activation: GMAC
-(AES-NI and carry-less multiply) took 0.14 ms for 1.6 MB of memory not in cache here, against
-0.37 ms for the Poly1305 tag this replaced and 0.65 ms per MB for HMAC-SHA256.
+A sealed attachment is ``tag | head | ciphertext``. ``head`` is fixed binary in the clear (magic
+and version, the sender's UAV id (:data:`COORD` for the coordinator), the sender's session id,
+its sequence number, the run id, the body's length): what the receiver needs to find the key.
+The seal is AES-256-GCM (NIST SP 800-38D) used as an AEAD the standard way:
+
+- the key is the sender's session key on the channel between sender and receiver
+  (:func:`splitinfer.core.keyring.session_key`: K_i between UAV i and the coordinator, K_ij
+  between UAVs i and j), so only the two ends of a channel can seal or open what crosses it;
+- the nonce is the session's counter (96 bits: four zero bytes, then the 64-bit sequence), never
+  used twice under one key (one counter per session, one key per session);
+- the plaintext is ``head + body`` (``body`` is the frame header or the message JSON): the
+  message and the header are encrypted, and the opened head must equal the clear one, which
+  binds the run and the body's length;
+- the associated data is the sample's payload (activation bytes, an image, logits): it is
+  authenticated, not encrypted (``--tls`` encrypts the links), and GCM's tag covers every byte of
+  it without the payload being copied into one buffer with the head.
+
+Nothing in a sample (head, header, route, activation bytes, logits) can be changed or made up
+without the channel's key; a sample opened under another sender's key does not verify. A head
+that comes again is a replay and refused.
 
 Against replay, each receiver keeps a window of sequence numbers per (sender, session): a
 sample seen before, or older than the window, is rejected; samples of another run are rejected.
@@ -31,11 +39,12 @@ import threading
 from collections import Counter
 from dataclasses import dataclass
 
+from cryptography.exceptions import InvalidTag
 from cryptography.hazmat.primitives.ciphers.aead import AESGCM
 
-#: The coordinator's sender id (UAVs are 0 .. N-1).
-COORD = -1
-MAGIC = b"SI3"  # SI1: HMAC-SHA256 tags, SI2: Poly1305 (both refused now, as "unsealed")
+from splitinfer.core.keyring import COORD, as_keyring, session_key
+
+MAGIC = b"SI4"  # SI1: HMAC-SHA256 tags, SI2: Poly1305, SI3: GMAC under one swarm key (all refused, as "unsealed")
 TAG_BYTES = 16
 _HEAD = struct.Struct("<3si8sQ16sI")  # magic, sender, session id, sequence, run id, body length
 #: How far behind the newest sequence number a sender's sample may arrive (threads reorder).
@@ -72,7 +81,7 @@ class Rejections:
 
 
 def derive(secret: bytes, purpose: str) -> bytes:
-    """A key for one purpose (frame MACs, the Zenoh password) from the swarm secret."""
+    """A key for one purpose (the Zenoh link password) from the swarm secret."""
     return hmac.new(secret, f"splitinfer/{purpose}/v1".encode(), hashlib.sha256).digest()
 
 
@@ -83,33 +92,43 @@ def _run_bytes(run: str | None) -> bytes:
     return raw.ljust(16, b"\0")
 
 
-#: GCM's nonce: every key is used once (see the module's docstring), so it may be fixed
-_NONCE = bytes(12)
+def _nonce(seq: int) -> bytes:
+    return seq.to_bytes(12, "big")
 
 
-def _tag(key: bytes, head: bytes, body: bytes, payload) -> bytes:
-    """GMAC over the payload under the one-time key HMAC(key, head + body); ``head`` fixes the
-    body's length, so the parts cannot be re-cut."""
-    return AESGCM(hmac.digest(key, head + body, "sha256")).encrypt(_NONCE, b"", payload if len(payload) else None)
+def _aead(keyring, sender: int, receiver: int, sid: bytes) -> AESGCM | None:
+    channel = keyring.channel(sender, receiver)
+    return None if channel is None else AESGCM(session_key(channel, sender, sid))
 
 
 class Signer:
-    """Seals what one sender puts on the wire: its id, a fresh session id, a counter."""
+    """Seals what one sender puts on the wire: its id, a fresh session id, a counter.
 
-    def __init__(self, secret: bytes, sender: int, run: str | None = None) -> None:
-        self.key = derive(secret, "frames")
+    ``keys``: the sender's keyring (:mod:`splitinfer.core.keyring`), or the master secret."""
+
+    def __init__(self, keys, sender: int, run: str | None = None) -> None:
+        self.keys = as_keyring(keys)
         self.sender = sender
         self.sid = os.urandom(8).hex()
         self._sid = bytes.fromhex(self.sid)
         self.run = run
         self._seq = itertools.count(1)
         self._lock = threading.Lock()
+        self._aeads: dict[int, AESGCM] = {}  # receiver -> this session's cipher on that channel
 
-    def seal(self, body: bytes, payload=b"") -> bytes:
+    def seal(self, body: bytes, payload=b"", to: int = COORD) -> bytes:
+        """The attachment for ``body`` and ``payload``, for receiver ``to`` alone."""
+        aead = self._aeads.get(to)
+        if aead is None:
+            aead = _aead(self.keys, self.sender, to, self._sid)
+            if aead is None:
+                raise ValueError(f"sender {self.sender} holds no key for receiver {to}")
+            self._aeads[to] = aead
         with self._lock:
             seq = next(self._seq)
         head = _HEAD.pack(MAGIC, self.sender, self._sid, seq, _run_bytes(self.run), len(body))
-        return _tag(self.key, head, body, payload) + head + body
+        sealed = aead.encrypt(_nonce(seq), head + body, payload if len(payload) else None)
+        return sealed[-TAG_BYTES:] + head + sealed[:-TAG_BYTES]
 
 
 @dataclass(frozen=True)
@@ -122,9 +141,10 @@ class Sealed:
 
 
 class _Window:
-    """Sequence numbers seen from one (sender, session), the last :data:`WINDOW` of them."""
+    """One (sender, session): its cipher, and the last :data:`WINDOW` sequence numbers seen."""
 
-    def __init__(self) -> None:
+    def __init__(self, aead: AESGCM) -> None:
+        self.aead = aead
         self.top = 0
         self.seen: set[int] = set()
 
@@ -140,18 +160,21 @@ class _Window:
 
 
 class Verifier:
-    """Checks seals for one receiving process: MAC, run, replay; counts what it rejects.
+    """Checks seals for one receiver: key, run, replay; counts what it rejects.
 
-    ``run`` is the run this process takes part in (None until it knows: then only the run
-    field's MAC is checked and :meth:`open` reports the run it carried). ``roster`` maps each
-    sender the process accepts to its live session id.
+    ``keys``: the receiver's keyring (or the master secret); ``me``: the receiver's id
+    (:data:`COORD` for the coordinator). ``run`` is the run this process takes part in (None
+    until it knows: then any run is accepted and :meth:`open` reports the one it carried).
+    ``roster`` maps each sender the process accepts to its live session id.
     """
 
     #: most (sender, session) windows kept: a flood of fresh sessions cannot grow memory
     MAX_WINDOWS = 1024
 
-    def __init__(self, secret: bytes, rejections: Rejections | None = None, run: str | None = None) -> None:
-        self.key = derive(secret, "frames")
+    def __init__(self, keys, rejections: Rejections | None = None, run: str | None = None,
+                 me: int = COORD) -> None:
+        self.keys = as_keyring(keys)
+        self.me = me
         self.rejections = rejections or Rejections()
         self.run = run
         self.roster: dict[int, str] = {}
@@ -169,32 +192,40 @@ class Verifier:
 
     def _open(self, attachment: bytes, payload) -> Sealed:
         attachment = attachment if isinstance(attachment, bytes) else bytes(attachment or b"")
-        if len(attachment) < TAG_BYTES + _HEAD.size or attachment[TAG_BYTES:TAG_BYTES + 3] != MAGIC:
+        start = TAG_BYTES + _HEAD.size
+        if len(attachment) < start or attachment[TAG_BYTES:TAG_BYTES + 3] != MAGIC:
             raise Rejected("unsealed", "no seal on the attachment")
-        tag = attachment[:TAG_BYTES]
-        head = attachment[TAG_BYTES:TAG_BYTES + _HEAD.size]
-        body = attachment[TAG_BYTES + _HEAD.size:]
+        head = attachment[TAG_BYTES:start]
         _magic, sender, sid, seq, run, n = _HEAD.unpack(head)
-        if n != len(body):
+        if len(attachment) != start + _HEAD.size + n:
             raise Rejected("unsealed", "body length does not match the seal")
-        if not hmac.compare_digest(tag, _tag(self.key, head, body, payload)):
-            raise Rejected("bad-mac", f"seal does not verify (claims sender {sender})")
+        key = (sender, sid.hex())
+        with self._lock:
+            window = self._windows.get(key)
+        aead = window.aead if window is not None else _aead(self.keys, sender, self.me, sid)
+        if aead is None:
+            raise Rejected("unknown-sender", f"no key for sender {sender}")
+        try:
+            opened = aead.decrypt(_nonce(seq), attachment[start:] + attachment[:TAG_BYTES],
+                                  payload if len(payload) else None)
+        except InvalidTag:
+            raise Rejected("bad-mac", f"seal does not verify (claims sender {sender})") from None
+        if opened[:_HEAD.size] != head:
+            raise Rejected("bad-mac", "the sealed head is not the clear one")
         run_id = run.rstrip(b"\0").decode(errors="replace")
         if self.run is not None and run_id != self.run:
             raise Rejected("other-run", f"run {run_id!r}, this is {self.run!r}")
-        sealed = Sealed(sender, sid.hex(), seq, run_id, body)
         with self._lock:
-            key = (sender, sealed.sid)
             window = self._windows.get(key)
             if window is None:
                 if len(self._windows) >= self.MAX_WINDOWS:
                     live = {(s, i) for s, i in self.roster.items()}
                     for k in [k for k in self._windows if k not in live][: len(self._windows) // 2]:
                         del self._windows[k]
-                window = self._windows[key] = _Window()
+                window = self._windows[key] = _Window(aead)
             if not window.admit(seq):
                 raise Rejected("replay", f"sequence {seq} from sender {sender} seen before")
-        return sealed
+        return Sealed(sender, key[1], seq, run_id, opened[_HEAD.size:])
 
     def known(self, sealed: Sealed) -> bool:
         """Whether the sample comes from a roster member's live session (counted if not).

@@ -61,6 +61,7 @@ _SHAPE = _list(_int(1, 1 << 31), 8)
 #: (is that UAV in the roster, is that request pending) are the receiver's.
 SCHEMAS: dict[str, dict[str, Callable[[Any], bool]]] = {
     # coordinator -> worker
+    "keys": {"uav": _ID, "pairs": _obj},  # the UAV's pair keys (hex), sealed and encrypted under its own key
     "configure": {"run": _str(16), "net": _str(64), "seed": _int(), "weights": _obj, "clock": _str(16),
                   "specs": _list(_obj, MAX_LAYERS), "mults": _obj, "weight_bytes": _obj, "in_shapes": _obj,
                   "channel": _obj, "grid": _obj, "roster": _obj, "memory_mode": _str(16)},

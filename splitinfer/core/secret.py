@@ -1,10 +1,11 @@
-"""The swarm secret: where it comes from, and the one place it is turned into bytes.
+"""The swarm's master secret: where it comes from, and the one place it is turned into bytes.
 
 Resolution order: ``--secret-file FILE``, then the ``SPLITINFER_SECRET`` environment variable,
 then (for a launch that starts its own workers) a fresh random secret. The secret is never put
-on a command line (``ps`` shows those) or printed; spawned workers get it in their environment.
-Everything on the wire is sealed with a key derived from it (:mod:`splitinfer.core.auth`), and the
-Zenoh sessions authenticate each other with a password derived from it (:mod:`devices.zconf`).
+on a command line (``ps`` shows those) or printed. The coordinator holds it; every key of the
+swarm is derived from it (:mod:`splitinfer.core.keyring`), and so is the CA that ``--tls``
+certificates come from (:mod:`splitinfer.core.pki`). Workers get a member's credential made
+from it (:mod:`splitinfer.core.credential`), not the secret itself.
 """
 from __future__ import annotations
 
@@ -43,7 +44,3 @@ def resolve(secret_file: str | None, generate: bool) -> bytes:
     raise UserError(f"no swarm secret: pass --secret-file FILE or set {ENV} "
                     "(the same one the coordinator uses)")
 
-
-def child_env(secret: bytes) -> dict[str, str]:
-    """What a spawned worker's environment needs to join with this secret."""
-    return {ENV: secret.decode()}

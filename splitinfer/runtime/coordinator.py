@@ -64,6 +64,7 @@ class LaunchConfig:
     hosts: HostsConfig = field(default_factory=HostsConfig)  # where workers run, what shapes their links
     router: bool = False  # this coordinator is the swarm's Zenoh router: a star, workers connect to it alone
     hub: str | None = None  # the endpoint of a Zenoh router run elsewhere (splitinfer hub): a star through it
+    tls: bool = False  # mutual TLS on every link, certificates from a CA made from the secret, access control
 
     @property
     def zenoh_mode(self) -> str:
@@ -163,9 +164,13 @@ class Coordinator:
             star = conf.zenoh_mode != "peer"
             self.hosts = hosts = self._hosts_stack.enter_context(open_hosts(conf.hosts, s.uavs, star))
             self.listen = conf.hub or conf.listen or hosts.hub_listen()
+            if conf.tls:
+                from devices.zconf import tls_endpoint
+
+                self.listen = tls_endpoint(self.listen)
             self.swarm = Swarm(conf.swarm, self.listen, s.uavs, key, self.records.swarm_run, conf.lease_s,
                                hosts.shared_memory, start_method=None if conf.external else conf.start_method,
-                               mode=conf.zenoh_mode).open()
+                               mode=conf.zenoh_mode, tls=conf.tls).open()
             self.parts = build_parts(conf, self.swarm, hosts, self.faults, self.records, self.assets,
                                      self.time_dilation, self.hooks, self.kinds)
             self._starter = WorkerStarter(self.swarm, hosts, self.kinds, local_endpoint(self.listen), self.hooks)

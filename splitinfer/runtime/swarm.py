@@ -4,10 +4,12 @@ started, and the stream of events coming back from the workers.
 Workers are separate OS processes, each hosting a group of UAVs, forked from a fork server
 that imported torch once or started as ``python -m splitinfer worker ...`` (see
 :mod:`devices.launcher`; never forked from a process with a Zenoh session open). The session listens on the hub endpoint (password-authenticated with
-the swarm secret), declares the coordinator's liveliness token ``P/coord/<run>`` (workers learn
+the swarm secret, or mutual TLS under ``--tls``), declares the coordinator's liveliness token ``P/coord/<run>`` (workers learn
 the run from it and exit when it stays away), one control publisher per UAV (BLOCK, matched
-before use) and one subscriber for everything the workers report. What it sends is sealed;
-what it receives is opened, schema-checked and dropped (counted) unless it comes from the UAV
+before use) and one subscriber for everything the workers report. What it sends is sealed
+for its one receiver; each worker holds its own UAVs' credentials, never the master secret
+(:class:`~splitinfer.runtime.enrolment.Enrolment`), and gets its pair keys once its hello is
+admitted; what it receives is opened, schema-checked and dropped (counted) unless it comes from the UAV
 it names, in the session the roster admitted (:attr:`Swarm.verifier`). The hub session, the
 processes it started and the event stream share one close path, which ends all three in order.
 """
@@ -22,8 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-from splitinfer.core.auth import COORD, Rejected, Signer, Verifier
+from splitinfer.core.auth import Rejected, Signer, Verifier
 from splitinfer.core.errors import UserError
+from splitinfer.core.keyring import COORD
 from splitinfer.core.keys import key_alive, key_coord, key_ctl, key_up, uav_from_key
 from splitinfer.core.messages import check_msg, decode_msg
 from splitinfer.core.wire import WireError
@@ -50,7 +53,9 @@ class Swarm:
 
     def __init__(self, swarm: str, listen: str, n_uavs: int, secret: bytes, run: str,
                  lease_s: float = 2.0, shared_memory: bool = True, start_method: str | None = None,
-                 mode: str = "peer") -> None:
+                 mode: str = "peer", tls: bool = False) -> None:
+        from splitinfer.runtime.enrolment import Enrolment
+
         self.swarm = swarm
         # "peer": the hub of a mesh, listening on ``listen``; "router": the centre of a star,
         # listening there; "client": a member of a star whose router (splitinfer hub) is at ``listen``
@@ -58,11 +63,11 @@ class Swarm:
         self.shared_memory = shared_memory
         self.listen = listen
         self.n_uavs = n_uavs
-        self.secret = secret
+        self.enrolment = Enrolment(secret, swarm, n_uavs, tls)  # the master stays here
         self.run = run
         self.lease_s = lease_s
-        self.signer = Signer(secret, COORD, run)
-        self.verifier = Verifier(secret, run=run)
+        self.signer = Signer(self.enrolment.keys, COORD, run)
+        self.verifier = Verifier(self.enrolment.keys, run=run)
         self.rejections = self.verifier.rejections
         self.events: queue.Queue[Event] = queue.Queue()
         self.start_method = start_method  # None: workers are started elsewhere
@@ -99,7 +104,7 @@ class Swarm:
         client = self.mode == "client"
         try:
             self.session = open_session([] if client else [self.listen], [self.listen] if client else [],
-                                        secret=self.secret, lease_s=self.lease_s,
+                                        **self.enrolment.login(self.mode), lease_s=self.lease_s,
                                         shared_memory=self.shared_memory, autoconnect=False, mode=self.mode)
         except zenoh.ZError as exc:
             where = "cannot reach the hub at" if client else "cannot listen on"
@@ -183,7 +188,7 @@ class Swarm:
 
     def send(self, uav: int, message: bytes, payload: bytes = b"") -> None:
         with self._pub_lock:
-            seal = self.signer.seal(message, payload)
+            seal = self.signer.seal(message, payload, uav)
             self._pubs[uav].put(self._pool.payload(payload), attachment=seal)
 
     # --- the roster of admitted sessions (its one writer is the coordinator's membership) ---------
@@ -193,7 +198,9 @@ class Swarm:
         return dict(self.verifier.roster)
 
     def admit_session(self, uav: int, sid: str) -> None:
+        """UAV ``uav``'s session joins the roster and gets its pair keys (before its configure)."""
         self.verifier.roster[uav] = sid
+        self.send(uav, self.enrolment.keys_message(uav))
 
     def drop_session(self, uav: int) -> None:
         self.verifier.roster.pop(uav, None)
@@ -218,6 +225,8 @@ class Swarm:
         ``extra`` command-line flags or a ``prefix`` command (``ip netns exec NS``) gets a process
         of its own, spawned as a fresh interpreter under that command."""
         extra, prefix = extra or {}, prefix or {}
+        if self.enrolment.tls:  # a certificate names one member: one UAV to a process
+            groups = [[m] for members in groups for m in members]
         if self.launcher is None:
             raise RuntimeError("this swarm starts no workers (no start method)")
         for members in groups:
@@ -238,8 +247,11 @@ class Swarm:
         from devices.workerconf import UavSpec, WorkerConfig
 
         star = {} if self.mode == "peer" else {"listen": (), "mode": "client"}  # a star's member listens nowhere
+        if self.enrolment.tls and self.mode == "peer":
+            star = {"listen": (self.enrolment.endpoint("tcp/127.0.0.1:0"),)}
         conf = WorkerConfig(tuple(UavSpec(u, d) for u, d in members), (hub,), swarm=self.swarm, **star,
-                            shared_memory=self.shared_memory, secret=self.secret, lease_s=self.lease_s,
+                            shared_memory=self.shared_memory, lease_s=self.lease_s,
+                            credential=self.enrolment.credential([u for u, _ in members]),
                             grace_s=max(5.0, 3 * self.lease_s))
         group = len(self.procs)
         log = Path(self._logdir.name) / f"group{group}-uav{members[0][0]}.log"
