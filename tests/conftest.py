@@ -30,6 +30,19 @@ def alive(pid: int) -> bool:
         return False
 
 
+def unsplit_classes(reqs: list[dict], seed: int) -> list[int]:
+    """The class the unsplit LeNet decides for each request's image (a run file's requests)."""
+    import torch
+
+    from splitinfer.core.images import image_set
+    from splitinfer.core.split_net import build_split_net
+
+    images = image_set("lenet", seed).images
+    net = build_split_net("lenet", seed, None)
+    with torch.inference_mode():
+        return [int(net.reference(images[r["image"]]).argmax()) for r in reqs]
+
+
 def exact_across_namespaces(result, requests: int) -> None:
     """A run across namespaces that lost nothing: every request completed with the unsplit model's
     logits, each hop's bytes counted equal by its sender and its receiver and equal to the

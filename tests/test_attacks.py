@@ -19,7 +19,7 @@ import time
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, unsplit_classes
 
 SECRET = "attack-test-secret-0123456789abcdef"
 
@@ -160,19 +160,6 @@ def attacked(tmp_path_factory):
     return facts
 
 
-def _unsplit_classes(reqs: list[dict], seed: int) -> list[int]:
-    """The class the unsplit LeNet decides for each request's image."""
-    import torch
-
-    from splitinfer.core.images import image_set
-    from splitinfer.core.split_net import build_split_net
-
-    images = image_set("lenet", seed).images
-    net = build_split_net("lenet", seed, None)
-    with torch.inference_mode():
-        return [int(net.reference(images[r["image"]]).argmax()) for r in reqs]
-
-
 def test_outsider_without_the_secret_reads_nothing_and_injects_nothing(attacked):
     assert attacked["read"] == [], attacked["read"][:5]
     run = attacked["run"]
@@ -188,7 +175,7 @@ def test_forged_replayed_and_fuzzed_samples_are_rejected_and_the_run_still_serve
     reqs = run["requests"]
     assert [r["status"] for r in reqs] == ["completed"] * 60, [r["reason"] for r in reqs if r["status"] != "completed"]
     assert all(r["matches_reference"] for r in reqs)  # no forged result was counted
-    assert [r["decided"] for r in reqs] == _unsplit_classes(reqs, seed=4)  # what the unsplit model decides
+    assert [r["decided"] for r in reqs] == unsplit_classes(reqs, seed=4)  # what the unsplit model decides
     rejected = run["summary"]["rejected"]
     assert rejected.get("bad-mac", 0) >= 60  # the forged results at least
     assert rejected.get("replay", 0) >= 1  # frames and messages replayed with their stolen headers

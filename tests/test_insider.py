@@ -1,0 +1,189 @@
+"""An insider against a live ``--tls`` swarm (launch in a subprocess, LeNet on UAVs 0-3).
+
+This process holds UAV 2's own credential (``splitinfer credential --uav 2 --tls``: its key and
+its certificate) and UAV 2's pair keys, and joins the mesh as UAV 2 beside the real one. It
+tries to get a frame accepted as UAV 3's, to send control messages as the coordinator, to
+forge results, and to subscribe to other UAVs' data, the coordinator's ``up`` key and
+everything: the seals refuse the first three (counted by reason in the run's summary), Zenoh's
+access control the last (those subscriptions receive nothing, while its own ctl/2 one does), and
+the run completes every request with the unsplit model's logits.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT, unsplit_classes
+
+SECRET = "insider-test-secret-0123456789abcdef"
+SWARM = "splitinfer/swarm"
+FORGED = 20  # of each kind
+UAVS = 4  # UAV 2 is the insider's, UAV 3 the one it tries to pass for
+
+
+def _hub_of(pid: int, timeout: float = 120.0) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for k in subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split():
+            try:
+                cmd = open(f"/proc/{k}/cmdline").read().split("\0")
+            except OSError:
+                continue
+            if "--connect" in cmd:
+                return cmd[cmd.index("--connect") + 1]
+        time.sleep(0.2)
+    raise AssertionError("no worker started")
+
+
+def _frame(request: int, sender: int, dest: int) -> bytes:
+    from splitinfer.core.wire import FrameHeader
+
+    return FrameHeader(run="", request=request, source=sender, route=(sender, dest), layer=1, dtype="float32",
+                       shape=(1, 6, 14, 14), length=6 * 14 * 14 * 4, sender=sender, dest=dest,
+                       capture_t=0.0).to_bytes()
+
+
+def _run_of(session) -> str:
+    """The run id every seal must carry, from the coordinator's liveliness token."""
+    from splitinfer.core.keys import run_from_key
+
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        for reply in session.liveliness().get(f"{SWARM}/coord/*", timeout=2.0):
+            if reply.ok is not None:
+                return run_from_key(str(reply.ok.key_expr))
+    raise AssertionError("the coordinator's liveliness token was not seen")
+
+
+def _attack(hub: str, cred, out: dict) -> None:
+    """UAV 2's credential, in a session of its own: forge, impersonate, eavesdrop."""
+    import zenoh
+
+    from devices.zacl import login
+    from devices.zconf import open_session
+    from splitinfer.core.auth import Signer
+    from splitinfer.core.keyring import COORD, MasterKeys, MemberKeys
+    from splitinfer.core.messages import encode_msg
+
+    session = open_session(["tls/127.0.0.1:0"], [hub], **login(cred, "swarm"))
+    run = _run_of(session)
+    pairs = MasterKeys(SECRET.encode(), UAVS).pairs_of(2)  # as the real UAV 2 got them in its keys message
+    mine = MemberKeys(2, cred.members[2], pairs)
+    # "UAV 3" and "the coordinator" with every key UAV 2 holds: its pair keys and its own key
+    as_3 = Signer(MemberKeys(3, cred.members[2], {0: pairs[0], 1: pairs[1]}), 3, run)
+    as_coord = Signer(_Every(cred.members[2]), COORD, run)
+    as_2 = Signer(mine, 2, run)  # itself, but not the session the roster admitted
+    with session as s:
+        heard = {k: 0 for k in ("data/0", "data/1", "data/3", "ctl/3", "up", "**", "ctl/2")}
+        subs = [s.declare_subscriber(f"{SWARM}/{k}", lambda _s, k=k: heard.__setitem__(k, heard[k] + 1))
+                for k in heard]
+        keys = ["up", "data/0", "data/1", "ctl/0", "ctl/1", "ctl/2", "ctl/3"]
+        pubs = {k: s.declare_publisher(f"{SWARM}/{k}", congestion_control=zenoh.CongestionControl.BLOCK,
+                                       allowed_destination=zenoh.Locality.REMOTE) for k in keys}
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 60 and not all(p.matching_status.matching for p in pubs.values()):
+            time.sleep(0.1)
+        out["reached"] = sorted(k for k, p in pubs.items() if p.matching_status.matching)
+        for r in range(FORGED):
+            for dest in (0, 1):  # a frame as UAV 3's
+                header = _frame(r, 3, dest)
+                pubs[f"data/{dest}"].put(bytes(4704), attachment=as_3.seal(header, bytes(4704), dest))
+            result = encode_msg("result", request=r, uav=3, capture_t=0.0, decision_t=0.001, decided=3,
+                                dtype="float32", shape=[1, 10], hops=[])
+            pubs["up"].put(bytes(40), attachment=as_3.seal(result, bytes(40), COORD))  # a result as UAV 3's
+            mine_result = encode_msg("result", request=r, uav=2, capture_t=0.0, decision_t=0.001, decided=3,
+                                     dtype="float32", shape=[1, 10], hops=[])
+            pubs["up"].put(bytes(40), attachment=as_2.seal(mine_result, bytes(40), COORD))  # as itself, another session
+            for dest in (0, 1, 3):  # control messages as the coordinator
+                msg = encode_msg("stop") if r % 2 else encode_msg("reroute", request=r, route=[2, 2, 2, 2, 2])
+                pubs[f"ctl/{dest}"].put(b"", attachment=as_coord.seal(msg, b"", dest))
+            pubs["ctl/2"].put(b"", attachment=as_coord.seal(encode_msg("stop"), b"", 2))  # to UAV 2, a new session
+        out["sent_s"] = time.monotonic() - t0
+        time.sleep(3.0)  # what the mesh still sends it (the slots go on)
+        out["heard"] = dict(heard)
+        for x in (*subs, *pubs.values()):
+            x.undeclare()
+
+
+class _Every:
+    """A keyring answering every channel with UAV 2's own key: the coordinator's seal, forged."""
+
+    def __init__(self, key: bytes) -> None:
+        self.key = key
+
+    def channel(self, sender, receiver):
+        return self.key
+
+
+@pytest.fixture(scope="module")
+def insider(tmp_path_factory):
+    from splitinfer.core.credential import Credential
+
+    tmp = tmp_path_factory.mktemp("insider")
+    secret_file = tmp / "secret"
+    secret_file.write_text(SECRET)
+    out = tmp / "run.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("SPLITINFER_SECRET", None)
+    made = subprocess.run([sys.executable, "-m", "splitinfer", "credential", "--uav", "2", "--tls", "--uavs", str(UAVS),
+                           "--secret-file", str(secret_file)], env=env, cwd=ROOT, capture_output=True, text=True)
+    assert made.returncode == 0, made.stderr
+    cred = Credential.from_text(made.stdout)
+    proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", str(UAVS), "--tls",
+                             "--requests", "60", "--slots", "30", "--slot-s", "1", "--planner", "random",
+                             "--time-dilation", "1", "--seed", "4", "--secret-file", str(secret_file),
+                             "--record", str(out), "--start-method", "spawn"],  # _hub_of reads the workers' flags
+                            env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    facts: dict = {"cred": cred}
+    try:
+        hub = _hub_of(proc.pid)
+        deadline = time.monotonic() + 150
+        while time.monotonic() < deadline:
+            line = proc.stderr.readline()
+            if "slot 1/" in line or not line:
+                break
+        _attack(hub, cred, facts)
+        stdout, stderr = proc.communicate(timeout=240)
+        facts.update(rc=proc.returncode, stderr=stderr)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    facts["run"] = json.loads(out.read_text()) if out.exists() else None
+    return facts
+
+
+def test_the_insider_holds_uav_2s_credential_alone(insider):
+    cred = insider["cred"]
+    assert sorted(cred.members) == [2] and cred.tls.common_name() == "uav-2"
+    assert SECRET not in cred.to_text()
+
+
+def test_an_insider_cannot_speak_as_another_member_or_read_their_data(insider):
+    run = insider["run"]
+    assert run is not None, insider["stderr"][-2000:]
+    assert insider["reached"] == ["ctl/0", "ctl/1", "ctl/2", "ctl/3", "data/0", "data/1", "up"], insider["reached"]
+    heard = insider["heard"]
+    # access control: its subscriptions to other UAVs' data and control, to up and to ** got nothing
+    # from any peer; the one its credential allows (its own control key) heard the slots go by
+    assert {k: heard[k] for k in ("data/0", "data/1", "data/3", "ctl/3", "up")} == dict.fromkeys(
+        ("data/0", "data/1", "data/3", "ctl/3", "up"), 0), heard
+    assert heard["ctl/2"] >= 1 and heard["**"] == heard["ctl/2"], heard
+    # the seals: every forgery refused, by reason
+    rejected = run["summary"]["rejected"]
+    workers = {u: w.get("rejected", {}) for u, w in run["summary"]["workers"].items()}
+    assert rejected.get("bad-mac", 0) >= FORGED * (2 + 1 + 3), (rejected, workers)  # frames, results, ctl as coordinator
+    assert rejected.get("unknown-sender", 0) >= FORGED * 2, (rejected, workers)  # its own but unadmitted session
+    # and nothing changed: every request completed with the unsplit model's answer
+    reqs = run["requests"]
+    assert [r["status"] for r in reqs] == ["completed"] * 60, [r.get("reason") for r in reqs]
+    assert all(r["matches_reference"] for r in reqs)
+    assert [r["decided"] for r in reqs] == unsplit_classes(reqs, seed=4)
+    assert run["summary"]["lost"] == 0 and insider["rc"] == 0
