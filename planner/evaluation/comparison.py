@@ -122,8 +122,8 @@ REFERENCE = "best-known"
 
 
 def bound_summary(results: list[dict]) -> dict | None:
-    """What the bound is made of over the reference's slots: ``slots``, ``exact`` (slots proven
-    optimal), ``bound_s`` (mean bound per request) and, over the exact slots with requests, how
+    """What the bound is made of over the reference's slots: ``slots``, ``exact`` (slots with
+    requests proven optimal), ``empty`` (slots without requests), ``bound_s`` (mean bound per request) and, over the exact slots with requests, how
     far the MILP relaxation's bound lies below the optimum (``relaxation_gap``, None without any)."""
     slots = next((r.get("slots") for r in results if r["planner"] == REFERENCE), None)
     if not slots:
@@ -132,7 +132,8 @@ def bound_summary(results: list[dict]) -> dict | None:
     exact = [s for s in slots if s["status"] == "exact" and s["requests"] and "relaxed_bound_s" in s]
     opt = sum(s["mean_s"] * s["requests"] for s in exact)
     relaxed = sum(s["relaxed_bound_s"] * s["requests"] for s in exact)
-    return {"slots": len(slots), "exact": sum(s["status"] == "exact" for s in slots),
+    return {"slots": len(slots), "exact": sum(s["status"] == "exact" and s["requests"] > 0 for s in slots),
+            "empty": sum(s["requests"] == 0 for s in slots),
             "bound_s": sum(s["free_bound_s"] * s["requests"] for s in slots) / n if n else None,
             "exact_requests": sum(s["requests"] for s in exact),
             "relaxation_gap": (1.0 - relaxed / opt) if opt else None}
@@ -140,9 +141,10 @@ def bound_summary(results: list[dict]) -> dict | None:
 
 def bound_note(b: dict) -> str:
     """One line on what the bound is made of (:func:`bound_summary`)."""
-    line = (f"best-known: {b['exact']} of {b['slots']} slots proven optimal (listed exhaustively); the others are "
-            "the best plan the searches found, bounded by the MILP relaxation (isolated latency at the best "
-            "rate the grid allows, any formation)")
+    empty = f" ({b['empty']} more hold no request)" if b.get("empty") else ""
+    line = (f"best-known: {b['exact']} of {b['slots'] - b.get('empty', 0)} slots with requests proven optimal "
+            f"(listed exhaustively){empty}; the others are the best plan the searches found, bounded by the MILP "
+            "relaxation (isolated latency at the best rate the grid allows, any formation)")
     if b["relaxation_gap"] is not None:
         line += (f"; on the {b['exact_requests']} requests of the proven slots the relaxation lies "
                  f"{100 * b['relaxation_gap']:.1f} % below the optimum")

@@ -25,12 +25,14 @@ from splitinfer.bench.paper.common import Ctx
 from splitinfer.bench.paper.cost_figs import fig11, fig12, fig13
 from splitinfer.bench.paper.qos_figs import fig14_15
 from splitinfer.bench.paper.report_md import report_md
+from splitinfer.bench.paper.reward_figs import fig08_reward
 from splitinfer.bench.paper.runtime_figs import fig09_10, fig16
 from splitinfer.bench.paper.training_figs import fig04_07, fig08, fig17, fig18, fig19
 
 
 #: cheap first; each entry: (function, figures it makes)
 FIGURES = [(fig11, "11"), (fig12, "12"), (fig13, "13"), (fig09_10, "9, 10"), (fig16, "16"), (fig08, "8"),
+           (fig08_reward, "8, why"),
            (fig17, "17"), (fig04_07, "4-7"), (fig18, "18"), (fig19, "19"), (fig14_15, "14, 15")]
 #: figures the suite cannot make honestly, each with the reason (none at present)
 NOT_DONE: dict[str, str] = {}
@@ -41,13 +43,18 @@ def merged(out, new: dict, made: list) -> tuple[dict, list]:
     key, in the earlier order; new keys last) and an entry in its ``updates``."""
     from splitinfer.bench.paper.common import Figure
 
+    import re
+
     old = json.loads((out / "suite.json").read_text())
+    if "generated_at" not in old:  # a folder written before the stamp was kept: its report's header has it
+        stamp = re.search(r" at (\d{4}-\d\d-\d\d \d\d:\d\d UTC), in ", (out / "REPORT.md").read_text())
+        old["generated_at"] = stamp.group(1) if stamp else None
     for f in made:
         f.command = new["command"]
     by_key = {f.key: f for f in made}
     figures = [by_key.pop(d["key"], None) or Figure(**d) for d in old["figures"]] + list(by_key.values())
     update = {"command": new["command"], "figures": [f.key for f in made], "seconds": new["seconds"],
-              "at": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+              "at": new["generated_at"]}
     doc = {**old, "figures": [dataclasses.asdict(f) for f in figures], "updates": [*old.get("updates", []), update],
            "failed": {**old.get("failed", {}), **new["failed"]}}
     return doc, figures
@@ -96,7 +103,8 @@ def run_suite(args) -> int:
         else:
             startups = 0
     doc = {"command": ctx.command, "quick": quick, "seconds": time.monotonic() - t0, "swarm_startups": startups,
-           "figures": [dataclasses.asdict(f) for f in figures], "failed": failed, "not_done": NOT_DONE}
+           "figures": [dataclasses.asdict(f) for f in figures], "failed": failed, "not_done": NOT_DONE,
+           "generated_at": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     if update:
         doc, figures = merged(out, doc, figures)
     (out / "suite.json").write_text(json.dumps(doc, indent=1, default=str) + "\n")

@@ -1,0 +1,68 @@
+"""Why the paper's MDP does not teach constraint respect: what its reward pays a policy that
+breaks every request, beside one that breaks none (no training: two fixed policies, same slots)."""
+from __future__ import annotations
+
+import numpy as np
+
+from splitinfer.bench.figures import _plt
+from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario
+
+
+def paper_return(net: str, policy: str, episodes: int, seed: int) -> dict:
+    """Mean episode return of ``splitinfer/Paper-v0`` and constraint respect (per step, per request)
+    for ``policy``: ``"never"`` (never allocate, never move: every layer falls to the UAV holding
+    the activation, so every request breaks the one-UAV-per-layer rule) or ``"legal"`` (a random
+    action among those the masks allow: no request breaks any constraint)."""
+    from planner.evaluation.respect import respect
+    from planner.training.paper_env import PaperEnv
+
+    env = PaperEnv(_scenario(net=net, uavs=5, seed=seed), masked=policy == "legal")
+    rng = np.random.default_rng([seed, 41])
+    returns, total = [], None
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        done, ret = False, 0.0
+        while not done:
+            if policy == "never":
+                action = np.array([0, 0])
+            else:
+                m = env.action_masks()
+                action = np.array([rng.choice(np.flatnonzero(m[:2])), rng.choice(np.flatnonzero(m[2:]))])
+            obs, r, done, _, _ = env.step(action)
+            ret += r
+        returns.append(ret)
+        rs = respect(env.state, env.plan())
+        total = rs if total is None else total + rs
+    return {"return": float(np.mean(returns)), "respect_steps": total.steps_ok / max(total.steps, 1),
+            "respect_requests": total.requests_ok / max(total.requests, 1)}
+
+
+def fig08_reward(ctx: Ctx) -> list[Figure]:
+    episodes = 5 if ctx.quick else 50
+    nets = ["lenet", "alexnet"]
+    res = {(net, p): paper_return(net, p, episodes, ctx.seed + 3000) for net in nets for p in ("never", "legal")}
+    f1 = _csv(ctx, "fig08_reward.csv", ["net", "policy", "mean_return", "respect_steps", "respect_requests"],
+              [[n, p, r["return"], r["respect_steps"], r["respect_requests"]] for (n, p), r in res.items()])
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 3.4))
+    x = np.arange(len(nets))
+    for k, (p, label) in enumerate((("never", "breaks every request"), ("legal", "breaks none"))):
+        ax.bar(x + (k - 0.5) * 0.35, [res[(n, p)]["return"] for n in nets], 0.35, label=label)
+    ax.set_xticks(x, nets)
+    ax.set_ylabel("mean episode return (paper MDP)")
+    ax.legend(fontsize=8)
+    png = _save(fig, ctx, "fig08_reward.png", f"splitinfer/Paper-v0, 5 UAVs, {episodes} slots per bar, "
+                                              "S_f = 1; no training: two fixed policies")
+    share = {n: res[(n, "never")]["return"] / res[(n, "legal")]["return"] for n in nets}
+    ours = "; ".join(f"{n}: breaking every request earns {res[(n, 'never')]['return']:.1f} "
+                     f"({100 * res[(n, 'never')]['respect_steps']:.1f} % of steps legal, "
+                     f"{100 * res[(n, 'never')]['respect_requests']:.0f} % of requests), breaking none "
+                     f"{res[(n, 'legal')]['return']:.1f} ({100 * share[n]:.0f} % as much for the first)" for n in nets)
+    return [Figure("fig08-reward", "Why respect per request stays low: the paper's reward per legal step",
+                   "the reward (eqs. 13-15) makes the agent respect the constraints (Fig. 8: 91-96 %)", ours,
+                   "n/a", "paper MDP, two fixed policies", [png, f1],
+                   "the reward pays +1 for every step that keeps the constraints, and one illegal choice per "
+                   "layer (a layer no UAV takes) costs one step of N: a policy that never allocates keeps most "
+                   "steps legal and most of the reward while no request is served as the constraints demand, so "
+                   "the gradient towards full respect is a small part of the return",
+                   {f"{n}/{p}": r for (n, p), r in res.items()})]
