@@ -30,6 +30,51 @@ def alive(pid: int) -> bool:
         return False
 
 
+def launch_under_attack(tmp: Path, secret: str, uavs: int, *flags: str) -> tuple[subprocess.Popen, Path, Path]:
+    """A LeNet launch to attack: 60 requests over 30 one-second slots (random planner, F = 1, seed
+    4) with ``secret`` in a file and ``flags`` added, spawned workers (whose flags :func:`hub_of`
+    reads), in a process session of its own; (the process, its run file, the secret's file)."""
+    secret_file = tmp / "secret"
+    secret_file.write_text(secret)
+    out = tmp / "run.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("SPLITINFER_SECRET", None)
+    proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", str(uavs),
+                             "--requests", "60", "--slots", "30", "--slot-s", "1", "--planner", "random",
+                             "--time-dilation", "1", "--seed", "4", "--secret-file", str(secret_file),
+                             "--record", str(out), "--start-method", "spawn", *flags],
+                            env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    return proc, out, secret_file
+
+
+def hub_of(pid: int, secret: str, timeout: float = 120.0) -> str:
+    """The hub endpoint a worker of launch ``pid`` connects to, read from its command line (which
+    never holds ``secret``)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        kids = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+        for k in kids:
+            try:
+                cmd = open(f"/proc/{k}/cmdline").read().split("\0")
+            except OSError:
+                continue
+            if "--connect" in cmd:
+                assert secret not in " ".join(cmd)  # the secret is never on a command line
+                return cmd[cmd.index("--connect") + 1]
+        time.sleep(0.2)
+    raise AssertionError("no worker started")
+
+
+def until_first_slot(proc: subprocess.Popen, timeout: float = 150.0) -> None:
+    """Read a launch's progress until its first slot starts (or it ends)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if "slot 1/" in line or not line:
+            return
+
+
 def unsplit_classes(reqs: list[dict], seed: int) -> list[int]:
     """The class the unsplit LeNet decides for each request's image (a run file's requests)."""
     import torch

@@ -13,31 +13,13 @@ import json
 import os
 import random
 import signal
-import subprocess
-import sys
 import time
 
 import pytest
 
-from conftest import ROOT, unsplit_classes
+from conftest import hub_of, launch_under_attack, unsplit_classes, until_first_slot
 
 SECRET = "attack-test-secret-0123456789abcdef"
-
-
-def _hub_of(pid: int, timeout: float = 120.0) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        kids = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
-        for k in kids:
-            try:
-                cmd = open(f"/proc/{k}/cmdline").read().split("\0")
-            except OSError:
-                continue
-            if "--connect" in cmd:
-                assert SECRET not in " ".join(cmd)  # the secret is never on a command line
-                return cmd[cmd.index("--connect") + 1]
-        time.sleep(0.2)
-    raise AssertionError("no worker started")
 
 
 def _session(hub: str, password: bool):
@@ -55,26 +37,11 @@ def attacked(tmp_path_factory):
     from splitinfer.core.auth import Signer
     from splitinfer.core.messages import encode_msg
 
-    tmp = tmp_path_factory.mktemp("attack")
-    secret_file = tmp / "secret"
-    secret_file.write_text(SECRET)
-    out = tmp / "run.json"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    env.pop("SPLITINFER_SECRET", None)
-    proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", "3",
-                             "--requests", "60", "--slots", "30", "--slot-s", "1", "--planner", "random", "--time-dilation", "1",
-                             "--seed", "4", "--secret-file", str(secret_file), "--record", str(out),
-                             "--start-method", "spawn"],  # _hub_of reads the spawned workers' command lines
-                            env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    proc, out, _ = launch_under_attack(tmp_path_factory.mktemp("attack"), SECRET, 3)
     facts: dict = {}
     try:
-        hub = _hub_of(proc.pid)
-        deadline = time.monotonic() + 150
-        while time.monotonic() < deadline:
-            line = proc.stderr.readline()
-            if "slot 1/" in line or not line:
-                break
+        hub = hub_of(proc.pid, SECRET)
+        until_first_slot(proc)
         import zenoh
 
         # the outsider: reads, and writes, with no secret

@@ -19,26 +19,12 @@ import time
 
 import pytest
 
-from conftest import ROOT, unsplit_classes
+from conftest import ROOT, hub_of, launch_under_attack, unsplit_classes, until_first_slot
 
 SECRET = "insider-test-secret-0123456789abcdef"
 SWARM = "splitinfer/swarm"
 FORGED = 20  # of each kind
 UAVS = 4  # UAV 2 is the insider's, UAV 3 the one it tries to pass for
-
-
-def _hub_of(pid: int, timeout: float = 120.0) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        for k in subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split():
-            try:
-                cmd = open(f"/proc/{k}/cmdline").read().split("\0")
-            except OSError:
-                continue
-            if "--connect" in cmd:
-                return cmd[cmd.index("--connect") + 1]
-        time.sleep(0.2)
-    raise AssertionError("no worker started")
 
 
 def _frame(request: int, sender: int, dest: int) -> bytes:
@@ -75,21 +61,27 @@ def _attack(hub: str, cred, out: dict) -> None:
     run = _run_of(session)
     pairs = MasterKeys(SECRET.encode(), UAVS).pairs_of(2)  # as the real UAV 2 got them in its keys message
     mine = MemberKeys(2, cred.members[2], pairs)
-    # "UAV 3" and "the coordinator" with every key UAV 2 holds: its pair keys and its own key
-    as_3 = Signer(MemberKeys(3, cred.members[2], {0: pairs[0], 1: pairs[1]}), 3, run)
-    as_coord = Signer(_Every(cred.members[2]), COORD, run)
-    as_2 = Signer(mine, 2, run)  # itself, but not the session the roster admitted
     with session as s:
         heard = {k: 0 for k in ("data/0", "data/1", "data/3", "ctl/3", "up", "**", "ctl/2")}
         subs = [s.declare_subscriber(f"{SWARM}/{k}", lambda _s, k=k: heard.__setitem__(k, heard[k] + 1))
                 for k in heard]
+        live = _LiveSessions(mine)  # what UAV 2's own control key tells it: who is in the roster, as which session
+        subs.append(s.declare_subscriber(f"{SWARM}/ctl/2", live.on_sample))
         keys = ["up", "data/0", "data/1", "ctl/0", "ctl/1", "ctl/2", "ctl/3"]
         pubs = {k: s.declare_publisher(f"{SWARM}/{k}", congestion_control=zenoh.CongestionControl.BLOCK,
                                        allowed_destination=zenoh.Locality.REMOTE) for k in keys}
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 60 and not all(p.matching_status.matching for p in pubs.values()):
+        while time.monotonic() - t0 < 60 and not (all(p.matching_status.matching for p in pubs.values())
+                                                  and live.ready()):
             time.sleep(0.1)
         out["reached"] = sorted(k for k, p in pubs.items() if p.matching_status.matching)
+        out["learned"] = live.ready()
+        # "UAV 3" and "the coordinator" in their live sessions, with every key UAV 2 holds: its pair
+        # keys and its own key
+        as_3 = live.posing(Signer(MemberKeys(3, cred.members[2], {0: pairs[0], 1: pairs[1]}), 3, run), 3)
+        as_coord = live.posing(Signer(_Every(cred.members[2]), COORD, run), COORD)
+        fresh_coord = Signer(_Every(cred.members[2]), COORD, run)  # towards UAV 2, whose key it holds
+        as_2 = Signer(mine, 2, run)  # itself, but not the session the roster admitted
         for r in range(FORGED):
             for dest in (0, 1):  # a frame as UAV 3's
                 header = _frame(r, 3, dest)
@@ -103,12 +95,51 @@ def _attack(hub: str, cred, out: dict) -> None:
             for dest in (0, 1, 3):  # control messages as the coordinator
                 msg = encode_msg("stop") if r % 2 else encode_msg("reroute", request=r, route=[2, 2, 2, 2, 2])
                 pubs[f"ctl/{dest}"].put(b"", attachment=as_coord.seal(msg, b"", dest))
-            pubs["ctl/2"].put(b"", attachment=as_coord.seal(encode_msg("stop"), b"", 2))  # to UAV 2, a new session
+            pubs["ctl/2"].put(b"", attachment=fresh_coord.seal(encode_msg("stop"), b"", 2))  # to UAV 2, a new session
         out["sent_s"] = time.monotonic() - t0
         time.sleep(3.0)  # what the mesh still sends it (the slots go on)
         out["heard"] = dict(heard)
         for x in (*subs, *pubs.values()):
             x.undeclare()
+
+
+class _LiveSessions:
+    """The roster's live session ids (slot messages) and the coordinator's (their seal's head), as
+    the samples on UAV 2's own control key show them to whoever holds UAV 2's keys."""
+
+    def __init__(self, keys) -> None:
+        from splitinfer.core.auth import Verifier
+
+        self.verifier = Verifier(keys, me=2)
+        self.sids: dict[int, str] = {}
+
+    def on_sample(self, sample) -> None:
+        from splitinfer.core.auth import Rejected
+        from splitinfer.core.keyring import COORD
+
+        try:
+            sealed = self.verifier.open(sample.attachment.to_bytes() if sample.attachment else b"",
+                                        sample.payload.to_bytes())
+        except Rejected:
+            return
+        msg = json.loads(sealed.body)
+        if sealed.sender == COORD and msg.get("type") == "slot":
+            self.sids.update({int(u): sid for u, sid in msg["roster"].items()})
+            self.sids[COORD] = sealed.sid
+
+    def ready(self) -> bool:
+        from splitinfer.core.keyring import COORD
+
+        return 3 in self.sids and COORD in self.sids
+
+    def posing(self, signer, who: int):
+        """``signer`` speaking in ``who``'s live session, its counter far past the real one's."""
+        import itertools
+
+        signer.sid = self.sids[who]
+        signer._sid = bytes.fromhex(signer.sid)
+        signer._seq = itertools.count(1 << 40)
+        return signer
 
 
 class _Every:
@@ -126,29 +157,15 @@ def insider(tmp_path_factory):
     from splitinfer.core.credential import Credential
 
     tmp = tmp_path_factory.mktemp("insider")
-    secret_file = tmp / "secret"
-    secret_file.write_text(SECRET)
-    out = tmp / "run.json"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    env.pop("SPLITINFER_SECRET", None)
-    made = subprocess.run([sys.executable, "-m", "splitinfer", "credential", "--uav", "2", "--tls", "--uavs", str(UAVS),
-                           "--secret-file", str(secret_file)], env=env, cwd=ROOT, capture_output=True, text=True)
-    assert made.returncode == 0, made.stderr
-    cred = Credential.from_text(made.stdout)
-    proc = subprocess.Popen([sys.executable, "-m", "splitinfer", "launch", "--net", "lenet", "--uavs", str(UAVS), "--tls",
-                             "--requests", "60", "--slots", "30", "--slot-s", "1", "--planner", "random",
-                             "--time-dilation", "1", "--seed", "4", "--secret-file", str(secret_file),
-                             "--record", str(out), "--start-method", "spawn"],  # _hub_of reads the workers' flags
-                            env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    facts: dict = {"cred": cred}
+    proc, out, secret_file = launch_under_attack(tmp, SECRET, UAVS, "--tls")
+    facts: dict = {}
     try:
-        hub = _hub_of(proc.pid)
-        deadline = time.monotonic() + 150
-        while time.monotonic() < deadline:
-            line = proc.stderr.readline()
-            if "slot 1/" in line or not line:
-                break
+        made = subprocess.run([sys.executable, "-m", "splitinfer", "credential", "--uav", "2", "--tls", "--uavs",
+                               str(UAVS), "--secret-file", str(secret_file)], cwd=ROOT, capture_output=True, text=True)
+        assert made.returncode == 0, made.stderr
+        cred = facts["cred"] = Credential.from_text(made.stdout)
+        hub = hub_of(proc.pid, SECRET)
+        until_first_slot(proc)
         _attack(hub, cred, facts)
         stdout, stderr = proc.communicate(timeout=240)
         facts.update(rc=proc.returncode, stderr=stderr)
@@ -170,6 +187,7 @@ def test_an_insider_cannot_speak_as_another_member_or_read_their_data(insider):
     run = insider["run"]
     assert run is not None, insider["stderr"][-2000:]
     assert insider["reached"] == ["ctl/0", "ctl/1", "ctl/2", "ctl/3", "data/0", "data/1", "up"], insider["reached"]
+    assert insider["learned"]  # it forged in UAV 3's and the coordinator's live sessions
     heard = insider["heard"]
     # access control: its subscriptions to other UAVs' data and control, to up and to ** got nothing
     # from any peer; the one its credential allows (its own control key) heard the slots go by
@@ -179,7 +197,8 @@ def test_an_insider_cannot_speak_as_another_member_or_read_their_data(insider):
     # the seals: every forgery refused, by reason
     rejected = run["summary"]["rejected"]
     workers = {u: w.get("rejected", {}) for u, w in run["summary"]["workers"].items()}
-    assert rejected.get("bad-mac", 0) >= FORGED * (2 + 1 + 3), (rejected, workers)  # frames, results, ctl as coordinator
+    # frames and results as UAV 3's, control messages as the coordinator's, in their live sessions
+    assert rejected.get("bad-mac", 0) >= FORGED * (2 + 1 + 3), (rejected, workers)
     assert rejected.get("unknown-sender", 0) >= FORGED * 2, (rejected, workers)  # its own but unadmitted session
     # and nothing changed: every request completed with the unsplit model's answer
     reqs = run["requests"]

@@ -2,7 +2,7 @@
 
 On the coordinator's host, with the swarm's master secret::
 
-    splitinfer credential --uav 2 --secret-file swarm.secret > uav2.key
+    splitinfer credential --uav 2 --secret-file swarm.secret --credential-file uav2.key
     splitinfer credential --uav 2 --tls --uavs 5 --secret-file swarm.secret > uav2.key   # for --tls
 
 Copy ``uav2.key`` to the board (readable by the worker's user only) and run ``splitinfer worker
@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="add a certificate for the UAV, for a swarm launched with --tls")
     parser.add_argument("--uavs", type=int, metavar="N",
                         help="with --tls: the swarm's size, which the worker's access-control rules name")
-    parser.add_argument("--out", metavar="FILE",
+    parser.add_argument("--credential-file", metavar="FILE",
                         help="write it to FILE (created readable by this user only) instead of stdout")
 
 
@@ -50,11 +50,11 @@ def run(args: argparse.Namespace) -> int:
 
         authority = Authority(master)
     text = issue(master, args.uav, authority, args.uavs).to_text() + "\n"
-    if args.out:
+    if args.credential_file:
         try:
-            fd = os.open(args.out, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            fd = os.open(args.credential_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
         except OSError as exc:
-            raise UserError(f"cannot write --out {args.out}: {exc.strerror}") from None
+            raise UserError(f"cannot write --credential-file {args.credential_file}: {exc.strerror}") from None
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
     else:

@@ -84,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--join-timeout and --slot-timeout must be positive")
     if args.uavs_per_process is not None and args.uavs_per_process < 1:
         raise UserError(f"--uavs-per-process must be at least 1, got {args.uavs_per_process}")
+    if args.tls and args.hub:
+        raise UserError("--tls with --hub: splitinfer hub's links are not TLS; use --router (this coordinator "
+                        "is the router, with the swarm's certificates and access-control rules)")
     if args.tls and (args.uavs_per_process or 1) > 1:
         raise UserError("--tls runs one UAV per worker process (a certificate names one member): "
                         "drop --uavs-per-process")
