@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from benchmarks._echo import stop_echo, timed_put
+
 #: the checkout whose ``devices`` the echo process imports
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -88,8 +90,6 @@ MAX_IDLE_S = 0.1
 def raw_zenoh(sizes: dict, repeats: int, idle: dict | None = None) -> dict:
     """Per size: (one-way, round trip, one-way after an idle gap) medians of a plain put to another
     process on loopback; ``idle``: the gap per size in seconds (no idle rung where missing)."""
-    import struct
-
     import torch
     import zenoh
 
@@ -113,14 +113,7 @@ def raw_zenoh(sizes: dict, repeats: int, idle: dict | None = None) -> dict:
                 time.sleep(0.01)
             def put(payload: bytes):
                 """(one-way, round trip) of one put, or None: no reply came."""
-                t0, w0 = time.perf_counter(), time.time()
-                ping.put(pool.payload(payload))
-                while time.perf_counter() - t0 < REPLY_TIMEOUT_S:
-                    reply = pong.try_recv()
-                    if reply is not None:
-                        return struct.unpack("d", reply.payload.to_bytes())[0] - w0, time.perf_counter() - t0
-                    time.sleep(0.0001)
-                return None
+                return timed_put(ping, pong, pool.payload(payload), REPLY_TIMEOUT_S, poll_s=0.0001)
 
             for name, shape in sizes.items():
                 payload = torch.randn(shape).numpy().tobytes()
@@ -139,12 +132,7 @@ def raw_zenoh(sizes: dict, repeats: int, idle: dict | None = None) -> dict:
             from devices.cleanup import own_segments
 
             segments = own_segments() | own_segments(echo.pid)  # Zenoh leaves them behind at exit
-            echo.stdin.close()
-            try:
-                echo.wait(10)
-            except subprocess.TimeoutExpired:
-                echo.kill()
-                echo.wait()
+            stop_echo(echo)
     from devices.cleanup import remove_segments
 
     remove_segments(segments, only_unmapped=True, skip_self=True)  # no later session in this process needs ours

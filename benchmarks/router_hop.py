@@ -23,11 +23,12 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import struct
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from benchmarks._echo import timed_put
 
 ROOT = Path(__file__).resolve().parents[1]
 SECRET = "router-hop-benchmark-secret-0123456789"
@@ -88,14 +89,10 @@ def measure(way: str, sizes: list[int], repeats: int) -> dict[int, tuple[float, 
                 time.sleep(0.01)
 
             def put(payload: bytes) -> tuple[float, float]:
-                t0, w0 = time.perf_counter(), time.time()
-                ping.put(payload)
-                while time.perf_counter() - t0 < REPLY_TIMEOUT_S:
-                    reply = pong.try_recv()
-                    if reply is not None:
-                        return struct.unpack("d", reply.payload.to_bytes())[0] - w0, time.perf_counter() - t0
-                    time.sleep(0.00005)
-                raise RuntimeError(f"no reply within {REPLY_TIMEOUT_S} s ({way}, {len(payload)} B)")
+                timed = timed_put(ping, pong, payload, REPLY_TIMEOUT_S)
+                if timed is None:
+                    raise RuntimeError(f"no reply within {REPLY_TIMEOUT_S} s ({way}, {len(payload)} B)")
+                return timed
 
             out = {}
             for n in sizes:
