@@ -32,3 +32,29 @@ def stop_echo(proc: subprocess.Popen) -> None:
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.wait()
+
+
+def medians_by_size(ping, pong, echo: subprocess.Popen, sizes, repeats: int, what: str,
+                    timeout_s: float = 5.0) -> dict[int, tuple[float, float]]:
+    """Per payload size: (one-way, round trip) medians of ``repeats`` puts of random bytes after
+    five for a warm-up, once ``echo`` said it is ready and ``ping`` has matched its subscriber;
+    ``what`` names the link in the error when a reply does not come."""
+    import os
+    import statistics
+
+    echo.stdout.readline()
+    deadline = time.monotonic() + 20
+    while not ping.matching_status.matching and time.monotonic() < deadline:
+        time.sleep(0.01)
+    out = {}
+    for n in sizes:
+        payload = os.urandom(n)
+        times = []
+        for _ in range(repeats + 5):
+            timed = timed_put(ping, pong, payload, timeout_s)
+            if timed is None:
+                raise RuntimeError(f"no reply within {timeout_s} s ({what}, {n} B)")
+            times.append(timed)
+        times = times[5:]  # the first five: a warm-up
+        out[n] = (statistics.median(t for t, _ in times), statistics.median(r for _, r in times))
+    return out

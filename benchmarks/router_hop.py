@@ -22,13 +22,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-from benchmarks._echo import timed_put
+from benchmarks._echo import medians_by_size
 
 ROOT = Path(__file__).resolve().parents[1]
 SECRET = "router-hop-benchmark-secret-0123456789"
@@ -83,22 +81,7 @@ def measure(way: str, sizes: list[int], repeats: int) -> dict[int, tuple[float, 
             echo = subprocess.Popen([sys.executable, "-c", ECHO, mode, ep], stdout=subprocess.PIPE,
                                     stdin=subprocess.PIPE, text=True, env=_env(), cwd=ROOT)
             procs.append(echo)
-            echo.stdout.readline()
-            deadline = time.monotonic() + 20
-            while not ping.matching_status.matching and time.monotonic() < deadline:
-                time.sleep(0.01)
-
-            def put(payload: bytes) -> tuple[float, float]:
-                timed = timed_put(ping, pong, payload, REPLY_TIMEOUT_S)
-                if timed is None:
-                    raise RuntimeError(f"no reply within {REPLY_TIMEOUT_S} s ({way}, {len(payload)} B)")
-                return timed
-
-            out = {}
-            for n in sizes:
-                payload = os.urandom(n)
-                times = [put(payload) for _ in range(repeats + 5)][5:]  # the first five: a warm-up
-                out[n] = (statistics.median(t for t, _ in times), statistics.median(r for _, r in times))
+            out = medians_by_size(ping, pong, echo, sizes, repeats, way, REPLY_TIMEOUT_S)
             echo.stdin.close()
             echo.wait(10)
         return out

@@ -34,7 +34,7 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks._echo import stop_echo, timed_put
+from benchmarks._echo import medians_by_size, stop_echo
 
 ROOT = Path(__file__).resolve().parents[1]
 SECRET = b"secure-hop-benchmark-secret-0123456789"
@@ -141,23 +141,7 @@ def links_s(way: str, sizes: list[int], repeats: int) -> dict[int, tuple[float, 
         echo = subprocess.Popen([sys.executable, "-c", ECHO, ep], stdout=subprocess.PIPE, stdin=subprocess.PIPE,
                                 text=True, env=env, cwd=ROOT)
         try:
-            echo.stdout.readline()
-            deadline = time.monotonic() + 20
-            while not ping.matching_status.matching and time.monotonic() < deadline:
-                time.sleep(0.01)
-
-            def put(payload: bytes) -> tuple[float, float]:
-                timed = timed_put(ping, pong, payload, REPLY_TIMEOUT_S)
-                if timed is None:
-                    raise RuntimeError(f"no reply within {REPLY_TIMEOUT_S} s ({way}, {len(payload)} B)")
-                return timed
-
-            out = {}
-            for n in sizes:
-                payload = os.urandom(n)
-                times = [put(payload) for _ in range(repeats + 5)][5:]  # the first five: a warm-up
-                out[n] = (statistics.median(t for t, _ in times), statistics.median(r for _, r in times))
-            return out
+            return medians_by_size(ping, pong, echo, sizes, repeats, way, REPLY_TIMEOUT_S)
         finally:
             stop_echo(echo)
 

@@ -10,14 +10,12 @@
 from __future__ import annotations
 
 import json
-import os
 import random
-import signal
 import time
 
 import pytest
 
-from conftest import hub_of, launch_under_attack, unsplit_classes, until_first_slot
+from conftest import hub_of, kill_leftovers, launch_under_attack, unsplit_classes, until_first_slot
 
 SECRET = "attack-test-secret-0123456789abcdef"
 
@@ -120,9 +118,7 @@ def attacked(tmp_path_factory):
         for s in (outsider_reader, outsider, insider):
             s.close()
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        kill_leftovers(proc, ())
     facts["run"] = json.loads(out.read_text()) if out.exists() else None
     return facts
 

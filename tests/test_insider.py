@@ -11,15 +11,13 @@ the run completes every request with the unsplit model's logits.
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import time
 
 import pytest
 
-from conftest import ROOT, hub_of, launch_under_attack, unsplit_classes, until_first_slot
+from conftest import ROOT, hub_of, kill_leftovers, launch_under_attack, unsplit_classes, until_first_slot
 
 SECRET = "insider-test-secret-0123456789abcdef"
 SWARM = "splitinfer/swarm"
@@ -170,9 +168,7 @@ def insider(tmp_path_factory):
         stdout, stderr = proc.communicate(timeout=240)
         facts.update(rc=proc.returncode, stderr=stderr)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        kill_leftovers(proc, ())
     facts["run"] = json.loads(out.read_text()) if out.exists() else None
     return facts
 
