@@ -64,7 +64,7 @@ class MasterKeys:
     def __init__(self, master: bytes, members: int | None = None) -> None:
         self._master = bytes(master)
         self.members = members
-        self._cache: dict[tuple[int, int], bytes] = {}
+        self._cache: dict[tuple[int, ...], bytes] = {}  # (i,): K_i; (i, j): K_ij
         self._lock = threading.Lock()
 
     def _ok(self, uav: int) -> bool:
@@ -73,24 +73,20 @@ class MasterKeys:
     def channel(self, sender: int, receiver: int) -> bytes | None:
         if sender == receiver:
             return None
-        if COORD in (sender, receiver):
-            uav = receiver if sender == COORD else sender
-            pair = (uav, COORD)
-        else:
-            uav, pair = -1, tuple(sorted((sender, receiver)))
-        if not all(self._ok(u) for u in ((uav,) if uav >= 0 else pair)):
+        if COORD in (sender, receiver):  # UAV i and the coordinator: K_i
+            uavs = (receiver if sender == COORD else sender,)
+        else:  # two UAVs: K_ij
+            uavs = tuple(sorted((sender, receiver)))
+        if not all(self._ok(u) for u in uavs):
             return None
         with self._lock:
-            key = self._cache.get(pair)
+            key = self._cache.get(uavs)
         if key is None:
-            key = member_key(self._master, uav) if uav >= 0 else pair_key(self._master, *pair)
+            key = member_key(self._master, uavs[0]) if len(uavs) == 1 else pair_key(self._master, *uavs)
             with self._lock:
                 if len(self._cache) < self.MAX_CACHED:
-                    self._cache[pair] = key
+                    self._cache[uavs] = key
         return key
-
-    def member(self, uav: int) -> bytes:
-        return member_key(self._master, uav)
 
     def pairs_of(self, uav: int) -> dict[int, bytes]:
         """Every pair key of UAV ``uav`` in a swarm of ``members`` UAVs (what its ``keys`` message carries)."""
@@ -122,8 +118,8 @@ class MemberKeys:
         return self.key if other == COORD else self._pairs.get(other)
 
 
-def as_keyring(keys, members: int | None = None):
+def as_keyring(keys):
     """A keyring as given, or the master secret's (bytes)."""
     if isinstance(keys, (bytes, bytearray)):
-        return MasterKeys(bytes(keys), members)
+        return MasterKeys(bytes(keys))
     return keys

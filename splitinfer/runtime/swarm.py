@@ -30,6 +30,7 @@ from splitinfer.core.keyring import COORD
 from splitinfer.core.keys import key_alive, key_coord, key_ctl, key_up, uav_from_key
 from splitinfer.core.messages import check_msg, decode_msg
 from splitinfer.core.wire import WireError
+from splitinfer.runtime.enrolment import Enrolment
 
 #: what workers may report to the coordinator
 FROM_WORKER = ("hello", "configured", "slot_ready", "located", "result", "failed", "bye", "error", "pong",
@@ -54,8 +55,6 @@ class Swarm:
     def __init__(self, swarm: str, listen: str, n_uavs: int, secret: bytes, run: str,
                  lease_s: float = 2.0, shared_memory: bool = True, start_method: str | None = None,
                  mode: str = "peer", tls: bool = False) -> None:
-        from splitinfer.runtime.enrolment import Enrolment
-
         self.swarm = swarm
         # "peer": the hub of a mesh, listening on ``listen``; "router": the centre of a star,
         # listening there; "client": a member of a star whose router (splitinfer hub) is at ``listen``
