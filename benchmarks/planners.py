@@ -239,6 +239,10 @@ def main() -> int:
                          written=f"{stamps[0]} to {stamps[-1]}")
     from benchmarks._results import update_section
 
+    left = [n for n in SCENARIOS if n not in a.only.split(",")]
+    if left:
+        intro += (f"\nNot in this run: {', '.join(left)} (`python -m benchmarks.planners --only {','.join(left)}` "
+                  "makes its tables; this section holds only the scenarios run).\n")
     update_section("planners", intro + "\n" + summary + "\n" + "\n".join(parts))
     return 0
 

@@ -141,7 +141,7 @@ def bound_summary(results: list[dict]) -> dict | None:
 
 def bound_note(b: dict) -> str:
     """One line on what the bound is made of (:func:`bound_summary`)."""
-    empty = f" ({b['empty']} more hold no request)" if b.get("empty") else ""
+    empty = f" ({b['empty']} more with no request)" if b.get("empty") else ""
     line = (f"best-known: {b['exact']} of {b['slots'] - b.get('empty', 0)} slots with requests proven optimal "
             f"(listed exhaustively){empty}; the others are the best plan the searches found, bounded by the MILP "
             "relaxation (isolated latency at the best rate the grid allows, any formation)")
