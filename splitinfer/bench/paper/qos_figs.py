@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from splitinfer.bench.figures import _plt
 from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario
-from splitinfer.bench.paper.training_figs import _episodes, _respect_over_slots, _steps
+from splitinfer.bench.paper.training_figs import _episodes, _respect_over_slots, _steps, masked_policy
 
 #: the reward shapes of Fig. 14, with their legend labels
 SHAPES = {"paper": "ours: S_f / (1 + uncovered), eq. 15", "linear": "linear demand [liu2020path]",
@@ -29,7 +29,7 @@ def fig14_15(ctx: Ctx) -> list[Figure]:
             ctx.say(f"training unmasked PPO on the paper's MDP, QoS term {shape}, S_f = {sf}")
             run = runs[(shape, sf)] = Run(sc, masked=False, env="paper", seed=ctx.seed, s_f=sf, qos=shape).learn(steps)
             cov[shape][sf] = run.check(episodes)["hot_coverage"]
-    masked = _respect_over_slots("ppo-raw", sc, episodes, ctx.seed)["hot_coverage"]
+    masked = _respect_over_slots(masked_policy(sc), sc, episodes, ctx.seed)["hot_coverage"]
     f1 = _csv(ctx, "fig14_qos.csv", ["s_f", "qos_reward", "hot_coverage_unmasked"],
               [[sf, shape, cov[shape][sf]] for shape in SHAPES for sf in values])
     plt = _plt()

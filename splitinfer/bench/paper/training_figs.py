@@ -73,11 +73,12 @@ def fig08(ctx: Ctx) -> list[Figure]:
     rows, res = [], {}
     for net in nets:
         sc = _scenario(net=net, uavs=5, seed=ctx.seed)
-        masked = _respect_over_slots("ppo-raw", sc, episodes, ctx.seed)
+        served = masked_policy(sc)
+        masked = _respect_over_slots(served, sc, episodes, ctx.seed)
         ctx.say(f"training unmasked PPO on the paper's MDP, {net}, {steps} steps")
         unmasked = Run(sc, masked=False, env="paper", seed=ctx.seed).learn(steps).check(episodes)
         res[net] = (masked, unmasked)
-        rows.append([net, "masked ppo (bundled)", masked["respect_requests"], masked["respect_steps"], episodes])
+        rows.append([net, f"masked {served} (bundled)", masked["respect_requests"], masked["respect_steps"], episodes])
         rows.append([net, f"unmasked ppo, paper MDP, {steps} steps", unmasked["respect_requests"],
                      unmasked["respect_steps"], episodes])
     f1 = _csv(ctx, "fig08_respect.csv", ["net", "agent", "respect_requests", "respect_steps", "episodes"], rows)
@@ -102,6 +103,14 @@ def fig08(ctx: Ctx) -> list[Figure]:
                    "the paper's 'accuracy' is undefined; we give per step and per request (a request counts "
                    "only if all its steps and the formation are legal)",
                    {n: {"masked": res[n][0], "unmasked": res[n][1]} for n in nets})]
+
+
+def masked_policy(scenario: Scenario) -> str:
+    """The bundled masked policy a figure serves: PPO's own plan where a PPO policy fits the
+    scenario, else the imitation policy's (named so in the figure's rows)."""
+    from planner.policy.serving import find_bundled
+
+    return "ppo-raw" if find_bundled("ppo", scenario) is not None else "imitation-raw"
 
 
 def _respect_over_slots(name: str, scenario: Scenario, episodes: int, seed: int) -> dict:
