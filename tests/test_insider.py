@@ -61,8 +61,14 @@ def _attack(hub: str, cred, out: dict) -> None:
     mine = MemberKeys(2, cred.members[2], pairs)
     with session as s:
         heard = {k: 0 for k in ("data/0", "data/1", "data/3", "ctl/3", "up", "**", "ctl/2")}
-        subs = [s.declare_subscriber(f"{SWARM}/{k}", lambda _s, k=k: heard.__setitem__(k, heard[k] + 1))
-                for k in heard]
+        def count(k, sample):
+            # the insider's own forgeries carry zero-filled payloads (real activations and logits never
+            # are all zeros): a peer mesh may route one back to its sender, which reveals nothing
+            p = bytes(sample.payload)
+            if not (p and not any(p)):
+                heard[k] += 1
+
+        subs = [s.declare_subscriber(f"{SWARM}/{k}", lambda _s, k=k: count(k, _s)) for k in heard]
         live = _LiveSessions(mine)  # what UAV 2's own control key tells it: who is in the roster, as which session
         subs.append(s.declare_subscriber(f"{SWARM}/ctl/2", live.on_sample))
         keys = ["up", "data/0", "data/1", "ctl/0", "ctl/1", "ctl/2", "ctl/3"]
