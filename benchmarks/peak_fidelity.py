@@ -136,12 +136,12 @@ def run_net(net: str, planner: str, repeats: int, seed: int, slots: int | None, 
 def repeat_at(bench, conf, planner: str, made, rate: float, repeats: int, meter: Metered, log) -> list[dict]:
     """``repeats`` sessions of the identical server schedule at ``rate``; a probe-like row each."""
     from splitinfer.bench.metrics import planner_row
-    from splitinfer.bench.runner import _fresh, probe_fidelity, schedule_for
+    from splitinfer.bench.runner import fresh_planner, probe_fidelity, schedule_for
 
     sched = schedule_for(conf, bench.n_images, rate)
     rows = []
     for k in range(repeats):
-        sess = bench.session(planner, _fresh(made, conf, planner), sched, k, extra_requests=True)
+        sess = bench.session(planner, fresh_planner(made, conf, planner), sched, k, extra_requests=True)
         row = planner_row(planner, [sess], conf.scenario.slot_s, conf.bound_s())
         p = {"rate": rate, "requests": row["requests"], "sustained": row["sustained"], "p99_s": row["measured_p99_s"],
              "failed": row["failed"], **probe_fidelity(sess), **meter.seen[-1],
@@ -212,7 +212,7 @@ def render(results: list[dict], wall: float) -> str:
             f"{len(at)} x {at[0]['requests'] if at else 0} | {_f(s['median'])} ({_f(mr[0])}-{_f(mr[1])}) | "
             f"{_f(s['p95'])} ({_f(pr[0])}-{_f(pr[1])}) | {dil or '-'} | {_ms(med('p99_s'))} / "
             f"{_ms(med('predicted_p99_s'))} ms | {'-' if lag is None else f'{100 * lag:.1f} %'} | "
-            f"{_f(med('e2e_ratio_p50'))} | {_pct(med('cpu_busy'))} ({_pct(med('swarm_cpu'))}) | {s['verdict']} |")
+            f"{_f(med('e2e_ratio_p50'))} | {percent(med('cpu_busy'))} ({percent(med('swarm_cpu'))}) | {s['verdict']} |")
     for r in results:
         lines += ["", f"Peak search, {r['net']} {r['planner']}, {_asked(r)} (in the order probed):", "",
                   "| rate | requests | sustained | p99 measured / predicted (ms) | median measured/predicted | p95 | F | "
@@ -224,8 +224,8 @@ def render(results: list[dict], wall: float) -> str:
                          f"{_ms(p['p99_s'])} / {_ms(p.get('predicted_p99_s'))} | {_f(p.get('ratio_median'))} | "
                          f"{_f(p.get('ratio_p95'))} | {p.get('dilation') or '-'} | "
                          f"{'-' if lag is None else f'{100 * lag:.1f} %'} | {_f(p.get('e2e_ratio_p50'))} | "
-                         f"{p.get('late_jobs', '-')} / {p.get('late_transfers', '-')} | {_pct(p.get('cpu_busy'))} "
-                         f"({_pct(p.get('swarm_cpu'))}) | "
+                         f"{p.get('late_jobs', '-')} / {p.get('late_transfers', '-')} | {percent(p.get('cpu_busy'))} "
+                         f"({percent(p.get('swarm_cpu'))}) | "
                          f"{_f(p.get('load_1min'), 1)} |")
         lines += ["", agreement(r)]
     why = [(r["net"], r["at_peak"][0]["dilation_why"]) for r in results if r["at_peak"] and _asked(r) == "auto"]
@@ -253,7 +253,7 @@ def _asked(r: dict) -> str:
     return "auto" if d == "auto" else f"F = {d}"
 
 
-def _pct(v) -> str:
+def percent(v) -> str:
     return "-" if v is None else f"{100 * v:.0f} %"
 
 

@@ -266,13 +266,13 @@ def test_find_peak_reports_the_fidelity_of_every_probe_and_of_the_peak():
 def test_a_long_figure_note_is_wrapped_inside_the_figure(tmp_path):
     from types import SimpleNamespace
 
-    from splitinfer.bench.figures import _plt
-    from splitinfer.bench.paper.common import _save
+    from splitinfer.bench.figures import pyplot_module
+    from splitinfer.bench.paper.common import save_figure
 
-    fig, ax = _plt().subplots(figsize=(6, 3.6))
+    fig, ax = pyplot_module().subplots(figsize=(6, 3.6))
     ax.plot([0, 1], [0, 1])
     note = "AlexNet, 5 UAVs, 20000 steps per run, 64 fresh slots; " * 3
-    _save(fig, SimpleNamespace(out=tmp_path), "note.png", note)
+    save_figure(fig, SimpleNamespace(out=tmp_path), "note.png", note)
     text = fig.texts[-1]
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 
-def _plt():
+def pyplot_module():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -24,7 +24,7 @@ def run_figures(run_dir: Path, sessions: list, rows: list[dict], label: str, not
 
 
 def latency_cdf(path: Path, sessions: list, label: str, note: str = "") -> str:
-    plt = _plt()
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6.4, 4))
     by: dict[str, list[float]] = {}
     for s in sessions:
@@ -47,7 +47,7 @@ def latency_cdf(path: Path, sessions: list, label: str, note: str = "") -> str:
 
 
 def shared_bytes(path: Path, rows: list[dict], note: str = "") -> str:
-    plt = _plt()
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     names = [r["planner"] for r in rows]
     x = np.arange(len(names))
@@ -65,7 +65,7 @@ def shared_bytes(path: Path, rows: list[dict], note: str = "") -> str:
 
 def grid_paths(path: Path, sessions: list) -> str:
     """One panel per planner (first repeat): hot cells, trajectories over slots, layers per UAV."""
-    plt = _plt()
+    plt = pyplot_module()
     first = {}
     for s in sessions:
         first.setdefault(s.planner, s)

@@ -79,7 +79,7 @@ def _ms(v) -> str:
     return "-" if v is None else (f"{v * 1e3:.2f}" if v < 10 else f"{v * 1e3:.0f}")
 
 
-def _pct(v) -> str:
+def percent(v) -> str:
     return "-" if v is None else f"{100 * v:.0f} %"
 
 
@@ -93,7 +93,7 @@ def table_rows(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
         out.append([r["planner"], f"{r['completed']}/{r['failed']}", _ms(r["measured_p50_s"]), _ms(r["measured_p90_s"]),
                     _ms(r["measured_p99_s"]), _ms(r["predicted_p50_s"]), _ms(r["predicted_p90_s"]),
                     _ms(r["predicted_p99_s"]), "-" if r["ratio_median"] is None else f"{r['ratio_median']:.3f}",
-                    mean, f"{r['shared_mb']:.2f}", _pct(r["respect_requests"]), _pct(r["hot_coverage"]),
+                    mean, f"{r['shared_mb']:.2f}", percent(r["respect_requests"]), percent(r["hot_coverage"]),
                     "-" if r["decision_ms_per_slot"] is None else f"{r['decision_ms_per_slot']:.3g}",
                     ("yes" if r["fits_slot"] else "no") + f" ({r['slot_ms']:.0f} ms)"])
     return headers, out

@@ -177,7 +177,7 @@ def run_head_to_head(conf: BenchConfig, hooks=None, on_session=None) -> tuple[li
             hooks.total(len(schedule.requests) * len(planners) * conf.repeats)
         for rep in range(conf.repeats):
             for name, planner in planners.items():
-                s = bench.session(name, _fresh(planner, conf, name), schedule, rep)
+                s = bench.session(name, fresh_planner(planner, conf, name), schedule, rep)
                 sessions.append(s)
                 if on_session:
                     on_session(s)
@@ -203,7 +203,7 @@ def _describe(conf: BenchConfig, schedule: Schedule) -> str:
             "each placed on arrival")
 
 
-def _fresh(planner, conf: BenchConfig, name: str):
+def fresh_planner(planner, conf: BenchConfig, name: str):
     """A new planner (validated already): seed-driven state from its start in every session."""
     return validate_planners(dataclasses.replace(conf, planners=(name,)))[name]
 
@@ -222,7 +222,7 @@ def find_peak(bench: SwarmBench, conf: BenchConfig, name: str, planner, doubling
         if not sched.requests:
             probes.append({"rate": rate, "requests": 0, "sustained": True, "p99_s": None})
             return True
-        sess = bench.session(name, _fresh(planner, conf, name), sched, extra_requests=True)
+        sess = bench.session(name, fresh_planner(planner, conf, name), sched, extra_requests=True)
         row = planner_row(name, [sess], s.slot_s, bound)
         probes.append({"rate": rate, "requests": row["requests"], "sustained": row["sustained"],
                        "p99_s": row["measured_p99_s"], "failed": row["failed"], **probe_fidelity(sess)})

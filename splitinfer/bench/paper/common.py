@@ -9,7 +9,7 @@ from pathlib import Path
 
 from splitinfer.core.config import Scenario
 
-from splitinfer.bench.figures import _plt
+from splitinfer.bench.figures import pyplot_module
 
 
 @dataclass
@@ -41,7 +41,7 @@ class Ctx:
             self.log(text)
 
 
-def _csv(ctx: Ctx, name: str, header: list[str], rows: list[list]) -> str:
+def figure_csv(ctx: Ctx, name: str, header: list[str], rows: list[list]) -> str:
     with open(ctx.out / name, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
@@ -52,7 +52,7 @@ def _csv(ctx: Ctx, name: str, header: list[str], rows: list[list]) -> str:
 _NOTE_PT = 7
 
 
-def _save(fig, ctx: Ctx, name: str, note: str = "") -> str:
+def save_figure(fig, ctx: Ctx, name: str, note: str = "") -> str:
     bottom = 0.0
     if note:
         # Wrapped until it fits the figure's width, so a long note is never cut off at the right
@@ -68,15 +68,15 @@ def _save(fig, ctx: Ctx, name: str, note: str = "") -> str:
         bottom = len(lines) * _NOTE_PT * 1.25 / 72 / fig.get_figheight() + 0.01
     fig.tight_layout(rect=(0, bottom, 1, 1))
     fig.savefig(ctx.out / name, dpi=110)
-    _plt().close(fig)
+    pyplot_module().close(fig)
     return name
 
 
-def _scenario(**over) -> Scenario:
+def make_scenario(**over) -> Scenario:
     from splitinfer.core.config import resolve_scenario
 
     return resolve_scenario("default", overrides=over)
 
 
-def _pct(v) -> str:
+def percent(v) -> str:
     return "-" if v is None else f"{100 * v:+.1f} %"

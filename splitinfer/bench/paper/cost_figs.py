@@ -8,8 +8,8 @@ import numpy as np
 from splitinfer.core.config import DeviceKind, Scenario
 from splitinfer.core.errors import UserError
 
-from splitinfer.bench.figures import _plt
-from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario
+from splitinfer.bench.figures import pyplot_module
+from splitinfer.bench.paper.common import Ctx, Figure, figure_csv, save_figure, make_scenario
 from splitinfer.bench.paper.verdicts import trend
 
 
@@ -46,13 +46,13 @@ def fig11(ctx: Ctx) -> list[Figure]:
             for name in names:
                 vals = []
                 for sd in seeds:
-                    sc = _scenario(net="alexnet", uavs=5, devices=kind, requests=n, slots=5, seed=sd)
+                    sc = make_scenario(net="alexnet", uavs=5, devices=kind, requests=n, slots=5, seed=sd)
                     runs = _plan_runs(name, sc)
                     vals.append(sum(rc.predicted_s for _, _, cost in runs for rc in cost.requests.values()))
                 tot[(kind, n, name)] = float(np.mean(vals))
                 rows.append([kind, n, name, tot[(kind, n, name)], tot[(kind, n, name)] / n])
-    f1 = _csv(ctx, "fig11_devices.csv", ["device", "requests", "planner", "total_latency_s", "per_request_s"], rows)
-    plt = _plt()
+    f1 = figure_csv(ctx, "fig11_devices.csv", ["device", "requests", "planner", "total_latency_s", "per_request_s"], rows)
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6, 3.6))
     x = np.arange(2)
     for k, kind in enumerate(("rpi-560", "rpi-512", "rpi-256")):
@@ -61,7 +61,7 @@ def fig11(ctx: Ctx) -> list[Figure]:
     ax.set_ylabel("total latency of the batch (s)")
     ax.legend(fontsize=8)
     ax.set_title(f"fig11: AlexNet, 5 identical UAVs, planner {names[0]}", fontsize=9)
-    png = _save(fig, ctx, "fig11.png", "cost model (FIFO-queued latency), default preset (20 MHz)")
+    png = save_figure(fig, ctx, "fig11.png", "cost model (FIFO-queued latency), default preset (20 MHz)")
     r560, r256 = tot[("rpi-560", 20, names[0])], tot[("rpi-256", 20, names[0])]
     return [Figure("fig11", "Total latency of batches for e = 560 / 512 / 256",
                    "10 requests: 2.6 s (e=560) and 5.34 s (e=256); 20 requests: 5.22 s and 10.68 s (0.26 and 0.53 s "
@@ -79,7 +79,7 @@ def fig12(ctx: Ctx) -> list[Figure]:
     budgets = [160, 256, 512] if ctx.quick else [160, 192, 224, 256, 320, 384, 448, 512]
     modes = ["resident", "per_request"]
     rows, shared, feasible = [], {m: [] for m in modes}, {m: [] for m in modes}
-    base = _scenario(net="alexnet", uavs=5, seed=ctx.seed, requests=12, slots=3)
+    base = make_scenario(net="alexnet", uavs=5, seed=ctx.seed, requests=12, slots=3)
     for mode in modes:
         for mib in budgets:
             sc = dataclasses.replace(base, memory_mode=mode)
@@ -90,8 +90,8 @@ def fig12(ctx: Ctx) -> list[Figure]:
             shared[mode].append(b)
             feasible[mode].append(ok)
             rows.append([mode, mib, b, ok])
-    f1 = _csv(ctx, "fig12_memory.csv", ["memory_mode", "budget_mib", "shared_bytes", "feasible"], rows)
-    plt = _plt()
+    f1 = figure_csv(ctx, "fig12_memory.csv", ["memory_mode", "budget_mib", "shared_bytes", "feasible"], rows)
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for mode in modes:
         ax.plot(budgets, np.array(shared[mode]) / 1e6, "-o", ms=3, label={"resident": "weights loaded once per UAV",
@@ -100,7 +100,7 @@ def fig12(ctx: Ctx) -> list[Figure]:
     ax.set_ylabel("shared data, 12 requests (MB)")
     ax.legend(fontsize=8)
     ax.set_title("fig12: AlexNet, 5 UAVs, planner greedy", fontsize=9)
-    png = _save(fig, ctx, "fig12.png", "cost model (planner runs), default preset")
+    png = save_figure(fig, ctx, "fig12.png", "cost model (planner runs), default preset")
     agree = {m: trend(shared[m], feasible[m]) for m in modes}
 
     def feasible_points(m):
@@ -128,7 +128,7 @@ def fig13(ctx: Ctx) -> list[Figure]:
             found = None
             for n in range(1, 11):
                 try:
-                    sc = _scenario(net="lenet", uavs=n, seed=ctx.seed, requests=5, slots=1, n_hot_cells=hot,
+                    sc = make_scenario(net="lenet", uavs=n, seed=ctx.seed, requests=5, slots=1, n_hot_cells=hot,
                                    **{"grid.rows": rows_, "grid.cols": cols})
                 except UserError:
                     continue  # fewer UAVs than hot cells: the scenario itself is refused
@@ -138,8 +138,8 @@ def fig13(ctx: Ctx) -> list[Figure]:
                     break
             mins[rule].append(found)
             rows.append([cells, rule, hot, found])
-    f1 = _csv(ctx, "fig13_min_uavs.csv", ["cells", "hot_cells_rule", "hot_cells", "min_uavs"], rows)
-    plt = _plt()
+    f1 = figure_csv(ctx, "fig13_min_uavs.csv", ["cells", "hot_cells_rule", "hot_cells", "min_uavs"], rows)
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6, 3.6))
     xs = [r * c for r, c in grids]
     ax.plot(xs, mins["fixed"], "-o", label="2 hot cells")
@@ -148,7 +148,7 @@ def fig13(ctx: Ctx) -> list[Figure]:
     ax.set_ylabel("fewest UAVs respecting every constraint")
     ax.legend(fontsize=8)
     ax.set_title("fig13: LeNet, 5 requests, planner greedy", fontsize=9)
-    png = _save(fig, ctx, "fig13.png", "cost model (planner runs), default preset")
+    png = save_figure(fig, ctx, "fig13.png", "cost model (planner runs), default preset")
     flat = len(set(mins["fixed"])) == 1
     return [Figure("fig13", "Minimum UAVs vs number of cells (LeNet, 5 requests)",
                    "the more cells, the more UAVs are needed",

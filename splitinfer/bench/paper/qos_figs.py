@@ -3,9 +3,9 @@ baselines (:mod:`splitinfer.bench.qos_rewards`), and the QoS reward's own conver
 from agents trained on the paper's MDP."""
 from __future__ import annotations
 
-from splitinfer.bench.figures import _plt
-from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario
-from splitinfer.bench.paper.training_figs import _episodes, _respect_over_slots, _steps, masked_policy
+from splitinfer.bench.figures import pyplot_module
+from splitinfer.bench.paper.common import Ctx, Figure, figure_csv, save_figure, make_scenario
+from splitinfer.bench.paper.training_figs import episodes_for, respect_over_slots, steps_for, masked_policy
 
 #: the reward shapes of Fig. 14, with their legend labels
 SHAPES = {"paper": "ours: S_f / (1 + uncovered), eq. 15", "linear": "linear demand [liu2020path]",
@@ -16,9 +16,9 @@ def fig14_15(ctx: Ctx) -> list[Figure]:
     from splitinfer.bench.training_runs import Run
 
     values = [0.0, 1.0] if ctx.quick else [0.0, 0.5, 1.0, 2.0]
-    steps = _steps(ctx, 20_000)
-    episodes = _episodes(ctx)
-    sc = _scenario(net="alexnet", uavs=5, seed=ctx.seed)
+    steps = steps_for(ctx, 20_000)
+    episodes = episodes_for(ctx)
+    sc = make_scenario(net="alexnet", uavs=5, seed=ctx.seed)
     cov: dict[str, dict[float, float]] = {shape: {} for shape in SHAPES}
     runs = {}
     for sf in values:
@@ -29,10 +29,10 @@ def fig14_15(ctx: Ctx) -> list[Figure]:
             ctx.say(f"training unmasked PPO on the paper's MDP, QoS term {shape}, S_f = {sf}")
             run = runs[(shape, sf)] = Run(sc, masked=False, env="paper", seed=ctx.seed, s_f=sf, qos=shape).learn(steps)
             cov[shape][sf] = run.check(episodes)["hot_coverage"]
-    masked = _respect_over_slots(masked_policy(sc), sc, episodes, ctx.seed)["hot_coverage"]
-    f1 = _csv(ctx, "fig14_qos.csv", ["s_f", "qos_reward", "hot_coverage_unmasked"],
+    masked = respect_over_slots(masked_policy(sc), sc, episodes, ctx.seed)["hot_coverage"]
+    f1 = figure_csv(ctx, "fig14_qos.csv", ["s_f", "qos_reward", "hot_coverage_unmasked"],
               [[sf, shape, cov[shape][sf]] for shape in SHAPES for sf in values])
-    plt = _plt()
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for (shape, label), mark in zip(SHAPES.items(), ("-o", "--s", ":^")):
         ax.plot(values, [cov[shape][v] for v in values], mark, label=f"unmasked PPO, {label}")
@@ -41,7 +41,7 @@ def fig14_15(ctx: Ctx) -> list[Figure]:
     ax.set_ylabel("slots with every hot cell covered")
     ax.set_ylim(-0.05, 1.05)
     ax.legend(fontsize=7)
-    png = _save(fig, ctx, "fig14.png", f"AlexNet, 5 UAVs, {steps} steps per run, {episodes} fresh slots; "
+    png = save_figure(fig, ctx, "fig14.png", f"AlexNet, 5 UAVs, {steps} steps per run, {episodes} fresh slots; "
                                        "baselines: our reading of their demand models (qos_rewards.py)")
     top = values[-1]
     beats = all(cov["paper"][top] >= cov[b][top] for b in ("linear", "sigmoid"))
@@ -68,11 +68,11 @@ def _fig15(ctx: Ctx, run, steps: int) -> Figure:
     from splitinfer.bench.training_runs import smooth, trend
 
     curve = run.qos_curve
-    f1 = _csv(ctx, "fig15_qos_reward.csv", ["timestep", "qos_return", "hot_cells_covered"],
+    f1 = figure_csv(ctx, "fig15_qos_reward.csv", ["timestep", "qos_return", "hot_cells_covered"],
               [list(c) for c in curve])
     hot = len(run.scenario.hot_cells) or run.scenario.n_hot_cells
     full = sum(1.0 / (1 + hot - k) for k in range(1, hot + 1))  # eq. 15 summed as each hot cell is covered
-    plt = _plt()
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6, 3.6))
     t, q = smooth([(c[0], c[1], 0) for c in curve])
     t2, f = smooth([(c[0], c[2], 0) for c in curve])
@@ -82,7 +82,7 @@ def _fig15(ctx: Ctx, run, steps: int) -> Figure:
     ax.set_ylim(bottom=0)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    png = _save(fig, ctx, "fig15.png", f"AlexNet, 5 UAVs, unmasked PPO on the paper's MDP, S_f = 1, {steps} steps; "
+    png = save_figure(fig, ctx, "fig15.png", f"AlexNet, 5 UAVs, unmasked PPO on the paper's MDP, S_f = 1, {steps} steps; "
                                        "moving average")
     q0, q1 = trend([(c[0], c[1], 0) for c in curve])
     c0, c1 = trend([(c[0], c[2], 0) for c in curve])

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from splitinfer.bench.figures import _plt
-from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario
+from splitinfer.bench.figures import pyplot_module
+from splitinfer.bench.paper.common import Ctx, Figure, figure_csv, save_figure, make_scenario
 
 
 def paper_return(net: str, policy: str, episodes: int, seed: int) -> dict:
@@ -16,7 +16,7 @@ def paper_return(net: str, policy: str, episodes: int, seed: int) -> dict:
     from planner.evaluation.respect import respect
     from planner.training.paper_env import PaperEnv
 
-    env = PaperEnv(_scenario(net=net, uavs=5, seed=seed), masked=policy == "legal")
+    env = PaperEnv(make_scenario(net=net, uavs=5, seed=seed), masked=policy == "legal")
     rng = np.random.default_rng([seed, 41])
     returns, total = [], None
     for ep in range(episodes):
@@ -41,9 +41,9 @@ def fig08_reward(ctx: Ctx) -> list[Figure]:
     episodes = 5 if ctx.quick else 50
     nets = ["lenet", "alexnet"]
     res = {(net, p): paper_return(net, p, episodes, ctx.seed + 3000) for net in nets for p in ("never", "legal")}
-    f1 = _csv(ctx, "fig08_reward.csv", ["net", "policy", "mean_return", "respect_steps", "respect_requests"],
+    f1 = figure_csv(ctx, "fig08_reward.csv", ["net", "policy", "mean_return", "respect_steps", "respect_requests"],
               [[n, p, r["return"], r["respect_steps"], r["respect_requests"]] for (n, p), r in res.items()])
-    plt = _plt()
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6, 3.4))
     x = np.arange(len(nets))
     for k, (p, label) in enumerate((("never", "breaks every request"), ("legal", "breaks none"))):
@@ -51,7 +51,7 @@ def fig08_reward(ctx: Ctx) -> list[Figure]:
     ax.set_xticks(x, nets)
     ax.set_ylabel("mean episode return (paper MDP)")
     ax.legend(fontsize=8)
-    png = _save(fig, ctx, "fig08_reward.png", f"splitinfer/Paper-v0, 5 UAVs, {episodes} slots per bar, "
+    png = save_figure(fig, ctx, "fig08_reward.png", f"splitinfer/Paper-v0, 5 UAVs, {episodes} slots per bar, "
                                               "S_f = 1; no training: two fixed policies")
     share = {n: res[(n, "never")]["return"] / res[(n, "legal")]["return"] for n in nets}
     ours = "; ".join(f"{n}: breaking every request earns {res[(n, 'never')]['return']:.1f} "

@@ -7,8 +7,8 @@ import numpy as np
 
 from splitinfer.core.config import Scenario
 
-from splitinfer.bench.figures import _plt
-from splitinfer.bench.paper.common import Ctx, Figure, _csv, _pct, _save, _scenario
+from splitinfer.bench.figures import pyplot_module
+from splitinfer.bench.paper.common import Ctx, Figure, figure_csv, percent, save_figure, make_scenario
 from splitinfer.bench.paper.verdicts import order, ranking
 
 
@@ -17,7 +17,7 @@ def _lenet_swarm(ctx: Ctx):
 
     if ctx.swarm is None:
         ctx.say("starting one LeNet swarm of 5 UAVs for the runtime figures")
-        s = _scenario(net="lenet", uavs=5, seed=ctx.seed)
+        s = make_scenario(net="lenet", uavs=5, seed=ctx.seed)
         ctx.swarm = SwarmBench(BenchConfig(s, ()))
         ctx.swarm.__enter__()
         # one discarded warm-up session (LoadGen's habit): first frames between fresh processes are slow
@@ -46,7 +46,7 @@ def fig09_10(ctx: Ctx) -> list[Figure]:
     names = ["ppo", ref]
     rows, by = [], {n: {"meas": [], "pred": [], "bytes": [], "pbytes": []} for n in names}
     for n in counts:
-        sc = _scenario(net="lenet", uavs=5, seed=ctx.seed, requests=n, slots=1)
+        sc = make_scenario(net="lenet", uavs=5, seed=ctx.seed, requests=n, slots=1)
         for name in names:
             ses = _session(ctx, name, sc)
             done = [r for r in ses.records if r.status == "completed"]
@@ -59,10 +59,10 @@ def fig09_10(ctx: Ctx) -> list[Figure]:
             by[name]["bytes"].append(sent)
             by[name]["pbytes"].append(pbytes)
             rows.append([n, name, len(done), meas, pred, sent, pbytes])
-    f1 = _csv(ctx, "fig09_10_requests.csv", ["requests", "planner", "completed", "cumulative_measured_s",
+    f1 = figure_csv(ctx, "fig09_10_requests.csv", ["requests", "planner", "completed", "cumulative_measured_s",
                                              "cumulative_predicted_s", "shared_bytes_measured",
                                              "shared_bytes_predicted"], rows)
-    plt = _plt()
+    plt = pyplot_module()
     figs = []
     for key, what, unit, scale, ylab in (("fig09", "meas", "ms", 1e3, "cumulative latency"),
                                           ("fig10", "bytes", "kB", 1e-3, "shared data")):
@@ -76,7 +76,7 @@ def fig09_10(ctx: Ctx) -> list[Figure]:
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
         ax.set_title(f"{key}: LeNet, 5 UAVs, learned (ppo) vs reference ({ref}); real runtime", fontsize=9)
-        figs.append(_save(fig, ctx, f"{key}.png", "real runtime, default preset (20 MHz, real clock), one swarm"))
+        figs.append(save_figure(fig, ctx, f"{key}.png", "real runtime, default preset (20 MHz, real clock), one swarm"))
     gap_m = by["ppo"]["meas"][-1] / by[ref]["meas"][-1] - 1 if by[ref]["meas"][-1] else None
     gap_p = by["ppo"]["pred"][-1] / by[ref]["pred"][-1] - 1 if by[ref]["pred"][-1] else None
     grows = all(b >= a * 0.999 for a, b in zip(by["ppo"]["pred"], by["ppo"]["pred"][1:]))
@@ -84,8 +84,8 @@ def fig09_10(ctx: Ctx) -> list[Figure]:
     return [
         Figure("fig09", "Learned vs reference: latency as requests grow (LeNet, 5 UAVs)",
                "the gap is negligible for few requests and grows to 40 % at 25 requests",
-               f"at {top} requests ppo's cumulative latency is {_pct(gap_p)} above {ref}'s on the cost model and "
-               f"{_pct(gap_m)} measured; cumulative latency grows with requests: {'yes' if grows else 'no'}",
+               f"at {top} requests ppo's cumulative latency is {percent(gap_p)} above {ref}'s on the cost model and "
+               f"{percent(gap_m)} measured; cumulative latency grows with requests: {'yes' if grows else 'no'}",
                "yes" if gap_p is not None and gap_p >= 0.2 else "no", "real runtime (LeNet swarm) + cost model",
                [figs[0], f1], "our learned planner is polished by the same queue-aware search as the reference, "
                "so a 40 % gap does not appear; LeNet's sub-millisecond stages make measured latencies noisy on "
@@ -107,16 +107,16 @@ def fig16(ctx: Ctx) -> list[Figure]:
 
     names = ["ppo", "static", "greedy", "random"]
     n_req, slots = (20, 4) if ctx.quick else (200, 20)
-    sc = _scenario(net="lenet", uavs=5, seed=ctx.seed, requests=n_req, slots=slots)
+    sc = make_scenario(net="lenet", uavs=5, seed=ctx.seed, requests=n_req, slots=slots)
     rows = []
     for name in names:
         ses = _session(ctx, name, sc)
         rows.append(planner_row(name, [ses], sc.slot_s))
-    f1 = _csv(ctx, "fig16_planners.csv", ["planner", "completed", "measured_mean_s", "predicted_mean_s",
+    f1 = figure_csv(ctx, "fig16_planners.csv", ["planner", "completed", "measured_mean_s", "predicted_mean_s",
                                           "measured_p90_s", "shared_mb"],
               [[r["planner"], r["completed"], r["measured_mean_s"], r["predicted_mean_s"], r["measured_p90_s"],
                 r["shared_mb"]] for r in rows])
-    plt = _plt()
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6, 3.6))
     x = np.arange(len(rows))
     ax.bar(x - 0.2, [1e3 * (r["measured_mean_s"] or 0) for r in rows], 0.4, label="measured")
@@ -125,7 +125,7 @@ def fig16(ctx: Ctx) -> list[Figure]:
     ax.set_ylabel("mean latency per request (ms)")
     ax.legend(fontsize=8)
     ax.set_title(f"fig16: LeNet, 5 UAVs, {n_req} requests over {slots} slots", fontsize=9)
-    png = _save(fig, ctx, "fig16.png", "real runtime, default preset (real clock), one swarm for every planner")
+    png = save_figure(fig, ctx, "fig16.png", "real runtime, default preset (real clock), one swarm for every planner")
     pred = {r["planner"]: r["predicted_mean_s"] for r in rows}
     meas = {r["planner"]: r["measured_mean_s"] for r in rows}
     agree = {"predicted": order(pred, names), "measured": order(meas, names)}

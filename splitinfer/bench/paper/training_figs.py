@@ -7,15 +7,15 @@ import numpy as np
 
 from splitinfer.core.config import Scenario
 
-from splitinfer.bench.figures import _plt
-from splitinfer.bench.paper.common import Ctx, Figure, _csv, _save, _scenario
+from splitinfer.bench.figures import pyplot_module
+from splitinfer.bench.paper.common import Ctx, Figure, figure_csv, save_figure, make_scenario
 
 
-def _steps(ctx: Ctx, full: int) -> int:
+def steps_for(ctx: Ctx, full: int) -> int:
     return 768 if ctx.quick else full
 
 
-def _episodes(ctx: Ctx, full: int = 200) -> int:
+def episodes_for(ctx: Ctx, full: int = 200) -> int:
     return 10 if ctx.quick else full
 
 
@@ -23,14 +23,14 @@ def fig04_07(ctx: Ctx) -> list[Figure]:
     from splitinfer.bench.training_runs import Run, smooth, trend
 
     nets = ["lenet", "alexnet", "vgg16"]
-    steps = _steps(ctx, 20_000)
+    steps = steps_for(ctx, 20_000)
     runs, rows = {}, []
     for net in nets:
         ctx.say(f"training masked PPO on {net} for {steps} steps (reward convergence)")
-        runs[net] = Run(_scenario(net=net, uavs=5, seed=ctx.seed), seed=ctx.seed).learn(steps)
+        runs[net] = Run(make_scenario(net=net, uavs=5, seed=ctx.seed), seed=ctx.seed).learn(steps)
         rows += [[net, t, r, l] for t, r, l in runs[net].curve]
-    f1 = _csv(ctx, "fig04_07_rewards.csv", ["net", "timestep", "episode_return", "episode_length"], rows)
-    plt = _plt()
+    f1 = figure_csv(ctx, "fig04_07_rewards.csv", ["net", "timestep", "episode_return", "episode_length"], rows)
+    plt = pyplot_module()
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
     out = {}
     for ax, net in zip(axes, nets):
@@ -41,7 +41,7 @@ def fig04_07(ctx: Ctx) -> list[Figure]:
         ax.grid(alpha=0.3)
         out[net] = trend(runs[net].curve)
     axes[0].set_ylabel("episode return (= - latency / one request's compute)")
-    png = _save(fig, ctx, "fig04_06.png", f"masked PPO on splitinfer/Layer-v0, Table 2 hyperparameters, {steps} steps, "
+    png = save_figure(fig, ctx, "fig04_06.png", f"masked PPO on splitinfer/Layer-v0, Table 2 hyperparameters, {steps} steps, "
                                           "no imitation warm start")
     fig, ax = plt.subplots(figsize=(6, 3.4))
     for net in nets:
@@ -50,7 +50,7 @@ def fig04_07(ctx: Ctx) -> list[Figure]:
     ax.set_xlabel("environment steps")
     ax.set_ylabel("latency penalty per episode")
     ax.legend(fontsize=8)
-    png7 = _save(fig, ctx, "fig07.png", "the per-layer env's reward is minus the queued latency, so penalty = -return")
+    png7 = save_figure(fig, ctx, "fig07.png", "the per-layer env's reward is minus the queued latency, so penalty = -return")
     rose = {n: (b is not None and a is not None and b > a) for n, (a, b) in out.items()}
     eps = {n: len(runs[n].curve) for n in nets}
     ours = "; ".join(f"{n}: mean return {a:.2f} -> {b:.2f} over {eps[n]} episodes" for n, (a, b) in out.items()
@@ -68,21 +68,21 @@ def fig08(ctx: Ctx) -> list[Figure]:
     from splitinfer.bench.training_runs import Run
 
     nets = ["lenet", "alexnet", "vgg16"]
-    steps = _steps(ctx, 20_000)
-    episodes = _episodes(ctx)
+    steps = steps_for(ctx, 20_000)
+    episodes = episodes_for(ctx)
     rows, res = [], {}
     for net in nets:
-        sc = _scenario(net=net, uavs=5, seed=ctx.seed)
+        sc = make_scenario(net=net, uavs=5, seed=ctx.seed)
         served = masked_policy(sc)
-        masked = _respect_over_slots(served, sc, episodes, ctx.seed)
+        masked = respect_over_slots(served, sc, episodes, ctx.seed)
         ctx.say(f"training unmasked PPO on the paper's MDP, {net}, {steps} steps")
         unmasked = Run(sc, masked=False, env="paper", seed=ctx.seed).learn(steps).check(episodes)
         res[net] = (masked, unmasked)
         rows.append([net, f"masked {served} (bundled)", masked["respect_requests"], masked["respect_steps"], episodes])
         rows.append([net, f"unmasked ppo, paper MDP, {steps} steps", unmasked["respect_requests"],
                      unmasked["respect_steps"], episodes])
-    f1 = _csv(ctx, "fig08_respect.csv", ["net", "agent", "respect_requests", "respect_steps", "episodes"], rows)
-    plt = _plt()
+    f1 = figure_csv(ctx, "fig08_respect.csv", ["net", "agent", "respect_requests", "respect_steps", "episodes"], rows)
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     x = np.arange(len(nets))
     paper = [96.45, 91.23, 82.50]
@@ -93,7 +93,7 @@ def fig08(ctx: Ctx) -> list[Figure]:
     ax.set_ylabel("constraints respected (%)")
     ax.legend(fontsize=7, loc="lower left")
     ax.set_title("fig08: constraint respect per net", fontsize=9)
-    png = _save(fig, ctx, "fig08.png", f"{episodes} fresh random slots per net; unmasked agent trained {steps} steps")
+    png = save_figure(fig, ctx, "fig08.png", f"{episodes} fresh random slots per net; unmasked agent trained {steps} steps")
     um = "; ".join(f"{n} {100 * res[n][1]['respect_steps']:.1f} % of steps, {100 * res[n][1]['respect_requests']:.1f} "
                    "% of requests" for n in nets)
     return [Figure("fig08", "Constraint respect per net", "96.45 / 91.23 / 82.50 % for LeNet / AlexNet / VGG16",
@@ -113,7 +113,7 @@ def masked_policy(scenario: Scenario) -> str:
     return "ppo-raw" if find_bundled("ppo", scenario) is not None else "imitation-raw"
 
 
-def _respect_over_slots(name: str, scenario: Scenario, episodes: int, seed: int) -> dict:
+def respect_over_slots(name: str, scenario: Scenario, episodes: int, seed: int) -> dict:
     from planner.planners.registry import make_planner
     from planner.evaluation.episodes import sample_slot
     from planner.evaluation.respect import respect
@@ -132,20 +132,20 @@ def _respect_over_slots(name: str, scenario: Scenario, episodes: int, seed: int)
 def fig17(ctx: Ctx) -> list[Figure]:
     from splitinfer.bench.training_runs import Run
 
-    steps = _steps(ctx, 20_000)
-    episodes = _episodes(ctx)
-    sc = _scenario(net="lenet", uavs=5, seed=ctx.seed)
+    steps = steps_for(ctx, 20_000)
+    episodes = episodes_for(ctx)
+    sc = make_scenario(net="lenet", uavs=5, seed=ctx.seed)
     rows, res = [], {}
     for algo in ("ppo", "a2c"):
-        served = _respect_over_slots(f"{algo}-raw", sc, episodes, ctx.seed)
+        served = respect_over_slots(f"{algo}-raw", sc, episodes, ctx.seed)
         ctx.say(f"training unmasked {algo} on LeNet for {steps} steps")
         run = Run(sc, algo=algo, masked=False, seed=ctx.seed).learn(steps)
         raw = run.check(episodes)
         res[algo] = (served, raw, run.curve)
         rows.append([algo, "bundled, served with masks", served["respect_requests"], served["respect_steps"]])
         rows.append([algo, f"unmasked, {steps} steps", raw["respect_requests"], raw["respect_steps"]])
-    f1 = _csv(ctx, "fig17_ppo_a2c.csv", ["algo", "agent", "respect_requests", "respect_steps"], rows)
-    plt = _plt()
+    f1 = figure_csv(ctx, "fig17_ppo_a2c.csv", ["algo", "agent", "respect_requests", "respect_steps"], rows)
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6, 3.6))
     x = np.arange(2)
     ax.bar(x - 0.27, [94, 88], 0.27, label="paper", color="lightgray")
@@ -154,7 +154,7 @@ def fig17(ctx: Ctx) -> list[Figure]:
     ax.set_xticks(x, ["PPO", "A2C"])
     ax.set_ylabel("constraints respected (%)")
     ax.legend(fontsize=7, loc="lower left")
-    png = _save(fig, ctx, "fig17.png", f"LeNet, 5 UAVs, {episodes} fresh slots; unmasked agents trained {steps} steps")
+    png = save_figure(fig, ctx, "fig17.png", f"LeNet, 5 UAVs, {episodes} fresh slots; unmasked agents trained {steps} steps")
     p, a = res["ppo"][1]["respect_steps"], res["a2c"][1]["respect_steps"]
     return [Figure("fig17", "PPO vs A2C constraint respect", "PPO 94 %, A2C 88 %",
                    f"masked: both {100 * res['ppo'][0]['respect_requests']:.0f} / "
@@ -169,12 +169,12 @@ def fig18(ctx: Ctx) -> list[Figure]:
     from splitinfer.bench.training_runs import Run, smooth, trend
 
     sizes = [3, 5] if ctx.quick else [3, 4, 5, 6]
-    steps = _steps(ctx, 20_000)
+    steps = steps_for(ctx, 20_000)
     rows, out = [], {}
-    plt = _plt()
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for n in sizes:
-        run = Run(_scenario(net="lenet", uavs=n, seed=ctx.seed, n_hot_cells=min(2, n)), seed=ctx.seed).learn(steps)
+        run = Run(make_scenario(net="lenet", uavs=n, seed=ctx.seed, n_hot_cells=min(2, n)), seed=ctx.seed).learn(steps)
         rows += [[n, t, r] for t, r, _ in run.curve]
         t, m = smooth(run.curve)
         ax.plot(t, m, label=f"{n} UAVs")
@@ -182,8 +182,8 @@ def fig18(ctx: Ctx) -> list[Figure]:
     ax.set_xlabel("environment steps")
     ax.set_ylabel("episode return")
     ax.legend(fontsize=8)
-    f1 = _csv(ctx, "fig18_uavs.csv", ["uavs", "timestep", "episode_return"], rows)
-    png = _save(fig, ctx, "fig18.png", f"masked PPO, LeNet, {steps} steps each, no warm start")
+    f1 = figure_csv(ctx, "fig18_uavs.csv", ["uavs", "timestep", "episode_return"], rows)
+    png = save_figure(fig, ctx, "fig18.png", f"masked PPO, LeNet, {steps} steps each, no warm start")
     return [Figure("fig18", "Rewards vs number of UAVs", "more UAVs converge faster",
                    "; ".join(f"{n} UAVs: {a:.2f} -> {b:.2f}" for n, (a, b) in out.items() if a is not None),
                    "n/a", "training (MaskablePPO)", [png, f1],
@@ -194,13 +194,13 @@ def fig18(ctx: Ctx) -> list[Figure]:
 def fig19(ctx: Ctx) -> list[Figure]:
     from splitinfer.bench.training_runs import Run, smooth
 
-    steps = _steps(ctx, 15_000)
-    sc3 = _scenario(net="lenet", uavs=3, seed=ctx.seed)
+    steps = steps_for(ctx, 15_000)
+    sc3 = make_scenario(net="lenet", uavs=3, seed=ctx.seed)
     run = Run(sc3, seed=ctx.seed).learn(steps)
     run.switch(dataclasses.replace(sc3, uavs=4), "4 UAVs (one joins)").learn(steps)
     run.switch(sc3, "3 UAVs (one leaves)").learn(steps)
-    f1 = _csv(ctx, "fig19_dynamic.csv", ["timestep", "episode_return"], [[t, r] for t, r, _ in run.curve])
-    plt = _plt()
+    f1 = figure_csv(ctx, "fig19_dynamic.csv", ["timestep", "episode_return"], [[t, r] for t, r, _ in run.curve])
+    plt = pyplot_module()
     fig, ax = plt.subplots(figsize=(6, 3.6))
     t, m = smooth(run.curve, 60)
     ax.plot(t, m)
@@ -209,7 +209,7 @@ def fig19(ctx: Ctx) -> list[Figure]:
         ax.text(at, ax.get_ylim()[1], label, fontsize=7, va="top")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("episode return")
-    png = _save(fig, ctx, "fig19.png", f"one masked PPO policy, LeNet, {steps} steps per phase; the observation "
+    png = save_figure(fig, ctx, "fig19.png", f"one masked PPO policy, LeNet, {steps} steps per phase; the observation "
                                         "pads to 8 UAVs so the same network serves 3 and 4")
     phase_means = []
     bounds = [p[0] for p in run.phases] + [run.model.num_timesteps]
