@@ -107,12 +107,17 @@ def is_any_swarm(path: str | Path) -> bool:
         return False
 
 
-def trained_by(meta: dict) -> str:
-    """How a policy file's network was trained, from its meta, as ``plan`` prints it: e.g.
-    "DAgger imitation (2 rounds), then 32,768 PPO steps" or "behaviour cloning, no PPO steps".
-    (The planner is named ``ppo`` for its MaskablePPO policy; this says what trained the weights.)
+#: what a history field holds where the file does not say (a stable-baselines3 zip's imitation)
+UNKNOWN = "unknown"
+
+
+def history(meta: dict) -> dict:
+    """What trained a policy file's network, from its meta, as fields: ``algo`` (the RL algorithm its
+    steps are counted in: "PPO", "A2C"), ``imitation`` (e.g. "DAgger imitation (2 rounds)", or None
+    for none), ``steps`` (that algorithm's steps), ``ppo_steps`` (PPO steps: ``steps`` where the
+    algorithm is PPO, else 0) and ``train_s`` (wall seconds of training, None where the meta has none).
     A run started from another policy (the any-swarm trainer's ``start_meta``) counts that one's
-    training first: "behaviour cloning, then DAgger imitation (2 runs), no PPO steps"."""
+    training first: "behaviour cloning, then DAgger imitation (2 runs)"."""
     algo = str(meta.get("algo", "ppo")).upper()
     chain = []
     while meta:
@@ -133,22 +138,69 @@ def trained_by(meta: dict) -> str:
     how = ", then ".join(h if n == 1 or "(" in h else f"{h} ({n} runs)" for h, n in runs)
     if algo == "IMITATION":
         algo = "PPO"
-    rl = f"{steps:,} {algo} steps" if steps else f"no {algo} steps"
-    text = f"{how}, then {rl}" if how and steps else f"{how}, {rl}" if how else rl
     wall = sum(float(m.get("train_s") or 0) + float((m.get("ppo") or {}).get("s") or 0) for m in chain)
-    return f"{text}; {wall:,.0f} s of training" if wall else text
+    return {"algo": algo, "imitation": how or None, "steps": steps, "ppo_steps": steps if algo == "PPO" else 0,
+            "train_s": wall or None}
+
+
+def describe(h: dict) -> str:
+    """A :func:`history` (or :func:`file_history`) in words, as every table naming a learned planner
+    prints it: "DAgger imitation (2 rounds), then 32,768 PPO steps; 728 s of training"; what is not
+    known (a stable-baselines3 zip's imitation and wall time) is said to be unknown."""
+    how, algo, steps = h["imitation"], h["algo"], h["steps"]
+    rl = f"{steps:,} {algo} steps" if steps else f"no {algo} steps"
+    if how == UNKNOWN:  # a stable-baselines3 zip: its algorithm and steps, nothing else
+        return f"stable-baselines3 {algo}, {steps:,} steps; imitation {UNKNOWN}, wall time {UNKNOWN}"
+    text = f"{how}, then {rl}" if how and steps else f"{how}, {rl}" if how else rl
+    return f"{text}; {h['train_s']:,.0f} s of training" if h["train_s"] else text
+
+
+def trained_by(meta: dict) -> str:
+    """How a policy file's network was trained, from its meta, as ``plan`` prints it: e.g.
+    "DAgger imitation (2 rounds), then 32,768 PPO steps" or "behaviour cloning, no PPO steps".
+    (The planner is named ``ppo`` for its MaskablePPO policy; this says what trained the weights.)"""
+    return describe(history(meta))
+
+
+def bundled_or(path: str | Path) -> Path:
+    """``path``, or the bundled file of that name where ``path`` is a bare name that is not a file here."""
+    path = Path(path)
+    return POLICY_DIR / path.name if not path.is_file() and (POLICY_DIR / path.name).is_file() else path
+
+
+def file_history(path: str | Path) -> dict:
+    """The training history of the policy in ``path`` (either format, or an SB3 ``model.zip``; a bare
+    name is a bundled file): ``file`` (its name), ``path``, ``bundled`` (whether it is one of
+    :data:`POLICY_DIR`), the fields of :func:`history` and ``trained_by`` (:func:`describe`). For a
+    zip: the SB3 algorithm and its ``num_timesteps``; imitation :data:`UNKNOWN` and ``train_s`` None
+    (the zip does not say)."""
+    path = bundled_or(path)
+    if path.suffix == ".zip":
+        from planner.policy.sb3_zip import zip_history
+
+        h = {**zip_history(path), "imitation": UNKNOWN, "train_s": None}
+    elif is_any_swarm(path):
+        h = history(load_any_swarm(path).header.get("meta", {}))
+    else:
+        h = history(load(path).meta)
+    bundled = path.resolve().parent == POLICY_DIR.resolve()
+    return {"file": path.name, "path": str(path), "bundled": bundled, **h, "trained_by": describe(h)}
 
 
 def trained_by_file(path: str | Path) -> str:
-    """:func:`trained_by` of the policy in ``path`` (either format, or an SB3 ``model.zip``; a bare
-    name is a bundled file)."""
-    path = Path(path)
-    if not path.is_file() and (POLICY_DIR / path.name).is_file():
-        path = POLICY_DIR / path.name
-    if path.suffix == ".zip":
-        from planner.policy.sb3_zip import trained_by_zip
+    """:func:`describe` of :func:`file_history`: what trained the policy in ``path``."""
+    return file_history(path)["trained_by"]
 
-        return trained_by_zip(path)
-    if is_any_swarm(path):
-        return trained_by(load_any_swarm(path).header.get("meta", {}))
-    return trained_by(load(path).meta)
+
+def served_history(planner) -> dict | None:
+    """:func:`file_history` of the policy file a planner serves (a learned planner's ``path``), or
+    None for a planner that serves none."""
+    path = getattr(planner, "path", None)
+    return file_history(path) if path is not None and hasattr(planner, "policy") else None
+
+
+def served_line(name: str, h: dict) -> str:
+    """The line every output that names a learned planner prints under it: which file it serves and
+    what trained that file, e.g. "ppo: policy ppo-lenet-5uav.npz, trained by 300,000 PPO steps; 330 s of
+    training" (a bundled file by its name, any other by its path)."""
+    return f"{name}: policy {h['file'] if h['bundled'] else h['path']}, trained by {h['trained_by']}"

@@ -104,7 +104,9 @@ def algo_name(policy_class: type) -> str:
     return "MaskablePPO" if "Maskable" in policy_class.__name__ else "PPO"
 
 
-def trained_by_zip(path: str | Path) -> str:
-    """What trained the model in ``path``, as ``plan`` prints it: "stable-baselines3 MaskablePPO, 256 steps"."""
+def zip_history(path: str | Path) -> dict:
+    """What the model in ``path`` says of its training: its SB3 algorithm and ``num_timesteps``
+    (``{"algo": "MaskablePPO", "steps": 256, "ppo_steps": 256}``); the rest it does not record."""
     data, _, cls = read_zip(Path(path))
-    return f"stable-baselines3 {algo_name(cls)}, {int(data.get('num_timesteps') or 0):,} steps"
+    steps = int(data.get("num_timesteps") or 0)
+    return {"algo": algo_name(cls), "steps": steps, "ppo_steps": steps}

@@ -110,6 +110,8 @@ def planner_row(name: str, sessions: list[Session], slot_s: float, bound_s: floa
         "matches_reference": sum(1 for _, r in done if r.matches_reference),
         "overruns": sum(r.overruns for _, r in done),
         "late_transfers": sum(1 for _, r in done for h in r.hops if h.get("k") == "tx" and h.get("late")),
+        # a learned planner's policy file and what trained it, as its sessions served it (None for others)
+        "policy": next((s.summary.get("policy") for s in sessions if s.summary.get("policy")), None),
     }
     if bound_s is not None:
         p99 = row["measured_p99_s"]

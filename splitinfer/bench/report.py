@@ -12,13 +12,15 @@ from pathlib import Path
 
 from splitinfer.core.errors import UserError
 
-#: CSV columns of the summary, in order (every key of a planner row that is a plain value)
+#: CSV columns of the summary, in order (every key of a planner row that is a plain value, and the
+#: fields of a learned planner's ``policy``: :func:`planner.policy.files.file_history`)
 CSV_COLUMNS = ("planner", "repeats", "requests", "completed", "failed", "measured_p50_s", "measured_p90_s",
                "measured_p95_s", "measured_p99_s", "predicted_p50_s", "predicted_p90_s", "predicted_p95_s",
                "predicted_p99_s", "measured_mean_s", "mean_ci95_s", "predicted_mean_s", "ratio_median", "ratio_p50",
                "ratio_p90", "shared_mb", "shared_mb_predicted", "respect_requests", "respect_steps", "hot_coverage",
                "decision_ms_per_slot", "decision_ms_max", "slot_ms", "fits_slot", "throughput_per_s",
-               "matches_reference", "overruns", "late_transfers", "sustained", "latency_bound_s", "peak_rate_per_s")
+               "matches_reference", "overruns", "late_transfers", "sustained", "latency_bound_s", "peak_rate_per_s",
+               "policy_file", "policy_algo", "policy_imitation", "policy_ppo_steps", "policy_train_s")
 
 
 def command_line(argv: list[str] | None = None) -> str:
@@ -72,6 +74,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         w = csv.writer(fh)
         w.writerow(CSV_COLUMNS)
         for r in rows:
+            r = {**r, **{f"policy_{k}": v for k, v in (r.get("policy") or {}).items()}}
             w.writerow(["" if r.get(c) is None else r.get(c) for c in CSV_COLUMNS])
 
 

@@ -84,13 +84,12 @@ def validate_planners(conf: BenchConfig) -> dict:
     return out
 
 
-def policy_notes(planners: dict) -> str:
-    """A line per learned planner: its policy file and what trained it (the name alone does not say)."""
-    from planner.policy.files import trained_by_file
+def policy_notes(rows: list[dict]) -> str:
+    """A line per learned planner of the table's rows: the policy file its sessions served and what
+    trained it (the name alone does not say)."""
+    from planner.policy.files import served_line
 
-    lines = [f"{name}: policy {p.path.name}, trained by {trained_by_file(p.path)}"
-             for name, p in planners.items() if getattr(p, "path", None) is not None and hasattr(p, "policy")]
-    return "".join("\n" + line for line in lines)
+    return "".join("\n" + served_line(r["planner"], r["policy"]) for r in rows if r.get("policy"))
 
 
 def schedule_for(conf: BenchConfig, n_images: int, rate: float | None = None) -> Schedule:

@@ -104,12 +104,16 @@ def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = Non
     from splitinfer.dashboard.option import Dashboard
     from splitinfer.runtime.hooks import HookFanout
 
+    from planner.policy.files import served_history, served_line
+
     planners = validate_planners(conf)  # every planner and policy, before the run folder or the swarm
     s = conf.scenario
     n = len(conf.planners) * conf.repeats * max(s.requests, 1)
-    page = None if dashboard is None else Dashboard(
-        "bench", dashboard, f"splitinfer bench: {s.net}, {s.uavs} UAVs, {', '.join(conf.planners)}", s.uavs, n,
-        [k.name for k in s.device_kinds()])
+    histories = {name: served_history(p) for name, p in planners.items()}  # the learned planners' files
+    title = f"splitinfer bench: {s.net}, {s.uavs} UAVs, {', '.join(conf.planners)}" + "".join(
+        f"; {served_line(name, h)}" for name, h in histories.items() if h)
+    page = None if dashboard is None else Dashboard("bench", dashboard, title, s.uavs, n,
+                                                    [k.name for k in s.device_kinds()])
     run_dir = make_run_dir(out_parent, conf.scenario.net)
     if conf.loadgen:
         conf = dataclasses.replace(conf, loadgen_dir=str(run_dir / "loadgen"))
@@ -141,7 +145,7 @@ def run_bench(conf, out_parent: str, as_json: bool, argv: list[str] | None = Non
     loads = [v for x in sessions for v in x.extra.get("host_load_1min", [])]
     if loads:
         config["host_load_1min"] = [round(min(loads), 2), round(max(loads), 2)]
-    text = verdict(rows) + policy_notes(planners)
+    text = verdict(rows) + policy_notes(rows)
     command = command_line(argv)
     note = "virtual clock: modeled times" if s.clock == "virtual" else ""
     figures = run_figures(run_dir, sessions, rows, label, note)

@@ -113,14 +113,14 @@ def run(args: argparse.Namespace) -> int:
         print(f"splitinfer launch: planner {planner} "
               + ("(a bundled policy fits this scenario)" if planner in ("ppo", "imitation") else
                  "(no bundled ppo policy fits this scenario; pass --planner to choose)"), file=sys.stderr)
-    from planner.planners.registry import LEARNED
+    from planner.policy.files import file_history, served_line
 
+    history = None
     if planner in LEARNED:  # what the planner's network is: the name alone does not say
-        from planner.policy.files import trained_by_file
         from planner.policy.serving import resolve
 
-        used = resolve(LEARNED[planner], scenario, args.policy)[0]
-        print(f"splitinfer launch: {planner}: policy {used.name}, trained by {trained_by_file(used)}", file=sys.stderr)
+        history = file_history(resolve(LEARNED[planner], scenario, args.policy)[0])
+        print(f"splitinfer launch: {served_line(planner, history)}", file=sys.stderr)
     from splitinfer.cli.options import time_dilation_arg
 
     conf = LaunchConfig(scenario, planner=planner, policy=args.policy, images_dir=args.images, external=args.external,
@@ -134,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
 
     devices = [k.name for k in scenario.device_kinds()]
     dashboard = open_dashboard(args, "launch", f"splitinfer launch: {scenario.net}, {scenario.uavs} UAVs, "
-                               f"planner {planner}", scenario.uavs, scenario.requests, devices)
+                               f"planner {planner if history is None else served_line(planner, history)}",
+                               scenario.uavs, scenario.requests, devices)
     progress = RichProgress(scenario.uavs, scenario.requests, devices)
     hooks = progress if dashboard is None else HookFanout(progress, dashboard.hooks)
 
@@ -230,6 +231,10 @@ def print_summary(result) -> None:
     title = (f"splitinfer launch: {sc['net']}, {sc['uavs']} UAVs, {sc['grid']['rows']}x{sc['grid']['cols']} grid, "
              f"planner {s['planner']}, preset {sc['preset']}, clock {sc['clock']} (figures {label}); {s['images']}")
     print_table(title, ["", "value"], rows)
+    if s.get("policy"):  # what the learned planner's network is: the name alone does not say
+        from planner.policy.files import served_line
+
+        print(served_line(s["planner"], s["policy"]))
     for w in s.get("warnings", []):
         print(w)
 

@@ -20,7 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def derived(s) -> dict:
     """What a scenario adds up to: the values ``launch`` works out from its settings."""
-    from planner.planners.registry import default_planner
+    from planner.planners.registry import LEARNED, default_planner
+    from planner.policy.files import file_history
+    from planner.policy.serving import find_bundled
     from splitinfer.core.channel import link_rate_bps
     from splitinfer.core.costs import net_profile
     from splitinfer.core.workload import make_workload
@@ -29,6 +31,8 @@ def derived(s) -> dict:
     grid, channel = s.grid.grid(), s.channel.channel()
     kinds = s.device_kinds()
     capacity = sum(k.mults_per_s for k in kinds) * s.slot_s / profile.total_mults
+    planner = default_planner(s)
+    served = find_bundled(LEARNED[planner], s) if planner in LEARNED else None
     return {
         "layers": profile.n_layers, "total_mults": profile.total_mults,
         "weight_bytes": profile.total_weight_bytes,
@@ -39,7 +43,8 @@ def derived(s) -> dict:
         "capacity_requests_per_slot": capacity,
         "requests_per_slot": s.requests / s.slots,
         "run_s": s.slots * s.slot_s,
-        "planner": default_planner(s),
+        "planner": planner,
+        "policy": None if served is None else file_history(served),  # the learned planner's file, what trained it
     }
 
 
@@ -47,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
     from splitinfer.cli.options import scenario_from_args
     from splitinfer.core.weights import validate_weights
     from splitinfer.core.report import human_bytes, print_table
+
+    from planner.policy.files import served_line
 
     s = scenario_from_args(args)
     if s.weights:
@@ -75,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         ["clock", s.clock + (" (modeled waits, not slept)" if s.clock == "virtual" else "")],
         ["memory", f"{s.memory_mode}; mobility {s.mobility_cells or 'unlimited'} cells per slot"],
         ["planner", f"{d['planner']} (what launch uses when given no --planner)"],
+        *([["policy", served_line(d["planner"], d["policy"])]] if d["policy"] else []),
         ["seed", str(s.seed)],
     ]
     print_table(f"scenario (preset {s.preset})", ["setting", "value"], rows)

@@ -243,7 +243,7 @@ class Coordinator:
         self._begin_session(planner, scenario)
         t0 = time.monotonic()
         self.slot_starts = self.parts.slots.run(self.s, planner, workload, issue, since=self.faults.t0)
-        return self._run_result(planner.name, workload, time.monotonic() - t0, time.monotonic() - t0, {})
+        return self._run_result(planner, workload, time.monotonic() - t0, time.monotonic() - t0, {})
 
     def online_session(self, planner, workload, arrivals, per_slot: float) -> RunResult:
         """Like :meth:`session`, but requests come from ``arrivals`` as they are issued (e.g. by
@@ -254,7 +254,7 @@ class Coordinator:
         self._begin_session(planner, None)
         t0 = time.monotonic()
         self.slot_starts = self.parts.online.run(self.s, planner, workload, arrivals, per_slot)
-        return self._run_result(planner.name, workload, time.monotonic() - t0, time.monotonic() - t0, {})
+        return self._run_result(planner, workload, time.monotonic() - t0, time.monotonic() - t0, {})
 
     def _begin_session(self, planner, scenario: Scenario | None) -> None:
         """Workers reset (unless fresh from start-up), the session's scenario set."""
@@ -279,8 +279,13 @@ class Coordinator:
         parts.membership.serve()
         self.hooks.phase(f"running {self.s.slots} slots with {planner.name}")
 
-    def _run_result(self, planner_name: str, workload, run_s: float, wall_s: float, worker_stats: dict) -> RunResult:
+    def _run_result(self, planner, workload, run_s: float, wall_s: float, worker_stats: dict,
+                    planner_name: str | None = None) -> RunResult:
+        from planner.policy.files import served_history
+
         s, conf, parts = self.s, self.conf, self.parts
+        planner_name = planner_name or planner.name
+        policy = served_history(planner)  # a learned planner's file and what trained it; None for others
         self.hooks.phase("checking decisions against the unsplit model")
         records = self.records.finish(s, self.images.images)
         clock_label = self.figures_label()
@@ -293,12 +298,13 @@ class Coordinator:
         summary["processes"] = self.processes
         summary["images"] = self.images.source
         summary["planner"] = planner_name
+        summary["policy"] = policy
         summary["rejected"] = parts.membership.rejections() if self.swarm is not None else self._rejected
         summary["faults"] = self.faults.summary()
         summary["recovery"] = parts.recovery.counters()
         summary["slot_starts_s"] = self.slot_starts  # seconds after the first slot began
         summary["hosts"] = self.hosts.report() if self.hosts is not None else self._hosts_report
-        config = {"scenario": s.to_json(), "planner": planner_name, "run_id": self.records.run_id,
+        config = {"scenario": s.to_json(), "planner": planner_name, "policy": policy, "run_id": self.records.run_id,
                   "images": self.images.source, "hub": self.listen, "external_workers": conf.external,
                   "hosts": conf.hosts.to_json(), "start_method": None if conf.external else conf.start_method,
                   "processes": self.processes, "hot_cells": list(workload.hot_cells), "clock": s.clock,
@@ -333,7 +339,7 @@ class Coordinator:
             run_s = time.monotonic() - run_start
         finally:
             self.close()
-        result = self._run_result(conf.planner, workload, run_s, 0.0, membership.stats())
+        result = self._run_result(planner, workload, run_s, 0.0, membership.stats(), conf.planner)
         result.summary["wall_s"] = time.monotonic() - t0
         return result
 
