@@ -143,8 +143,9 @@ def bound_note(b: dict) -> str:
     """One line on what the bound is made of (:func:`bound_summary`)."""
     empty = f" ({b['empty']} more with no request)" if b.get("empty") else ""
     line = (f"best-known: {b['exact']} of {b['slots'] - b.get('empty', 0)} slots with requests proven optimal "
-            f"(listed exhaustively){empty}; the others are the best plan the searches found, bounded by the MILP "
-            "relaxation (isolated latency at the best rate the grid allows, any formation)")
+            f"(listed exhaustively, or the best plan meets the bound){empty}; the others are the best plan the "
+            "searches found, bounded by the larger of the MILP relaxation (isolated latency at the best rate "
+            "the grid allows, any formation) and the queues at the capture UAVs (at that rate)")
     if b["relaxation_gap"] is not None:
         line += (f"; on the {b['exact_requests']} requests of the proven slots the relaxation lies "
                  f"{100 * b['relaxation_gap']:.1f} % below the optimum")

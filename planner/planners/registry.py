@@ -52,9 +52,10 @@ LEARNED = {"ppo": "ppo", "ppo-raw": "ppo", "imitation": "imitation", "imitation-
            "a2c": "a2c", "a2c-raw": "a2c"}
 
 RENAMED = {"optimal": "planner 'optimal' was a heuristic and is now called 'search'; the reference once "
-                      "called 'exact' is 'best-known' (proven optimal where small, else best known with a bound)",
+                      "called 'exact' is 'best-known' (proven optimal where it meets its bound, else best known with a bound)",
            "exact": "planner 'exact' is now called 'best-known': it is proven optimal only on slots small "
-                    "enough to list, elsewhere it is the best known plan with a proven lower bound"}
+                    "enough to list or where its plan meets its proven lower bound, elsewhere it is the best "
+                    "known plan with that bound"}
 
 
 def check_name(name: str) -> None:

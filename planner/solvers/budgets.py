@@ -12,3 +12,7 @@ SEARCH_MOVES = 4000
 #: Branch-and-bound nodes per MILP solve (:func:`planner.solvers.milp.solve_placement`); most default
 #: slots need 1, a VGG16 slot of 6 requests proved optimal in 2.6k nodes (25 s).
 MILP_NODES = 500
+
+#: Schedules listed per chunk of one capture UAV's requests by the queue bound
+#: (:func:`planner.solvers.queue_bound.queue_bound`): three simultaneous LeNet requests (7,776).
+QUEUE_SCHEDULES = 10_000

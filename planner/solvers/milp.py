@@ -219,8 +219,12 @@ def solve_placement(state: SwarmState, positions: Mapping[int, int], requests: S
                        int(info.mip_node_count))
 
 
+def best_rate_bps(state: SwarmState) -> float:
+    """The best rate the grid allows (adjacent cells, no interference): above every link's rate."""
+    return state.scenario.channel.channel().rate_bps(state.grid.cell_m)
+
+
 def best_rate_fn(state: SwarmState) -> Callable[[int, int], float]:
-    """Every link at the best rate the grid allows (adjacent cells, no interference): an upper bound."""
-    ch = state.scenario.channel.channel()
-    best = ch.rate_bps(state.grid.cell_m)
+    """Every link at :func:`best_rate_bps`: an upper bound on every formation's rates."""
+    best = best_rate_bps(state)
     return lambda i, k: best

@@ -29,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="queue-aware local search budget per search, in evaluated moves, for every planner that searches")
     p.add_argument("--milp-nodes", type=int, default=MILP_NODES,
                    help="branch-and-bound nodes per MILP solve (static, search, exact)")
+    p.add_argument("--formation-rounds", type=int, default=3,
+                   help="rounds of the formation hill climb (search, best-known); each scores every neighbour "
+                        "formation, about 1,600 at 50 UAVs; 0 scores only the current and a compact formation")
     p.add_argument("--time-limit", type=float, default=60.0,
                    help="safety time limit per MILP solve, seconds (a result that hits it depends on the machine)")
     add_record_option(p, "the results too")
@@ -39,8 +42,10 @@ def planner_kwargs(args: argparse.Namespace) -> dict[str, dict]:
     """Constructor arguments per planner: one search budget for all, the policies given."""
     milp = {"time_limit_s": args.time_limit, "node_limit": args.milp_nodes}
     kw: dict[str, dict] = {"static": dict(milp), "static+search": {**milp, "search_moves": args.search_moves},
-                           "search": {**milp, "search_moves": args.search_moves},
-                           "best-known": {**milp, "search_moves": args.search_moves},
+                           "search": {**milp, "search_moves": args.search_moves,
+                                      "formation_rounds": args.formation_rounds},
+                           "best-known": {**milp, "search_moves": args.search_moves,
+                                          "formation_rounds": args.formation_rounds},
                            "greedy+search": {"polish_moves": args.search_moves},
                            "random+search": {"polish_moves": args.search_moves}}
     for name, policy in (("ppo", args.policy), ("imitation", None), ("a2c", args.a2c_policy)):
@@ -68,15 +73,15 @@ def run(args: argparse.Namespace) -> int:
 
     from planner.evaluation.comparison import evaluate_planners
     from planner.planners.registry import LEARNED, available, validate
-    from planner.policy.files import trained_by_file
+    from planner.policy.files import file_history, served_line
     from planner.policy.serving import resolve
 
     scenario = scenario_from_args(args)
     writable_path(args.record, "--record")
     if args.runs < 1:
         raise UserError("--runs must be >= 1")
-    if args.search_moves < 0 or args.milp_nodes < 1:
-        raise UserError("--search-moves must be >= 0 and --milp-nodes >= 1")
+    if args.search_moves < 0 or args.milp_nodes < 1 or args.formation_rounds < 0:
+        raise UserError("--search-moves and --formation-rounds must be >= 0 and --milp-nodes >= 1")
     policies = {"ppo": args.policy, "a2c": args.a2c_policy}
     if args.planners:
         names = [n.strip() for n in args.planners.split(",") if n.strip()]
@@ -86,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
     seeds = list(range(scenario.seed, scenario.seed + args.runs))
     paths = {LEARNED[n]: resolve(LEARNED[n], scenario, policies.get(LEARNED[n]))[0] for n in names if n in LEARNED}
     used = {k: p.name for k, p in paths.items()}
-    trained = {k: trained_by_file(p) for k, p in paths.items()}
+    histories = {k: file_history(p) for k, p in paths.items()}
+    trained = {k: h["trained_by"] for k, h in histories.items()}
 
     from rich.console import Console
     from rich.progress import Progress
@@ -97,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
                                                planner_kwargs=planner_kwargs(args))
     doc = {"scenario": scenario.to_json(), "seeds": seeds, "search_moves": args.search_moves,
            "milp_nodes": args.milp_nodes, "reference": reference, "results": results,
-           "policies": used, "trained": trained,
+           "policies": used, "trained": trained, "histories": histories,
            "command": "splitinfer " + " ".join(sys.argv[1:])}
     if args.record:
         from pathlib import Path
@@ -108,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print_results(scenario, seeds, results, reference, args.search_moves)
     for algo in sorted(used):  # what the learned planners' networks are: the name alone does not say
-        print(f"{algo}: policy {used[algo]}, trained by {trained[algo]}")
+        print(served_line(algo, histories[algo]))
     for r in results:
         print_refused(r, len(seeds) * scenario.slots)
     return 0
