@@ -25,6 +25,7 @@ def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("agn") / "policy.npz"
     base = resolve_scenario(overrides={"net": "lenet"})
     cfg = AnySwarmConfig(base, imitation_slots=4, expert_moves=200, bc_epochs=2, steps=256, val_slots=3, n_envs=2,
+                         warmup_slots=2, paired_slots=3, ppo_min_uavs=30,
                          dagger_rounds=1, dagger_slots=2, dagger_branches=2, dagger_moves=100,
                          dagger_formation_rounds=1, dagger_cache=out.parent / "dagger")
     train(cfg, out, log=lambda msg: None)
@@ -39,9 +40,14 @@ def test_dagger_round_labels_swarms_of_other_sizes_with_allowed_actions_and_cach
     obs, masks, acts, _ = load_labels([out.parent / "dagger"])
     assert len(acts) > 0 and masks[np.arange(len(acts)), acts].all()
     assert obs.shape[1] == any_swarm.obs_size()
-    assert set(np.round(obs[:, 7] * any_swarm.MAX_UAVS).astype(int)) - {base.uavs}  # swarms drawn, not the base's
+    assert set(np.round(obs[:, 7] * any_swarm.UAV_SCALE).astype(int)) - {base.uavs}  # swarms drawn, not the base's
     meta = load_any_swarm(out).header["meta"]
     assert meta["kept"] in ("imitation", "ppo", "dagger-round0") and meta["val_slots"] == 3
+    assert meta["cover"] == {k: list(v) for k, v in any_swarm.COVER.items()}
+    ppo = next(t for t in meta["tried"] if t["step"] == "ppo")  # PPO is tried, and kept only if paired-faster
+    assert ppo["paired_vs_start"]["slots"] == 3 and ppo["ppo_steps"] == 256
+    assert ppo["paired_vs_start"]["ci95"][1] < 0 or meta["kept"] != "ppo"
+    assert [t["step"] for t in meta["tried"]] == ["imitation", "ppo", "dagger-round0"]
 
 
 def test_formation_expert_labels_cells_no_worse_than_the_policys():
@@ -161,7 +167,8 @@ def test_numpy_forward_equals_the_trained_torch_scorer(tiny_run, view, hidden):
 
 
 @pytest.mark.parametrize("uavs,grid,devices", [(3, (4, 4), ("rpi-256",)), (20, (10, 10), ("rpi-560", "rpi-256")),
-                                               (9, (4, 9), ("rpi-512", "rpi-560", "rpi-256"))])
+                                               (9, (4, 9), ("rpi-512", "rpi-560", "rpi-256")),
+                                               (50, (12, 12), ("rpi-512", "rpi-256"))])
 def test_one_policy_plans_any_swarm_in_its_range_within_every_cap(tiny_run, uavs, grid, devices):
     base, path = tiny_run
     s = resolve_scenario(overrides={"net": "lenet", "uavs": uavs, "grid.rows": grid[0], "grid.cols": grid[1],
@@ -174,8 +181,10 @@ def test_one_policy_plans_any_swarm_in_its_range_within_every_cap(tiny_run, uavs
     assert violations(state, plan) == []
 
 
-@pytest.mark.parametrize("over,why", [({"uavs": 21, "grid.rows": 6, "grid.cols": 6}, "uavs 21 outside the trained 3-20"),
+@pytest.mark.parametrize("over,why", [({"uavs": 51, "grid.rows": 8, "grid.cols": 8}, "uavs 51 outside the trained 3-50"),
                                       ({"grid.rows": 3, "grid.cols": 3}, "rows 3 outside"),
+                                      ({"grid.rows": 13, "grid.cols": 5}, "rows 13 outside the trained 4-12"),
+                                      ({"uavs": 8, "n_hot_cells": 7}, "hot 7 outside the trained 1-6"),
                                       ({"slot_s": 0.5}, "slot_s"),
                                       ({"net": "alexnet"}, "net 'lenet'")])
 def test_a_scenario_outside_the_trained_range_is_refused_before_any_work(tiny_run, over, why):
@@ -188,10 +197,13 @@ def test_a_scenario_outside_the_trained_range_is_refused_before_any_work(tiny_ru
 def test_sampled_training_swarms_span_the_covered_range():
     base = resolve_scenario(overrides={"net": "lenet"})
     rng = np.random.default_rng(0)
-    drawn = [any_swarm.sample_scenario(base, rng) for _ in range(300)]
+    drawn = [any_swarm.sample_scenario(base, rng) for _ in range(600)]
     uavs = [s.uavs for s in drawn]
     assert min(uavs) == any_swarm.COVER["uavs"][0] and max(uavs) == any_swarm.COVER["uavs"][1]
-    assert {s.grid.rows for s in drawn} == set(range(4, 11)) and {s.grid.cols for s in drawn} == set(range(4, 11))
+    assert {s.grid.rows for s in drawn} == set(range(4, 13)) and {s.grid.cols for s in drawn} == set(range(4, 13))
+    assert {s.n_hot_cells for s in drawn} == set(range(1, 7))
+    per_slot = [s.requests / s.slots for s in drawn if s.uavs >= 30]
+    assert 3 <= min(per_slot) and max(per_slot) <= 12  # big swarms: 4 a slot as the default workload, up to 12
     assert len({s.devices for s in drawn}) > 5
     assert all(replace(s, uavs=base.uavs, grid=base.grid, devices=base.devices, n_hot_cells=base.n_hot_cells,
                        requests=base.requests) == base for s in drawn)
@@ -212,3 +224,16 @@ def test_bundled_any_swarm_policy_beats_dummies_on_a_swarm_it_never_saw(net, ove
     trained = served_mean(s, seeds, name="imitation-raw")
     for dummy in (FirstAllowed(), MaskedRandom()):
         assert trained * 1.2 < served_mean(s, seeds, dummy, name="imitation-raw"), type(dummy).__name__
+
+
+def test_bundled_any_swarm_policy_beats_dummies_on_a_50_uav_swarm():
+    """At the top of the range, 50 UAVs on 11x11 with 5 hot cells (a swarm no table reports), the
+    bundled LeNet any-swarm policy's own plans (no search) are at least 20 % faster than the same
+    planner with a dummy choosing every cell and every layer's UAV."""
+    s = resolve_scenario(overrides={"net": "lenet", "uavs": 50, "grid.rows": 11, "grid.cols": 11, "n_hot_cells": 5,
+                                    "devices": "rpi-560,rpi-256", "slots": 2, "requests": 16})
+    planner = make_planner("imitation-raw", s)
+    assert planner.path.name == "imitation-lenet-any.npz"
+    trained = served_mean(s, (2000,), name="imitation-raw")
+    for dummy in (FirstAllowed(), MaskedRandom()):
+        assert trained * 1.2 < served_mean(s, (2000,), dummy, name="imitation-raw"), type(dummy).__name__

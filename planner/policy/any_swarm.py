@@ -6,8 +6,8 @@ vector (what is being decided) and one feature row per candidate, padded to :dat
 rows with absent rows zero; the action is a row index. The network scores each row with the
 same small MLP over ``[global, row]`` (so its weights do not depend on how many rows there
 are) and the masks keep only allowed rows. Trained once per net over a range of swarms
-(:data:`COVER`), it serves 3 to 20 UAVs on grids from 4x4 to 10x10 with any mix of the known
-device kinds, without retraining; a scenario outside that range is refused before any work.
+(:data:`COVER`), it serves 3 to 50 UAVs on grids from 4x4 to 12x12 with 1 to 6 hot cells and any
+mix of the known device kinds, without retraining; a scenario outside that range is refused before any work.
 
 Candidate rows (:data:`N_CAND` values):
 
@@ -17,7 +17,7 @@ Candidate rows (:data:`N_CAND` values):
 | positioning (row = cell) | present, allowed, then columns 14-21: hot, taken, distance to the hot cells' centroid and to the placed UAVs' centroid, distance from this UAV's cell, nearest placed UAV in cells (/10), mean link rate to the placed UAVs / the adjacent-cell rate |
 
 Global (:data:`N_GLOBAL`): positioning, placing, j/L, c_j share, request progress, offset/slot,
-requests per UAV, UAVs/20, cells/100, the positioned UAV's speed and share of sources, share
+requests per UAV, UAVs/20, cells/100 (:data:`UAV_SCALE`, :data:`CELL_SCALE`), the positioned UAV's speed and share of sources, share
 placed, slot load (the slot's compute over the swarm's cap).
 
 :data:`FUTURE` (a policy whose header says ``"view": "future"``) adds the requests still to come,
@@ -31,6 +31,7 @@ served in order of readiness, where the plain rows' times book each radio in pla
 """
 from __future__ import annotations
 
+
 import numpy as np
 
 from splitinfer.core.config import DEVICE_KINDS, Scenario
@@ -38,14 +39,18 @@ from splitinfer.core.config import DEVICE_KINDS, Scenario
 from planner.policy.session import REF_MULTS_PER_S, SlotSession
 from planner.policy.views import future_features, sim_features
 
-MAX_UAVS = 20
-MAX_CELLS = 100
+MAX_UAVS = 50
+MAX_CELLS = 144
 MAX_CAND = max(MAX_UAVS, MAX_CELLS)
+#: what the UAV and cell counts are divided by (the first policies' range, 20 UAVs and 10x10 cells:
+#: their weights read the same features at any size)
+UAV_SCALE = 20
+CELL_SCALE = 100
 N_GLOBAL = 13
 N_CAND = 22
 
 #: the range one policy is trained over and serves
-COVER = {"uavs": (3, MAX_UAVS), "rows": (4, 10), "cols": (4, 10), "hot": (1, 3)}
+COVER = {"uavs": (3, MAX_UAVS), "rows": (4, 12), "cols": (4, 12), "hot": (1, 6)}
 
 
 def obs_size() -> int:
@@ -71,9 +76,9 @@ def observe(session: SlotSession, m: np.ndarray | None = None) -> np.ndarray:
     s, ids = session, session.ids
     st = s.state
     g[6] = len(s.reqs) / len(ids)
-    g[7] = len(ids) / MAX_UAVS
-    g[8] = s.n_cells / MAX_CELLS
-    g[12] = len(s.reqs) * s.profile.total_mults / sum(st.compute_cap(u) for u in ids)
+    g[7] = len(ids) / UAV_SCALE
+    g[8] = s.n_cells / CELL_SCALE
+    g[12] = len(s.reqs) * s.profile.total_mults / s.compute_cap_total
     if s.positioning:
         uav = ids[len(s.placed)]
         g[0] = 1.0
@@ -202,9 +207,9 @@ def uncovered(trained: dict, s: Scenario) -> list[str]:
     return out
 
 
-def sample_scenario(base: Scenario, rng: np.random.Generator) -> Scenario:
-    """A random swarm within :data:`COVER` for ``base``'s net: UAV count, grid, device mix, hot
-    cells, and requests per slot proportional to the swarm (0.3-1.0 per UAV)."""
+def sample_scenario(base: Scenario, rng: np.random.Generator, min_uavs: int = COVER["uavs"][0]) -> Scenario:
+    """A random swarm within :data:`COVER` for ``base``'s net: UAV count (``min_uavs`` up), grid, device
+    mix, hot cells, and requests per slot proportional to the swarm (0.3-1.0 per UAV, up to :data:`BUSY_UAVS` UAVs)."""
     import dataclasses
 
     from splitinfer.core.config import GridConfig
@@ -212,13 +217,21 @@ def sample_scenario(base: Scenario, rng: np.random.Generator) -> Scenario:
     while True:
         rows = int(rng.integers(COVER["rows"][0], COVER["rows"][1] + 1))
         cols = int(rng.integers(COVER["cols"][0], COVER["cols"][1] + 1))
-        uavs = int(rng.integers(COVER["uavs"][0], min(COVER["uavs"][1], rows * cols - 1) + 1))
+        if rows * cols - 1 < min_uavs:
+            continue
+        uavs = int(rng.integers(min_uavs, min(COVER["uavs"][1], rows * cols - 1) + 1))
         if uavs <= rows * cols:
             break
     kinds = list(DEVICE_KINDS)
     mix = tuple(str(k) for k in rng.choice(kinds, size=int(rng.integers(1, len(kinds) + 1)), replace=False))
     hot = int(rng.integers(COVER["hot"][0], min(COVER["hot"][1], uavs) + 1))
     per_uav = float(rng.uniform(0.3, 1.0))
+    busy = min(uavs, BUSY_UAVS)
     return dataclasses.replace(base, uavs=uavs, grid=GridConfig(rows, cols, base.grid.cell_m), devices=mix,
                                hot_cells=(), n_hot_cells=hot,
-                               requests=max(1, int(round(per_uav * uavs * base.slots))))
+                               requests=max(1, int(round(per_uav * busy * base.slots))))
+
+
+#: requests a slot are drawn for at most this many UAVs' worth of sources (0.3-1.0 each), so a
+#: 50-UAV swarm sees 4-12 a slot, as the default workload's 4 a slot and heavier ones, not 50
+BUSY_UAVS = 12

@@ -60,8 +60,8 @@ class AnySwarmPolicy:
         v = self.view
         g = obs[:v.n_global]
         rows = obs[v.n_global:].reshape(MAX_CAND, v.n_cand)[:n_rows]
-        x = np.concatenate([np.broadcast_to(g, (n_rows, v.n_global)), rows], axis=1)
-        for w, b in self.layers[:-1]:
+        x = np.concatenate([np.broadcast_to(g, (n_rows, v.n_global)), rows], axis=1).astype(np.float64)
+        for w, b in self.layers[:-1]:  # float64 like the weights: a mixed product skips BLAS (10x slower)
             x = np.tanh(x @ w.T + b)
         w, b = self.layers[-1]
         return (x @ w.T + b)[:, 0]

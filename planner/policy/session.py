@@ -54,6 +54,7 @@ class SlotSession:
         self.ids = sorted(state.uav_ids)
         self.slot_of = {u: k for k, u in enumerate(self.ids)}
         self.e = state.mults_per_s()
+        self.compute_cap_total = sum(state.compute_cap(u) for u in self.ids)  # the swarm's mults a slot
         self.scale = state.latency_scale()
         self.reqs = in_fifo_order(state.requests)
         self.L = self.profile.n_layers

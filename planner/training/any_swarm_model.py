@@ -4,7 +4,7 @@ The network is a custom SB3 policy (:func:`scorer_policy_class`): the actor is o
 to every candidate row ``[global, row]`` giving that row's logit (SB3's ``action_net`` is the
 identity), the critic mean-pools a per-row embedding over the present rows; neither depends
 on the number of rows. Episodes (:class:`AnySwarmEnv`) draw a new swarm each time
-(:func:`planner.policy.any_swarm.sample_scenario`: 3-20 UAVs, grids 4x4-10x10, device mixes, 1-3 hot
+(:func:`planner.policy.any_swarm.sample_scenario`: 3-50 UAVs, grids 4x4-12x12, device mixes, 1-6 hot
 cells), so one policy learns every size.
 """
 from __future__ import annotations
@@ -27,8 +27,9 @@ class AnySwarmEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, base: Scenario, view: any_swarm.View = any_swarm.PLAIN) -> None:
-        self.base, self.view = base, view
+    def __init__(self, base: Scenario, view: any_swarm.View = any_swarm.PLAIN,
+                 min_uavs: int = any_swarm.COVER["uavs"][0]) -> None:
+        self.base, self.view, self.min_uavs = base, view, min_uavs
         self.observation_space = spaces.Box(-10.0, 10.0, shape=(view.obs_size(),), dtype=np.float32)
         self.action_space = spaces.Discrete(any_swarm.MAX_CAND)
         self.session = None
@@ -38,7 +39,7 @@ class AnySwarmEnv(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        state = sample_slot(any_swarm.sample_scenario(self.base, self.np_random), self.np_random)
+        state = sample_slot(any_swarm.sample_scenario(self.base, self.np_random, self.min_uavs), self.np_random)
         self.session = any_swarm.new_session(state)
         return self._obs(), {}
 

@@ -8,7 +8,11 @@ the policy plans, the expert finishes the slot from its branch points, the label
 aggregate and the scorer is refitted), keeping whichever checkpoint plans best on held-out swarms
 (:func:`planner.training.held_out.mean_ratio` to greedy+search on
 :func:`~planner.training.held_out.random_swarm_slots`, slots drawn from their own seed, never a
-table's), and writes the numpy policy.
+table's), and writes the numpy policy. PPO (on swarms of ``ppo_min_uavs`` UAVs or more, its critic
+first fitted to the start's own returns) is kept only where it lowered the queued total against
+its start on other held-out swarms, paired per slot, the 95 % interval below zero
+(:func:`~planner.training.held_out.paired_change`). The policy's meta records the range, the
+command, the labels and every checkpoint tried.
 """
 from __future__ import annotations
 
@@ -25,7 +29,7 @@ from planner.evaluation.episodes import sample_slot
 from planner.policy import any_swarm
 from planner.policy.files import any_swarm_path, load_any_swarm, save_any_swarm
 from planner.training.any_swarm_model import HIDDEN, AnySwarmEnv, scorer_policy_class
-from planner.training.held_out import mean_ratio, random_swarm_slots
+from planner.training.held_out import mean_ratio, paired_change, random_swarm_slots
 from planner.training.sb3_weights import load_scorer, scorer_from_sb3
 
 
@@ -53,6 +57,10 @@ class AnySwarmConfig:
     dagger_prior: tuple[Path, ...] = ()  # DAgger caches of earlier runs, added to the aggregate first
     view: str = "plain"  # the observation (any_swarm.VIEWS); "future" adds the requests still to come
     hidden: int = HIDDEN  # the scorer's width (two tanh layers)
+    command: str = ""  # how the run was started, kept in the policy's meta
+    ppo_min_uavs: int = any_swarm.COVER["uavs"][0]  # PPO's swarms: this many UAVs or more
+    warmup_slots: int = 0  # before PPO: the critic fitted to the start's returns on this many of its own slots
+    paired_slots: int = 100  # held-out swarms (ppo_min_uavs up) on which PPO must beat its start, paired
 
 
 def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
@@ -69,7 +77,7 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
     start = load_any_swarm(cfg.start) if cfg.start else None
     view = start.view if start else any_swarm.VIEWS[cfg.view]
     hidden = start.layers[0][0].shape[0] if start else cfg.hidden
-    venv = DummyVecEnv([lambda: AnySwarmEnv(cfg.base, view) for _ in range(cfg.n_envs)])
+    venv = DummyVecEnv([lambda: AnySwarmEnv(cfg.base, view, cfg.ppo_min_uavs) for _ in range(cfg.n_envs)])
     venv.seed(cfg.seed)
     model = MaskablePPO(scorer_policy_class(view, hidden), venv, learning_rate=cfg.learning_rate, n_steps=128,
                         batch_size=128, n_epochs=4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
@@ -108,37 +116,70 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
     chosen = "imitation" if cfg.start is None else "start"
     log(f"{chosen}: {best_score:.4f} x greedy+search on {len(slots)} held-out slots")
     out.parent.mkdir(parents=True, exist_ok=True)
+    labels = [0 if data is None else int(len(data[2]))]  # labels the kept network was fitted on (DAgger adds)
+    tried = [{"step": chosen, "val_vs_greedy_search": best_score}]  # every checkpoint scored, kept or not
 
-    def save(policy, kept, score):
+    def save(policy, kept, score, n_labels=None):
+        if n_labels is not None:
+            labels[0] = n_labels
         start = {} if cfg.start is None else {"start": Path(cfg.start).name,
                                              "start_meta": load_any_swarm(cfg.start).header.get("meta")}
         policy.header["meta"] = {**start, "imitation_slots": cfg.imitation_slots if data is not None else 0,
                                  "expert_moves": cfg.expert_moves, "bc_accuracy": acc,
                                  "ppo_steps": cfg.steps if kept not in ("imitation", "start") else 0,
                                  "kept": kept, "train_s": time.perf_counter() - t0, "val_vs_greedy_search": score,
-                                 "val_slots": len(slots), "seed": cfg.seed,
+                                 "val_slots": len(slots), "seed": cfg.seed, "cover": any_swarm.COVER,
+                                 "command": cfg.command, "labels": labels[0], "tried": tried,
                                  **({"dagger_slots": cfg.dagger_slots, "dagger_branches": cfg.dagger_branches,
                                      "dagger_moves": cfg.dagger_moves, "dagger_epochs": cfg.dagger_epochs,
                                      "dagger_formation_rounds": cfg.dagger_formation_rounds,
-                                     "dagger_formation_max_uavs": cfg.dagger_formation_max_uavs}
+                                     "dagger_formation_max_uavs": cfg.dagger_formation_max_uavs,
+                                     "rounds": int(kept.removeprefix("dagger-round")) + 1}
                                     if kept.startswith("dagger") else {})}
         save_any_swarm(policy, out)
 
     save(best, chosen, best_score)  # usable now, even if PPO is stopped
     if cfg.steps:
+        start_policy = best
+        if cfg.warmup_slots:
+            warm = own_steps(best, cfg, view)
+            clone(model, warm, epochs=10, seed=cfg.seed, groups=np.ceil(view.present(warm[0]) / 10))
+            log(f"critic warmed up on {len(warm[2])} steps of the start's own plans")
         model.learn(total_timesteps=cfg.steps)
         tuned = scorer_from_sb3(model, {**header})
         score = mean_ratio(tuned, slots, reference)
-        log(f"after {cfg.steps} PPO steps: {score:.4f} x greedy+search")
-        if score < best_score:
+        paired = paired_change(tuned, start_policy,
+                               random_swarm_slots(cfg.base, cfg.paired_slots, seed=4242, min_uavs=cfg.ppo_min_uavs))
+        log(f"after {cfg.steps} PPO steps: {score:.4f} x greedy+search; against its start on {paired['slots']} "
+            f"held-out swarms of {cfg.ppo_min_uavs}+ UAVs {100 * paired['mean_change']:+.2f} % "
+            f"(95 % interval {100 * paired['ci95'][0]:+.2f} to {100 * paired['ci95'][1]:+.2f} %)")
+        tried.append({"step": "ppo", "ppo_steps": cfg.steps, "ppo_min_uavs": cfg.ppo_min_uavs,
+                      "warmup_slots": cfg.warmup_slots, "val_vs_greedy_search": score, "paired_vs_start": paired})
+        if paired["ci95"][1] < 0:  # PPO is kept only where it lowered latency against its start, interval below zero
             best, best_score, chosen = tuned, score, "ppo"
             save(best, chosen, best_score)
     if cfg.dagger_rounds:
         best, best_score, chosen = _dagger_rounds(cfg, model, data, best, best_score, chosen, header, slots, reference,
-                                           save, log)
+                                                  save, log, tried)
     save(best, chosen, best_score)
     log(f"saved {out} ({chosen}), {time.perf_counter() - t0:.0f} s")
     return best.header["meta"]
+
+
+def own_steps(policy, cfg: AnySwarmConfig, view):
+    """(obs, mask, action, return-to-go) of ``policy``'s own plans of ``cfg.warmup_slots`` random
+    swarms of ``cfg.ppo_min_uavs`` UAVs or more: the returns its critic starts PPO from."""
+    from planner.policy.serving import run_policy
+    from planner.training.dagger import label_arrays
+    from planner.training.imitation import replay, returns_to_go
+
+    rng = np.random.default_rng([cfg.seed, 55])
+    rows = []
+    for _ in range(cfg.warmup_slots):
+        state = sample_slot(any_swarm.sample_scenario(cfg.base, rng, cfg.ppo_min_uavs), rng)
+        steps = replay(state, run_policy(policy, state).plan(), view)
+        rows += [(o, m, a, g) for (o, m, a, _), g in zip(steps, returns_to_go([s[3] for s in steps]))]
+    return label_arrays(rows)
 
 
 def expert_formation(state, pos, rounds: int = 1, max_uavs: int = 8) -> dict[int, int]:
@@ -153,7 +194,8 @@ def expert_formation(state, pos, rounds: int = 1, max_uavs: int = 8) -> dict[int
                             starts=starts)[0][1]
 
 
-def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, header, slots, reference, save, log):
+def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, header, slots, reference, save, log,
+                   tried: list):
     """``cfg.dagger_rounds`` rounds of :mod:`planner.training.dagger` over random swarms, from ``model``
     (the imitation/PPO network); the best policy so far on the held-out ``slots`` is saved as it
     is found. Returns the (possibly) new ``(best, best_score, chosen)``."""
@@ -184,15 +226,19 @@ def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, h
         score = mean_ratio(policy, slots, reference)
         log(f"DAgger round {k}: {len(data[2])} labels, {100 * acc:.1f} % copied, {score:.4f} x greedy+search "
             f"(best {best_score:.4f})")
+        tried.append({"step": f"dagger-round{k}", "labels": int(len(data[2])), "val_vs_greedy_search": score})
         if score < best_score:
             best, best_score, chosen = policy, score, f"dagger-round{k}"
-            save(best, chosen, best_score)
+            save(best, chosen, best_score, int(len(data[2])))
+        else:
+            save(best, chosen, best_score)  # the kept policy again, its meta now with this round tried
     return best, best_score, chosen
 
 
 def main(argv=None) -> int:
     """``python -m planner.training.any_swarm_trainer --net NET``: train and write the bundled any-swarm policy."""
     import argparse
+    import sys
 
     from splitinfer.core.config import resolve_scenario
 
@@ -225,6 +271,11 @@ def main(argv=None) -> int:
                    help="observation: plain, or future (adds the requests still to come; VGG16)")
     p.add_argument("--hidden", type=int, default=HIDDEN, help="the scorer's width (two tanh layers)")
     p.add_argument("--start", type=Path, default=None, help="go on from this any-swarm policy (no imitation)")
+    p.add_argument("--ppo-min-uavs", type=int, default=any_swarm.COVER["uavs"][0], help="PPO's swarms: this many UAVs up")
+    p.add_argument("--warmup-slots", type=int, default=0,
+                   help="before PPO, fit the critic to the start's returns on this many of its own slots")
+    p.add_argument("--paired-slots", type=int, default=100,
+                   help="held-out swarms on which PPO is compared with its start (kept only if faster, paired)")
     a = p.parse_args(argv)
     base = resolve_scenario(overrides={"net": a.net, **EPISODE_WORKLOAD})
     out = a.out or any_swarm_path("ppo" if a.steps else "imitation", a.net)
@@ -234,7 +285,10 @@ def main(argv=None) -> int:
                          dagger_branches=a.dagger_branches, dagger_moves=a.dagger_moves,
                          dagger_epochs=a.dagger_epochs, dagger_cache=a.dagger_cache, start=a.start,
                          dagger_formation_rounds=a.dagger_formation_rounds, dagger_prior=tuple(a.dagger_prior),
-                         view=a.view, hidden=a.hidden, dagger_formation_max_uavs=a.dagger_formation_max_uavs)
+                         view=a.view, hidden=a.hidden, dagger_formation_max_uavs=a.dagger_formation_max_uavs,
+                         ppo_min_uavs=a.ppo_min_uavs, warmup_slots=a.warmup_slots, paired_slots=a.paired_slots,
+                         command=" ".join(["python -m planner.training.any_swarm_trainer"]  # paths by file name
+                                          + [Path(t).name if "/" in t else t for t in (argv or sys.argv[1:])]))
     train(cfg, out, log=lambda msg: print(time.strftime("%H:%M:%S"), msg, flush=True))
     return 0
 

@@ -72,10 +72,11 @@ def link_rate_bps(channel: Channel, grid: Grid, tx_cell: int, rx_cell: int,
 def rate_table_bps(channel: Channel, grid: Grid, positions: Mapping[int, int]) -> dict[tuple[int, int], float]:
     """rho_ik for every ordered pair of UAVs at ``positions`` (uav id -> cell)."""
     table = {}
+    interfering = channel.interference_activity > 0.0  # without interference the rest of the swarm is not read
     for i, ci in positions.items():
         for k, ck in positions.items():
             if i != k:
-                others = [c for u, c in positions.items() if u not in (i, k)]
+                others = [c for u, c in positions.items() if u not in (i, k)] if interfering else ()
                 table[(i, k)] = link_rate_bps(channel, grid, ci, ck, others)
     return table
 
