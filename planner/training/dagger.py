@@ -74,7 +74,8 @@ def label_slot(policy, state, rng, branches: int, moves: int, view, formation=No
     return out
 
 
-def _arrays(rows):
+def label_arrays(rows):
+    """(obs, mask, action, return-to-go) rows as the four arrays the cloners fit on."""
     return (np.array([r[0] for r in rows], np.float32), np.array([r[1] for r in rows], bool),
             np.array([r[2] for r in rows], np.int64), np.array([r[3] for r in rows], np.float32))
 
@@ -98,7 +99,7 @@ def collect_round(policy, scenario, n_slots: int, seed: int, round_no: int, cach
         for _ in range(min(CHUNK, n_slots - c0)):
             rows += label_slot(policy, sample(scenario, rng), rng, branches, moves, view or policy.view,
                                formation)
-        data = _arrays(rows)
+        data = label_arrays(rows)
         np.savez(path, obs=data[0], masks=data[1], acts=data[2], rtg=data[3])
         parts.append(data)
         log(f"round {round_no}: slots {min(c0 + CHUNK, n_slots)}/{n_slots}, {len(rows)} labels, {time.perf_counter() - t0:.0f} s")

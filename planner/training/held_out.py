@@ -25,10 +25,11 @@ def random_slots(scenario, n: int, seed: int, roster: tuple[int, int] | None = N
     return [sample_slot(scenario, rng, roster=roster) for _ in range(n)]
 
 
-def random_swarm_slots(base, n: int, seed: int = 777) -> list:
-    """``n`` slots, each of a random swarm for ``base``'s net (:func:`planner.policy.any_swarm.sample_scenario`)."""
+def random_swarm_slots(base, n: int, seed: int = 777, min_uavs: int = any_swarm.COVER["uavs"][0]) -> list:
+    """``n`` slots, each of a random swarm for ``base``'s net of ``min_uavs`` UAVs or more
+    (:func:`planner.policy.any_swarm.sample_scenario`)."""
     rng = np.random.default_rng([seed, 31])
-    return [sample_slot(any_swarm.sample_scenario(base, rng), rng) for _ in range(n)]
+    return [sample_slot(any_swarm.sample_scenario(base, rng, min_uavs), rng) for _ in range(n)]
 
 
 def workload_slots(scenario, n: int, seed: int) -> list:
@@ -46,6 +47,14 @@ def test_slots(scenario, n: int, seed: int = 0) -> list:
 def mean_total(policy, slots) -> float:
     """Mean total queued latency of ``policy``'s own plans of ``slots``."""
     return float(np.mean([served_total(policy, st) for st in slots]))
+
+
+def paired_change(policy, start, slots) -> dict:
+    """Per slot, ``policy``'s total over ``start``'s own (no search), minus one: its mean and 95 %
+    interval (normal, over the slots) and how many slots; below zero, ``policy`` plans faster."""
+    d = np.array([served_total(policy, st) / served_total(start, st) - 1.0 for st in slots])
+    half = 1.96 * d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("inf")
+    return {"slots": len(d), "mean_change": float(d.mean()), "ci95": [float(d.mean() - half), float(d.mean() + half)]}
 
 
 def mean_ratio(policy, slots, reference: list[float]) -> float:

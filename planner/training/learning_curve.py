@@ -27,9 +27,22 @@ def mean_latency(policy, slots) -> float:
     return sum(served_total(policy, st) for st in slots) / max(sum(len(st.requests) for st in slots), 1)
 
 
-def references(scenario, slots, progress=None) -> dict:
+def references(scenario, slots, progress=None, cache: Path | None = None) -> dict:
     """Mean queued latency per request on ``slots`` of greedy, greedy+search, the best known plan
-    and the proven bound (see the module docstring)."""
+    and the proven bound (see the module docstring). ``cache``: a json file keeping them per
+    scenario and slot count, reused when it holds this pair (the search takes seconds a VGG16 slot)."""
+    key = json.dumps([scenario.to_json(), len(slots)], sort_keys=True)
+    kept = json.loads(Path(cache).read_text()) if cache is not None and Path(cache).is_file() else {}
+    if key in kept:
+        return kept[key]
+    refs = measure_references(scenario, slots, progress)
+    if cache is not None:
+        Path(cache).write_text(json.dumps({**kept, key: refs}))
+    return refs
+
+
+def measure_references(scenario, slots, progress=None) -> dict:
+    """:func:`references`, measured."""
     from planner.planners.best_known import free_bound_s
     from planner.planners.registry import make_planner
     from planner.solvers.scoring import QueuedScorer
@@ -76,8 +89,10 @@ def callback(slots, every: int, to_policy, points: list):
     return HeldOut()
 
 
-def write(run_dir: Path, points: list, refs: dict, title: str, start: str, unit_ms: bool) -> None:
-    """``learning_curve.csv`` (steps, policy, each reference), ``learning_curve.json`` and the figure."""
+def write(run_dir: Path, points: list, refs: dict, title: str, start: str, unit_ms: bool,
+          about: dict | None = None) -> None:
+    """``learning_curve.csv`` (steps, policy, each reference), ``learning_curve.json`` (also
+    ``about`` the run: its steps, wall time, seed, command) and the figure."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -90,7 +105,7 @@ def write(run_dir: Path, points: list, refs: dict, title: str, start: str, unit_
         for step, value in points:
             w.writerow([step, value, *(refs[r] for r in REFERENCES)])
     (run_dir / "learning_curve.json").write_text(json.dumps({"points": points, "references": refs,
-                                                             "start": start}, indent=1))
+                                                             "start": start, **(about or {})}, indent=1))
     scale, unit = (1e3, "ms") if unit_ms else (1.0, "s")
     fig, ax = plt.subplots(figsize=(8, 4.5))
     t = np.array([p[0] for p in points], float)
@@ -109,3 +124,15 @@ def write(run_dir: Path, points: list, refs: dict, title: str, start: str, unit_
     fig.tight_layout()
     fig.savefig(run_dir / "learning_curve.png", dpi=120)
     plt.close(fig)
+
+
+def publish(run_dir: Path, dest: Path, about: dict | None = None) -> None:
+    """Copy a run's learning curve (csv, figure, json) to ``dest`` (a path without suffix, e.g.
+    ``docs/learning/lenet-ppo-from-scratch``), its json extended by ``about``."""
+    import shutil
+
+    run_dir, dest = Path(run_dir), Path(dest)
+    for suffix in (".csv", ".png"):
+        shutil.copy(run_dir / f"learning_curve{suffix}", dest.with_suffix(suffix))
+    doc = json.loads((run_dir / "learning_curve.json").read_text())
+    dest.with_suffix(".json").write_text(json.dumps({**doc, **(about or {})}, indent=1))

@@ -52,6 +52,9 @@ class TrainConfig:
     eval_episodes: int = 200
     curve_every: int = 10_000  # env steps between points of the held-out learning curve
     curve_slots: int = 50  # held-out slots the curve is measured on (0: no curve)
+    command: str = ""  # the command line that started the run, written into the policy's meta
+    curve_cache: Path | None = None  # keep the curve's reference lines here, reuse them when present
+    keep_every: int = 0  # score on val_slots every this many steps and keep the best checkpoint (0: the last)
     out: Path = field(default_factory=lambda: Path("runs"))
 
     def to_json(self) -> dict:
@@ -59,6 +62,7 @@ class TrainConfig:
         d["scenario"] = self.scenario.to_json()
         d["out"] = str(self.out)
         d["expert_cache"] = None if self.expert_cache is None else str(self.expert_cache)
+        d["curve_cache"] = None if self.curve_cache is None else str(self.curve_cache)
         return d
 
 
@@ -94,6 +98,21 @@ def make_model(cfg: TrainConfig, venv):
 
     return PPO("MlpPolicy", venv, n_epochs=cfg.n_epochs, batch_size=cfg.batch_size,
                clip_range=cfg.clip_range, **common)
+
+
+def initial_policy(scenario: Scenario, seed: int = 0, hidden: int = 64):
+    """The served MLP of the untrained network a masked PPO run with ``seed`` and ``hidden`` begins
+    with (the start of a policy trained by PPO alone; SB3 seeds its weights from ``seed``)."""
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from planner.policy import files
+    from planner.training.sb3_weights import from_sb3
+
+    torch.set_num_threads(1)
+    cfg = TrainConfig(scenario, seed=seed, hidden=hidden, imitation_slots=0)
+    model = make_model(cfg, DummyVecEnv([lambda: make_env(cfg)]))
+    return from_sb3(model, files.signature(scenario), start_meta(cfg, 0.0, None))
 
 
 def curve_callback(curve: list, total: int, progress):
@@ -148,6 +167,10 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
             progress("cloning", 0, None)
         bc_accuracy = clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed)
     bc_s = time.perf_counter() - t0
+    start = None
+    if cfg.env == "layer":  # the policy PPO starts from: the imitation warm start, or the untrained init
+        start = from_sb3(model, files.signature(cfg.scenario), start_meta(cfg, bc_s, bc_accuracy))
+        files.save(start, run_dir / "start.npz")
     check = bc_accuracy is not None and cfg.val_slots > 0
     if check:  # PPO may lose what imitation taught: keep the better of the two on held-out slots
         import copy
@@ -167,7 +190,16 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
         sig = files.signature(cfg.scenario)
         callbacks.append(learning_curve.callback(test, cfg.curve_every, lambda m: from_sb3(m, sig, {}),
                                                  held_out_points))
+    best: dict = {}
+    if cfg.keep_every and cfg.env == "layer" and cfg.val_slots > 0:
+        from planner.training.checkpoints import best_callback
+        from planner.training.held_out import random_slots
+
+        val = random_slots(cfg.scenario, cfg.val_slots, cfg.seed, cfg.roster)
+        callbacks.append(best_callback(cfg.keep_every, lambda m: held_out_score(m, cfg, val), best))
     model.learn(total_timesteps=cfg.steps, callback=callbacks)
+    if best:
+        model.policy.load_state_dict(best["state"])
     kept = "ppo"
     if check:
         score = held_out_score(model, cfg, slots)
@@ -179,19 +211,49 @@ def train(cfg: TrainConfig, run_dir: Path, progress=None) -> dict:
     meta = {"algo": cfg.algo, "masked": cfg.masked, "env": cfg.env, "steps": cfg.steps, "seed": cfg.seed,
             "imitation_slots": cfg.imitation_slots, "expert": cfg.expert, "bc_epochs": cfg.bc_epochs, "hidden": cfg.hidden,
             "train_s": wall, "imitation_s": bc_s, "bc_accuracy": bc_accuracy,
-            **({"kept": kept, "val_slots": cfg.val_slots, "val_mean_total_s": score} if check else {})}
+            **({"kept": kept, "val_slots": cfg.val_slots, "val_mean_total_s": score} if check else {}),
+            **({"command": cfg.command} if cfg.command else {}),
+            **({"ppo_steps": best["steps"] if kept == "ppo" else 0, "keep_every": cfg.keep_every,
+                "kept_val_mean_total_s": best["score"]} if best else {})}
     if cfg.env == "layer":
-        files.save(from_sb3(model, files.signature(cfg.scenario), meta), run_dir / "policy.npz")
+        policy = from_sb3(model, files.signature(cfg.scenario), meta)
+        if not cfg.roster:
+            meta["paired_vs_start"] = against_start(cfg, start, policy)
+        files.save(policy, run_dir / "policy.npz")
     (run_dir / "config.json").write_text(json.dumps(cfg.to_json(), indent=2))
     write_curve(curve, run_dir, cfg, meta, progress)
     if held_out_points:
         s = cfg.scenario
-        start = (f"imitation ({cfg.imitation_slots} expert slots)" if bc_accuracy is not None else "from scratch")
-        learning_curve.write(run_dir, held_out_points, learning_curve.references(s, test, progress),
+        begin = (f"imitation ({cfg.imitation_slots} expert slots)" if bc_accuracy is not None else "from scratch")
+        learning_curve.write(run_dir, held_out_points, learning_curve.references(s, test, progress, cfg.curve_cache),
                              f"{cfg.algo} on {s.net}, {s.uavs} UAVs: {cfg.steps:,} steps in {wall:.0f} s; "
-                             f"{len(test)} held-out slots", start, s.net == "lenet")
+                             f"{len(test)} held-out slots", begin, s.net == "lenet",
+                             {"net": s.net, "uavs": s.uavs, "ppo_steps": cfg.steps, "wall_s": wall, "seed": cfg.seed,
+                              "imitation_slots": cfg.imitation_slots if bc_accuracy is not None else 0,
+                              "kept": best["steps"] if best and kept == "ppo" else kept, "command": cfg.command})
     return {"train_s": wall, "episodes": len(curve), "final_return": tail_mean(curve), "meta": meta,
             "model": model}
+
+
+def start_meta(cfg: TrainConfig, bc_s: float, bc_accuracy: float | None) -> dict:
+    """The meta of the policy PPO starts from (``start.npz``): no PPO steps."""
+    return {"algo": cfg.algo, "trainer": "imitation" if bc_accuracy is not None else "init", "ppo_steps": 0,
+            "seed": cfg.seed, "imitation_slots": cfg.imitation_slots if bc_accuracy is not None else 0,
+            "expert": cfg.expert, "bc_epochs": cfg.bc_epochs, "hidden": cfg.hidden, "train_s": bc_s,
+            "bc_accuracy": bc_accuracy, **({"command": cfg.command} if cfg.command else {})}
+
+
+#: held-out test slots of the paired comparison of a trained policy with its start
+PAIRED_SLOTS = 200
+
+
+def against_start(cfg: TrainConfig, start, policy) -> dict:
+    """:func:`planner.evaluation.paired.paired` of ``start`` (a) against ``policy`` (b) on
+    :data:`PAIRED_SLOTS` held-out test slots (:func:`planner.training.held_out.test_slots`, seed 0)."""
+    from planner.evaluation.paired import paired
+    from planner.training.held_out import test_slots
+
+    return paired(start, policy, test_slots(cfg.scenario, PAIRED_SLOTS))
 
 
 def held_out_score(model, cfg: TrainConfig, slots) -> float:

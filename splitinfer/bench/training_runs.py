@@ -24,9 +24,12 @@ def _venv(make, n_envs: int, seed: int):
     return venv
 
 
-def make_env(scenario: Scenario, env: str, masked: bool, s_f: float | None = None, qos: str = "paper"):
+def make_env(scenario: Scenario, env: str, masked: bool, s_f: float | None = None, qos: str = "paper",
+             reward: str = "paper", observe_taken: bool = False):
     """The per-layer env, or the paper's MDP with its QoS term shaped by ``qos``
-    (:mod:`splitinfer.bench.qos_rewards`: the paper's own, or a demand baseline of Fig. 14)."""
+    (:mod:`splitinfer.bench.qos_rewards`: the paper's own, or a demand baseline of Fig. 14) and its
+    constraint term per legal step (``reward="paper"``) or ours per legal request or layer, its state
+    as the paper's or with ours saying whether the current layer is taken (``observe_taken``)."""
     from planner.training.layer_env import LayerEnv
     from planner.training.paper_env import PaperEnv
 
@@ -34,7 +37,8 @@ def make_env(scenario: Scenario, env: str, masked: bool, s_f: float | None = Non
 
     if env == "paper":
         s = 1.0 if s_f is None else s_f
-        return QosTerm(PaperEnv(scenario, masked=masked, s_f=s if qos == "paper" else 0.0), qos, s)
+        return QosTerm(PaperEnv(scenario, masked=masked, s_f=s if qos == "paper" else 0.0, reward=reward,
+                                observe_taken=observe_taken), qos, s)
     return LayerEnv(scenario, masked=masked)
 
 
@@ -42,16 +46,18 @@ class Run:
     """A model and its reward curve: ``(timestep, episode return, episode length)`` per episode."""
 
     def __init__(self, scenario: Scenario, algo: str = "ppo", masked: bool = True, env: str = "layer",
-                 seed: int = 0, s_f: float | None = None, qos: str = "paper") -> None:
+                 seed: int = 0, s_f: float | None = None, qos: str = "paper", reward: str = "paper",
+                 observe_taken: bool = False) -> None:
         import torch
 
         from planner.training.rl import TrainConfig, make_model
 
         torch.set_num_threads(1)
         self.scenario, self.algo, self.masked, self.env, self.seed, self.s_f = scenario, algo, masked, env, seed, s_f
-        self.qos = qos
+        self.qos, self.reward, self.observe_taken = qos, reward, observe_taken
         self.cfg = TrainConfig(scenario, algo=algo, masked=masked, env=env, seed=seed, imitation_slots=0)
-        self.venv = _venv(lambda: make_env(scenario, env, masked, s_f, qos), self.cfg.n_envs, seed)
+        self.venv = _venv(lambda: make_env(scenario, env, masked, s_f, qos, reward, observe_taken), self.cfg.n_envs,
+                          seed)
         self.model = make_model(self.cfg, self.venv)
         self.curve: list[tuple[int, float, int]] = []
         self.qos_curve: list[tuple[int, float, float]] = []  # paper MDP: (timestep, QoS return, fraction of hot cells covered)
@@ -69,8 +75,8 @@ class Run:
     def switch(self, scenario: Scenario, label: str) -> "Run":
         """Continue on another scenario (e.g. one more UAV): same model, new environments."""
         self.scenario = scenario
-        self.model.set_env(_venv(lambda: make_env(scenario, self.env, self.masked, self.s_f, self.qos), self.cfg.n_envs,
-                                 self.seed))
+        self.model.set_env(_venv(lambda: make_env(scenario, self.env, self.masked, self.s_f, self.qos, self.reward,
+                                                  self.observe_taken), self.cfg.n_envs, self.seed))
         self.phases.append((int(self.model.num_timesteps), label))
         return self
 
@@ -79,9 +85,9 @@ class Run:
         from planner.evaluation.respect import respect
 
         masks = self.masked if use_masks is None else use_masks
-        env = make_env(self.scenario, self.env, masked=masks, s_f=self.s_f)
+        env = make_env(self.scenario, self.env, masked=masks, s_f=self.s_f, observe_taken=self.observe_taken)
         base = env.unwrapped  # the paper's MDP comes wrapped in its QoS term
-        total, covered = None, 0
+        total, covered, layers, formations = None, 0, 0.0, 0
         for ep in range(episodes):
             obs, _ = env.reset(seed=seed + ep)
             done = False
@@ -92,13 +98,17 @@ class Run:
                     m = env.action_masks()
                     if not m[int(action)]:
                         action = int(np.flatnonzero(m)[0])
-                obs, _, done, _, _ = env.step(action)
+                obs, _, done, _, info = env.step(action)
+            layers += info.get("legal_layers", 0.0)
+            formations += bool(info.get("legal_formation", False))
             state = base.state if self.env == "paper" else base.session.state
             r = respect(state, base.plan())
             covered += r.hot_covered
             total = r if total is None else total + r
         return {"episodes": episodes, "respect_requests": total.requests_ok / max(total.requests, 1),
-                "respect_steps": total.steps_ok / max(total.steps, 1), "hot_coverage": covered / max(episodes, 1)}
+                "respect_steps": total.steps_ok / max(total.steps, 1), "hot_coverage": covered / max(episodes, 1),
+                **({"legal_layers": layers / max(episodes, 1), "legal_formation": formations / max(episodes, 1)}
+                   if self.env == "paper" else {})}
 
 
 def _qos_callback(curve: list):

@@ -26,6 +26,8 @@ FLAGS = {
     "val_slots": ("--val-slots", "held-out slots deciding which checkpoint is kept"),
     "curve_every": ("--curve-every", "environment steps between points of the held-out learning curve"),
     "curve_slots": ("--curve-slots", "held-out slots the learning curve is measured on (0: none)"),
+    "keep_every": ("--keep-every", "score the policy on the --val-slots held-out slots every this many steps and "
+                                   "keep the best checkpoint (0: keep the last)"),
 }
 
 
@@ -54,6 +56,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="imitation expert: greedy + queue-aware search, or also the flow MILP's placement (slower)")
     t.add_argument("--expert-cache", type=Path, default=None, metavar="FILE.npz",
                    help="keep the expert's steps in this file, and reuse them when it exists (same scenario and expert)")
+    t.add_argument("--curve-cache", type=Path, default=None, metavar="FILE.json",
+                   help="keep the learning curve's reference lines (greedy, search, bound) in this file, and reuse "
+                        "them when it holds this scenario and slot count")
     t.add_argument("--roster", metavar="LO-HI", help="train over rosters of LO..HI UAVs (joins/leaves)")
     t.add_argument("--out", default=str(TrainConfig.__dataclass_fields__["out"].default_factory()),
                    help="parent folder of the run folder")
@@ -73,8 +78,8 @@ def _check(args: argparse.Namespace):
         raise UserError("--bc-epochs and --imitation-slots must be >= 0, --eval-episodes >= 1")
     if args.expert_search_moves < 0:
         raise UserError("--expert-moves must be >= 0")
-    if args.curve_every < 1 or args.curve_slots < 0:
-        raise UserError("--curve-every must be >= 1 and --curve-slots >= 0")
+    if args.curve_every < 1 or args.curve_slots < 0 or args.keep_every < 0:
+        raise UserError("--curve-every must be >= 1, --curve-slots and --keep-every >= 0")
     if not args.roster:
         return None
     lo, _, hi = args.roster.partition("-")
@@ -110,10 +115,11 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = TrainConfig(scenario, algo=args.planner, masked=args.masked, env=env, steps=args.steps,
                       seed=scenario.seed, learning_rate=args.learning_rate, imitation_slots=args.imitation_slots,
-                      roster=roster, eval_episodes=args.eval_episodes, out=Path(args.out),
+                      roster=roster, eval_episodes=args.eval_episodes, out=Path(args.out), val_slots=args.val_slots,
                       expert_search_moves=args.expert_search_moves, bc_epochs=args.bc_epochs, expert=args.expert,
                       hidden=args.hidden, expert_cache=args.expert_cache, curve_every=args.curve_every,
-                      curve_slots=args.curve_slots)
+                      curve_slots=args.curve_slots, command=train_dagger.command_line(),
+                      curve_cache=args.curve_cache, keep_every=args.keep_every)
     tag = f"{args.planner}-{'masked' if args.masked else 'unmasked'}-{env}"
     run_dir = Path(args.out) / f"{time.strftime('%Y%m%d-%H%M%S')}-{tag}-{scenario.net}-{scenario.uavs}uav-s{scenario.seed}"
     try:

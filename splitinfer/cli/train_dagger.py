@@ -112,7 +112,7 @@ def run(args: argparse.Namespace, scenario) -> int:
         comparison = paired(before_ppo, kept, test)
         if kept.meta.get("ppo_steps"):  # what PPO started from, and what it gained on slots nobody chose by
             kept.meta.update({"ppo_start": path.name if not args.rounds else "the DAgger rounds' policy",
-                              "paired_vs_start": comparison})
+                              "paired_vs_start": comparison, "command": command_line()})
         files.save(kept, out)
         (run_dir / "args.json").write_text(json.dumps({k: v for k, v in vars(args).items() if not k.startswith("_")},
                                                       indent=2, default=str))
@@ -123,10 +123,14 @@ def run(args: argparse.Namespace, scenario) -> int:
                   "respect": respect(kept, scenario, args.eval_episodes)}
         (run_dir / "eval.json").write_text(json.dumps(result, indent=2))
         if points:
-            learning_curve.write(run_dir, points, learning_curve.references(scenario, curve_slots),
+            learning_curve.write(run_dir, points, learning_curve.references(scenario, curve_slots, cache=args.curve_cache),
                                  f"PPO from {path.name} on {scenario.net}, {scenario.uavs} UAVs: {args.steps:,} steps, "
-                                 f"{result['train_s']:.0f} s; {len(curve_slots)} held-out slots", "imitation policy",
-                                 scenario.net == "lenet")
+                                 f"{result['train_s']:.0f} s; {len(curve_slots)} held-out slots",
+                                 f"{path.name}: {files.trained_by(before_ppo.meta)}",
+                                 scenario.net == "lenet",
+                                 {"net": scenario.net, "uavs": scenario.uavs, "ppo_steps": args.steps,
+                                  "wall_s": result["train_s"], "seed": scenario.seed, "kept": result["ppo_steps"],
+                                  "command": command_line()})
         if args.bundle:
             algo = "ppo" if result["ppo_steps"] else "imitation"  # named for what trained it
             dest = files.POLICY_DIR / files.bundled_name(algo, files.signature(scenario))
@@ -154,6 +158,13 @@ def run(args: argparse.Namespace, scenario) -> int:
         ["requests respecting constraints", f"{100 * r['respect_requests']:.2f} % of {r['requests']} "
                                             f"({r['episodes']} episodes)"]])
     return 0
+
+
+def command_line() -> str:
+    """The ``splitinfer train ...`` command line being run ("" where not run as ``splitinfer``)."""
+    import shlex
+
+    return shlex.join(["splitinfer", *sys.argv[1:]]) if Path(sys.argv[0]).name == "splitinfer" else ""
 
 
 def respect(policy, scenario, episodes: int, seed: int = 10_000) -> dict:
