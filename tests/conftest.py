@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -19,6 +20,12 @@ def _no_zenoh_segment_left():
 
     remove_own_segments_at_exit()
     yield
+
+
+def needs_root_and(*tools: str, reason: str):
+    """Skip unless running as root with every one of ``tools`` on the PATH (network namespaces,
+    shaping and captures need both; CI runs as root and installs them)."""
+    return pytest.mark.skipif(os.geteuid() != 0 or not all(shutil.which(t) for t in tools), reason=reason)
 
 
 def alive(pid: int) -> bool:

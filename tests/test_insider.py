@@ -51,7 +51,7 @@ def _attack(hub: str, cred, out: dict) -> None:
 
     from devices.zacl import login
     from devices.zconf import open_session
-    from splitinfer.core.auth import Signer
+    from splitinfer.core.auth import Rejected, Signer, Verifier
     from splitinfer.core.keyring import COORD, MasterKeys, MemberKeys
     from splitinfer.core.messages import encode_msg
 
@@ -59,13 +59,27 @@ def _attack(hub: str, cred, out: dict) -> None:
     run = _run_of(session)
     pairs = MasterKeys(SECRET.encode(), UAVS).pairs_of(2)  # as the real UAV 2 got them in its keys message
     mine = MemberKeys(2, cred.members[2], pairs)
+    uav_2_to_coord = Verifier(mine, me=COORD)  # opens what the real UAV 2 sends the coordinator, and nothing else
     with session as s:
         heard = {k: 0 for k in ("data/0", "data/1", "data/3", "ctl/3", "up", "**", "ctl/2")}
+        out["own_uplink"] = own = dict.fromkeys(heard, 0)
+
         def count(k, sample):
             # the insider's own forgeries carry zero-filled payloads (real activations and logits never
             # are all zeros): a peer mesh may route one back to its sender, which reveals nothing
             p = bytes(sample.payload)
-            if not (p and not any(p)):
+            if p and not any(p):
+                return
+            # the real UAV 2 shares the insider's certificate, so access control cannot tell the two
+            # apart: what UAV 2 itself sends up, sealed with UAV 2's own key, reveals nothing this
+            # credential does not hold, and is counted apart; anything else is a leak
+            try:
+                sealed = uav_2_to_coord.open(sample.attachment.to_bytes() if sample.attachment else b"", p)
+            except Rejected:
+                sealed = None
+            if sealed is not None and sealed.sender == 2:
+                own[k] += 1
+            else:
                 heard[k] += 1
 
         subs = [s.declare_subscriber(f"{SWARM}/{k}", lambda _s, k=k: count(k, _s)) for k in heard]
@@ -192,10 +206,12 @@ def test_an_insider_cannot_speak_as_another_member_or_read_their_data(insider):
     assert insider["learned"]  # it forged in UAV 3's and the coordinator's live sessions
     heard = insider["heard"]
     # access control: its subscriptions to other UAVs' data and control, to up and to ** got nothing
-    # from any peer; the one its credential allows (its own control key) heard the slots go by
+    # from any other member or the coordinator; the one its credential allows (its own control key)
+    # heard the slots go by. What the real UAV 2 (same certificate) sent up may reach it, only there
     assert {k: heard[k] for k in ("data/0", "data/1", "data/3", "ctl/3", "up")} == dict.fromkeys(
-        ("data/0", "data/1", "data/3", "ctl/3", "up"), 0), heard
+        ("data/0", "data/1", "data/3", "ctl/3", "up"), 0), (heard, insider["own_uplink"])
     assert heard["ctl/2"] >= 1 and heard["**"] == heard["ctl/2"], heard
+    assert {k for k, n in insider["own_uplink"].items() if n} <= {"up", "**"}, insider["own_uplink"]
     # the seals: every forgery refused, by reason
     rejected = run["summary"]["rejected"]
     workers = {u: w.get("rejected", {}) for u, w in run["summary"]["workers"].items()}

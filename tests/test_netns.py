@@ -5,7 +5,6 @@ These need root (CI runs as root) and iproute2; elsewhere they are skipped with 
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -13,10 +12,9 @@ import time
 
 import pytest
 
-from conftest import ROOT, alive, exact_across_namespaces
+from conftest import ROOT, alive, exact_across_namespaces, needs_root_and
 
-needs_root = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("ip") or not shutil.which("tc"),
-                                reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
+needs_root = needs_root_and("ip", "tc", reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
 
 
 def test_refuses_in_one_line_without_root(monkeypatch):

@@ -15,18 +15,15 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 import threading
-import time
 
 import pytest
 
-from conftest import ROOT, exact_across_namespaces
+from conftest import ROOT, exact_across_namespaces, needs_root_and
 
-needs_root = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("ip") or not shutil.which("tc"),
-                                reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
+needs_root = needs_root_and("ip", "tc", reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
 SECRET = "router-test-secret-0123456789abcdef"
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -19,10 +18,9 @@ import time
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, needs_root_and
 
-needs_tcpdump = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("ip") or not shutil.which("tcpdump"),
-                                   reason="needs root, iproute2 and tcpdump (CI installs tcpdump)")
+needs_tcpdump = needs_root_and("ip", "tcpdump", reason="needs root, iproute2 and tcpdump (CI installs tcpdump)")
 UAVS, SEED = 3, 3
 
 
