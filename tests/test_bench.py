@@ -117,6 +117,43 @@ def test_qos_term_shapes_replace_only_the_hot_cell_reward():
     assert demand_served("sigmoid", 1, 4) < demand_served("linear", 1, 4) and demand_served("sigmoid", 4, 4) == 1.0
 
 
+def test_reward_per_request_pays_nothing_where_every_request_breaks_a_constraint():
+    """Never allocating and never moving (every UAV asks for cell 0) breaks every request yet
+    keeps most steps legal: the paper's reward pays it most of its steps, ours per legal request
+    pays it nothing. A policy that breaks nothing (random among the masks' actions) earns the same
+    under both."""
+    import numpy as np
+
+    from planner.evaluation.respect import respect
+    from planner.training.paper_env import PaperEnv
+
+    s = _scenario(uavs=3, requests=3, slots=1, n_hot_cells=1)
+
+    def episode(reward: str, policy: str) -> tuple[float, int, object]:
+        env = PaperEnv(s, masked=policy == "legal", s_f=0.0, reward=reward)
+        env.reset(seed=5)
+        rng = np.random.default_rng(1)
+        total, done, steps = 0.0, False, 0
+        while not done:
+            m = env.action_masks()
+            action = [0, 0] if policy == "never" else [rng.choice(np.flatnonzero(m[:2])), rng.choice(np.flatnonzero(m[2:]))]
+            _, r, done, _, _ = env.step(action)
+            total, steps = total + r, steps + 1
+        return total, steps, respect(env.state, env.plan())
+
+    paper, steps, rs = episode("paper", "never")
+    assert rs.requests_ok == 0 and rs.requests == 3  # every request breaks a constraint
+    assert paper > 0.5 * steps  # the paper's reward pays most of its steps
+    for ours in ("request", "layer"):  # ours pays nothing (no allocation: no latency term either)
+        assert episode(ours, "never")[0] == 0.0, ours
+    legal_paper, _, rs = episode("paper", "legal")
+    assert rs.requests_ok == rs.requests == 3
+    for ours in ("request", "layer"):
+        assert episode(ours, "legal")[0] == pytest.approx(legal_paper), ours
+    with pytest.raises(ValueError):
+        PaperEnv(s, reward="steps")
+
+
 def test_two_planners_share_one_swarm_and_the_json_parses(tmp_path):
     r = cli("bench", "--net", "lenet", "--uavs", "3", "--planners", "greedy,random", "--requests", "6",
             "--slots", "2", "--slot-s", "0.02", "--seed", "2", "--loadgen-scenario", "offline", "--json", "--out", str(tmp_path),
@@ -208,9 +245,9 @@ def test_paper_suite_quick_makes_every_figure_from_runs(tmp_path):
     # numbers come from runs: latency grows with requests, unmasked agents respect fewer than masked
     d9 = figs["fig09"]["data"]
     assert d9["counts"] == [1, 4, 8] and d9["ppo_pred"][0] < d9["ppo_pred"][-1] and d9["ppo_meas"][0] < d9["ppo_meas"][-1]
-    for net, v in figs["fig08"]["data"].items():
-        assert v["masked"]["respect_requests"] == 1.0 > v["unmasked"]["respect_requests"], net
-        assert v["unmasked"]["respect_steps"] < 1.0
+    for net, v in figs["fig08"]["data"].items():  # the paper's reward and ours, each trained, beside the masked agent
+        assert v["masked"]["respect_requests"] == 1.0 > v["paper"]["respect_requests"], net
+        assert v["paper"]["respect_steps"] < 1.0 and v["ours"]["steps"] == v["paper"]["steps"] > 0
     d11 = figs["fig11"]["data"]["total"]
     assert d11["rpi-256/20/greedy"] > d11["rpi-560/20/greedy"] > d11["rpi-560/10/greedy"]
     d14 = figs["fig14"]["data"]  # at S_f = 0 no QoS term is left, so the baselines share ours there

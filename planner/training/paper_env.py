@@ -21,6 +21,10 @@ from planner.policy.session import SlotSession
 from planner.solvers.formations import allowed_cells
 
 
+#: the constraint term of the reward: the paper's per legal step, or ours per legal request or layer
+REWARDS = ("paper", "request", "layer")
+
+
 class PaperEnv(gym.Env):
     """The paper's MDP (§III-C, eqs. 13-15, Algorithm 1) as written, for comparison (``splitinfer/Paper-v0``).
 
@@ -49,18 +53,39 @@ class PaperEnv(gym.Env):
     allocate" is masked out for the last UAV that can still take the layer; cells as in
     :class:`planner.training.layer_env.LayerEnv`. MaskablePPO needs the factorised form, which these are.
 
+    **Reward per legal request** (``reward="request"``, ours, not the paper's): a request earns
+    its ``L x N`` steps' worth of the ``Cons1 * Cons2 * Cons3`` term (what the paper pays it when
+    all are legal) only if every one of its steps and every positioning step of the slot's
+    formation kept the constraints, and nothing otherwise. It is paid as it goes, +1 per legal
+    step as in the paper, and the request's first illegal step takes back what the request was
+    paid so far; after it, and in every request after an illegal formation, the term pays nothing.
+    So the credit lands on the step that broke the request. The latency and QoS terms are the
+    paper's. A policy that breaks every request earns no constraint reward at all, where the
+    paper's reward pays most of its steps. ``reward="layer"`` (ours) is the same with the layer
+    (its ``N`` steps) as the unit: a layer is paid ``N`` only if it went to exactly one UAV that
+    fits (the slot's first layer also needs its positioning steps legal); a later layer does not
+    wait on the formation. The last step's ``info`` gives the paper's own check per layer
+    (``legal_layers``: the fraction of layers all of whose steps kept Cons1-3) and of the
+    formation (``legal_formation``), whatever the reward. ``observe_taken`` (ours) adds one value to the observation:
+    whether a UAV has already taken the current layer (the paper's state does not say, so an
+    agent cannot tell a second allocation of a layer from the first).
+
     **Version history**: v0, first release.
     """
 
     metadata = {"render_modes": []}
 
     def __init__(self, scenario: Scenario | None = None, net: str = "lenet", uavs: int = 5, masked: bool = False,
-                 s_f: float = 1.0) -> None:
+                 s_f: float = 1.0, reward: str = "paper", observe_taken: bool = False) -> None:
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         self.scenario = scenario_or_default(scenario, net, uavs)
         self.masked = masked
         self.s_f = s_f
+        self.reward = reward
+        self.observe_taken = observe_taken
         self.n_cells = self.scenario.grid.rows * self.scenario.grid.cols
-        self.observation_space = spaces.Box(0.0, 1.0, shape=(4 + 2 * self.n_cells,), dtype=np.float32)
+        self.observation_space = spaces.Box(0.0, 1.0, shape=(4 + 2 * self.n_cells + observe_taken,), dtype=np.float32)
         self.action_space = spaces.MultiDiscrete([2, self.n_cells])
         self.session: SlotSession | None = None
 
@@ -73,6 +98,11 @@ class PaperEnv(gym.Env):
         self.session = SlotSession(sample_slot(self.scenario, self.np_random), masked=self.masked, max_uavs=None)
         self.t = 0  # step index within the episode
         self.chosen: int | None = None  # UAV that took the current layer
+        self.formation_ok = True  # every positioning step so far kept Cons2
+        self.request_ok = True  # every step of the current request (or layer) so far kept the constraints
+        self.paid = 0.0  # constraint reward paid to the current request (or layer) so far
+        self.layer_ok = True  # every step of the current layer so far kept Cons1-3
+        self.legal_layers = 0  # layers all of whose N steps kept Cons1-3
         return self._obs(), {}
 
     # position in the episode
@@ -104,6 +134,8 @@ class PaperEnv(gym.Env):
             obs[4 + c] = 1.0
         for h in self.state.hot_cells:
             obs[4 + self.n_cells + h] = 1.0
+        if self.observe_taken:
+            obs[-1] = float(self.chosen is not None)
         return obs
 
     def _later_can_take(self, i: int) -> bool:
@@ -166,13 +198,41 @@ class PaperEnv(gym.Env):
         last = i == len(ses.ids) - 1
         if last and self.chosen is None:
             cons1 = False
-        reward += float(cons1 and cons2 and cons3) + hot_bonus
+        legal = cons1 and cons2 and cons3
+        self.layer_ok &= legal
+        if self.reward == "paper":
+            reward += float(legal)
+        else:
+            reward += self._unit_term(legal, cons2, last and (self.reward == "layer" or j == ses.L))
+        self.formation_ok &= cons2
+        reward += hot_bonus
         if last:
             ses.take(self.chosen if self.chosen is not None else (route[-1] if route else req.source))
             self.chosen = None
+            self.legal_layers += self.layer_ok
+            self.layer_ok = True
         self.t += 1
         done = self.t >= self._n_steps()
-        return self._obs(), float(reward), bool(done), False, {"qos": hot_bonus}  # R_Omega alone (Fig. 15)
+        info = {"qos": hot_bonus}  # R_Omega alone (Fig. 15)
+        if done:  # the paper's own constraint check, per layer and for the formation
+            info.update(legal_layers=self.legal_layers / (len(ses.reqs) * ses.L), legal_formation=self.formation_ok)
+        return self._obs(), float(reward), bool(done), False, info
+
+    def _unit_term(self, legal: bool, cons2: bool, unit_done: bool) -> float:
+        """The reward-per-legal-request (or layer) term of one step (see the class): +1 while the
+        unit and the formation are legal, minus what the unit was paid on the step that breaks it."""
+        gate = self.reward == "request"  # a later request needs the slot's formation legal; a later layer does not
+        was_ok = self.request_ok and (self.formation_ok or not gate)
+        self.request_ok &= legal
+        if self.request_ok and ((self.formation_ok and cons2) or not gate):
+            term = 1.0
+            self.paid += 1.0
+        else:
+            term = -self.paid if was_ok else 0.0
+            self.paid = 0.0
+        if unit_done:
+            self.request_ok, self.paid = True, 0.0
+        return term
 
     def _rate(self, a: int, b: int) -> float:
         """The link rate at the positions so far (the slot's start cells for UAVs not yet placed)."""

@@ -27,7 +27,8 @@ from splitinfer.bench.paper.qos_figs import fig14_15
 from splitinfer.bench.paper.report_md import report_md
 from splitinfer.bench.paper.reward_figs import fig08_reward
 from splitinfer.bench.paper.runtime_figs import fig09_10, fig16
-from splitinfer.bench.paper.training_figs import fig04_07, fig08, fig17, fig18, fig19
+from splitinfer.bench.paper.respect_figs import fig08, fig17
+from splitinfer.bench.paper.training_figs import fig04_07, fig18, fig19
 
 
 #: cheap first; each entry: (function, figures it makes)
@@ -38,9 +39,10 @@ FIGURES = [(fig11, "11"), (fig12, "12"), (fig13, "13"), (fig09_10, "9, 10"), (fi
 NOT_DONE: dict[str, str] = {}
 
 
-def merged(out, new: dict, made: list) -> tuple[dict, list]:
+def merged(out, new: dict, made: list, remade: set[str]) -> tuple[dict, list]:
     """The earlier run's suite.json in ``out`` with the figures of ``made`` replacing theirs (same
-    key, in the earlier order; new keys last) and an entry in its ``updates``."""
+    key, in the earlier order; new keys last) and an entry in its ``updates``; an earlier failure
+    of a figure function in ``remade`` is replaced by this run's outcome."""
     from splitinfer.bench.paper.common import Figure
 
     import re
@@ -56,7 +58,7 @@ def merged(out, new: dict, made: list) -> tuple[dict, list]:
     update = {"command": new["command"], "figures": [f.key for f in made], "seconds": new["seconds"],
               "at": new["generated_at"]}
     doc = {**old, "figures": [dataclasses.asdict(f) for f in figures], "updates": [*old.get("updates", []), update],
-           "failed": {**old.get("failed", {}), **new["failed"]}}
+           "failed": {**{k: v for k, v in old.get("failed", {}).items() if k not in remade}, **new["failed"]}}
     return doc, figures
 
 
@@ -106,7 +108,7 @@ def run_suite(args) -> int:
            "figures": [dataclasses.asdict(f) for f in figures], "failed": failed, "not_done": NOT_DONE,
            "generated_at": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     if update:
-        doc, figures = merged(out, doc, figures)
+        doc, figures = merged(out, doc, figures, only)
     (out / "suite.json").write_text(json.dumps(doc, indent=1, default=str) + "\n")
     (out / "REPORT.md").write_text(report_md(figures, doc))
     if getattr(args, "json", False):

@@ -35,6 +35,7 @@ class Ctx:
     command: str
     swarm: object = None  # a SwarmBench on LeNet, 5 UAVs, opened on first use
     log: object = None
+    runs: dict = field(default_factory=dict)  # the paper MDP's training runs, shared by figures (rl_runs)
 
     def say(self, text: str) -> None:
         if self.log:
@@ -80,3 +81,21 @@ def make_scenario(**over) -> Scenario:
 
 def percent(v) -> str:
     return "-" if v is None else f"{100 * v:+.1f} %"
+
+
+def steps_for(ctx: Ctx, full: int) -> int:
+    return 768 if ctx.quick else full
+
+
+def episodes_for(ctx: Ctx, full: int = 200) -> int:
+    return 10 if ctx.quick else full
+
+
+def trained_line(name: str, scenario: Scenario) -> str:
+    """What trained the policy learned planner ``name`` serves on ``scenario`` (its file and
+    history: imitation rounds, PPO steps, wall time), or that it serves none."""
+    from planner.planners.registry import make_planner
+    from planner.policy.files import served_history, served_line
+
+    h = served_history(make_planner(name, scenario))
+    return served_line(name, h) if h else f"{name}: no policy file"

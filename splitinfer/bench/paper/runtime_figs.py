@@ -8,7 +8,7 @@ import numpy as np
 from splitinfer.core.config import Scenario
 
 from splitinfer.bench.figures import pyplot_module
-from splitinfer.bench.paper.common import Ctx, Figure, figure_csv, percent, save_figure, make_scenario
+from splitinfer.bench.paper.common import Ctx, Figure, figure_csv, percent, save_figure, make_scenario, trained_line
 from splitinfer.bench.paper.verdicts import order, ranking
 
 
@@ -84,12 +84,13 @@ def fig09_10(ctx: Ctx) -> list[Figure]:
     return [
         Figure("fig09", "Learned vs reference: latency as requests grow (LeNet, 5 UAVs)",
                "the gap is negligible for few requests and grows to 40 % at 25 requests",
-               f"at {top} requests ppo's cumulative latency is {percent(gap_p)} above {ref}'s on the cost model and "
+               f"at {top} requests ppo's cumulative latency differs from {ref}'s by {percent(gap_p)} on the cost model and "
                f"{percent(gap_m)} measured; cumulative latency grows with requests: {'yes' if grows else 'no'}",
                "yes" if gap_p is not None and gap_p >= 0.2 else "no", "real runtime (LeNet swarm) + cost model",
                [figs[0], f1], "our learned planner is polished by the same queue-aware search as the reference, "
                "so a 40 % gap does not appear; LeNet's sub-millisecond stages make measured latencies noisy on "
-               "a busy 2-core host (see the README's fidelity section)",
+               "a busy 2-core host (see the README's fidelity section). Learned planner: "
+               + trained_line("ppo", make_scenario(net="lenet", uavs=5, seed=ctx.seed)),
                {"counts": counts, "ppo_pred": by["ppo"]["pred"], "ref_pred": by[ref]["pred"],
                 "ppo_meas": by["ppo"]["meas"], "ref_meas": by[ref]["meas"]}),
         Figure("fig10", "Learned vs reference: shared data as requests grow (LeNet, 5 UAVs)",
@@ -136,5 +137,6 @@ def fig16(ctx: Ctx) -> list[Figure]:
                    "yes" if all(a == "yes" for a in agree.values()) else "no",
                    "real runtime (LeNet swarm)", [png, f1],
                    "without interference the tightest formation covering the hot cells is best, so moving "
-                   "UAVs gains little over static paths; differences between ppo, static and greedy are small",
+                   "UAVs gains little over static paths; differences between ppo, static and greedy are small. "
+                   f"Learned planner: {trained_line('ppo', sc)}",
                    {"predicted": pred, "measured": meas})]
