@@ -206,3 +206,14 @@ def table(header: list[str], rows: list[list]) -> str:
     out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
     return "\n".join(out) + "\n"
+
+
+def policy_notes(served: dict[str, dict]) -> list[str]:
+    """Markdown lines under a table naming learned planners: per row label (e.g. "lenet ppo"), the
+    policy file it served and what trained it (:func:`planner.policy.files.served_line`); none for no
+    learned planner."""
+    from planner.policy.files import served_line
+
+    if not served:
+        return []
+    return ["", "Policies the learned planners served:", ""] + [f"- {served_line(k, h)}" for k, h in served.items()]

@@ -50,6 +50,13 @@ def late_counts(records) -> tuple[int, int]:
     return sum(1 for h in hops if h.get("k") == "cpu"), sum(1 for h in hops if h.get("k") == "tx")
 
 
+def net_scenario(net: str, uavs: int, seed: int, workload: dict):
+    """The default preset with ``uavs`` UAVs of ``net``, ``seed`` and ``workload``'s requests and slots."""
+    from splitinfer.core.config import resolve_scenario
+
+    return resolve_scenario("default", overrides={"net": net, "uavs": uavs, "seed": seed, **workload})
+
+
 class NetSwarm:
     """One 5-UAV swarm for one net, serving a session per (planner, dilation, seed)."""
 
@@ -61,9 +68,7 @@ class NetSwarm:
                                                     swarm=f"fidelity-{net}"))
 
     def scenario(self, seed: int):
-        from splitinfer.core.config import resolve_scenario
-
-        return resolve_scenario("default", overrides={"net": self.net, "uavs": self.uavs, "seed": seed, **self.workload})
+        return net_scenario(self.net, self.uavs, seed, self.workload)
 
     def __enter__(self) -> "NetSwarm":
         t0 = time.monotonic()
@@ -97,6 +102,7 @@ class NetSwarm:
             "late_jobs": late_jobs, "late_transfers": late_transfers,
             "matches_reference": s["matches_reference"], "warnings": s["warnings"],
             "wall_s": time.monotonic() - t0,
+            "policy": s.get("policy"),  # a learned planner's policy file and what trained it (None for others)
         }
 
 
@@ -155,9 +161,22 @@ def _split(text: str) -> list[str]:
 
 
 def run_net(net: str, planners: list[str], dilations: list[str], runs: int, seed: int, workload: dict,
-            log) -> tuple[list[dict], list[dict], float]:
-    """Every planner x dilation x run of one net on one swarm: (rows, aggregates, start-up seconds)."""
-    rows, aggs = [], []
+            log) -> tuple[list[dict], list[dict], float, list[dict]]:
+    """Every planner x dilation x run of one net on one swarm: (rows, aggregates, start-up seconds,
+    the planners not run and why: a learned planner with no policy for the net)."""
+    from planner.planners.registry import validate
+    from splitinfer.core.errors import UserError
+
+    rows, aggs, skipped = [], [], []
+    for planner in planners:
+        try:
+            validate([planner], net_scenario(net, 5, seed, workload))
+        except UserError as exc:
+            skipped.append({"net": net, "planner": planner, "why": str(exc)})
+            log(f"{net}: {planner} not run: {exc}")
+    planners = [p for p in planners if p not in {x["planner"] for x in skipped}]
+    if not planners:
+        return rows, aggs, 0.0, skipped
     with NetSwarm(net, workload) as swarm:
         log(f"{net}: swarm of 5 UAVs ready in {swarm.startup_s:.1f} s")
         for planner in planners:
@@ -185,7 +204,7 @@ def run_net(net: str, planners: list[str], dilations: list[str], runs: int, seed
                 aggs.append(a)
                 log(f"  -> {net} {planner} dilation {dilation}: median {_fmt(a['median_ratio'])} "
                     f"p95 {_fmt(a['ratio_p95'])} over {a['runs']} runs: {verdict(a)}")
-    return rows, aggs, swarm.startup_s
+    return rows, aggs, swarm.startup_s, skipped
 
 
 def _fmt(v, scale: float = 1.0) -> str:
@@ -221,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from benchmarks._results import Measurement
 
-    walls = []
+    walls, skipped = [], []
     measured: list[dict] = []  # when each net's runs measured, at what load (stamped into RESULTS.md)
     if args.from_:
         for f in _split(args.from_):
@@ -230,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
             aggs += d["aggregates"]
             walls.append(d["wall_s"])
             measured += d.get("measured", [])
+            skipped += d.get("skipped", [])
     elif len(nets) > 1:
         measuring = Measurement()
         # each net in a process of its own: in one process, a second swarm after a first had
@@ -251,22 +271,23 @@ def main(argv: list[str] | None = None) -> int:
                 d = json.loads(out.read_text())
                 rows += d["runs"]
                 aggs += d["aggregates"]
+                skipped += d.get("skipped", [])
         measured.append(measuring.stop())
     else:
         net = nets[0]
         measuring = Measurement()
-        r, a, _ = run_net(net, _split(args.planners), _split(args.dilations), runs, args.seed,
-                          (QUICK if args.quick else WORKLOADS)[net], log)
+        r, a, _, skipped = run_net(net, _split(args.planners), _split(args.dilations), runs, args.seed,
+                                   (QUICK if args.quick else WORKLOADS)[net], log)
         measured.append(measuring.stop())
         rows += r
         aggs += a
     wall = sum(walls) if args.from_ else time.monotonic() - t0
-    text = render(rows, aggs, wall)
+    text = render(rows, aggs, wall, skipped)
     print("\n" + text)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # e.g. runs/, which .gitignore covers
         Path(args.out).write_text(json.dumps({"runs": rows, "aggregates": aggs, "wall_s": wall, "measured": measured,
-                                              "markdown": text}, indent=1))
+                                              "skipped": skipped, "markdown": text}, indent=1))
     if args.results:
         from benchmarks._results import update_section
 
@@ -274,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if all(verdict(a) == "PASS" for a in aggs if a["dilation_asked"] == "auto") else 1
 
 
-def render(rows: list[dict], aggs: list[dict], wall: float) -> str:
+def render(rows: list[dict], aggs: list[dict], wall: float, skipped: list[dict] = ()) -> str:
     nets = list(dict.fromkeys(r["net"] for r in rows))
     first = {n: next(r for r in rows if r["net"] == n) for n in nets}
     work = ", ".join(f"{n} {first[n]['requests']} request{'s' if first[n]['requests'] != 1 else ''} over "
@@ -302,6 +323,11 @@ def render(rows: list[dict], aggs: list[dict], wall: float) -> str:
     if firsts:
         parts += ["", "auto's reason in each row's first run:", ""]
         parts += [f"- {n} {pl}: {r['dilation_why']}" for (n, pl), r in firsts.items()]
+    from benchmarks._results import policy_notes
+
+    parts += policy_notes({f"{r['net']} {r['planner']}": r["policy"] for r in rows if r.get("policy")})
+    if skipped:  # a learned planner with no policy for the net
+        parts += ["", "Not run: " + "; ".join(f"{x['net']} {x['planner']}: {x['why']}" for x in skipped) + "."]
     return "\n".join(parts)
 
 

@@ -97,6 +97,7 @@ def scenario_for(net: str, seed: int, slots: int | None):
 
 def run_net(net: str, planner: str, repeats: int, seed: int, slots: int | None, dilations: list[str], log) -> list[dict]:
     """Per dilation (``auto`` or a factor): the peak search and the repeats at the peak, all on one swarm."""
+    from planner.policy.files import served_history
     from splitinfer.bench.runner import BenchConfig, SwarmBench, find_peak, validate_planners
 
     scenario = scenario_for(net, seed, slots)
@@ -129,7 +130,8 @@ def run_net(net: str, planner: str, repeats: int, seed: int, slots: int | None, 
             out.append({"net": net, "planner": planner, "seed": seed, "slots": scenario.slots,
                         "slot_s": scenario.slot_s, "dilation_asked": dil,
                         "base_rate": scenario.requests / (scenario.slots * scenario.slot_s), "startup_s": startup,
-                        "peak": peak, "at_peak": at, "wall_s": time.monotonic() - t1 + (startup if not out else 0.0)})
+                        "peak": peak, "at_peak": at, "wall_s": time.monotonic() - t1 + (startup if not out else 0.0),
+                        "policy": served_history(made[planner])})  # a learned planner's file, what trained it
     return out
 
 
@@ -231,6 +233,9 @@ def render(results: list[dict], wall: float) -> str:
     why = [(r["net"], r["at_peak"][0]["dilation_why"]) for r in results if r["at_peak"] and _asked(r) == "auto"]
     if why:
         lines += ["", "auto's reason at the peak (first repeat):", ""] + [f"- {n}: {w}" for n, w in why]
+    from benchmarks._results import policy_notes
+
+    lines += policy_notes({f"{r['net']} {r['planner']}": r["policy"] for r in results if r.get("policy")})
     return "\n".join(lines)
 
 

@@ -33,7 +33,7 @@ HERE = Path(__file__).resolve().parent
 BASE = {"uavs": 5, "cells": 25, "requests": 8}
 SWEEPS = {"uavs": [5, 10, 20, 50], "cells": [25, 49, 100], "requests": [2, 4, 8, 16, 32]}
 PLANNERS = ["greedy", "greedy+search", "random", "random+search", "static", "static+search", "ppo-raw", "ppo",
-            "search", "best-known"]
+            "imitation-raw", "imitation", "search", "best-known"]
 REFERENCE = "best-known"
 BOUND = "reference MILP bound"
 
@@ -59,6 +59,7 @@ def state_for(net: str, uavs: int, cells: int, requests: int, seed: int):
 
 def time_planner(name: str, scenario, state, repeats: int) -> dict:
     from planner.planners.registry import make_planner
+    from planner.policy.files import served_history
     from splitinfer.core.errors import UserError
 
     try:
@@ -72,7 +73,8 @@ def time_planner(name: str, scenario, state, repeats: int) -> dict:
         times.append(time.perf_counter() - t0)
         info = dict(plan.info or {})
     return {"planner": name, "median_s": statistics.median(times), "runs": len(times),
-            "status": info.get("status"), "gap": info.get("gap")}
+            "status": info.get("status"), "gap": info.get("gap"),
+            "policy": served_history(planner)}  # a learned planner's policy file and what trained it
 
 
 #: the reference MILP's safety net (seconds); its budget is MILP_NODES
@@ -225,12 +227,27 @@ def markdown(rows: list[dict], net: str, fig_rel: str, load: str) -> str:
     text += "\n" + reference_limits(rows) + "\n"
     skipped = sorted({f"{r['planner']}: {r['skipped']}" for r in rows if "skipped" in r and
                       not r["skipped"].startswith("over")})
+    text += policy_notes(rows)
     if skipped:
         text += "\nNot run: " + "; ".join(skipped) + ".\n"
     text += ("\n\"-\": not measured (the planner took over the run's budget at a smaller size of that sweep, or the "
              "run ended first).\n")
     text += f"\n![planner cost]({fig_rel})\n"
     return text
+
+
+def policy_notes(rows: list[dict]) -> str:
+    """The policy file each learned planner served and what trained it (the name alone does not
+    say), per planner and file, with the swarm sizes it served."""
+    from benchmarks import _results
+
+    served: dict[tuple[str, str], tuple[dict, set]] = {}
+    for r in rows:
+        if r.get("policy"):
+            served.setdefault((r["planner"], r["policy"]["file"]), (r["policy"], set()))[1].add(r["uavs"])
+    lines = _results.policy_notes({f"{name} (at {', '.join(map(str, sorted(uavs)))} UAVs)": h
+                                   for (name, _), (h, uavs) in served.items()})
+    return "\n".join(lines) + "\n" if lines else ""
 
 
 def reference_limits(rows: list[dict]) -> str:

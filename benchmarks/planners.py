@@ -1,10 +1,11 @@
 """The planner tables: every planner and its ``+search`` twin on the default and unseen scenarios.
 
-For each scenario (LeNet, AlexNet, VGG16 with 5 UAVs on the default grid, then four swarms no
-bundled 5-UAV policy was trained on: other UAV counts, grids, device mixes and hot cells, where
-``imitation`` serves the net's any-swarm policy; no any-swarm policy has PPO steps, so ``ppo``
-is not run there) it runs ``splitinfer plan --json`` once per planner, merges the rows and writes the whole ``planners`` section of ``benchmarks/RESULTS.md``: mean
-queued latency, gap to ``best-known``'s proven lower bound first ("gap to exact" where every slot
+For each scenario (LeNet, AlexNet, VGG16 with 5 UAVs on the default grid, then swarms no
+bundled 5-UAV policy was trained on: other UAV counts (7 to 50), grids, device mixes and hot
+cells, where the learned planners serve the net's any-swarm policy where one covers the swarm,
+and say "not run" with the reason where none does) it runs ``splitinfer plan --json`` once per planner, merges the rows and writes the whole ``planners`` section of ``benchmarks/RESULTS.md``: mean
+queued latency, gap to ``best-known``'s proven lower bound first (the larger of the isolated MILP
+bound and the queue bound at the capture UAVs) ("gap to exact" where every slot
 was solved exactly), then to the best known plan, how many slots were proven optimal, decision
 time per slot, which policy each learned planner used and what trained it, and whether
 the target for ``ppo-raw`` and ``imitation-raw`` (:data:`TARGET`) is met. Budgets are counts
@@ -14,6 +15,9 @@ the target for ``ppo-raw`` and ``imitation-raw`` (:data:`TARGET`) is met. Budget
     python -m benchmarks.planners --json-dir runs/pl       # keep one JSON per scenario and planner ...
     python -m benchmarks.planners --json-dir runs/pl --reuse --rerun ppo,ppo-raw   # ... and rerun only those
     python -m benchmarks.planners --only lenet --runs 2    # a quick check (does not match the stated runs)
+
+The 30- and 50-UAV swarms (``unseen-lenet-30``, ``unseen-lenet-50``, ``unseen-alexnet-50``) are
+held out of any-swarm training: no policy may be trained on them.
 """
 from __future__ import annotations
 
@@ -29,7 +33,14 @@ from pathlib import Path
 ALL = ["greedy-placed", "greedy", "greedy+search", "random", "random+search", "static", "static+search",
        "ppo-raw", "ppo", "imitation-raw", "imitation", "a2c-raw", "a2c", "search", "best-known"]
 
-#: name -> (plan arguments, planners, a note on the runs); 10 seeded runs each
+#: the 30- and 50-UAV swarms' sizes: one seeded run of a few slots, and a formation climb
+#: that scores only the current and a compact formation (each round scores every neighbour
+#: formation, about 1,600 at 50 UAVs, at 0.16 s each), so each planner's rows take minutes:
+#: with it best-known took 41 s a slot on AlexNet at 50 UAVs on 2 loaded cores
+LARGE = ["--runs", "1", "--formation-rounds", "0"]
+SIZE_NOTE = "one run of a few slots, formation climb of 0 rounds for search and best-known: they take tens of seconds a slot at this size"
+
+#: name -> (plan arguments, planners, a note on the runs); 10 seeded runs each unless said
 SCENARIOS = {
     "lenet": (["--net", "lenet", "--uavs", "5", "--runs", "10"], ALL, None),
     "alexnet": (["--net", "alexnet", "--uavs", "5", "--runs", "10"], ALL, None),
@@ -42,6 +53,12 @@ SCENARIOS = {
                           "--hot-cells", "0,35", "--runs", "10"], ALL, None),
     "unseen-vgg16-8": (["--net", "vgg16", "--uavs", "8", "--grid", "7x7", "--runs", "10", "--milp-nodes", "100"], ALL,
                        "MILP solves capped at 100 nodes, as for vgg16"),
+    "unseen-lenet-30": (["--net", "lenet", "--uavs", "30", "--grid", "10x10", "--hot-cells", "4",
+                         *LARGE, "--slots", "8"], ALL, SIZE_NOTE),
+    "unseen-lenet-50": (["--net", "lenet", "--uavs", "50", "--grid", "12x12", "--hot-cells", "6",
+                         "--devices", "rpi-512,rpi-256", *LARGE, "--slots", "5"], ALL, SIZE_NOTE),
+    "unseen-alexnet-50": (["--net", "alexnet", "--uavs", "50", "--grid", "12x12", "--hot-cells", "5",
+                           *LARGE, "--slots", "3"], ALL, SIZE_NOTE),
 }
 
 #: the target for ppo-raw and imitation-raw (no search): it beats greedy+search and is within this of the best known plan
@@ -193,15 +210,21 @@ def compact(docs: list[dict]) -> str:
 
 INTRO = ("Every planner beside its `+search` twin over the same seeded runs, scored on the cost model "
          "(`splitinfer plan`, one run per planner, rows merged): mean FIFO-queued latency per request; first "
-         "the gap to the proven lower bound (per slot the optimum where `best-known` could list every plan, "
-         "else the isolated-latency MILP optimum over every formation the slot allows, a valid bound on the "
-         "queued total; \"gap to exact\" only where every slot was solved exactly); then the gap to the best "
-         "plan any planner found (a heuristic's plan wherever a slot was not proven); decision time per slot. Every search is budgeted in "
+         "the gap to the proven lower bound on the queued total, valid for every formation the slot allows: per "
+         "slot the larger of the isolated-latency MILP optimum under the caps and the queue bound at the capture "
+         "UAVs (the requests a UAV captures share its compute and radio until their routes leave it: that "
+         "schedule solved exactly, every link at the best rate the grid allows); a slot is proven optimal where "
+         "`best-known` listed every plan or its plan meets that bound (\"gap to exact\" only where every slot "
+         "was); then the gap to the best plan any planner found (a heuristic's plan wherever a slot was not "
+         "proven); decision time per slot. Every search is budgeted in "
          "evaluated moves ({moves}) and MILP nodes, never seconds, so the latencies and gaps are the same on "
          "any machine at any load; only the decision times depend on the machine and its load: load average "
          "{load} (1 min) over the runs. The default "
-         "scenarios use the bundled 5-UAV policies; the \"unseen\" swarms fit no 5-UAV policy, so "
-         "`imitation` serves the net's any-swarm policy there (`ppo` and `a2c` have none). Learned planners are named for "
+         "scenarios use the bundled 5-UAV policies; the \"unseen\" swarms fit no 5-UAV policy, so the "
+         "learned planners serve the net's any-swarm policy there where one covers the swarm (under each table, "
+         "those not run and why). The 30- and 50-UAV swarms are held out of any-swarm training and run one "
+         "seeded run of 3-8 slots with a formation climb of 0 rounds for `search` and `best-known` (each round "
+         "scores every neighbour formation, about 1,600 at 50 UAVs), so their rows take minutes. Learned planners are named for "
          "what trained their weights: `ppo` has PPO steps, `imitation` imitated the search alone; under each table, "
          "what trained each policy, and its wall time. Wall time of the runs (each planner's own run, summed; a row reused with --reuse counts the run it came from, written {written}): {wall}.\n")
 

@@ -23,6 +23,7 @@ def measure(net: str, planner_name: str, episodes: int, seed: int) -> dict:
     import numpy as np
 
     from planner.planners.registry import make_planner
+    from planner.policy.files import served_history
     from planner.evaluation.episodes import sample_slot
     from planner.evaluation.respect import respect
     from splitinfer.core.config import resolve_scenario
@@ -36,7 +37,8 @@ def measure(net: str, planner_name: str, episodes: int, seed: int) -> dict:
         total = r if total is None else total + r
     return {"net": net, "planner": planner_name, "episodes": episodes, "requests": total.requests,
             "respect_requests": total.requests_ok / max(total.requests, 1),
-            "respect_steps": total.steps_ok / max(total.steps, 1), "wall_s": time.perf_counter() - t0}
+            "respect_steps": total.steps_ok / max(total.steps, 1), "wall_s": time.perf_counter() - t0,
+            "policy": served_history(planner)}  # a learned planner's policy file and what trained it
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -50,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=20_000, help="first seed of the episodes' random slots")
     p.add_argument("--out", metavar="FILE.json", help="also write the rows as JSON (default: print only)")
     args = p.parse_args(argv)
+    from planner.policy.files import served_line
+
     rows = []
     for net in args.nets.split(","):
         for name in args.planners.split(","):
@@ -58,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{row['net']:8} {row['planner']:8} {row['episodes']} episodes, {row['requests']} requests: "
                   f"respect per request {row['respect_requests']:.2%}, per step {row['respect_steps']:.2%} "
                   f"({row['wall_s']:.0f} s)", flush=True)
+            if row["policy"]:  # what the learned planner's network is: the name alone does not say
+                print(f"         {served_line(row['planner'], row['policy'])}", flush=True)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # e.g. runs/, which .gitignore covers
         Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")

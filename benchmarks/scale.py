@@ -55,7 +55,7 @@ def run_size(uavs: int, grid: int, planner: str, extra: list[str]) -> dict:
             "startup_s": s["startup_s"], "run_s": s["run_s"], "completed": s["completed"], "failed": s["failed"],
             "requests": s["requests"], "matches_reference": s["matches_reference"], "processes": s.get("processes"),
             "median_ratio": s.get("median_ratio"), "workers_peak_pss": below.peak, "workers_procs": below.procs,
-            "coordinator_peak_pss": coord_peak,
+            "coordinator_peak_pss": coord_peak, "policy": s.get("policy"),  # a learned planner's file, its training
             "command": "python -m splitinfer " + " ".join(cmd[3:-2])}
 
 
@@ -86,7 +86,7 @@ def run_bench(uavs: int, grid: int, planner: str, requests: int) -> dict:
 
 
 def markdown(rows: list[dict], load: str, bench: dict | None = None) -> str:
-    from benchmarks._results import table
+    from benchmarks._results import policy_notes, table
 
     body = []
     for r in rows:
@@ -108,6 +108,8 @@ def markdown(rows: list[dict], load: str, bench: dict | None = None) -> str:
     text += table(["UAVs", "grid", "planner", "worker processes", "wall", "start-up", "requests done",
                    "PSS per UAV (workers)", "with coordinator", "measured/predicted median"], body)
     text += "\nCommands: " + "; ".join(f"`{r['command']}`" for r in rows if "command" in r) + "\n"
+    notes = policy_notes({f"{r['uavs']} UAVs, {r['planner']}": r["policy"] for r in rows if r.get("policy")})
+    text += "\n".join(notes) + "\n" if notes else ""
     if bench:
         if "error" in bench:
             text += f"\n`splitinfer bench` at {bench['uavs']} UAVs failed: {bench['error']}\n"
