@@ -4,7 +4,8 @@ What it shows: each training episode's return (one slot, ``splitinfer/Layer-v0``
 slot's summed queued latency in units of one request's compute on the fastest UAV), their
 rolling mean and 10-90 % band; the greedy and random planners' mean return on fresh slots of the
 same scenario (the paper's heuristic and the floor) as horizontal lines; where PPO started
-(from the imitation warm start, or from scratch) and the plateau step as vertical lines.
+(from the imitation warm start, or from scratch) and the step from which the return is flat
+(:mod:`planner.training.plateau`) as vertical lines.
 """
 from __future__ import annotations
 
@@ -64,7 +65,8 @@ def write_figure(curve: list[tuple[int, float, int]], path: Path, title: str, ba
     ax.annotate(warm_start or "PPO from scratch", xy=(0, 1), xycoords=("data", "axes fraction"),
                 xytext=(4, -4), textcoords="offset points", va="top", fontsize=8)
     if plateau is not None:
-        ax.axvline(plateau, color="tab:purple", lw=1.2, ls="--", label=f"plateau at {plateau:,} steps")
+        ax.axvline(plateau, color="tab:purple", lw=1.2, ls="--",
+                   label=f"return flat (within its noise) from step {plateau:,}")
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("environment steps (PPO phase)")
     ax.set_ylabel("episode return\n(- slot latency / one request on the fastest UAV)", fontsize=9)

@@ -273,21 +273,9 @@ def tail_mean(curve, frac: float = 0.1) -> float | None:
     return float(np.mean([r for _, r, _ in curve[-k:]]))
 
 
-def plateau_step(curve: list[tuple[int, float, int]], window: int = 200, tol: float = 0.02) -> int | None:
-    """First timestep whose trailing-window mean return is within ``tol`` (relative) of the final one."""
-    if len(curve) < 2 * window:
-        return None
-    r = np.array([c[1] for c in curve])
-    means = np.convolve(r, np.ones(window) / window, mode="valid")
-    final = means[-1]
-    for k, m in enumerate(means):
-        if abs(m - final) <= tol * abs(final):
-            return int(curve[k + window - 1][0])
-    return None
-
-
 def write_curve(curve, run_dir: Path, cfg: TrainConfig, meta: dict, progress=None) -> None:
     """``reward_curve.csv`` and its figure (:mod:`planner.training.reward_curve`)."""
+    from planner.training.plateau import plateau_step
     from planner.training.reward_curve import baseline_returns, write_figure
 
     with open(run_dir / "reward_curve.csv", "w", newline="") as f:

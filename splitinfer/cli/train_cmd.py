@@ -111,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("only per-layer policies are served by the planners; --bundle needs --env layer")
 
     from planner.policy import files
-    from planner.training.rl import TrainConfig, evaluate_policy_env, plateau_step, train
+    from planner.training.plateau import plateau_step
+    from planner.training.rl import TrainConfig, evaluate_policy_env, train
 
     cfg = TrainConfig(scenario, algo=args.planner, masked=args.masked, env=env, steps=args.steps,
                       seed=scenario.seed, learning_rate=args.learning_rate, imitation_slots=args.imitation_slots,
@@ -167,8 +168,9 @@ def print_result(out: dict, evals: dict, title: str, cfg) -> None:
             ["training episodes", f"{out['episodes']:,} over {cfg.steps:,} steps"]]
     if out["bc_accuracy"] is not None:
         rows.append(["expert's actions copied (imitation)", f"{100 * out['bc_accuracy']:.1f} %"])
-    rows.append(["plateau", "not reached (fewer than 400 episodes, or still rising)" if out["plateau_step"] is None
-                 else f"at step {out['plateau_step']:,}"])
+    rows.append(["return flat (within its noise) from",
+                 "not reached (fewer than 20 episodes, or still moving at the end)" if out["plateau_step"] is None
+                 else f"step {out['plateau_step']:,}"])
     if out["final_return"] is not None:
         rows.append(["mean return, last 10 % of episodes", f"{out['final_return']:.3f}"])
     for name, ev in evals.items():

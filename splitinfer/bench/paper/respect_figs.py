@@ -102,7 +102,7 @@ def fig08(ctx: Ctx) -> list[Figure]:
                    "paper's own check per layer (all N steps of the layer keep Cons1-3: exactly one UAV took it and "
                    "it fits); agree is judged per request, within 10 points of the paper's, for the paper's MDP "
                    "(\"partly\" when only ours gets there). Why the paper's reward stops short: fig08-reward. "
-                   f"Training runs (steps, wall time, plateau of the return): {runs}. Learned planners: "
+                   f"Training runs (steps, wall time, the step from which the return is flat within its noise): {runs}. Learned planners: "
                    + "; ".join(trained),
                    res)]
 

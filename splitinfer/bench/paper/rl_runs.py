@@ -4,22 +4,23 @@ suite run, so Fig. 8's AlexNet agent is Fig. 14's at S_f = 1 and Fig. 17's PPO i
 
 Each run trains unmasked, from scratch (the paper's setting), with
 :class:`splitinfer.bench.training_runs.Run`, and is then checked over fresh random slots
-(respect per step and per request, hot-cell coverage). Its plateau (:func:`plateau`) is read
-from its own reward curve, so every row can say whether the budget was enough.
+(respect per step and per request, hot-cell coverage). The step from which its return is flat
+(:func:`planner.training.plateau.plateau_step`) is read from its own reward curve, so every row
+can say whether the budget was enough.
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
+from planner.training.plateau import plateau_step
 from splitinfer.bench.paper.common import Ctx, episodes_for, make_scenario
 
 #: environment steps of one run in the full suite, per MDP. A pilot on AlexNet (5 UAVs, S_f = 1,
-#: seed 0) found the paper's MDP flat from 25,000 steps on (return and respect), and ours still
-#: rising at 75,000 and slowing by 100,000; each run's own plateau (:func:`plateau`) is reported
-#: beside its numbers, so a row says whether its budget was enough.
+#: seed 0) found the paper's MDP return flat within its noise from its first steps (the +1 per
+#: legal step is earned at random), and ours climbing for its first 30,000-75,000 steps and then
+#: gaining a few per cent more by 300,000, within the noise of each 150,000-step stretch; each
+#: run's own flat point is reported beside its numbers, so a row says whether its budget was enough.
 CONVERGED_STEPS = {"paper": 60_000, "ours": 150_000, "request": 60_000}
 #: the same runs under ``--quick`` (tests): a few rollouts, to exercise the code only
 QUICK_STEPS = 768
@@ -45,14 +46,27 @@ class PaperRun:
     check: dict  # Run.check over fresh slots: respect_requests, respect_steps, hot_coverage
     steps: int
     seconds: float  # wall time of the training
-    plateau: int | None  # first step after which the smoothed return stays near its final level
+    plateau: int | None  # first step from which the return is flat within its noise (planner.training.plateau)
+
+    def first_last(self) -> tuple[float, float] | None:
+        """Mean return over the first and the last tenth of the episodes (at least one each)."""
+        r = [c[1] for c in self.run.curve]
+        if not r:
+            return None
+        k = max(1, len(r) // 10)
+        return sum(r[:k]) / k, sum(r[-k:]) / k
 
     def summary(self) -> dict:
-        return {**self.check, "steps": self.steps, "seconds": self.seconds, "plateau": self.plateau}
+        return {**self.check, "steps": self.steps, "seconds": self.seconds, "plateau": self.plateau,
+                "first_last_return": self.first_last()}
 
     def trained(self) -> str:
-        where = f"plateau at {self.plateau:,}" if self.plateau is not None else "no plateau found"
-        return f"{self.steps:,} steps, {self.seconds:.0f} s, {where}"
+        ends = self.first_last()
+        moved = (f", mean return {ends[0]:.1f} over the first tenth of episodes and {ends[1]:.1f} over the last"
+                 if ends else "")
+        where = (f"return flat from step {self.plateau:,}" if self.plateau is not None
+                 else "return still moving at the end")
+        return f"{self.steps:,} steps, {self.seconds:.0f} s{moved}, {where}"
 
 
 def run_steps(ctx: Ctx, variant: str) -> int:
@@ -74,20 +88,5 @@ def paper_run(ctx: Ctx, net: str, variant: str = "paper", s_f: float = 1.0, qos:
         run = Run(make_scenario(net=net, uavs=5, seed=ctx.seed), algo=algo, masked=False, env="paper", seed=ctx.seed,
                   s_f=s_f, qos=qos, reward=reward, observe_taken=taken).learn(steps)
         seconds = time.perf_counter() - t0
-        ctx.runs[key] = PaperRun(run, run.check(episodes_for(ctx)), steps, seconds, plateau(run.curve))
+        ctx.runs[key] = PaperRun(run, run.check(episodes_for(ctx)), steps, seconds, plateau_step(run.curve))
     return ctx.runs[key]
-
-
-def plateau(curve: list[tuple[int, float, int]], band: float = 0.05) -> int | None:
-    """The first timestep after which the trailing mean return (a tenth of the episodes, at least
-    10) stays within ``band`` of the smoothed curve's range (or 2 % of its final level, the larger)
-    of its final value; None with fewer than 20 episodes."""
-    if len(curve) < 20:
-        return None
-    r = np.array([c[1] for c in curve], float)
-    w = max(10, len(r) // 10)
-    means = np.convolve(r, np.ones(w) / w, mode="valid")
-    tol = max(band * (means.max() - means.min()), 0.02 * abs(means[-1]), 1e-9)
-    outside = np.flatnonzero(np.abs(means - means[-1]) > tol)
-    k = 0 if outside.size == 0 else int(outside[-1]) + 1
-    return int(curve[k + w - 1][0])
