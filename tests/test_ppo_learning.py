@@ -61,3 +61,21 @@ def test_the_best_checkpoint_is_the_one_kept():
     assert len(seen) == 4 and best["steps"] == seen[1][0] and best["score"] == 1.0
     assert all(torch.equal(best["state"][k], v) for k, v in seen[1][1].items())
     assert not all(torch.equal(best["state"][k], v) for k, v in seen[-1][1].items())
+
+
+def test_ppo_going_on_from_a_ppo_policy_counts_the_start_s_own_steps_and_time():
+    """A fine-tune started from a policy that PPO already trained (100 steps, 5 s) says so in every
+    checkpoint: its PPO steps are the start's plus its own, its PPO time the start's plus its own."""
+    from planner.training.finetune import finetune
+    from planner.training.held_out import random_slots
+    from planner.training.rl import initial_policy
+
+    s = resolve_scenario(overrides={"net": "lenet"})
+    start = initial_policy(s, 0, 16)
+    start.meta.update({"ppo_steps": 100, "ppo": {"s": 5.0}})
+    seen = []
+    kept = finetune(s, start, 256, random_slots(s, 2, 0), chunk=128, n_envs=2, n_steps=64, critic_slots=4,
+                    critic_epochs=1, log=lambda _: None, save_each=lambda p, k: seen.append((k, p.meta)))
+    assert [(k, m["ppo_steps"]) for k, m in seen] == [(128, 228), (256, 356)]
+    assert all(m["ppo"]["s"] > 5.0 for _, m in seen)
+    assert kept.meta["ppo_steps"] in (100, 228, 356)  # the start unchanged where no checkpoint beat it

@@ -16,7 +16,8 @@ only the actor, so:
    and the imitation policy itself where no chunk beats it.
 
 The kept policy's meta says what trained it: ``trainer`` ``"<imitation trainer>+ppo"`` and
-``ppo_steps`` (0 where PPO did not help, and the file is then the imitation policy unchanged).
+``ppo_steps`` (the start's own PPO steps, if any, plus those kept: none where PPO did not help,
+and the file is then the start policy unchanged).
 """
 from __future__ import annotations
 
@@ -112,14 +113,16 @@ def finetune(scenario, start: NumpyPolicy, steps: int, val_slots, *, slots: str 
     log(f"critic fitted to {len(rtg)} steps of the start policy's own returns (mse {mse:.3g}), "
         f"{time.perf_counter() - t0:.0f} s; start policy held-out mean total {best[0]:.6g} s")
     base = dict(start.meta)
+    # a start already trained by PPO (a run going on from a ppo policy): its steps and time count too
+    prior, prior_s = int(base.get("ppo_steps") or 0), float((base.get("ppo") or {}).get("s") or 0)
     done = 0
     while done < steps:
         n = min(chunk, steps - done)
         model.learn(total_timesteps=n, reset_num_timesteps=False)
         done += n
-        meta = {**base, "trainer": f"{base.get('trainer', 'imitation')}+ppo", "ppo_steps": done,
+        meta = {**base, "trainer": f"{base.get('trainer', 'imitation')}+ppo", "ppo_steps": prior + done,
                 "ppo": {"lr": learning_rate, "clip": clip_range, "gamma": gamma, "n_envs": n_envs, "n_steps": n_steps,
-                        "temperature": temperature, "slots": slots, "s": time.perf_counter() - t0}}
+                        "temperature": temperature, "slots": slots, "s": prior_s + time.perf_counter() - t0}}
         policy = from_sb3(model, start.signature, copy.deepcopy(meta))
         score = mean_total(policy, val_slots)
         if curve_slots:
@@ -133,7 +136,7 @@ def finetune(scenario, start: NumpyPolicy, steps: int, val_slots, *, slots: str 
     score, kept, k = best
     if k == 0:
         kept = NumpyPolicy(start.layers, start.head, start.signature,
-                           {**base, "ppo_steps": 0, "ppo_tried": {"steps": steps, "kept": "imitation",
+                           {**base, "ppo_steps": prior, "ppo_tried": {"steps": steps, "kept": "imitation",
                                                                  "val_mean_total_s": score}})
     else:
         kept.meta.update({"ppo_tried": {"steps": steps, "kept": k, "val_mean_total_s": score}})

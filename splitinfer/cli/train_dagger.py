@@ -110,9 +110,12 @@ def run(args: argparse.Namespace, scenario) -> int:
                             save_each=lambda p, k: (files.save(p, chunks / f"ppo-{k}.npz"),
                                                     (run_dir / "curve-points.json").write_text(json.dumps(points))))
         comparison = paired(before_ppo, kept, test)
+        # a start already trained by PPO has its own imitation start: PPO's gain is counted from there
+        root = None if args.rounds else before_ppo.meta.get("ppo_start")
         if kept.meta.get("ppo_steps"):  # what PPO started from, and what it gained on slots nobody chose by
-            kept.meta.update({"ppo_start": path.name if not args.rounds else "the DAgger rounds' policy",
-                              "paired_vs_start": comparison, "command": command_line()})
+            kept.meta.update({"ppo_start": root or (path.name if not args.rounds else "the DAgger rounds' policy"),
+                              "paired_vs_start": paired(files.load(files.bundled_or(root)), kept, test) if root
+                              else comparison, "command": command_line()})
         files.save(kept, out)
         (run_dir / "args.json").write_text(json.dumps({k: v for k, v in vars(args).items() if not k.startswith("_")},
                                                       indent=2, default=str))
