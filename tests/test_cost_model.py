@@ -42,6 +42,23 @@ def test_interference_term_lowers_the_rate_by_hand():
     assert set(table) == {(0, 1), (1, 0), (0, 7), (7, 0), (1, 7), (7, 1)}
 
 
+def test_rate_table_is_every_pair_s_own_rate_to_the_bit():
+    """50 UAVs on a 12x12 grid, some sharing a cell, asked twice (the second from the rates kept):
+    each entry is exactly link_rate_bps of its two cells, with and without interference."""
+    import random
+
+    grid = Grid(12, 12, 15.0)
+    rng = random.Random(3)
+    for channel in (DEFAULT, Channel(20e6, 0.1, 7.9e-9, 1e-3, interference_activity=0.3)):
+        for _ in range(2):
+            positions = {u: rng.randrange(grid.n_cells) for u in range(50)}
+            table = rate_table_bps(channel, grid, positions)
+            others = lambda i, k: [c for u, c in positions.items() if u not in (i, k)]  # noqa: E731
+            assert len(table) == 50 * 49
+            assert all(r == link_rate_bps(channel, grid, positions[i], positions[k], others(i, k))
+                       for (i, k), r in table.items())
+
+
 def test_one_hop_lenet_latency_by_hand():
     """UAV 0 (cell 0) captures, UAV 1 (cell 1, 20 m away, 512e6 mults/s) runs all five layers."""
     profile = net_profile("lenet")

@@ -8,11 +8,14 @@ to the receiver, i.e. each other UAV is assumed to transmit that fraction of the
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 REFERENCE_DISTANCE_M = 1.0
+#: cell pairs whose rate is kept per (channel, grid): every pair of a 16x16 grid, a few MB
+MAX_KEPT_RATES = 65_536
 
 
 @dataclass(frozen=True)
@@ -72,13 +75,31 @@ def link_rate_bps(channel: Channel, grid: Grid, tx_cell: int, rx_cell: int,
 def rate_table_bps(channel: Channel, grid: Grid, positions: Mapping[int, int]) -> dict[tuple[int, int], float]:
     """rho_ik for every ordered pair of UAVs at ``positions`` (uav id -> cell)."""
     table = {}
-    interfering = channel.interference_activity > 0.0  # without interference the rest of the swarm is not read
+    if channel.interference_activity > 0.0:  # the rest of the swarm interferes: every pair is its own
+        for i, ci in positions.items():
+            for k, ck in positions.items():
+                if i != k:
+                    others = [c for u, c in positions.items() if u not in (i, k)]
+                    table[(i, k)] = link_rate_bps(channel, grid, ci, ck, others)
+        return table
+    pair_rate = _pair_rates(channel, grid)  # without interference a rate is its two cells': computed once
     for i, ci in positions.items():
         for k, ck in positions.items():
             if i != k:
-                others = [c for u, c in positions.items() if u not in (i, k)] if interfering else ()
-                table[(i, k)] = link_rate_bps(channel, grid, ci, ck, others)
+                rate = pair_rate.get((ci, ck))
+                if rate is None:
+                    rate = link_rate_bps(channel, grid, ci, ck)
+                    if len(pair_rate) < MAX_KEPT_RATES:
+                        pair_rate[(ci, ck)] = rate
+                table[(i, k)] = rate
     return table
+
+
+@functools.lru_cache(maxsize=16)
+def _pair_rates(channel: Channel, grid: Grid) -> dict[tuple[int, int], float]:
+    """The rates between cells found so far on ``grid`` under ``channel`` without interference,
+    by (tx cell, rx cell): :func:`link_rate_bps` of that pair, the same value to the bit."""
+    return {}
 
 
 def transfer_s(n_bytes: int, rate_bps: float) -> float:
