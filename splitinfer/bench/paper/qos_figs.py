@@ -68,7 +68,8 @@ def fig14_15(ctx: Ctx) -> list[Figure]:
                    "unmasked coverage is what each trained agent reached in this many steps; with masks "
                    "coverage is a constraint and always holds. The baselines' papers model ground users' "
                    "demand, not hot cells: ours replaces only the QoS term of the same MDP by their shapes. The "
-                   "verdict is on the paper's reward. Training runs (steps, wall time, the step from which the return is flat within its noise): "
+                   "verdict is on the paper's reward. Training runs (steps, wall time, the step from which the "
+                   "return is flat within its noise): "
                    + "; ".join(f"S_f={sf:g} {SHORT[rw]}: {paper_run(ctx, 'alexnet', rw, s_f=sf).trained()}"
                                for sf in values for rw in ("paper", OURS))
                    + f". Learned planner: {trained_line(served, sc)}",

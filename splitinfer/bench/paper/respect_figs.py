@@ -102,7 +102,8 @@ def fig08(ctx: Ctx) -> list[Figure]:
                    "paper's own check per layer (all N steps of the layer keep Cons1-3: exactly one UAV took it and "
                    "it fits); agree is judged per request, within 10 points of the paper's, for the paper's MDP "
                    "(\"partly\" when only ours gets there). Why the paper's reward stops short: fig08-reward. "
-                   f"Training runs (steps, wall time, the step from which the return is flat within its noise): {runs}. Learned planners: "
+                   "Training runs (steps, wall time, the step from which the return is flat within its noise): "
+                   f"{runs}. Learned planners: "
                    + "; ".join(trained),
                    res)]
 
@@ -112,8 +113,9 @@ def _bars(ax, bars: list) -> None:
     for k, (label, vals, color) in enumerate(bars):
         ax.bar(np.arange(len(vals)) + (k - (len(bars) - 1) / 2) * wid, vals, wid, label=label, color=color)
     ax.set_ylabel("constraints respected (%)")
-    ax.set_ylim(0, 105)
-    ax.legend(fontsize=6, loc="upper right", ncol=2)
+    ax.set_ylim(0, 135)  # the legend sits in the band above 100 %, over no bar
+    ax.set_yticks(range(0, 101, 20))
+    ax.legend(fontsize=6, loc="upper center", ncol=3)
 
 
 #: fig17's agents: (algorithm, MDP); A2C on ours is left out to keep the suite's budget
