@@ -22,7 +22,7 @@ def _no_zenoh_segment_left():
     yield
 
 
-def needs_root_and(*tools: str, reason: str):
+def needs_root_with(*tools: str, reason: str):
     """Skip unless running as root with every one of ``tools`` on the PATH (network namespaces,
     shaping and captures need both; CI runs as root and installs them)."""
     return pytest.mark.skipif(os.geteuid() != 0 or not all(shutil.which(t) for t in tools), reason=reason)

@@ -12,9 +12,9 @@ import time
 
 import pytest
 
-from conftest import ROOT, alive, exact_across_namespaces, needs_root_and
+from conftest import ROOT, alive, exact_across_namespaces, needs_root_with
 
-needs_root = needs_root_and("ip", "tc", reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
+needs_root = needs_root_with("ip", "tc", reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
 
 
 def test_refuses_in_one_line_without_root(monkeypatch):

@@ -21,9 +21,9 @@ import threading
 
 import pytest
 
-from conftest import ROOT, exact_across_namespaces, needs_root_and
+from conftest import ROOT, exact_across_namespaces, needs_root_with
 
-needs_root = needs_root_and("ip", "tc", reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
+needs_root = needs_root_with("ip", "tc", reason="network namespaces need root and iproute2 (ip, tc); CI runs as root")
 SECRET = "router-test-secret-0123456789abcdef"
 
 

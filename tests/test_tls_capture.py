@@ -18,9 +18,9 @@ import time
 
 import pytest
 
-from conftest import ROOT, needs_root_and
+from conftest import ROOT, needs_root_with
 
-needs_tcpdump = needs_root_and("ip", "tcpdump", reason="needs root, iproute2 and tcpdump (CI installs tcpdump)")
+needs_tcpdump = needs_root_with("ip", "tcpdump", reason="needs root, iproute2 and tcpdump (CI installs tcpdump)")
 UAVS, SEED = 3, 3
 
 
