@@ -101,8 +101,9 @@ class BestKnownPlanner(Planner):
         plan = self.fallback.decide(state)
         mean = QueuedScorer(state, plan.positions).total(plan.routes) / n
         parts = self._bounds(state)
-        proven = mean <= max(parts.values()) * (1.0 + PROOF_TOLERANCE)
-        bound = min(max(parts.values()), mean)  # where the plan meets the bound, rounding never lifts it above
+        proven_bound = max(parts.values())
+        proven = mean <= proven_bound * (1.0 + PROOF_TOLERANCE)
+        bound = min(proven_bound, mean)  # where the plan meets the bound, rounding never lifts it above
         plan.info.update({"status": "exact" if proven else "best known", "mean_s": mean, "bound_s": bound,
                           "free_bound_s": bound, "gap": max(0.0, (mean - bound) / mean) if mean > 0 else 0.0,
                           **({"proof": "bound met"} if proven else {}), **parts})
