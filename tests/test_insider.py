@@ -59,10 +59,10 @@ def _attack(hub: str, cred, out: dict) -> None:
     run = _run_of(session)
     pairs = MasterKeys(SECRET.encode(), UAVS).pairs_of(2)  # as the real UAV 2 got them in its keys message
     mine = MemberKeys(2, cred.members[2], pairs)
-    uav_2_to_coord = Verifier(mine, me=COORD)  # opens what the real UAV 2 sends the coordinator, and nothing else
     with session as s:
         heard = {k: 0 for k in ("data/0", "data/1", "data/3", "ctl/3", "up", "**", "ctl/2")}
         out["own_uplink"] = own = dict.fromkeys(heard, 0)
+        out["leaks"] = leaks = []  # (key, payload bytes, why it is not UAV 2's own) of each sample heard
 
         def count(k, sample):
             # the insider's own forgeries carry zero-filled payloads (real activations and logits never
@@ -73,14 +73,18 @@ def _attack(hub: str, cred, out: dict) -> None:
             # the real UAV 2 shares the insider's certificate, so access control cannot tell the two
             # apart: what UAV 2 itself sends up, sealed with UAV 2's own key, reveals nothing this
             # credential does not hold, and is counted apart; anything else is a leak
+            # (a verifier of its own per sample: a copy the mesh delivers twice is still UAV 2's)
+            attachment = sample.attachment.to_bytes() if sample.attachment else b""
             try:
-                sealed = uav_2_to_coord.open(sample.attachment.to_bytes() if sample.attachment else b"", p)
-            except Rejected:
-                sealed = None
+                sealed = Verifier(mine, me=COORD).open(attachment, p)
+            except Rejected as exc:
+                sealed, why = None, exc.reason
             if sealed is not None and sealed.sender == 2:
                 own[k] += 1
             else:
                 heard[k] += 1
+                if k not in ("ctl/2", "**"):  # the two its credential may hear
+                    leaks.append((k, len(p), why if sealed is None else f"sender {sealed.sender}"))
 
         subs = [s.declare_subscriber(f"{SWARM}/{k}", lambda _s, k=k: count(k, _s)) for k in heard]
         live = _LiveSessions(mine)  # what UAV 2's own control key tells it: who is in the roster, as which session
@@ -209,7 +213,7 @@ def test_an_insider_cannot_speak_as_another_member_or_read_their_data(insider):
     # from any other member or the coordinator; the one its credential allows (its own control key)
     # heard the slots go by. What the real UAV 2 (same certificate) sent up may reach it, only there
     assert {k: heard[k] for k in ("data/0", "data/1", "data/3", "ctl/3", "up")} == dict.fromkeys(
-        ("data/0", "data/1", "data/3", "ctl/3", "up"), 0), (heard, insider["own_uplink"])
+        ("data/0", "data/1", "data/3", "ctl/3", "up"), 0), (heard, insider["own_uplink"], insider["leaks"][:20])
     assert heard["ctl/2"] >= 1 and heard["**"] == heard["ctl/2"], heard
     assert {k for k, n in insider["own_uplink"].items() if n} <= {"up", "**"}, insider["own_uplink"]
     # the seals: every forgery refused, by reason
