@@ -18,17 +18,24 @@ def reachable(state: SwarmState, uav: int, cell: int) -> bool:
     return not limit or state.grid.moves(state.positions()[uav], cell) <= limit
 
 
-def _can_cover(state: SwarmState, uavs: list[int], hot: list[int]) -> bool:
+def _reach(state: SwarmState):
+    """``reachable`` for many questions about one state: its grid and start cells looked up once."""
+    limit, grid, start = state.scenario.mobility_cells, state.grid, state.positions()
+    return lambda uav, cell: not limit or grid.moves(start[uav], cell) <= limit
+
+
+def _can_cover(state: SwarmState, uavs: list[int], hot: list[int], reach=None) -> bool:
     """Can ``uavs`` (distinct) cover every cell of ``hot`` (free cells), respecting mobility?"""
     if len(hot) > len(uavs):
         return False
     if not state.scenario.mobility_cells:
         return True
+    reach = reach or _reach(state)
     match: dict[int, int] = {}  # hot cell -> uav
 
     def augment(u: int, seen: set[int]) -> bool:
         for h in hot:
-            if h in seen or not reachable(state, u, h):
+            if h in seen or not reach(u, h):
                 continue
             seen.add(h)
             if h not in match or augment(match[h], seen):
@@ -41,17 +48,22 @@ def _can_cover(state: SwarmState, uavs: list[int], hot: list[int]) -> bool:
 
 
 def allowed_cells(state: SwarmState, placed: Mapping[int, int], uav: int) -> list[int]:
-    """Cells UAV ``uav`` may take given the UAVs ``placed`` so far, so that a legal formation remains."""
+    """Cells UAV ``uav`` may take given the UAVs ``placed`` so far, so that a legal formation remains.
+
+    A cell is allowed when the UAVs still to place can cover the hot cells left uncovered without
+    it. Coverable sets stay coverable when a cell leaves them, so once the rest can cover every
+    uncovered hot cell, every free reachable cell is allowed; otherwise only an uncovered hot cell
+    can be, and only those are checked (at most the hot cells' count of matchings, not one a cell).
+    """
+    reach = _reach(state)
     taken = set(placed.values())
     rest = [u for u in state.uav_ids if u not in placed and u != uav]
     uncovered = [h for h in state.hot_cells if h not in taken]
-    out = []
-    for cell in range(state.grid.n_cells):
-        if cell in taken or not reachable(state, uav, cell):
-            continue
-        if _can_cover(state, rest, [h for h in uncovered if h != cell]):
-            out.append(cell)
-    return out
+    free = [cell for cell in range(state.grid.n_cells) if cell not in taken and reach(uav, cell)]
+    if _can_cover(state, rest, uncovered, reach):
+        return free
+    return [cell for cell in free
+            if cell in uncovered and _can_cover(state, rest, [h for h in uncovered if h != cell], reach)]
 
 
 def legal(state: SwarmState, positions: Mapping[int, int]) -> bool:

@@ -7,6 +7,7 @@ so every one of them optimises the latency the runtime is predicted to produce.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Mapping, Sequence
 
 from splitinfer.core.caps import held_weight_bytes, within_cap
@@ -55,16 +56,21 @@ class SwarmState:
     hot_cells: tuple[int, ...]
     requests: tuple[Request, ...]
 
-    @property
+    # the planners ask for these thousands of times a slot: worked out once (the state is frozen)
+    @cached_property
     def grid(self) -> Grid:
         return self.scenario.grid.grid()
 
-    @property
+    @cached_property
     def uav_ids(self) -> tuple[int, ...]:
         return tuple(u.uav_id for u in self.uavs)
 
+    @cached_property
+    def _kinds(self) -> dict[int, DeviceKind]:
+        return {u.uav_id: u.kind for u in self.uavs}
+
     def kind(self, uav_id: int) -> DeviceKind:
-        return next(u.kind for u in self.uavs if u.uav_id == uav_id)
+        return self._kinds[uav_id]
 
     def mults_per_s(self) -> dict[int, float]:
         return {u.uav_id: u.kind.mults_per_s for u in self.uavs}
