@@ -57,8 +57,8 @@ def obs_size() -> int:
     return N_GLOBAL + MAX_CAND * N_CAND
 
 
-def new_session(state, masked: bool = True) -> SlotSession:  # noqa: D103 (the view interface)
-    return SlotSession(state, masked=masked, max_uavs=MAX_UAVS)
+def new_session(state, masked: bool = True, rewarded: bool = True) -> SlotSession:  # noqa: D103 (the view interface)
+    return SlotSession(state, masked=masked, max_uavs=MAX_UAVS, rewarded=rewarded)
 
 
 def mask(session: SlotSession) -> np.ndarray:

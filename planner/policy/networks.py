@@ -48,6 +48,11 @@ class AnySwarmPolicy:
     layers: list[tuple[np.ndarray, np.ndarray]]  # (W, b), the last one maps to a single logit
     header: dict
 
+    def __post_init__(self) -> None:
+        # served in float32, like the observation and like training (torch): a mixed product would
+        # skip BLAS, and float64's tanh costs about four times float32's
+        self._f32 = [(np.ascontiguousarray(w.T, dtype=np.float32), b.astype(np.float32)) for w, b in self.layers]
+
     @property
     def view(self) -> View:
         return view_of(self.header)
@@ -56,17 +61,23 @@ class AnySwarmPolicy:
     def signature(self) -> dict:
         return self.header["signature"]
 
-    def logits(self, obs: np.ndarray, n_rows: int) -> np.ndarray:
+    def logits_of(self, obs: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The logits of candidate rows ``rows`` alone: each row is scored on its own, so scoring
+        only the allowed ones gives them the same numbers for less work (few where the mobility
+        limit or the hot cells still to cover leave few cells, or the caps few UAVs)."""
         v = self.view
         g = obs[:v.n_global]
-        rows = obs[v.n_global:].reshape(MAX_CAND, v.n_cand)[:n_rows]
-        x = np.concatenate([np.broadcast_to(g, (n_rows, v.n_global)), rows], axis=1).astype(np.float64)
-        for w, b in self.layers[:-1]:  # float64 like the weights: a mixed product skips BLAS (10x slower)
-            x = np.tanh(x @ w.T + b)
-        w, b = self.layers[-1]
-        return (x @ w.T + b)[:, 0]
+        cand = obs[v.n_global:].reshape(MAX_CAND, v.n_cand)[rows]
+        x = np.concatenate([np.broadcast_to(g, (len(rows), v.n_global)), cand], axis=1)
+        layers = self._f32
+        for w, b in layers[:-1]:
+            x = np.tanh(x @ w + b)
+        w, b = layers[-1]
+        return (x @ w + b)[:, 0]
+
+    def logits(self, obs: np.ndarray, n_rows: int) -> np.ndarray:
+        return self.logits_of(obs, np.arange(n_rows))
 
     def act(self, obs: np.ndarray, m: np.ndarray) -> int:
-        n = int(np.flatnonzero(m).max()) + 1
-        z = np.where(m[:n], self.logits(obs, n), -np.inf)
-        return int(np.argmax(z))
+        rows = np.flatnonzero(m)
+        return int(rows[np.argmax(self.logits_of(obs, rows))])

@@ -74,7 +74,7 @@ def resolve(algo: str, scenario: Scenario, policy: str | Path | None = None):
 def run_policy(policy, state: SwarmState, masked: bool = True):
     """The finished session of ``policy`` making every decision of ``state``'s slot (its own plan: ``.plan()``)."""
     view = policy.view
-    session = view.new_session(state, masked=masked)
+    session = view.new_session(state, masked=masked, rewarded=False)
     while not session.done:
         mask = view.mask(session)
         session.step(policy.act(view.observe(session, mask), mask))

@@ -42,18 +42,24 @@ def n_actions(n_cells: int) -> int:
 
 
 class SlotSession:
-    def __init__(self, state: SwarmState, masked: bool = True, max_uavs: int | None = MAX_UAVS) -> None:
+    def __init__(self, state: SwarmState, masked: bool = True, max_uavs: int | None = MAX_UAVS,
+                 rewarded: bool = True) -> None:
         from splitinfer.core.errors import UserError
 
         if max_uavs is not None and len(state.uavs) > max_uavs:
             raise UserError(f"the learned planners handle at most {max_uavs} UAVs, the roster has {len(state.uavs)}")
         self.state = state
         self.masked = masked
+        self.rewarded = rewarded  # False when serving: the last step skips the exact correction (a whole simulate)
         self.profile = state.profile
         self.grid = state.grid
         self.ids = sorted(state.uav_ids)
         self.slot_of = {u: k for k, u in enumerate(self.ids)}
         self.e = state.mults_per_s()
+        # per roster UAV (in ``ids`` order): e_i, compute cap and weight-memory budget
+        self._e = np.array([self.e[u] for u in self.ids])
+        self._cap = np.array([state.compute_cap(u) for u in self.ids])
+        self._memory = np.array([float(state.kind(u).memory_bytes) for u in self.ids])
         self.compute_cap_total = sum(state.compute_cap(u) for u in self.ids)  # the swarm's mults a slot
         self.scale = state.latency_scale()
         self.reqs = in_fifo_order(state.requests)
@@ -68,6 +74,7 @@ class SlotSession:
         self.steps = 0
         self.step_ok = 0
         self._rates = None
+        self._options: tuple[int, list[int]] | None = None  # (UAVs placed, cell_options) of this step
         #: mults of layers j..L at index j-1 (0 past the last layer)
         self.tail_mults = np.array([sum(l.mults for l in self.profile.layers[j - 1:]) for j in range(1, self.L + 2)]
                               + [0.0])
@@ -104,7 +111,10 @@ class SlotSession:
 
     # -- masks -----------------------------------------------------------------------------
     def cell_options(self) -> list[int]:
-        return allowed_cells(self.state, self.placed, self.ids[len(self.placed)])
+        """Cells the UAV being positioned may take (worked out once a step: the mask and the step both ask)."""
+        if self._options is None or self._options[0] != len(self.placed):
+            self._options = (len(self.placed), allowed_cells(self.state, self.placed, self.ids[len(self.placed)]))
+        return self._options[1]
 
     def mask(self, size: int | None = None) -> np.ndarray:
         """Allowed actions, ``size`` long (default :func:`n_actions`): cells while positioning, UAV slots after."""
@@ -187,25 +197,33 @@ class SlotSession:
     def uav_features(self, mask: np.ndarray) -> np.ndarray:
         """Per roster UAV (by id) for the next layer: holder, compute left / cap, memory left / budget,
         layer resident, allowed, and in units of ``scale``: finish of the layer there, finish of the
-        request's rest there, queue ahead, transfer time from the holder (times clipped at 10)."""
+        request's rest there, queue ahead, transfer time from the holder (times clipped at 10).
+
+        Worked out for all UAVs at once, with the arithmetic of :class:`QueueTracker` (``arrival``:
+        the holder's radio, then the link; then the UAV's compute queue) done in the same order."""
         req, j, holder, ready = self.holder_ready()
         n_in = self.profile.in_bytes(j)
         c_j = self.profile.layers[j - 1].mults
-        look = self.look
-        out = np.zeros((len(self.ids), N_PER_UAV - 2), dtype=np.float32)
-        for k, u in enumerate(self.ids):
-            f = out[k]
-            f[0] = u == holder
-            f[1] = look.cpu_left[u] / self.state.compute_cap(u)
-            f[2] = look.mem_left[u] / self.state.kind(u).memory_bytes
-            f[3] = j in look.resident[u]
-            f[4] = mask[k]
-            link = 0.0 if u == holder else transfer_s(n_in, self.rates(holder, u))
-            start = max(self.queues.arrival(holder, ready, u, j, self.rates), self.queues.cpu_free[u])
-            f[5] = min((start + compute_s(c_j, self.e[u]) - ready) / self.scale, 10.0)
-            f[6] = min((start + compute_s(self.tail_mults[j - 1], self.e[u]) - ready) / self.scale, 10.0)
-            f[7] = min(max(0.0, self.queues.cpu_free[u] - ready) / self.scale, 10.0)
-            f[8] = min(link / self.scale, 10.0)
+        look, queues, ids = self.look, self.queues, self.ids
+        n = len(ids)
+        me = self.slot_of[holder]
+        rate = np.array([1.0 if u == holder else self.rates(holder, u) for u in ids])
+        link = 8.0 * n_in / rate  # transfer_s
+        link[me] = 0.0
+        cpu_free = np.fromiter((queues.cpu_free[u] for u in ids), float, n)
+        arrival = max(ready, queues.tx_free[holder]) + link
+        arrival[me] = ready
+        start = np.maximum(arrival, cpu_free)
+        out = np.zeros((n, N_PER_UAV - 2), dtype=np.float32)
+        out[me, 0] = 1.0
+        out[:, 1] = np.fromiter((look.cpu_left[u] for u in ids), float, n) / self._cap
+        out[:, 2] = np.fromiter((look.mem_left[u] for u in ids), float, n) / self._memory
+        out[:, 3] = [j in look.resident[u] for u in ids]
+        out[:, 4] = mask[:n]
+        out[:, 5] = np.minimum((start + c_j / self._e - ready) / self.scale, 10.0)
+        out[:, 6] = np.minimum((start + self.tail_mults[j - 1] / self._e - ready) / self.scale, 10.0)
+        out[:, 7] = np.minimum(np.maximum(0.0, cpu_free - ready) / self.scale, 10.0)
+        out[:, 8] = np.minimum(link / self.scale, 10.0)
         return out
 
     # -- transitions -----------------------------------------------------------------------
@@ -234,7 +252,7 @@ class SlotSession:
         reward = -(finish - ready) / self.scale - (0.0 if ok else VIOLATION_PENALTY)
         if j == self.L:
             self.approx_total += finish - req.offset_s
-        if self.done:
+        if self.done and self.rewarded:
             exact = sum(r.predicted_s for r in evaluate(self.state, self.plan()).requests.values())
             reward -= (exact - self.approx_total) / self.scale
         return float(reward)

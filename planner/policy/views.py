@@ -45,8 +45,8 @@ class PlainView:
     extra = 0  # values appended to obs_size
 
     @staticmethod
-    def new_session(state: SwarmState, masked: bool = True) -> SlotSession:
-        return SlotSession(state, masked=masked)
+    def new_session(state: SwarmState, masked: bool = True, rewarded: bool = True) -> SlotSession:
+        return SlotSession(state, masked=masked, rewarded=rewarded)
 
     @staticmethod
     def mask(session: SlotSession) -> np.ndarray:
