@@ -10,6 +10,7 @@ the run completes every request with the unsplit model's logits.
 """
 from __future__ import annotations
 
+import collections
 import json
 import subprocess
 import sys
@@ -62,6 +63,7 @@ def _attack(hub: str, cred, out: dict) -> None:
     with session as s:
         heard = {k: 0 for k in ("data/0", "data/1", "data/3", "ctl/3", "up", "**", "ctl/2")}
         out["own_uplink"] = own = dict.fromkeys(heard, 0)
+        out["wildcard"] = wildcard = collections.Counter()  # what "**" heard (not UAV 2's own), by key
         out["leaks"] = leaks = []  # (key, payload bytes, why it is not UAV 2's own) of each sample heard
 
         def count(k, sample):
@@ -83,6 +85,8 @@ def _attack(hub: str, cred, out: dict) -> None:
                 own[k] += 1
             else:
                 heard[k] += 1
+                if k == "**":
+                    wildcard[str(sample.key_expr).removeprefix(SWARM + "/")] += 1
                 if k not in ("ctl/2", "**"):  # the two its credential may hear
                     leaks.append((k, len(p), why if sealed is None else f"sender {sealed.sender}"))
 
@@ -214,7 +218,10 @@ def test_an_insider_cannot_speak_as_another_member_or_read_their_data(insider):
     # heard the slots go by. What the real UAV 2 (same certificate) sent up may reach it, only there
     assert {k: heard[k] for k in ("data/0", "data/1", "data/3", "ctl/3", "up")} == dict.fromkeys(
         ("data/0", "data/1", "data/3", "ctl/3", "up"), 0), (heard, insider["own_uplink"], insider["leaks"][:20])
-    assert heard["ctl/2"] >= 1 and heard["**"] == heard["ctl/2"], heard
+    # (by key, not by count: the slots go on while the counts are read, so two subscriptions' counts
+    # may differ by a sample in flight)
+    assert heard["ctl/2"] >= 1 and heard["**"] >= 1, heard
+    assert set(insider["wildcard"]) == {"ctl/2"}, insider["wildcard"]
     assert {k for k, n in insider["own_uplink"].items() if n} <= {"up", "**"}, insider["own_uplink"]
     # the seals: every forgery refused, by reason
     rejected = run["summary"]["rejected"]
