@@ -224,7 +224,7 @@ def markdown(rows: list[dict], net: str, fig_rel: str, load: str) -> str:
             "here shrinks about k-fold; medians, one call for the searching planners, "
             "`--repeats` for the others.\n\n")
     text += table(["sweep", "UAVs", "cells", "requests", *planners, BOUND, "one move"], body)
-    text += "\n" + reference_limits(rows) + "\n"
+    text += "\n" + within_slot(rows, net) + "\n\n" + reference_limits(rows) + "\n"
     skipped = sorted({f"{r['planner']}: {r['skipped']}" for r in rows if "skipped" in r and
                       not r["skipped"].startswith("over")})
     text += policy_notes(rows)
@@ -248,6 +248,23 @@ def policy_notes(rows: list[dict]) -> str:
     lines = _results.policy_notes({f"{name} (at {', '.join(map(str, sorted(uavs)))} UAVs)": h
                                    for (name, _), (h, uavs) in served.items()})
     return "\n".join(lines) + "\n" if lines else ""
+
+
+def within_slot(rows: list[dict], net: str) -> str:
+    """Which planners decide within one slot of the net's default length at the largest swarm measured."""
+    from splitinfer.core.config import NET_SLOT_S
+
+    slot = NET_SLOT_S[net]
+    timed = [r for r in rows if r["sweep"] == "uavs" and "median_s" in r and r["planner"] not in (BOUND, "one move")]
+    if not timed:
+        return f"The {net} slot is {_fmt_s(slot)} long; the UAV sweep was not measured."
+    n = max(r["uavs"] for r in timed)
+    at = sorted((r for r in timed if r["uavs"] == n), key=lambda r: r["median_s"])
+    fit = [f"`{r['planner']}`" for r in at if r["median_s"] <= slot]
+    over = [f"`{r['planner']}` ({r['median_s'] / slot:.1f}x)" for r in at if r["median_s"] > slot]
+    return (f"Within the slot: the {net} slot is {_fmt_s(slot)} long; at {n} UAVs "
+            + (f"{', '.join(fit)} decide{'s' if len(fit) == 1 else ''} within it" if fit else "no planner decides within it")
+            + (f", and these take longer, in slots: {', '.join(over)}" if over else "") + ".")
 
 
 def reference_limits(rows: list[dict]) -> str:
