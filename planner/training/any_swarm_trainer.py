@@ -55,6 +55,7 @@ class AnySwarmConfig:
     dagger_formation_rounds: int = 0  # >0: positioning labelled by a hill climb from the policy's formation
     dagger_formation_max_uavs: int = 8  # climb only in swarms this small (a round costs seconds at 14-20 UAVs)
     dagger_prior: tuple[Path, ...] = ()  # DAgger caches of earlier runs, added to the aggregate first
+    dagger_min_uavs: int = any_swarm.COVER["uavs"][0]  # DAgger's swarms: this many UAVs or more
     view: str = "plain"  # the observation (any_swarm.VIEWS); "future" adds the requests still to come
     hidden: int = HIDDEN  # the scorer's width (two tanh layers)
     command: str = ""  # how the run was started, kept in the policy's meta
@@ -134,6 +135,7 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
                                      "dagger_moves": cfg.dagger_moves, "dagger_epochs": cfg.dagger_epochs,
                                      "dagger_formation_rounds": cfg.dagger_formation_rounds,
                                      "dagger_formation_max_uavs": cfg.dagger_formation_max_uavs,
+                                     "dagger_min_uavs": cfg.dagger_min_uavs,
                                      "rounds": int(kept.removeprefix("dagger-round")) + 1}
                                     if kept.startswith("dagger") else {})}
         save_any_swarm(policy, out)
@@ -211,7 +213,7 @@ def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, h
         data = prior if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, prior))
         log(f"{len(prior[2])} labels of earlier DAgger runs added")
     policy = scorer_from_sb3(model, {**header})
-    swarm_slot = lambda base, g: sample_slot(any_swarm.sample_scenario(base, g), g)  # noqa: E731
+    swarm_slot = lambda base, g: sample_slot(any_swarm.sample_scenario(base, g, cfg.dagger_min_uavs), g)  # noqa: E731
     formation = None
     if cfg.dagger_formation_rounds:
         formation = functools.partial(expert_formation, rounds=cfg.dagger_formation_rounds,
@@ -267,6 +269,8 @@ def main(argv=None) -> int:
                    help="climb the formation only in swarms of up to this many UAVs")
     p.add_argument("--dagger-prior", type=Path, action="append", default=[],
                    help="DAgger cache of an earlier run whose labels join the aggregate (repeatable)")
+    p.add_argument("--dagger-min-uavs", type=int, default=any_swarm.COVER["uavs"][0],
+                   help="DAgger's swarms: this many UAVs up")
     p.add_argument("--view", choices=sorted(any_swarm.VIEWS), default="plain",
                    help="observation: plain, or future (adds the requests still to come; VGG16)")
     p.add_argument("--hidden", type=int, default=HIDDEN, help="the scorer's width (two tanh layers)")
@@ -287,6 +291,7 @@ def main(argv=None) -> int:
                          dagger_formation_rounds=a.dagger_formation_rounds, dagger_prior=tuple(a.dagger_prior),
                          view=a.view, hidden=a.hidden, dagger_formation_max_uavs=a.dagger_formation_max_uavs,
                          ppo_min_uavs=a.ppo_min_uavs, warmup_slots=a.warmup_slots, paired_slots=a.paired_slots,
+                         dagger_min_uavs=a.dagger_min_uavs,
                          command=" ".join(["python -m planner.training.any_swarm_trainer"]  # paths by file name
                                           + [Path(t).name if "/" in t else t for t in (argv or sys.argv[1:])]))
     train(cfg, out, log=lambda msg: print(time.strftime("%H:%M:%S"), msg, flush=True))
