@@ -208,7 +208,7 @@ class SlotSession:
         n = len(ids)
         me = self.slot_of[holder]
         rate = np.array([1.0 if u == holder else self.rates(holder, u) for u in ids])
-        link = 8.0 * n_in / rate  # transfer_s
+        link = transfer_s(n_in, rate)  # the cost model's own functions, over arrays
         link[me] = 0.0
         cpu_free = np.fromiter((queues.cpu_free[u] for u in ids), float, n)
         arrival = max(ready, queues.tx_free[holder]) + link
@@ -220,8 +220,8 @@ class SlotSession:
         out[:, 2] = np.fromiter((look.mem_left[u] for u in ids), float, n) / self._memory
         out[:, 3] = [j in look.resident[u] for u in ids]
         out[:, 4] = mask[:n]
-        out[:, 5] = np.minimum((start + c_j / self._e - ready) / self.scale, 10.0)
-        out[:, 6] = np.minimum((start + self.tail_mults[j - 1] / self._e - ready) / self.scale, 10.0)
+        out[:, 5] = np.minimum((start + compute_s(c_j, self._e) - ready) / self.scale, 10.0)
+        out[:, 6] = np.minimum((start + compute_s(self.tail_mults[j - 1], self._e) - ready) / self.scale, 10.0)
         out[:, 7] = np.minimum(np.maximum(0.0, cpu_free - ready) / self.scale, 10.0)
         out[:, 8] = np.minimum(link / self.scale, 10.0)
         return out
