@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 from benchmarks.fidelity import MEDIAN_BAND, P95_MAX  # one band for both benchmarks
+from splitinfer.core.report import percent
 
 #: the checkout's root, where a child ``python -m benchmarks.peak_fidelity`` finds the package
 ROOT = Path(__file__).resolve().parents[1]
@@ -256,10 +257,6 @@ def agreement(r: dict) -> str:
 def _asked(r: dict) -> str:
     d = r.get("dilation_asked", "auto")
     return "auto" if d == "auto" else f"F = {d}"
-
-
-def percent(v) -> str:
-    return "-" if v is None else f"{100 * v:.0f} %"
 
 
 def _split(text: str) -> list[str]:

@@ -30,6 +30,8 @@ import sys
 import time
 from pathlib import Path
 
+from splitinfer.core.report import percent
+
 ALL = ["greedy-placed", "greedy", "greedy+search", "random", "random+search", "static", "static+search",
        "ppo-raw", "ppo", "imitation-raw", "imitation", "a2c-raw", "a2c", "search", "best-known"]
 
@@ -164,12 +166,9 @@ def table(doc: dict) -> str:
             f"{s['slots']} slots{'; ' + why if why else ''})")
     lines = [head, "", f"| planner | mean ({unit}) | {gap} | gap to best | decision ms/slot |", "|---|---|---|---|---|"]
 
-    def pct(x):
-        return "-" if x is None else f"{100 * x:+.1f} %"
-
     for r in doc["results"]:
-        lines.append(f"| `{r['planner']}` | {scale * r['mean_s']:.4g} | {pct(r['gap_to_bound'])} | "
-                     f"{pct(r['gap_to_best'])} | {ms(r['decision_ms_per_slot'])} |")
+        lines.append(f"| `{r['planner']}` | {scale * r['mean_s']:.4g} | {percent(r['gap_to_bound'], signed=True)} | "
+                     f"{percent(r['gap_to_best'], signed=True)} | {ms(r['decision_ms_per_slot'])} |")
     from planner.evaluation.comparison import bound_note, bound_summary
 
     b = bound_summary(doc["results"])

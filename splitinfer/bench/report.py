@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from splitinfer.core.errors import UserError
+from splitinfer.core.report import percent
 
 #: CSV columns of the summary, in order (every key of a planner row that is a plain value, and the
 #: fields of a learned planner's ``policy``: :func:`planner.policy.files.file_history`)
@@ -80,10 +81,6 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 def _ms(v) -> str:
     return "-" if v is None else (f"{v * 1e3:.2f}" if v < 10 else f"{v * 1e3:.0f}")
-
-
-def percent(v) -> str:
-    return "-" if v is None else f"{100 * v:.0f} %"
 
 
 def table_rows(rows: list[dict]) -> tuple[list[str], list[list[str]]]:

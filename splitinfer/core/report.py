@@ -12,6 +12,13 @@ def human_bytes(n: float) -> str:
     return f"{n} GB"
 
 
+def percent(v: float | None, signed: bool = False) -> str:
+    """A fraction for people: "42 %", or "+4.2 %" for a gap (signed); "-" where there is none."""
+    if v is None:
+        return "-"
+    return f"{100 * v:+.1f} %" if signed else f"{100 * v:.0f} %"
+
+
 def print_table(title: str, headers: Sequence[str], rows: Sequence[Sequence[str]], file=None) -> None:
     """A rich table when stdout is a terminal, plain aligned text otherwise (pipes, tests)."""
     from rich.console import Console

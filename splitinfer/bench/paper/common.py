@@ -79,10 +79,6 @@ def make_scenario(**over) -> Scenario:
     return resolve_scenario("default", overrides=over)
 
 
-def percent(v) -> str:
-    return "-" if v is None else f"{100 * v:+.1f} %"
-
-
 def steps_for(ctx: Ctx, full: int) -> int:
     return 768 if ctx.quick else full
 

@@ -8,7 +8,8 @@ import numpy as np
 from splitinfer.core.config import Scenario
 
 from splitinfer.bench.figures import pyplot_module
-from splitinfer.bench.paper.common import Ctx, Figure, figure_csv, percent, save_figure, make_scenario, trained_line
+from splitinfer.bench.paper.common import Ctx, Figure, figure_csv, save_figure, make_scenario, trained_line
+from splitinfer.core.report import percent
 from splitinfer.bench.paper.verdicts import order, ranking
 
 
@@ -84,8 +85,8 @@ def fig09_10(ctx: Ctx) -> list[Figure]:
     return [
         Figure("fig09", "Learned vs reference: latency as requests grow (LeNet, 5 UAVs)",
                "the gap is negligible for few requests and grows to 40 % at 25 requests",
-               f"at {top} requests ppo's cumulative latency differs from {ref}'s by {percent(gap_p)} on the cost model and "
-               f"{percent(gap_m)} measured; cumulative latency grows with requests: {'yes' if grows else 'no'}",
+               f"at {top} requests ppo's cumulative latency differs from {ref}'s by {percent(gap_p, signed=True)} on the cost model and "
+               f"{percent(gap_m, signed=True)} measured; cumulative latency grows with requests: {'yes' if grows else 'no'}",
                "yes" if gap_p is not None and gap_p >= 0.2 else "no", "real runtime (LeNet swarm) + cost model",
                [figs[0], f1], "our learned planner is polished by the same queue-aware search as the reference, "
                "so a 40 % gap does not appear; LeNet's sub-millisecond stages make measured latencies noisy on "
