@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -11,6 +12,12 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# The tests that stop a launch or a training run with SIGINT stand in for Ctrl-C at a terminal. A
+# shell that starts pytest in the background hands it SIGINT ignored, and every child it execs
+# would inherit that and never see the signal; a handler (not an ignore) is reset for them on exec.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(autouse=True, scope="session")
