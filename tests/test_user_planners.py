@@ -77,10 +77,8 @@ def test_a_broken_planners_bad_slots_are_refused_and_counted_and_the_rest_run(tm
         from broken import BROKEN
     finally:
         sys.path.remove(str(USER_DIR))
-    kind = tmp_path / "tiny.toml"  # 200 kB of weight memory each: LeNet's 248 kB fit three, not one
-    kind.write_text("[device_kinds.tiny]\nmults_per_s = 5.6e8\nmemory_bytes = 200000\n")
     out = tmp_path / "run.json"
-    r = splitinfer("launch", *flags(BROKEN_RUN), "--devices", str(kind), "--planner", "broken:BrokenPlanner",
+    r = splitinfer("launch", *flags(BROKEN_RUN), "--devices", str(_tiny_devices(tmp_path)), "--planner", "broken:BrokenPlanner",
                    "--record", str(out), path=(USER_DIR,), cwd=tmp_path)
     assert r.returncode == 1, r.stderr[-2000:]  # some requests failed, none crashed the run
     d = json.loads(out.read_text())
@@ -102,6 +100,43 @@ def test_a_broken_planners_bad_slots_are_refused_and_counted_and_the_rest_run(tm
     assert "UAV 0 holds 248.0 kB of layers, cap 200.0 kB" in reasons[1]
     assert "share cell" in reasons[0] and "has no route" in reasons[2]
     assert "plans refused (slots)" in r.stdout
+
+
+def _tiny_devices(tmp_path: Path) -> Path:
+    """A device kind with 200 kB of weight memory: LeNet's 248 kB fit three of them, not one."""
+    kind = tmp_path / "tiny.toml"
+    kind.write_text("[device_kinds.tiny]\nmults_per_s = 5.6e8\nmemory_bytes = 200000\n")
+    return kind
+
+
+def test_bench_under_loadgen_refuses_a_broken_planners_bad_slots_and_answers_every_query(tmp_path):
+    """Online (LoadGen issues the queries), a bad plan is refused as offline: what arrives in its
+    slot fails with the reason, the UAVs stay put, the run goes on, and LoadGen hears of every query."""
+    pytest.importorskip("mlperf_loadgen")
+    sys.path.insert(0, str(USER_DIR))
+    try:
+        from broken import BROKEN
+    finally:
+        sys.path.remove(str(USER_DIR))
+    r = splitinfer("bench", *flags(BROKEN_RUN), "--slot-s", "0.02", "--devices", str(_tiny_devices(tmp_path)),
+                   "--planners", "broken:BrokenPlanner", "--loadgen", "--loadgen-scenario", "server", "--json",
+                   "--out", str(tmp_path / "out"), path=(USER_DIR,), cwd=tmp_path)
+    assert r.returncode == 1, r.stderr[-2000:]  # some requests failed, none crashed the run
+    row = json.loads(r.stdout)["planners"][0]
+    run_dir = next((tmp_path / "out").iterdir())
+    recs = [json.loads(line) for line in (run_dir / "requests.jsonl").read_text().splitlines()]
+    lg = json.loads(next((run_dir / "loadgen").iterdir()).joinpath("loadgen.json").read_text())
+    assert lg["answered"] == {"completed": row["completed"], "failed": row["failed"]}
+    assert row["completed"] + row["failed"] == len(recs) >= BROKEN_RUN["requests"]
+    ran = max(x["slot"] for x in recs)  # LoadGen, not our schedule, decides how many slots the run takes
+    assert ran >= 2 and row["plans_refused"] == sum(1 for k in BROKEN if k <= ran)
+    assert {x["slot"] for x in recs if x["status"] == "failed"} <= set(BROKEN)
+    for x in recs:
+        if x["slot"] in BROKEN:
+            assert x["status"] == "failed" and x["reason"].startswith(f"slot {x['slot'] + 1}: plan refused: "), x
+        else:
+            assert x["status"] == "completed" and x["matches_reference"], x
+    assert f"broken:BrokenPlanner: {row['plans_refused']} slot plan(s) refused" in (run_dir / "table.txt").read_text()
 
 
 def test_plan_reports_refused_slots_without_crashing():

@@ -91,6 +91,8 @@ def planner_row(name: str, sessions: list[Session], slot_s: float, bound_s: floa
     row = {
         "planner": name, "repeats": len(sessions), "requests": total, "completed": len(done), "failed": failed,
         "failure_reasons": reasons,
+        # slots whose plan the swarm could not fly (their requests failed with the reason)
+        "plans_refused": sum((s.summary.get("plans_refused") or {}).get("count", 0) for s in sessions),
         **{f"measured_p{q}_s": percentile(measured, q) for q in LADDER},
         **{f"predicted_p{q}_s": percentile(predicted, q) for q in LADDER},
         "measured_mean_s": _mean(measured), "predicted_mean_s": _mean(predicted),

@@ -15,13 +15,14 @@ from splitinfer.core.report import percent
 
 #: CSV columns of the summary, in order (every key of a planner row that is a plain value, and the
 #: fields of a learned planner's ``policy``: :func:`planner.policy.files.file_history`)
-CSV_COLUMNS = ("planner", "repeats", "requests", "completed", "failed", "measured_p50_s", "measured_p90_s",
-               "measured_p95_s", "measured_p99_s", "predicted_p50_s", "predicted_p90_s", "predicted_p95_s",
-               "predicted_p99_s", "measured_mean_s", "mean_ci95_s", "predicted_mean_s", "ratio_median", "ratio_p50",
-               "ratio_p90", "shared_mb", "shared_mb_predicted", "respect_requests", "respect_steps", "hot_coverage",
-               "decision_ms_per_slot", "decision_ms_max", "slot_ms", "fits_slot", "throughput_per_s",
-               "matches_reference", "overruns", "late_transfers", "sustained", "latency_bound_s", "peak_rate_per_s",
-               "policy_file", "policy_algo", "policy_imitation", "policy_ppo_steps", "policy_train_s")
+CSV_COLUMNS = ("planner", "repeats", "requests", "completed", "failed", "plans_refused", "measured_p50_s",
+               "measured_p90_s", "measured_p95_s", "measured_p99_s", "predicted_p50_s", "predicted_p90_s",
+               "predicted_p95_s", "predicted_p99_s", "measured_mean_s", "mean_ci95_s", "predicted_mean_s",
+               "ratio_median", "ratio_p50", "ratio_p90", "shared_mb", "shared_mb_predicted", "respect_requests",
+               "respect_steps", "hot_coverage", "decision_ms_per_slot", "decision_ms_max", "slot_ms", "fits_slot",
+               "throughput_per_s", "matches_reference", "overruns", "late_transfers", "sustained",
+               "latency_bound_s", "peak_rate_per_s", "policy_file", "policy_algo", "policy_imitation",
+               "policy_ppo_steps", "policy_train_s")
 
 
 def command_line(argv: list[str] | None = None) -> str:
@@ -90,10 +91,11 @@ def table_rows(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
     for r in rows:
         ci = r["mean_ci95_s"]
         mean = _ms(r["measured_mean_s"]) + ("" if ci is None else f" +-{_ms(ci)}")
-        out.append([r["planner"], f"{r['completed']}/{r['failed']}", _ms(r["measured_p50_s"]), _ms(r["measured_p90_s"]),
-                    _ms(r["measured_p99_s"]), _ms(r["predicted_p50_s"]), _ms(r["predicted_p90_s"]),
-                    _ms(r["predicted_p99_s"]), "-" if r["ratio_median"] is None else f"{r['ratio_median']:.3f}",
-                    mean, f"{r['shared_mb']:.2f}", percent(r["respect_requests"]), percent(r["hot_coverage"]),
+        out.append([r["planner"], f"{r['completed']}/{r['failed']}", _ms(r["measured_p50_s"]),
+                    _ms(r["measured_p90_s"]), _ms(r["measured_p99_s"]), _ms(r["predicted_p50_s"]),
+                    _ms(r["predicted_p90_s"]), _ms(r["predicted_p99_s"]),
+                    "-" if r["ratio_median"] is None else f"{r['ratio_median']:.3f}", mean, f"{r['shared_mb']:.2f}",
+                    percent(r["respect_requests"]), percent(r["hot_coverage"]),
                     "-" if r["decision_ms_per_slot"] is None else f"{r['decision_ms_per_slot']:.3g}",
                     ("yes" if r["fits_slot"] else "no") + f" ({r['slot_ms']:.0f} ms)"])
     return headers, out
@@ -116,7 +118,9 @@ def table_text(rows: list[dict], config: dict, verdict: str) -> str:
     buf = io.StringIO()
     headers, body = table_rows(rows)
     print_table(title(config), headers, body, file=buf)
-    return buf.getvalue() + verdict + "\n"
+    refused = "".join(f"{r['planner']}: {r['plans_refused']} slot plan(s) refused; what arrived in those slots "
+                      "failed with the reason (requests.jsonl)\n" for r in rows if r.get("plans_refused"))
+    return buf.getvalue() + refused + verdict + "\n"
 
 
 def markdown_table(rows: list[dict]) -> str:

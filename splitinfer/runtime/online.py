@@ -16,6 +16,11 @@ arrives, so the plan splits in two, with the same planners:
    from, and when) costs latency, and more requests than forecast can break the slot's compute
    cap, which the slot's respect figures show.
 
+A plan the swarm cannot fly (:mod:`planner.evaluation.refusal`, as for the offline slots) is
+refused: the UAVs stay where they were and every request that arrives in that slot fails with
+the one-line reason. Before the first request is issued a refused slot is skipped; when every
+slot of the scenario's count was refused so, nothing was issued and the run is a one-line error.
+
 A slot accepts arrivals for ``slot_s`` (times the dilation F, in wall seconds); then it waits
 for its requests to end, since entering the next slot reloads layers. Arrivals meanwhile wait
 for the next slot and are captured at its start (LoadGen's latency includes that wait; the
@@ -35,8 +40,9 @@ from typing import Protocol
 
 import numpy as np
 
+from splitinfer.core.errors import UserError
 from splitinfer.core.plan import Request, RequestCost, SlotPlan, SwarmState, UavState, evaluate, rate_fn
-from splitinfer.runtime.slots import plan_slot
+from splitinfer.runtime.slots import planned
 
 
 class Arrivals(Protocol):
@@ -91,6 +97,7 @@ class OnlineSlots:
     def run(self, scenario, planner, workload, arrivals: Arrivals, per_slot: float) -> list[float]:
         """Slots until ``arrivals`` has finished and every request was answered; when each slot
         started, in seconds after the first."""
+        from planner.evaluation.refusal import refusal
         from splitinfer.core.latency import QueueTracker
 
         s = self._scenario = scenario
@@ -125,16 +132,32 @@ class OnlineSlots:
             hooks.slot(t, s.slots, len(waiting))
             ahead = SwarmState(s, self._assets.profile, t, uavs, tuple(workload.hot_cells),
                                forecast(t, alive, per_slot, s.slot_s))
-            plan, _ = plan_slot(planner, s, ahead, t, hooks)
-            if f0 is None:  # --time-dilation auto: from the first planned stages, before any query
-                self._dilation.choose(ahead, plan, s.clock, self._clocks)
-            refused = self._entry.enter(t, plan, ahead.requests, s, self._dilation.factor)
-            if f0 is None:
-                f0 = self._dilation.factor
-                arrivals.start(f0)
-            blocked = set(refused) | membership.lost
-            reservations = [r for r in plan.routes.values() if not blocked & set(r)]
-            rates, e = rate_fn(ahead, plan.positions), ahead.mults_per_s()
+            plan = planned(planner, s, ahead, t, hooks)
+            why = refusal(ahead, plan)
+            if why is not None:  # the swarm cannot fly it: what arrives in the slot fails, the run goes on
+                n = len(ahead.requests)
+                no_route = f"slot {t + 1}: plan refused: {why} (planned on its forecast: requests -1 to -{n})"
+                hooks.phase(no_route)
+                records.refuse(t, why.kind, no_route)
+                if f0 is None:  # nothing issued yet: the next slot is planned before any request is accepted
+                    if t + 1 >= s.slots:
+                        raise UserError(f"planner {planner.name}'s plans for the first {t + 1} slots were refused, "
+                                        f"so no request was issued; the last: {why}")
+                    t += 1
+                    continue
+                reservations = []
+            else:
+                if f0 is None:  # --time-dilation auto: from the first planned stages, before any query
+                    self._dilation.choose(ahead, plan, s.clock, self._clocks)
+                refused = self._entry.enter(t, plan, ahead.requests, s, self._dilation.factor)
+                if f0 is None:
+                    f0 = self._dilation.factor
+                    arrivals.start(f0)
+                blocked = set(refused) | membership.lost
+                reservations = [r for r in plan.routes.values() if not blocked & set(r)]
+                no_route = f"slot {t + 1}: every planned route crosses a UAV that refused the slot or left"
+            flown = plan.positions if why is None else {u: positions[u] for u in alive}
+            rates, e = rate_fn(ahead, flown), ahead.mults_per_s()
             queues = QueueTracker(self._assets.profile, alive)
             used: set[int] = set()
             real: list[Request] = []
@@ -150,7 +173,7 @@ class OnlineSlots:
                     req = Request(next_id, src, t, (now - start) / f0, image)
                     next_id += 1
                     t0 = time.perf_counter()
-                    rec = self._place(req, reservations, used, queues, rates, e, plan.positions, t)
+                    rec = self._place(req, reservations, used, queues, rates, e, flown, t, no_route)
                     place_s += time.perf_counter() - t0
                     self._keys[req.request_id] = key
                     if rec.status == "pending":
@@ -164,8 +187,9 @@ class OnlineSlots:
                 self._pump.wait(min(POLL_S, end - now))
                 self._take_arrivals(arrivals, waiting, rng, f0)
             self._drain(arrivals, waiting, rng, f0, [r.request_id for r in real])
-            self._score(ahead, plan, real, routes, place_s)
-            positions.update(plan.positions)
+            if why is None:  # a refused plan was not flown: the UAVs stay where they were
+                self._score(ahead, plan, real, routes, place_s)
+                positions.update(plan.positions)
             t += 1
 
     def _take_arrivals(self, arrivals: Arrivals, waiting: deque, rng, started) -> None:
@@ -175,12 +199,12 @@ class OnlineSlots:
             waiting.append((key, image % max(len(self._assets.images), 1),
                             int(rng.integers(0, self._scenario.uavs))))
 
-    def _place(self, req: Request, reservations, used: set, queues, rates, e, positions, t: int):
-        """The request's record, with the reservation it takes (or failed: none is usable)."""
+    def _place(self, req: Request, reservations, used: set, queues, rates, e, positions, t: int, no_route: str):
+        """The request's record, with the reservation it takes (or failed with ``no_route``: none is usable)."""
         label = self._assets.label(req.image)
         if not reservations:
             rec = self._records.add(req, t, None, None, label)
-            self._records.fail(rec, f"slot {t + 1}: every planned route crosses a UAV that refused the slot or left")
+            self._records.fail(rec, no_route)
             return rec
         options = [k for k in range(len(reservations)) if k not in used] or range(len(reservations))
         k = soonest(queues, reservations, options, req.source, req.offset_s, rates, e)

@@ -21,8 +21,6 @@ from __future__ import annotations
 import dataclasses
 import time
 
-from splitinfer.core.errors import UserError
-
 
 def planned(planner, scenario, state, t: int, hooks):
     """The planner's plan for slot ``t``; with UAVs missing, greedy's when the planner cannot plan that many."""
@@ -36,19 +34,6 @@ def planned(planner, scenario, state, t: int, hooks):
         hooks.phase(f"slot {t + 1}: planner {planner.name} cannot plan {len(state.uavs)} of "
                     f"{scenario.uavs} UAVs ({type(exc).__name__}); greedy plans this slot")
         return make_planner("greedy", scenario).plan(state)
-
-
-def plan_slot(planner, scenario, state, t: int, hooks):
-    """The planner's plan for slot ``t`` (:func:`planned`) and its evaluation, for the online
-    slots; a plan leaving a request unrouted is a one-line error there."""
-    from splitinfer.core.plan import evaluate
-
-    plan = planned(planner, scenario, state, t, hooks)
-    cost = evaluate(state, plan)
-    if set(cost.requests) != {r.request_id for r in state.requests}:
-        raise UserError(f"planner {planner.name} gave an unusable plan for slot {t + 1}: "
-                        f"{'; '.join(cost.violations[:2])}")
-    return plan, cost
 
 
 class SlotLoop:
