@@ -102,6 +102,28 @@ def test_a_broken_planners_bad_slots_are_refused_and_counted_and_the_rest_run(tm
     assert "plans refused (slots)" in r.stdout
 
 
+def test_a_planner_that_raises_loses_its_slot_not_the_run(tmp_path):
+    sys.path.insert(0, str(USER_DIR))
+    try:
+        from broken import RAISES
+    finally:
+        sys.path.remove(str(USER_DIR))
+    out = tmp_path / "run.json"
+    r = splitinfer("launch", *flags(BROKEN_RUN), "--planner", "broken:RaisingPlanner", "--record", str(out),
+                   path=(USER_DIR,), cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    d = json.loads(out.read_text())
+    assert d["summary"]["plans_refused"]["by_kind"] == {"plan": 1}
+    recs = d["requests"]
+    assert any(x["slot"] == RAISES for x in recs) and len(recs) == BROKEN_RUN["requests"]
+    for x in recs:
+        if x["slot"] == RAISES:
+            assert x["status"] == "failed", x
+            assert x["reason"] == f"slot {RAISES + 1}: plan refused: the planner raised ValueError: no plan for this slot"
+        else:
+            assert x["status"] == "completed" and x["matches_reference"], x
+
+
 def _tiny_devices(tmp_path: Path) -> Path:
     """A device kind with 200 kB of weight memory: LeNet's 248 kB fit three of them, not one."""
     kind = tmp_path / "tiny.toml"

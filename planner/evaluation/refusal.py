@@ -4,8 +4,8 @@ A slot's plan is refused when the swarm cannot carry it out: it does not give ev
 one cell (``positions``), puts a UAV outside the grid (``grid``) or two UAVs in one cell
 (``shared_cell``), moves a UAV further than it flies in a slot (``mobility``), leaves a request
 without a route of one roster UAV per layer (``route``), or has a UAV hold more weights than its
-memory (``memory``); or it is no plan at all (``plan``: not a SlotPlan, or cells and UAVs that
-are not numbers). The runtime then fails the slot's requests with the reason and goes on to
+memory (``memory``); or it is no plan at all (``plan``: not a SlotPlan, cells and UAVs that
+are not numbers, or the planner raised instead). The runtime then fails the slot's requests with the reason and goes on to
 the next slot; ``plan`` counts such slots per planner.
 
 Two constraints are costs rather than refusals, as they are for the built-in planners when a
@@ -49,6 +49,9 @@ def refused_for(violations_found) -> Violation | None:
 def refusal(state: SwarmState, plan: SlotPlan) -> Violation | None:
     """Why the swarm refuses ``plan`` for ``state``'s slot (the first refused violation, as one
     line; its ``kind`` says which), or None when it can fly it."""
+    if isinstance(plan, Exception):  # what the planner raised instead (splitinfer.runtime.slots.planned)
+        said = str(plan).strip().splitlines()[0][:200] if str(plan).strip() else ""
+        return Violation("plan", f"the planner raised {type(plan).__name__}" + (f": {said}" if said else ""))
     if not isinstance(plan, SlotPlan):
         return Violation("plan", f"the planner returned {type(plan).__name__}, not a SlotPlan")
     try:

@@ -23,14 +23,16 @@ import time
 
 
 def planned(planner, scenario, state, t: int, hooks):
-    """The planner's plan for slot ``t``; with UAVs missing, greedy's when the planner cannot plan that many."""
+    """The planner's plan for slot ``t``; with UAVs missing, greedy's when the planner cannot plan
+    that many. What a planner raised on the full roster is returned in the plan's place, so that
+    the slot is refused with it (:func:`planner.evaluation.refusal.refusal`) and the run goes on."""
     from planner.planners.registry import make_planner
 
     try:
         return planner.plan(state)
     except Exception as exc:
         if len(state.uavs) == scenario.uavs:
-            raise
+            return exc
         hooks.phase(f"slot {t + 1}: planner {planner.name} cannot plan {len(state.uavs)} of "
                     f"{scenario.uavs} UAVs ({type(exc).__name__}); greedy plans this slot")
         return make_planner("greedy", scenario).plan(state)

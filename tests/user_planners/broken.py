@@ -3,6 +3,7 @@
 Greedy's plan, except: on slot 1 two UAVs share a cell, on slot 2 every layer of every request
 runs on UAV 0 (over its memory on a swarm of small devices), on slot 4 the last request has no
 route. A test loads it by ``--planner broken:BrokenPlanner`` with this folder on PYTHONPATH.
+:class:`RaisingPlanner` raises instead of planning slot :data:`RAISES`.
 """
 from planner.planners.greedy import GreedyPlanner
 
@@ -24,3 +25,16 @@ class BrokenPlanner(GreedyPlanner):
         elif kind == "route":
             plan.routes.pop(max(plan.routes))
         return plan
+
+
+#: the slot RaisingPlanner raises on
+RAISES = 2
+
+
+class RaisingPlanner(GreedyPlanner):
+    name = "raising"
+
+    def decide(self, state):
+        if state.slot == RAISES:
+            raise ValueError("no plan for this slot")
+        return super().decide(state)
