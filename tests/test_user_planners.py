@@ -162,8 +162,8 @@ def test_bench_under_loadgen_refuses_a_broken_planners_bad_slots_and_answers_eve
 
 
 def test_plan_reports_refused_slots_without_crashing():
-    r = splitinfer("plan", *flags(BROKEN_RUN), "--runs", "1", "--planners", "greedy,broken:BrokenPlanner",
-                   "--json", path=(USER_DIR,))
+    r = splitinfer("plan", *flags(BROKEN_RUN), "--runs", "1", "--planners",
+                   "greedy,broken:BrokenPlanner,broken:RaisingPlanner", "--json", path=(USER_DIR,))
     assert r.returncode == 0, r.stderr[-2000:]
     results = {x["planner"]: x for x in json.loads(r.stdout)["results"]}
     mine = results["broken:BrokenPlanner"]
@@ -171,6 +171,9 @@ def test_plan_reports_refused_slots_without_crashing():
     assert set(mine["refused_by"]) == {"shared_cell", "route"}
     assert mine["requests"] + mine["refused_requests"] == results["greedy"]["requests"]
     assert results["greedy"]["refused_slots"] == 0
+    raising = results["broken:RaisingPlanner"]  # what it raised on one slot refuses that slot alone
+    assert raising["refused_slots"] == 1 and raising["refused_by"] == {"plan": 1}
+    assert raising["requests"] + raising["refused_requests"] == results["greedy"]["requests"]
 
 
 @pytest.mark.parametrize("command, spec, says", [

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from splitinfer.core.config import Scenario
+from splitinfer.core.plan import SlotPlan
 
 from planner.evaluation.episodes import run_planner
 from planner.evaluation.refusal import refused_for
@@ -63,13 +64,15 @@ class PlannerStats:
         self.respect = self.respect + r
         self.slots += 1
         self.hot_ok += r.hot_covered
+        self.slot_totals.append(sum(r.predicted_s for r in cost.requests.values()))
+        if not isinstance(plan, SlotPlan):  # what the planner raised or returned instead: no timings to read
+            return
         self.decision_s.append(plan.decision_s)
         n_layer = len(state.requests) * state.profile.n_layers
         if n_layer:
             self.per_layer_s.append(plan.info.get("per_layer_s", plan.decision_s / n_layer))
         if "polish_s" in plan.info:
             self.polish_s.append(plan.info["polish_s"])
-        self.slot_totals.append(sum(r.predicted_s for r in cost.requests.values()))
         if "bound_s" in plan.info:
             n = len(state.requests)
             self.slot_info.append({"slot": state.slot, "requests": n, "status": plan.info["status"],

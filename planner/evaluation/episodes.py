@@ -40,7 +40,10 @@ def run_planner(planner, scenario: Scenario) -> list[tuple[SwarmState, SlotPlan,
     out = []
     for slot in range(scenario.slots):
         state = workload_state(scenario, w, slot, cells)
-        plan = planner.plan(state)
+        try:
+            plan = planner.plan(state)
+        except Exception as exc:  # a planner of one's own may raise: its slot is refused with it, as on the swarm
+            plan = exc
         why = refusal(state, plan)
         out.append((state, plan, PlanCost({}, [why]) if why is not None else evaluate(state, plan)))
         if why is None:
