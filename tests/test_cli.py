@@ -55,6 +55,10 @@ def test_profile_table_lists_every_layer_and_totals():
     (("scenario", "--rate", "nan"), "--rate must be >= 0"),
     (("plan", "--runs", "1", "--planners", "greedy", "--record", "/no/such/dir/x.json"), "--record: cannot write"),
     (("launch", "--uavs", "3", "--net", "lenet", "--record", "/no/such/dir/x.json"), "--record: cannot write"),
+    # a folder that looks writable to root but is not: refused before the run, not after it
+    (("launch", "--uavs", "3", "--net", "lenet", "--record", "/proc/x.json"), "--record: cannot write /proc/x.json"),
+    (("train", "--net", "lenet", "--steps", "10", "--out", "/proc/x"), "--out: cannot create /proc/x/"),
+    (("train", "--method", "dagger", "--net", "lenet", "--out", "/proc/x"), "--out: cannot create /proc/x/"),
     (("launch", "--uavs", "5", "--net", "alexnet", "--policy", "planner/policies/ppo-lenet-5uav.npz"),
      "was trained for another scenario: net 'lenet' (scenario has 'alexnet')"),
     (("launch", "--uavs", "3", "--net", "lenet", "--grid", "3x3", "--planner", "imitation"),

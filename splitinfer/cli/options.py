@@ -122,7 +122,9 @@ def _with_poisson_count(s, rate: float):
 
 
 def writable_path(path: str | None, flag: str = "--out", make_parents: bool = False) -> None:
-    """Fail before the work, not after it, when results could not be written.
+    """Fail before the work, not after it, when results could not be written: the file is opened
+    for appending (and removed again if that made it), since permission bits do not tell root
+    where it cannot write (``/proc``, a read-only mount).
 
     With ``make_parents`` a missing folder under the working directory (``runs/x.json``) is made."""
     import os
@@ -133,8 +135,26 @@ def writable_path(path: str | None, flag: str = "--out", make_parents: bool = Fa
     inside = os.path.abspath(folder).startswith(os.getcwd() + os.sep)
     if make_parents and inside and not os.path.exists(folder):
         os.makedirs(folder, exist_ok=True)
-    if not os.path.isdir(folder) or not os.access(folder, os.W_OK) or os.path.isdir(path):
+    if not os.path.isdir(folder) or os.path.isdir(path):
         raise UserError(f"{flag}: cannot write {path}")
+    existed = os.path.exists(path)
+    try:
+        with open(path, "a"):
+            pass
+    except OSError as exc:
+        raise UserError(f"{flag}: cannot write {path}: {exc.strerror}") from None
+    if not existed:
+        os.remove(path)
+
+
+def make_folder(path, flag: str = "--out") -> None:
+    """Make a run folder (and its parents) before the work, or a one-line error saying why not."""
+    from pathlib import Path
+
+    try:
+        Path(path).mkdir(parents=True)
+    except OSError as exc:
+        raise UserError(f"{flag}: cannot create {path}: {exc.strerror}") from None
 
 
 def add_output_options(parser: argparse.ArgumentParser) -> None:

@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from splitinfer.cli.options import scenario_from_args
+    from splitinfer.cli.options import make_folder, scenario_from_args
     from splitinfer.cli.train_progress import PhaseBars
     from splitinfer.core.errors import UserError
     from splitinfer.core.extras import require
@@ -123,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
                       curve_cache=args.curve_cache, keep_every=args.keep_every)
     tag = f"{args.planner}-{'masked' if args.masked else 'unmasked'}-{env}"
     run_dir = Path(args.out) / f"{time.strftime('%Y%m%d-%H%M%S')}-{tag}-{scenario.net}-{scenario.uavs}uav-s{scenario.seed}"
+    make_folder(run_dir)
     try:
         with PhaseBars() as bars:
             result = train(cfg, run_dir, bars.update)

@@ -65,6 +65,7 @@ def check(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace, scenario) -> int:
+    from splitinfer.cli.options import make_folder
     from splitinfer.core.errors import UserError
 
     from planner.policy import files
@@ -85,8 +86,8 @@ def run(args: argparse.Namespace, scenario) -> int:
                                 f"-s{scenario.seed}")
     log = lambda s: print(time.strftime("%H:%M:%S"), s, file=sys.stderr, flush=True)  # noqa: E731
     t0 = time.perf_counter()
+    make_folder(run_dir)
     try:
-        run_dir.mkdir(parents=True)
         out = run_dir / "policy.npz"
         res = {"kept_round": -1}
         if args.rounds:
