@@ -102,14 +102,18 @@ def test_a_broken_planners_bad_slots_are_refused_and_counted_and_the_rest_run(tm
     assert "plans refused (slots)" in r.stdout
 
 
-def test_a_planner_that_raises_loses_its_slot_not_the_run(tmp_path):
+@pytest.mark.parametrize("planner, says", [
+    ("RaisingPlanner", "the planner raised ValueError: no plan for this slot"),
+    ("NoPlanPlanner", "the planner returned NoneType, not a SlotPlan"),
+])
+def test_a_planner_that_raises_or_returns_no_plan_loses_its_slot_not_the_run(planner, says, tmp_path):
     sys.path.insert(0, str(USER_DIR))
     try:
         from broken import RAISES
     finally:
         sys.path.remove(str(USER_DIR))
     out = tmp_path / "run.json"
-    r = splitinfer("launch", *flags(BROKEN_RUN), "--planner", "broken:RaisingPlanner", "--record", str(out),
+    r = splitinfer("launch", *flags(BROKEN_RUN), "--planner", f"broken:{planner}", "--record", str(out),
                    path=(USER_DIR,), cwd=tmp_path)
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
     d = json.loads(out.read_text())
@@ -119,7 +123,7 @@ def test_a_planner_that_raises_loses_its_slot_not_the_run(tmp_path):
     for x in recs:
         if x["slot"] == RAISES:
             assert x["status"] == "failed", x
-            assert x["reason"] == f"slot {RAISES + 1}: plan refused: the planner raised ValueError: no plan for this slot"
+            assert x["reason"] == f"slot {RAISES + 1}: plan refused: {says}"
         else:
             assert x["status"] == "completed" and x["matches_reference"], x
 

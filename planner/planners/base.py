@@ -30,6 +30,8 @@ class Planner(ABC):
     def plan(self, state: SwarmState) -> SlotPlan:
         start = time.perf_counter()
         plan = self.decide(state)
+        if not isinstance(plan, SlotPlan):  # refused as it is (planner.evaluation.refusal), not timed
+            return plan
         plan.planner = self.name
         plan.decision_s = time.perf_counter() - start
         return plan

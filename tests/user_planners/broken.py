@@ -3,7 +3,8 @@
 Greedy's plan, except: on slot 1 two UAVs share a cell, on slot 2 every layer of every request
 runs on UAV 0 (over its memory on a swarm of small devices), on slot 4 the last request has no
 route. A test loads it by ``--planner broken:BrokenPlanner`` with this folder on PYTHONPATH.
-:class:`RaisingPlanner` raises instead of planning slot :data:`RAISES`.
+:class:`RaisingPlanner` raises instead of planning slot :data:`RAISES`, :class:`NoPlanPlanner`
+returns None there.
 """
 from planner.planners.greedy import GreedyPlanner
 
@@ -27,7 +28,7 @@ class BrokenPlanner(GreedyPlanner):
         return plan
 
 
-#: the slot RaisingPlanner raises on
+#: the slot RaisingPlanner raises on and NoPlanPlanner returns no plan for
 RAISES = 2
 
 
@@ -38,3 +39,10 @@ class RaisingPlanner(GreedyPlanner):
         if state.slot == RAISES:
             raise ValueError("no plan for this slot")
         return super().decide(state)
+
+
+class NoPlanPlanner(GreedyPlanner):
+    name = "no-plan"
+
+    def decide(self, state):
+        return None if state.slot == RAISES else super().decide(state)
