@@ -65,7 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from devices.zconf import check_endpoint
     from planner.planners.registry import LEARNED, default_planner, validate
-    from splitinfer.cli.options import hosts_from_args, scenario_from_args, writable_path
+    from splitinfer.cli.options import hosts_from_args, scenario_from_args, time_dilation_arg, writable_path
     from splitinfer.cli.scenario_cmd import derived
     from splitinfer.core.errors import UserError
     from splitinfer.runtime.progress import RichProgress
@@ -92,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
                         "drop --uavs-per-process")
     if not 0.1 <= args.lease <= 60:
         raise UserError(f"--lease must be between 0.1 and 60 s, got {args.lease}")
+    dilation = time_dilation_arg(args.time_dilation)  # a bad one is refused before the planner is loaded
     from splitinfer.core import secret
 
     key = secret.resolve(args.secret_file, generate=not args.external and not args.hub)  # a hub holds one already
@@ -121,12 +122,10 @@ def run(args: argparse.Namespace) -> int:
 
         history = file_history(resolve(LEARNED[planner], scenario, args.policy)[0])
         print(f"splitinfer launch: {served_line(planner, history)}", file=sys.stderr)
-    from splitinfer.cli.options import time_dilation_arg
-
     conf = LaunchConfig(scenario, planner=planner, policy=args.policy, images_dir=args.images, external=args.external,
                         listen=args.listen, swarm=args.swarm, join_timeout_s=args.join_timeout,
                         slot_timeout_s=args.slot_timeout, secret=key, lease_s=args.lease, faults=faults,
-                        backend=args.backend, time_dilation=time_dilation_arg(args.time_dilation), hosts=hosts,
+                        backend=args.backend, time_dilation=dilation, hosts=hosts,
                         start_method=args.start_method, uavs_per_process=args.uavs_per_process,
                         router=args.router, hub=args.hub, tls=args.tls)
     from splitinfer.dashboard.option import open_dashboard
