@@ -65,6 +65,7 @@ def test_profile_table_lists_every_layer_and_totals():
      "no bundled imitation policy fits this scenario (imitation-lenet-any.npz: rows 3 outside the trained 4-12"),
     (("launch", "--uavs", "3", "--planner", "greedy", "--policy", "x.npz"), "--policy is for --planner ppo or a2c"),
     (("launch", "--time-dilation", "0"), "--time-dilation takes auto or a factor >= 1, got '0'"),  # before the policy's line
+    (("launch", "--images", "/no/such/folder"), "--images: not a folder: /no/such/folder"),
     (("launch", "--uavs", "3", "--planner", "optimal"), "'optimal' was a heuristic and is now called 'search'"),
     (("plan", "--planners", "greedy,optimal"), "'optimal' was a heuristic and is now called 'search'"),
     (("plan", "--net", "alexnet", "--uavs", "51", "--grid", "8x8", "--planners", "greedy,imitation"),

@@ -77,6 +77,10 @@ def run(args: argparse.Namespace) -> int:
         from splitinfer.core.weights import validate_weights
 
         validate_weights(scenario.net, scenario.weights)
+    if args.images:  # before the planner's lines, not after them
+        from splitinfer.runtime.prechecks import check_images
+
+        check_images(scenario, args.images)
     for endpoint in (args.listen, args.hub):
         if endpoint:
             check_endpoint(endpoint)

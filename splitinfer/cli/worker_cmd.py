@@ -21,7 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="this UAV's id in the swarm (0 .. N-1); repeat to host several UAVs in this process")
     parser.add_argument("--device", action="append", required=True, metavar="KIND|FILE.toml",
                         help=f"emulated device kind ({', '.join(DEVICE_KINDS)}) or a kind file "
-                             "(splitinfer calibrate --out FILE.toml): one for every --uav-id, or one per --uav-id")
+                             "(splitinfer calibrate --device-file FILE.toml): one for every --uav-id, "
+                             "or one per --uav-id")
     reach = parser.add_mutually_exclusive_group(required=True)
     reach.add_argument("--connect", action="append", metavar="ENDPOINT",
                        help="the coordinator's hub, e.g. tcp/10.0.0.5:7447 (repeatable); this worker listens too "

@@ -53,7 +53,7 @@ def resolve_kind(name_or_path: str) -> DeviceKind:
         return DEVICE_KINDS[name_or_path]
     if not name_or_path.endswith(".toml"):
         raise UserError(f"unknown device kind {name_or_path!r}; choose from {', '.join(DEVICE_KINDS)} "
-                        "or give a kind file (splitinfer calibrate --out FILE.toml)")
+                        "or give a kind file (splitinfer calibrate --device-file FILE.toml)")
     kinds = read_kinds(name_or_path)
     if len(kinds) != 1:
         raise UserError(f"{name_or_path} holds {len(kinds)} device kinds; a worker runs as one")
