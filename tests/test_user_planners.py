@@ -78,7 +78,8 @@ def test_a_broken_planners_bad_slots_are_refused_and_counted_and_the_rest_run(tm
     finally:
         sys.path.remove(str(USER_DIR))
     out = tmp_path / "run.json"
-    r = splitinfer("launch", *flags(BROKEN_RUN), "--devices", str(_tiny_devices(tmp_path)), "--planner", "broken:BrokenPlanner",
+    r = splitinfer("launch", *flags(BROKEN_RUN), "--devices", str(_tiny_devices(tmp_path)),
+                   "--planner", "broken:BrokenPlanner",
                    "--record", str(out), path=(USER_DIR,), cwd=tmp_path)
     assert r.returncode == 1, r.stderr[-2000:]  # some requests failed, none crashed the run
     d = json.loads(out.read_text())

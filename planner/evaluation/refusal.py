@@ -5,8 +5,8 @@ one cell (``positions``), puts a UAV outside the grid (``grid``) or two UAVs in 
 (``shared_cell``), moves a UAV further than it flies in a slot (``mobility``), leaves a request
 without a route of one roster UAV per layer (``route``), or has a UAV hold more weights than its
 memory (``memory``); or it is no plan at all (``plan``: not a SlotPlan, cells and UAVs that
-are not numbers, or the planner raised instead). The runtime then fails the slot's requests with the reason and goes on to
-the next slot; ``plan`` counts such slots per planner.
+are not numbers, or the planner raised instead). The runtime then fails the slot's requests
+with the reason and goes on to the next slot; ``plan`` counts such slots per planner.
 
 Two constraints are costs rather than refusals, as they are for the built-in planners when a
 slot is overloaded or a UAV has left: a UAV over its per-slot compute cap (8b) runs late, its
