@@ -1,0 +1,143 @@
+"""The learned planner against greedy+search on the 30- and 50-UAV swarms, paired over many slots.
+
+The planner tables (:mod:`benchmarks.planners`) run these swarms once, for a few slots, because
+``search`` and ``best-known`` take seconds to minutes a slot there. This asks one question of
+them with more slots: is the any-swarm policy's own plan (``imitation-raw``), and the policy
+followed by the search (``imitation``), lower than ``greedy+search``? Each held-out slot (a
+workload seed of 10,000 up, as :func:`planner.evaluation.episodes.workload_slot` draws them;
+the UAVs at their start cells) is planned by every planner; the per-slot difference of mean
+queued latency per request (the one cost model, :func:`splitinfer.core.plan.evaluate`) is
+averaged, with its normal 95 % interval (mean +- 1.96 standard errors). Budgets are counts, so
+a seeded run gives the same latencies on any machine; the decision times are this host's.
+
+    python -m benchmarks.large_swarms                  # the three swarms, 100 slots each (minutes)
+    python -m benchmarks.large_swarms --slots 10 --only unseen-lenet-30 --no-write
+
+Not a test: it takes minutes.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from benchmarks import _results
+from benchmarks.planners import SCENARIOS
+
+SWARMS = ["unseen-lenet-30", "unseen-lenet-50", "unseen-alexnet-50"]
+BASELINE = "greedy+search"
+LEARNED = ["imitation-raw", "imitation"]
+
+
+def scenario_of(name: str):
+    """The swarm exactly as the planner tables define it (their ``splitinfer plan`` arguments)."""
+    from splitinfer.cli import plan_cmd
+    from splitinfer.cli.options import scenario_from_args
+
+    parser = argparse.ArgumentParser()
+    plan_cmd.add_arguments(parser)
+    return scenario_from_args(parser.parse_args(SCENARIOS[name][0]))
+
+
+def measure(name: str, n_slots: int, seed: int) -> dict:
+    """Every planner's mean queued latency per request and decision time on ``n_slots`` held-out slots."""
+    from planner.evaluation.episodes import workload_slot
+    from planner.planners.registry import make_planner
+    from planner.policy.files import served_history
+    from splitinfer.core.plan import evaluate
+
+    scenario = scenario_of(name)
+    planners = {p: make_planner(p, scenario) for p in [BASELINE, *LEARNED]}
+    rng = np.random.default_rng([seed, 41])
+    slots = []
+    while len(slots) < n_slots:  # slots with requests: an empty one scores every planner 0
+        state = workload_slot(scenario, rng)
+        if state.requests:
+            slots.append(state)
+    means = {p: [] for p in planners}
+    decide = {p: [] for p in planners}
+    for state in slots:
+        for p, planner in planners.items():
+            t0 = time.perf_counter()
+            plan = planner.plan(state)
+            decide[p].append(time.perf_counter() - t0)
+            means[p].append(evaluate(state, plan).mean_s)
+    base = np.array(means[BASELINE])
+    rows = {}
+    for p in planners:
+        x = np.array(means[p])
+        d = x - base
+        half = 1.96 * float(d.std(ddof=1)) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+        rows[p] = {"mean_s": float(x.mean()), "diff_rel": float(d.mean() / base.mean()),
+                   "ci95_rel": [float((d.mean() - half) / base.mean()), float((d.mean() + half) / base.mean())],
+                   "lower": int((d < -1e-15).sum()), "equal": int((np.abs(d) <= 1e-15).sum()),
+                   "higher": int((d > 1e-15).sum()), "decide_ms": 1e3 * statistics.median(decide[p])}
+    return {"name": name, "scenario": scenario, "slots": n_slots, "rows": rows,
+            "policy": served_history(planners["imitation-raw"]), "slot_ms": 1e3 * scenario.slot_s}
+
+
+INTRO = ("The planner tables run the 30- and 50-UAV swarms once, for a few slots (`search` and `best-known` take "
+         "seconds to minutes a slot there). Here the any-swarm policy's own plan (`imitation-raw`) and the policy "
+         "followed by the search (`imitation`) are paired with `greedy+search` on many held-out slots of the same "
+         "swarms (workload seeds of 10,000 up, UAVs at their start cells, slots with requests): per slot the "
+         "difference of mean queued latency per request on the one cost model, averaged, with its normal 95 % "
+         "interval (mean +- 1.96 standard errors); negative is lower than `greedy+search`. Budgets are counts, so "
+         "the latencies reproduce on any machine; the decision times are this host's.\n")
+
+
+def markdown(results: list[dict], seed: int) -> str:
+    lines = [INTRO]
+    for r in results:
+        s = r["scenario"]
+        unit, scale = ("ms", 1e3) if s.net == "lenet" else ("s", 1.0)
+        hot = ",".join(map(str, s.hot_cells)) or s.n_hot_cells
+        lines.append(f"**{r['name']}** ({s.net}, {s.uavs} UAVs, {s.grid.rows}x{s.grid.cols}, devices "
+                     f"{','.join(s.devices)}, hot cells {hot}; {r['slots']} held-out slots, seed {seed}; "
+                     f"slot {r['slot_ms']:.0f} ms)\n")
+        rows = []
+        for p, x in r["rows"].items():
+            lo, hi = x["ci95_rel"]
+            vs = "-" if p == BASELINE else (f"{100 * x['diff_rel']:+.2f} % ({100 * lo:+.2f} to {100 * hi:+.2f} %)")
+            count = "-" if p == BASELINE else f"{x['lower']} / {x['equal']} / {x['higher']}"
+            rows.append([f"`{p}`", f"{scale * x['mean_s']:.4g}", vs, count, f"{x['decide_ms']:.3g}"])
+        lines.append(_results.table(["planner", f"mean ({unit})", f"against `{BASELINE}` (95 % interval)",
+                                     "lower / equal / higher slots", "decision ms/slot (median)"], rows))
+        raw = r["rows"]["imitation-raw"]
+        if raw["ci95_rel"][1] < 0:
+            verdict = f"`imitation-raw` is lower than `{BASELINE}`: the whole interval is below zero."
+        elif raw["ci95_rel"][0] > 0:
+            verdict = f"`imitation-raw` is higher than `{BASELINE}`: the whole interval is above zero (target missed)."
+        else:
+            verdict = f"`imitation-raw` and `{BASELINE}` are level: the interval spans zero."
+        lines.append(verdict + "\n")
+        lines += _results.policy_notes({f"{r['name']} imitation": r["policy"]}) + [""]
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--slots", type=int, default=100, help="held-out slots per swarm")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--only", default=",".join(SWARMS), help="comma-separated swarm names")
+    ap.add_argument("--no-write", action="store_true", help="print the section, do not write RESULTS.md")
+    a = ap.parse_args()
+    names = [n for n in a.only.split(",") if n]
+    unknown = set(names) - set(SWARMS)
+    if unknown or a.slots < 2:
+        raise SystemExit(f"--only takes {', '.join(SWARMS)}; --slots at least 2")
+    results = []
+    for name in names:
+        t0 = time.perf_counter()
+        results.append(measure(name, a.slots, a.seed))
+        print(f"{name}: {a.slots} slots in {time.perf_counter() - t0:.0f} s", flush=True)
+    text = markdown(results, a.seed)
+    print(text)
+    if not a.no_write:
+        _results.update_section("large_swarms", text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
