@@ -44,6 +44,7 @@ def scenario_of(name: str):
 def measure(name: str, n_slots: int, seed: int) -> dict:
     """Every planner's mean queued latency per request and decision time on ``n_slots`` held-out slots."""
     from planner.evaluation.episodes import workload_slot
+    from planner.evaluation.paired import compare
     from planner.planners.registry import make_planner
     from planner.policy.files import served_history
     from splitinfer.core.plan import evaluate
@@ -60,20 +61,17 @@ def measure(name: str, n_slots: int, seed: int) -> dict:
     decide = {p: [] for p in planners}
     for state in slots:
         for p, planner in planners.items():
-            t0 = time.perf_counter()
             plan = planner.plan(state)
-            decide[p].append(time.perf_counter() - t0)
+            decide[p].append(plan.decision_s)
             means[p].append(evaluate(state, plan).mean_s)
     base = np.array(means[BASELINE])
     rows = {}
     for p in planners:
-        x = np.array(means[p])
-        d = x - base
-        half = 1.96 * float(d.std(ddof=1)) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
-        rows[p] = {"mean_s": float(x.mean()), "diff_rel": float(d.mean() / base.mean()),
-                   "ci95_rel": [float((d.mean() - half) / base.mean()), float((d.mean() + half) / base.mean())],
-                   "lower": int((d < -1e-15).sum()), "equal": int((np.abs(d) <= 1e-15).sum()),
-                   "higher": int((d > 1e-15).sum()), "decide_ms": 1e3 * statistics.median(decide[p])}
+        c = compare(base, np.array(means[p]))  # base - p: positive where p is lower
+        flip = [0.0 - x for x in (c["rel"], c["rel_ci95"][1], c["rel_ci95"][0])]  # p - base (0.0 - 0.0 is +0.0)
+        rows[p] = {"mean_s": c["b_mean_s"], "diff_rel": flip[0], "ci95_rel": flip[1:],
+                   "lower": c["b_lower"], "equal": c["equal"], "higher": c["b_higher"],
+                   "decide_ms": 1e3 * statistics.median(decide[p])}
     return {"name": name, "scenario": scenario, "slots": n_slots, "rows": rows,
             "policy": served_history(planners["imitation-raw"]), "slot_ms": 1e3 * scenario.slot_s}
 

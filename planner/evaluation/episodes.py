@@ -15,7 +15,7 @@ from splitinfer.core.costs import net_profile
 from splitinfer.core.plan import PlanCost, Request, SlotPlan, SwarmState, UavState, evaluate
 from splitinfer.core.workload import make_workload
 
-from planner.evaluation.refusal import refusal
+from planner.evaluation.refusal import attempt, refusal
 from planner.solvers.resources import packable
 
 
@@ -40,10 +40,7 @@ def run_planner(planner, scenario: Scenario) -> list[tuple[SwarmState, SlotPlan,
     out = []
     for slot in range(scenario.slots):
         state = workload_state(scenario, w, slot, cells)
-        try:
-            plan = planner.plan(state)
-        except Exception as exc:  # a planner of one's own may raise: its slot is refused with it, as on the swarm
-            plan = exc
+        plan = attempt(planner, state)
         why = refusal(state, plan)
         out.append((state, plan, PlanCost({}, [why]) if why is not None else evaluate(state, plan)))
         if why is None:

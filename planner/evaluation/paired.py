@@ -20,11 +20,15 @@ def per_slot_means(policy, slots) -> np.ndarray:
 def paired(a, b, slots) -> dict:
     """``a`` against ``b`` on ``slots``: the means, the mean difference ``a - b`` and its 95 % interval
     (seconds and relative to ``a``'s mean), and on how many slots ``b`` was lower, equal, higher."""
-    xa, xb = per_slot_means(a, slots), per_slot_means(b, slots)
+    return compare(per_slot_means(a, slots), per_slot_means(b, slots))
+
+
+def compare(xa: np.ndarray, xb: np.ndarray) -> dict:
+    """:func:`paired`'s figures from two planners' per-slot means on the same slots."""
     d = xa - xb
     half = 1.96 * float(d.std(ddof=1)) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
     mean_a = float(xa.mean())
-    return {"slots": len(slots), "a_mean_s": mean_a, "b_mean_s": float(xb.mean()), "diff_s": float(d.mean()),
+    return {"slots": len(d), "a_mean_s": mean_a, "b_mean_s": float(xb.mean()), "diff_s": float(d.mean()),
             "ci95_s": [float(d.mean()) - half, float(d.mean()) + half],
             "rel": float(d.mean()) / mean_a, "rel_ci95": [(float(d.mean()) - half) / mean_a,
                                                           (float(d.mean()) + half) / mean_a],

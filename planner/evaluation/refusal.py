@@ -46,10 +46,19 @@ def refused_for(violations_found) -> Violation | None:
     return next((v for v in violations_found if v.kind in REFUSED), None)
 
 
+def attempt(planner, state: SwarmState):
+    """``planner``'s plan of ``state``, or what it raised instead: :func:`refusal` refuses the
+    latter as it refuses a plan the swarm cannot fly, and the run goes on."""
+    try:
+        return planner.plan(state)
+    except Exception as exc:  # a planner of one's own may raise anything
+        return exc
+
+
 def refusal(state: SwarmState, plan: SlotPlan) -> Violation | None:
     """Why the swarm refuses ``plan`` for ``state``'s slot (the first refused violation, as one
     line; its ``kind`` says which), or None when it can fly it."""
-    if isinstance(plan, Exception):  # what the planner raised instead (splitinfer.runtime.slots.planned)
+    if isinstance(plan, Exception):  # what the planner raised instead (attempt)
         said = str(plan).strip().splitlines()[0][:200] if str(plan).strip() else ""
         return Violation("plan", f"the planner raised {type(plan).__name__}" + (f": {said}" if said else ""))
     if not isinstance(plan, SlotPlan):

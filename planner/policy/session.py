@@ -199,8 +199,8 @@ class SlotSession:
         layer resident, allowed, and in units of ``scale``: finish of the layer there, finish of the
         request's rest there, queue ahead, transfer time from the holder (times clipped at 10).
 
-        Worked out for all UAVs at once, with the arithmetic of :class:`QueueTracker` (``arrival``:
-        the holder's radio, then the link; then the UAV's compute queue) done in the same order."""
+        Worked out for all UAVs at once: :meth:`QueueTracker.starts` (the holder's radio, then the
+        link; then the UAV's compute queue) and the cost model's ``transfer_s`` and ``compute_s``."""
         req, j, holder, ready = self.holder_ready()
         n_in = self.profile.in_bytes(j)
         c_j = self.profile.layers[j - 1].mults
@@ -211,9 +211,7 @@ class SlotSession:
         link = transfer_s(n_in, rate)  # the cost model's own functions, over arrays
         link[me] = 0.0
         cpu_free = np.fromiter((queues.cpu_free[u] for u in ids), float, n)
-        arrival = max(ready, queues.tx_free[holder]) + link
-        arrival[me] = ready
-        start = np.maximum(arrival, cpu_free)
+        start = queues.starts(holder, ready, ids, link)
         out = np.zeros((n, N_PER_UAV - 2), dtype=np.float32)
         out[me, 0] = 1.0
         out[:, 1] = np.fromiter((look.cpu_left[u] for u in ids), float, n) / self._cap

@@ -13,15 +13,15 @@ import numpy as np
 from splitinfer.core.plan import SwarmState
 
 
-def reachable(state: SwarmState, uav: int, cell: int) -> bool:
-    limit = state.scenario.mobility_cells
-    return not limit or state.grid.moves(state.positions()[uav], cell) <= limit
-
-
-def _reach(state: SwarmState):
-    """``reachable`` for many questions about one state: its grid and start cells looked up once."""
+def reach_of(state: SwarmState):
+    """``reach(uav, cell)``: can ``uav`` fly from its cell in ``state`` to ``cell`` within the
+    mobility limit? Its grid and start cells are looked up once, for many questions."""
     limit, grid, start = state.scenario.mobility_cells, state.grid, state.positions()
     return lambda uav, cell: not limit or grid.moves(start[uav], cell) <= limit
+
+
+def reachable(state: SwarmState, uav: int, cell: int) -> bool:
+    return reach_of(state)(uav, cell)
 
 
 def _can_cover(state: SwarmState, uavs: list[int], hot: list[int], reach=None) -> bool:
@@ -30,7 +30,7 @@ def _can_cover(state: SwarmState, uavs: list[int], hot: list[int], reach=None) -
         return False
     if not state.scenario.mobility_cells:
         return True
-    reach = reach or _reach(state)
+    reach = reach or reach_of(state)
     match: dict[int, int] = {}  # hot cell -> uav
 
     def augment(u: int, seen: set[int]) -> bool:
@@ -55,7 +55,7 @@ def allowed_cells(state: SwarmState, placed: Mapping[int, int], uav: int) -> lis
     uncovered hot cell, every free reachable cell is allowed; otherwise only an uncovered hot cell
     can be, and only those are checked (at most the hot cells' count of matchings, not one a cell).
     """
-    reach = _reach(state)
+    reach = reach_of(state)
     taken = set(placed.values())
     rest = [u for u in state.uav_ids if u not in placed and u != uav]
     uncovered = [h for h in state.hot_cells if h not in taken]
@@ -68,10 +68,11 @@ def allowed_cells(state: SwarmState, placed: Mapping[int, int], uav: int) -> lis
 
 def legal(state: SwarmState, positions: Mapping[int, int]) -> bool:
     cells = list(positions.values())
+    reach = reach_of(state)
     return (set(positions) == set(state.uav_ids) and len(set(cells)) == len(cells)
             and all(state.grid.contains(c) for c in cells)
             and all(h in set(cells) for h in state.hot_cells)
-            and all(reachable(state, u, c) for u, c in positions.items()))
+            and all(reach(u, c) for u, c in positions.items()))
 
 
 def random_formation(state: SwarmState, rng: np.random.Generator) -> dict[int, int]:

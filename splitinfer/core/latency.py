@@ -14,6 +14,8 @@ import heapq
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
+import numpy as np
+
 from splitinfer.core.channel import transfer_s
 from splitinfer.core.costs import NetProfile
 
@@ -129,6 +131,14 @@ class QueueTracker:
         if u == holder:
             return ready
         return max(ready, self.tx_free[holder]) + transfer_s(self.profile.in_bytes(j), rate_bps(holder, u))
+
+    def starts(self, holder: int, ready: float, uavs: Sequence[int], link_s: np.ndarray) -> np.ndarray:
+        """When each UAV of ``uavs`` could start a layer whose input is ready on ``holder`` at
+        ``ready``, :meth:`finish`'s start for all of them at once: ``link_s`` is each one's
+        transfer time from ``holder`` (its own entry is not read)."""
+        arrive = max(ready, self.tx_free[holder]) + link_s
+        arrive[np.asarray(uavs) == holder] = ready
+        return np.maximum(arrive, np.fromiter((self.cpu_free[u] for u in uavs), float, len(uavs)))
 
     def finish(self, holder: int, ready: float, u: int, j: int, rate_bps: RateFn, mults_per_s: float) -> float:
         """When UAV ``u`` would finish layer j, behind what it already has queued (eq. 10)."""

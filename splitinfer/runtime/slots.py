@@ -26,16 +26,15 @@ def planned(planner, scenario, state, t: int, hooks):
     """The planner's plan for slot ``t``; with UAVs missing, greedy's when the planner cannot plan
     that many. What a planner raised on the full roster is returned in the plan's place, so that
     the slot is refused with it (:func:`planner.evaluation.refusal.refusal`) and the run goes on."""
+    from planner.evaluation.refusal import attempt
     from planner.planners.registry import make_planner
 
-    try:
-        return planner.plan(state)
-    except Exception as exc:
-        if len(state.uavs) == scenario.uavs:
-            return exc
-        hooks.phase(f"slot {t + 1}: planner {planner.name} cannot plan {len(state.uavs)} of "
-                    f"{scenario.uavs} UAVs ({type(exc).__name__}); greedy plans this slot")
-        return make_planner("greedy", scenario).plan(state)
+    plan = attempt(planner, state)
+    if not isinstance(plan, Exception) or len(state.uavs) == scenario.uavs:
+        return plan
+    hooks.phase(f"slot {t + 1}: planner {planner.name} cannot plan {len(state.uavs)} of "
+                f"{scenario.uavs} UAVs ({type(plan).__name__}); greedy plans this slot")
+    return make_planner("greedy", scenario).plan(state)
 
 
 class SlotLoop:
