@@ -118,6 +118,33 @@ def test_future_and_sim_views_add_to_the_plain_rows():
     assert max(sources) > 0 and sources[-1] == 0
 
 
+def test_positioning_rows_kept_as_uavs_are_placed_equal_the_direct_computation():
+    """Columns 20 and 21 of a cell row (nearest placed UAV, mean link rate to the placed UAVs) are
+    kept up to date as each UAV is placed; at every positioning step they equal the same figures
+    worked out from scratch over the cells placed so far, in the order a policy places them."""
+    s = resolve_scenario(overrides={"net": "lenet", "uavs": 9, "grid.rows": 6, "grid.cols": 5, "requests": 60})
+    state = sample_slot(s, np.random.default_rng(4))
+    session = any_swarm.new_session(state)
+    dist = np.array([[state.grid.distance_m(a, b) for b in range(30)] for a in range(30)]) / state.grid.cell_m
+    channel = s.channel.channel()
+    rate = np.vectorize(lambda d: channel.rate_bps(max(d, 1.0) * state.grid.cell_m))(dist)
+    rate /= channel.rate_bps(state.grid.cell_m)
+    rng, checked = np.random.default_rng(0), 0
+    while session.positioning:
+        m = any_swarm.mask(session)
+        rows = any_swarm.observe(session, m)[any_swarm.N_GLOBAL:].reshape(any_swarm.MAX_CAND, any_swarm.N_CAND)
+        cells = list(session.placed.values())
+        if cells:
+            near, mean_rate = np.minimum(dist[:, cells].min(axis=1), 10.0) / 10.0, rate[:, cells].mean(axis=1)
+            assert np.allclose(rows[:30, 20], near, rtol=0, atol=1e-6)
+            assert np.allclose(rows[:30, 21], mean_rate, rtol=1e-6)
+            checked += 1
+        else:
+            assert not rows[:, 20:22].any()
+        session.step(int(rng.choice(np.flatnonzero(m))))
+    assert checked == 8
+
+
 def test_a_policy_loaded_into_the_sb3_scorer_serves_the_same_logits(tiny_run):
     from sb3_contrib import MaskablePPO
 

@@ -57,8 +57,26 @@ def obs_size() -> int:
     return N_GLOBAL + MAX_CAND * N_CAND
 
 
-def new_session(state, masked: bool = True, rewarded: bool = True) -> SlotSession:  # noqa: D103 (the view interface)
-    return SlotSession(state, masked=masked, max_uavs=MAX_UAVS, rewarded=rewarded)
+class AnySwarmSession(SlotSession):
+    """A :class:`SlotSession` that also keeps, per cell, the distance in cells to the nearest
+    placed UAV and the sum of its link rates to the placed UAVs (candidate columns 20 and 21),
+    brought up to date as each UAV is placed instead of recomputed over every placed UAV at
+    every positioning step (50 steps of a 50-UAV slot)."""
+
+    def __init__(self, state, masked: bool = True, rewarded: bool = True) -> None:
+        super().__init__(state, masked=masked, max_uavs=MAX_UAVS, rewarded=rewarded)
+        self._dist, self._rate = _cell_tables(state)
+        self.nearest_placed = np.full(self.n_cells, np.inf)
+        self.rate_sum_placed = np.zeros(self.n_cells)
+
+    def place_cell(self, uav: int, cell: int) -> None:
+        super().place_cell(uav, cell)
+        np.minimum(self.nearest_placed, self._dist[:, cell], out=self.nearest_placed)
+        self.rate_sum_placed += self._rate[:, cell]
+
+
+def new_session(state, masked: bool = True, rewarded: bool = True) -> AnySwarmSession:  # noqa: D103 (the view interface)
+    return AnySwarmSession(state, masked=masked, rewarded=rewarded)
 
 
 def mask(session: SlotSession) -> np.ndarray:
@@ -74,7 +92,6 @@ def observe(session: SlotSession, m: np.ndarray | None = None) -> np.ndarray:
     g = obs[:N_GLOBAL]
     rows = obs[N_GLOBAL:].reshape(MAX_CAND, N_CAND)
     s, ids = session, session.ids
-    st = s.state
     g[6] = len(s.reqs) / len(ids)
     g[7] = len(ids) / UAV_SCALE
     g[8] = s.n_cells / CELL_SCALE
@@ -89,13 +106,11 @@ def observe(session: SlotSession, m: np.ndarray | None = None) -> np.ndarray:
         rows[:n, 0] = 1.0
         rows[:n, 1] = m[:n]
         rows[:n, 14:19] = s.cell_features(m)
-        here = s.centers[st.positions()[uav]]
+        here = s.centers[s.start_cells[uav]]
         rows[:n, 19] = np.hypot(*(s.centers - here).T) / s.diag
         if s.placed:
-            dist, rate = _cell_tables(st)
-            cols = list(s.placed.values())
-            rows[:n, 20] = np.minimum(dist[:, cols].min(axis=1), 10.0) / 10.0
-            rows[:n, 21] = rate[:, cols].mean(axis=1)
+            rows[:n, 20] = np.minimum(s.nearest_placed, 10.0) / 10.0
+            rows[:n, 21] = s.rate_sum_placed / len(s.placed)
         return obs
     s.layer_globals(g)
     n = len(ids)

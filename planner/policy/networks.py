@@ -52,6 +52,12 @@ class AnySwarmPolicy:
         # served in float32, like the observation and like training (torch): a mixed product would
         # skip BLAS, and float64's tanh costs about four times float32's
         self._f32 = [(np.ascontiguousarray(w.T, dtype=np.float32), b.astype(np.float32)) for w, b in self.layers]
+        # the first layer split into its global and its candidate-row part: the global part is
+        # one vector product a decision, not one a row, and the rows need no concatenation
+        w0, b0 = self._f32[0]
+        n_global = self.view.n_global
+        self._w0_global, self._b0 = w0[:n_global], b0
+        self._w0_row = np.ascontiguousarray(w0[n_global:])
 
     @property
     def view(self) -> View:
@@ -66,14 +72,15 @@ class AnySwarmPolicy:
         only the allowed ones gives them the same numbers for less work (few where the mobility
         limit or the hot cells still to cover leave few cells, or the caps few UAVs)."""
         v = self.view
-        g = obs[:v.n_global]
-        cand = obs[v.n_global:].reshape(MAX_CAND, v.n_cand)[rows]
-        x = np.concatenate([np.broadcast_to(g, (len(rows), v.n_global)), cand], axis=1)
-        layers = self._f32
-        for w, b in layers[:-1]:
-            x = np.tanh(x @ w + b)
-        w, b = layers[-1]
-        return (x @ w + b)[:, 0]
+        x = obs[v.n_global:].reshape(MAX_CAND, v.n_cand)[rows] @ self._w0_row
+        x += obs[:v.n_global] @ self._w0_global + self._b0
+        np.tanh(x, out=x)
+        for w, b in self._f32[1:-1]:
+            x = x @ w
+            x += b
+            np.tanh(x, out=x)
+        w, b = self._f32[-1]
+        return x @ w[:, 0] + b[0]
 
     def logits(self, obs: np.ndarray, n_rows: int) -> np.ndarray:
         return self.logits_of(obs, np.arange(n_rows))

@@ -74,6 +74,7 @@ class SlotSession:
         self.steps = 0
         self.step_ok = 0
         self._rates = None
+        self._rate_rows: dict[int, np.ndarray] = {}  # holder -> its rate to each roster UAV (1.0 to itself)
         self._options: tuple[int, list[int]] | None = None  # (UAVs placed, cell_options) of this step
         #: mults of layers j..L at index j-1 (0 past the last layer)
         self.tail_mults = np.array([sum(l.mults for l in self.profile.layers[j - 1:]) for j in range(1, self.L + 2)]
@@ -88,6 +89,8 @@ class SlotSession:
         self.source_share = {u: sum(r.source == u for r in self.reqs) / max(len(self.reqs), 1) for u in self.ids}
         self._hot = np.zeros(self.n_cells)
         self._hot[hot] = 1.0
+        self.start_cells = state.positions()  # where each UAV starts the slot
+        self._taken = np.zeros(self.n_cells)  # 1 where a UAV has been placed
 
     # -- progress --------------------------------------------------------------------------
     @property
@@ -108,6 +111,14 @@ class SlotSession:
         if self._rates is None:
             self._rates = rate_fn(self.state, self.placed)
         return self._rates
+
+    def rate_row(self, holder: int) -> np.ndarray:
+        """``holder``'s link rate to each roster UAV, in ``ids`` order (1.0 to itself: no link)."""
+        row = self._rate_rows.get(holder)
+        if row is None:
+            row = np.array([1.0 if u == holder else self.rates(holder, u) for u in self.ids])
+            self._rate_rows[holder] = row
+        return row
 
     # -- masks -----------------------------------------------------------------------------
     def cell_options(self) -> list[int]:
@@ -184,9 +195,8 @@ class SlotSession:
         """Per cell while positioning: hot, taken, allowed, distance to the hot cells' centroid and
         to the placed UAVs' centroid (distances over the grid's diagonal)."""
         f = np.zeros((self.n_cells, N_PER_CELL), dtype=np.float32)
-        for c in self.placed.values():
-            f[c, 1] = 1.0
         f[:, 0] = self._hot
+        f[:, 1] = self._taken
         f[:, 2] = mask[: self.n_cells]
         f[:, 3] = self._dist_hot
         if self.placed:
@@ -207,8 +217,7 @@ class SlotSession:
         look, queues, ids = self.look, self.queues, self.ids
         n = len(ids)
         me = self.slot_of[holder]
-        rate = np.array([1.0 if u == holder else self.rates(holder, u) for u in ids])
-        link = transfer_s(n_in, rate)  # the cost model's own functions, over arrays
+        link = transfer_s(n_in, self.rate_row(holder))  # the cost model's own functions, over arrays
         link[me] = 0.0
         cpu_free = np.fromiter((queues.cpu_free[u] for u in ids), float, n)
         start = queues.starts(holder, ready, ids, link)
@@ -236,7 +245,7 @@ class SlotSession:
                 opts = self.cell_options()
                 action = opts[0] if opts else action
             self.step_ok += ok
-            self.place_cell(uav, action if action < self.n_cells else self.state.positions()[uav])
+            self.place_cell(uav, action if action < self.n_cells else self.start_cells[uav])
             return 0.0 if ok else -VIOLATION_PENALTY
         req, j, holder, ready = self.holder_ready()
         u = self.ids[action] if action < len(self.ids) else None
@@ -258,8 +267,10 @@ class SlotSession:
     def place_cell(self, uav: int, cell: int) -> None:
         """UAV ``uav`` flies to ``cell`` for the slot (as chosen: checking is the caller's)."""
         self.placed[uav] = cell
+        self._taken[cell] = 1.0
         if not self.positioning:
             self._rates = None
+            self._rate_rows = {}
 
     def take(self, u: int) -> None:
         """The current layer runs on UAV ``u``: commit it to the look-ahead and the route."""
@@ -269,8 +280,7 @@ class SlotSession:
 
     def positions(self) -> dict[int, int]:
         """Each UAV's cell: where it was placed, or where the slot started for one not placed yet."""
-        start = self.state.positions()
-        return {u: self.placed.get(u, start[u]) for u in self.ids}
+        return {u: self.placed.get(u, self.start_cells[u]) for u in self.ids}
 
     def plan(self) -> SlotPlan:
         return SlotPlan(self.positions(), {rid: tuple(r) for rid, r in self.routes.items()})

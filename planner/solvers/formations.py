@@ -59,7 +59,9 @@ def allowed_cells(state: SwarmState, placed: Mapping[int, int], uav: int) -> lis
     taken = set(placed.values())
     rest = [u for u in state.uav_ids if u not in placed and u != uav]
     uncovered = [h for h in state.hot_cells if h not in taken]
-    free = [cell for cell in range(state.grid.n_cells) if cell not in taken and reach(uav, cell)]
+    free = [cell for cell in range(state.grid.n_cells) if cell not in taken]
+    if state.scenario.mobility_cells:
+        free = [cell for cell in free if reach(uav, cell)]
     if _can_cover(state, rest, uncovered, reach):
         return free
     return [cell for cell in free

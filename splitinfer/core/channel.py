@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 REFERENCE_DISTANCE_M = 1.0
 #: cell pairs whose rate is kept per (channel, grid): every pair of a 16x16 grid, a few MB
@@ -82,23 +82,33 @@ def rate_table_bps(channel: Channel, grid: Grid, positions: Mapping[int, int]) -
                     others = [c for u, c in positions.items() if u not in (i, k)]
                     table[(i, k)] = link_rate_bps(channel, grid, ci, ck, others)
         return table
-    pair_rate = _pair_rates(channel, grid)  # without interference a rate is its two cells': computed once
+    rate = cell_pair_rate(channel, grid)
     for i, ci in positions.items():
         for k, ck in positions.items():
             if i != k:
-                rate = pair_rate.get((ci, ck))
-                if rate is None:
-                    rate = link_rate_bps(channel, grid, ci, ck)
-                    if len(pair_rate) < MAX_KEPT_RATES:
-                        pair_rate[(ci, ck)] = rate
-                table[(i, k)] = rate
+                table[(i, k)] = rate(ci, ck)
     return table
+
+
+def cell_pair_rate(channel: Channel, grid: Grid) -> Callable[[int, int], float]:
+    """``rate(tx_cell, rx_cell)`` without interference: :func:`link_rate_bps` of that pair, the
+    same value to the bit, each pair computed once per (channel, grid) and kept."""
+    kept = _pair_rates(channel, grid)
+
+    def rate(a: int, b: int) -> float:
+        r = kept.get((a, b))
+        if r is None:
+            r = link_rate_bps(channel, grid, a, b)
+            if len(kept) < MAX_KEPT_RATES:
+                kept[(a, b)] = r
+        return r
+    return rate
 
 
 @functools.lru_cache(maxsize=16)
 def _pair_rates(channel: Channel, grid: Grid) -> dict[tuple[int, int], float]:
     """The rates between cells found so far on ``grid`` under ``channel`` without interference,
-    by (tx cell, rx cell): :func:`link_rate_bps` of that pair, the same value to the bit."""
+    by (tx cell, rx cell)."""
     return {}
 
 

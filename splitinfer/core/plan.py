@@ -11,7 +11,7 @@ from functools import cached_property
 from typing import Mapping, Sequence
 
 from splitinfer.core.caps import held_weight_bytes, within_cap
-from splitinfer.core.channel import Grid, rate_table_bps
+from splitinfer.core.channel import Grid, cell_pair_rate, rate_table_bps
 from splitinfer.core.config import DeviceKind, Scenario
 from splitinfer.core.costs import NetProfile
 from splitinfer.core.latency import Timed, compute_s, isolated_s, shared_bytes, simulate
@@ -145,8 +145,20 @@ class PlanCost:
 
 
 def rate_fn(state: SwarmState, positions: Mapping[int, int]):
-    table = rate_table_bps(state.scenario.channel.channel(), state.grid, positions)
-    return lambda i, k: table[(i, k)]
+    """``rate(i, k)``: rho_ik between UAVs i != k at ``positions`` (as they are now: a copy is kept).
+    Without interference a pair's rate is its two cells' and is looked up when asked, so a
+    50-UAV slot that uses a few links does not build all 2,450."""
+    channel = state.scenario.channel.channel()
+    if channel.interference_activity > 0.0:
+        table = rate_table_bps(channel, state.grid, positions)
+        return lambda i, k: table[(i, k)]
+    cell, pair = dict(positions), cell_pair_rate(channel, state.grid)
+
+    def rate(i: int, k: int) -> float:
+        if i == k:
+            raise KeyError((i, k))  # as the table: a UAV has no link to itself
+        return pair(cell[i], cell[k])
+    return rate
 
 
 def layers_held(uav_ids: Sequence[int], routes: Mapping[int, Sequence[int]]) -> dict[int, list[int]]:
