@@ -133,3 +133,20 @@ def test_a_zip_of_other_spaces_is_one_line(tmp_path):
             r = splitinfer(*cmd, "--net", "lenet", "--uavs", "3", "--policy", str(tmp_path / name), timeout=90)
             err = r.stderr.strip()
             assert r.returncode == 2 and len(err.splitlines()) == 1 and says in err, (cmd, err)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c"])
+def test_training_leaves_no_log_folder_in_the_temporary_directory(tmp_path, monkeypatch, algo):
+    """stable-baselines3's default logger makes an empty SB3-<date> folder in the temporary
+    directory on every learn(); the models we train log nowhere."""
+    import tempfile
+
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from planner.training.rl import TrainConfig, make_model
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    model = make_model(TrainConfig(scenario(), algo=algo, n_steps=16, batch_size=16), DummyVecEnv([layer_env]))
+    model.learn(total_timesteps=32)
+    assert model.num_timesteps >= 32
+    assert not list(tmp_path.glob("SB3-*"))

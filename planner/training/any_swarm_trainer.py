@@ -72,6 +72,7 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
     from planner.planners.greedy import GreedySearchPlanner
     from planner.solvers.scoring import QueuedScorer
     from planner.training.imitation import clone, collect
+    from planner.training.sb3_logging import log_nowhere
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -83,6 +84,7 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
     model = MaskablePPO(scorer_policy_class(view, hidden), venv, learning_rate=cfg.learning_rate, n_steps=128,
                         batch_size=128, n_epochs=4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
                         seed=cfg.seed, policy_kwargs={"ortho_init": False}, device="cpu", verbose=0)
+    log_nowhere(model)
     rng_sample = lambda g: sample_slot(any_swarm.sample_scenario(cfg.base, g), g)  # noqa: E731
     cache = cfg.expert_cache
     data = acc = None

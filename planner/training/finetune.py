@@ -88,6 +88,7 @@ def finetune(scenario, start: NumpyPolicy, steps: int, val_slots, *, slots: str 
     from planner.training.held_out import mean_total
     from planner.training.layer_env import LayerEnv
     from planner.training.learning_curve import mean_latency
+    from planner.training.sb3_logging import log_nowhere
 
     torch.set_num_threads(1)
     view = start.meta.get("view", "plain")
@@ -97,6 +98,7 @@ def finetune(scenario, start: NumpyPolicy, steps: int, val_slots, *, slots: str 
     model = MaskablePPO("MlpPolicy", venv, learning_rate=learning_rate, n_steps=n_steps, batch_size=256,
                         n_epochs=4, gamma=gamma, gae_lambda=0.95, clip_range=clip_range, ent_coef=ent_coef,
                         policy_kwargs={"net_arch": {"pi": hidden, "vf": hidden}}, seed=seed, verbose=0, device="cpu")
+    log_nowhere(model)
     load_actor(model, start)
     if temperature != 1.0:
         with torch.no_grad():

@@ -78,6 +78,8 @@ def make_env(cfg: TrainConfig, masked: bool | None = None):
 
 def make_model(cfg: TrainConfig, venv):
     """The SB3 model ``cfg`` trains (MaskablePPO, PPO or A2C, Table 2's hyperparameters) on ``venv``."""
+    from planner.training.sb3_logging import log_nowhere
+
     h = cfg.hidden
     policy_kwargs = {"net_arch": {"pi": [h, h], "vf": [h, h]}}
     common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
@@ -88,16 +90,16 @@ def make_model(cfg: TrainConfig, venv):
 
         common["n_steps"] = 5
         common["learning_rate"] = 7e-4
-        return A2C("MlpPolicy", venv, **common)
+        return log_nowhere(A2C("MlpPolicy", venv, **common))
     if cfg.masked:
         from sb3_contrib import MaskablePPO
 
-        return MaskablePPO("MlpPolicy", venv, n_epochs=cfg.n_epochs, batch_size=cfg.batch_size,
-                           clip_range=cfg.clip_range, **common)
+        return log_nowhere(MaskablePPO("MlpPolicy", venv, n_epochs=cfg.n_epochs, batch_size=cfg.batch_size,
+                                       clip_range=cfg.clip_range, **common))
     from stable_baselines3 import PPO
 
-    return PPO("MlpPolicy", venv, n_epochs=cfg.n_epochs, batch_size=cfg.batch_size,
-               clip_range=cfg.clip_range, **common)
+    return log_nowhere(PPO("MlpPolicy", venv, n_epochs=cfg.n_epochs, batch_size=cfg.batch_size,
+                           clip_range=cfg.clip_range, **common))
 
 
 def initial_policy(scenario: Scenario, seed: int = 0, hidden: int = 64):
