@@ -27,20 +27,22 @@ def tiny_run(tmp_path_factory):
     cfg = AnySwarmConfig(base, imitation_slots=4, expert_moves=200, bc_epochs=2, steps=256, val_slots=3, n_envs=2,
                          warmup_slots=2, paired_slots=3, ppo_min_uavs=30,
                          dagger_rounds=1, dagger_slots=2, dagger_branches=2, dagger_moves=100,
-                         dagger_formation_rounds=1, dagger_cache=out.parent / "dagger")
+                         dagger_formation_rounds=1, dagger_cache=out.parent / "dagger", dagger_min_uavs=(45,))
     train(cfg, out, log=lambda msg: None)
     return base, out
 
 
 def test_dagger_round_labels_swarms_of_other_sizes_with_allowed_actions_and_caches_them(tiny_run):
-    """The trainer's DAgger round drew its own swarms, labelled them with allowed actions and cached them."""
+    """The trainer's DAgger round drew its own swarms (of the round's size in the schedule: 45 UAVs
+    up), labelled them with allowed actions and cached them."""
     from planner.training.dagger import load_labels
 
     base, out = tiny_run
     obs, masks, acts, _ = load_labels([out.parent / "dagger"])
     assert len(acts) > 0 and masks[np.arange(len(acts)), acts].all()
     assert obs.shape[1] == any_swarm.obs_size()
-    assert set(np.round(obs[:, 7] * any_swarm.UAV_SCALE).astype(int)) - {base.uavs}  # swarms drawn, not the base's
+    sizes = set(np.round(obs[:, 7] * any_swarm.UAV_SCALE).astype(int))
+    assert sizes - {base.uavs} and min(sizes) >= 45  # swarms drawn, not the base's, as the schedule says
     meta = load_any_swarm(out).header["meta"]
     assert meta["kept"] in ("imitation", "ppo", "dagger-round0") and meta["val_slots"] == 3
     assert meta["cover"] == {k: list(v) for k, v in any_swarm.COVER.items()}

@@ -55,7 +55,9 @@ class AnySwarmConfig:
     dagger_formation_rounds: int = 0  # >0: positioning labelled by a hill climb from the policy's formation
     dagger_formation_max_uavs: int = 8  # climb only in swarms this small (a round costs seconds at 14-20 UAVs)
     dagger_prior: tuple[Path, ...] = ()  # DAgger caches of earlier runs, added to the aggregate first
-    dagger_min_uavs: int = any_swarm.COVER["uavs"][0]  # DAgger's swarms: this many UAVs or more
+    #: DAgger's swarms: this many UAVs or more; a tuple gives each round its own (the last repeats),
+    #: a curriculum over swarm sizes (e.g. large swarms first, where the start is weakest, then all)
+    dagger_min_uavs: int | tuple[int, ...] = any_swarm.COVER["uavs"][0]
     view: str = "plain"  # the observation (any_swarm.VIEWS); "future" adds the requests still to come
     hidden: int = HIDDEN  # the scorer's width (two tanh layers)
     command: str = ""  # how the run was started, kept in the policy's meta
@@ -198,6 +200,11 @@ def expert_formation(state, pos, rounds: int = 1, max_uavs: int = 8) -> dict[int
                             starts=starts)[0][1]
 
 
+def _swarm_slot(base, rng, min_uavs: int):
+    """A slot of a random swarm of ``min_uavs`` UAVs or more (DAgger's draw)."""
+    return sample_slot(any_swarm.sample_scenario(base, rng, min_uavs), rng)
+
+
 def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, header, slots, reference, save, log,
                    tried: list):
     """``cfg.dagger_rounds`` rounds of :mod:`planner.training.dagger` over random swarms, from ``model``
@@ -215,12 +222,14 @@ def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, h
         data = prior if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, prior))
         log(f"{len(prior[2])} labels of earlier DAgger runs added")
     policy = scorer_from_sb3(model, {**header})
-    swarm_slot = lambda base, g: sample_slot(any_swarm.sample_scenario(base, g, cfg.dagger_min_uavs), g)  # noqa: E731
+    schedule = tuple(np.atleast_1d(cfg.dagger_min_uavs).tolist())
     formation = None
     if cfg.dagger_formation_rounds:
         formation = functools.partial(expert_formation, rounds=cfg.dagger_formation_rounds,
                                       max_uavs=cfg.dagger_formation_max_uavs)
     for k in range(cfg.dagger_rounds):
+        min_uavs = schedule[min(k, len(schedule) - 1)]
+        swarm_slot = functools.partial(_swarm_slot, min_uavs=min_uavs)
         new = collect_round(policy, cfg.base, cfg.dagger_slots, cfg.seed, k, cache, cfg.dagger_branches,
                             cfg.dagger_moves, view=view, log=log, sample=swarm_slot, formation=formation)
         data = new if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, new))
@@ -228,8 +237,8 @@ def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, h
                     groups=np.ceil(view.present(data[0]) / 10))
         policy = scorer_from_sb3(model, {**header})
         score = mean_ratio(policy, slots, reference)
-        log(f"DAgger round {k}: {len(data[2])} labels, {100 * acc:.1f} % copied, {score:.4f} x greedy+search "
-            f"(best {best_score:.4f})")
+        log(f"DAgger round {k} (swarms of {min_uavs}+ UAVs): {len(data[2])} labels, {100 * acc:.1f} % copied, "
+            f"{score:.4f} x greedy+search (best {best_score:.4f})")
         tried.append({"step": f"dagger-round{k}", "labels": int(len(data[2])), "val_vs_greedy_search": score})
         if score < best_score:
             best, best_score, chosen = policy, score, f"dagger-round{k}"
@@ -237,6 +246,15 @@ def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, h
         else:
             save(best, chosen, best_score)  # the kept policy again, its meta now with this round tried
     return best, best_score, chosen
+
+
+def _min_uavs(text: str):
+    """``--dagger-min-uavs``: one count, or one a round."""
+    values = tuple(int(v) for v in text.split(","))
+    lo, hi = any_swarm.COVER["uavs"]
+    if not all(lo <= v <= hi for v in values):
+        raise ValueError(text)
+    return values[0] if len(values) == 1 else values
 
 
 def main(argv=None) -> int:
@@ -271,8 +289,9 @@ def main(argv=None) -> int:
                    help="climb the formation only in swarms of up to this many UAVs")
     p.add_argument("--dagger-prior", type=Path, action="append", default=[],
                    help="DAgger cache of an earlier run whose labels join the aggregate (repeatable)")
-    p.add_argument("--dagger-min-uavs", type=int, default=any_swarm.COVER["uavs"][0],
-                   help="DAgger's swarms: this many UAVs up")
+    p.add_argument("--dagger-min-uavs", type=_min_uavs, default=any_swarm.COVER["uavs"][0],
+                   help="DAgger's swarms: this many UAVs up; a comma-separated list gives each round its own "
+                        "(the last repeats), e.g. 20,20,3,3: large swarms first, then all")
     p.add_argument("--view", choices=sorted(any_swarm.VIEWS), default="plain",
                    help="observation: plain, or future (adds the requests still to come; VGG16)")
     p.add_argument("--hidden", type=int, default=HIDDEN, help="the scorer's width (two tanh layers)")
