@@ -70,6 +70,25 @@ def test_the_history_is_the_files_own(tmp_path):
         {"algo": "A2C", "imitation": "behaviour cloning", "steps": 700, "ppo_steps": 0, "train_s": None}
 
 
+def test_dagger_runs_whose_labels_a_policy_took_are_counted_once_with_their_time():
+    """A run fitted on an earlier DAgger run's labels (its ``prior_runs``) counts that run and its
+    wall time; a prior run whose output is the policy's start is counted by the chain, not again;
+    a prior run whose time was not recorded leaves the total unknown."""
+    from planner.policy.files import describe, history
+
+    imitation = {"imitation_slots": 160, "bc_accuracy": 0.9, "ppo_steps": 0, "kept": "imitation", "train_s": 900.0}
+    large = {"out": "large.npz", "train_s": 300.0, "prior_runs": []}
+    mixed = {"kept": "dagger-round1", "train_s": 250.0, "start": "imitation.npz", "start_meta": imitation,
+             "prior_runs": [large]}
+    meta = {"kept": "dagger-round0", "train_s": 400.0, "start": "mixed.npz", "start_meta": mixed,
+            "prior_runs": [large, {"out": "mixed.npz", "train_s": 250.0}]}
+    h = history(meta)
+    assert (h["imitation"], h["train_s"]) == ("behaviour cloning, then DAgger imitation (3 runs)", 1850.0)
+    assert describe(h) == "behaviour cloning, then DAgger imitation (3 runs), no PPO steps; 1,850 s of training"
+    lost = history({**meta, "prior_runs": [{"cache": "somewhere", "train_s": None}]})
+    assert lost["train_s"] is None and lost["imitation"] == "behaviour cloning, then DAgger imitation (4 runs)"
+
+
 def test_a_stable_baselines3_zip_says_what_it_knows_and_unknown_for_the_rest(tmp_path):
     gym = pytest.importorskip("gymnasium")
     sb3_contrib = pytest.importorskip("sb3_contrib")

@@ -117,30 +117,57 @@ def history(meta: dict) -> dict:
     for none), ``steps`` (that algorithm's steps), ``ppo_steps`` (PPO steps: ``steps`` where the
     algorithm is PPO, else 0) and ``train_s`` (wall seconds of training, None where the meta has none).
     A run started from another policy (the any-swarm trainer's ``start_meta``) counts that one's
-    training first: "behaviour cloning, then DAgger imitation (2 runs)"."""
+    training first: "behaviour cloning, then DAgger imitation (2 runs)"; so do the DAgger runs
+    whose labels a run was fitted on (its ``prior_runs``), each once, unless the run started from
+    that one's output (then the chain counts it). A prior run of unknown wall time leaves the
+    total unknown."""
     algo = str(meta.get("algo", "ppo")).upper()
     chain = []
     while meta:
         chain.append(meta)
         meta = meta.get("start_meta")
-    hows, steps = [], 0
+    starts = {m.get("start") for m in chain}
+    counted: set[str] = set()
+    hows, steps, prior_s = [], 0, 0.0
+    rounds = []  # of each DAgger run whose weights the chain kept (None: not recorded)
     for m in reversed(chain):
+        for run in _prior_runs(m):
+            name = run.get("out") or run.get("cache")
+            if name in starts or name in counted:
+                continue
+            counted.add(name)
+            hows.append("DAgger imitation")
+            prior_s = None if prior_s is None or run.get("train_s") is None else prior_s + float(run["train_s"])
         trainer, kept = str(m.get("trainer", "")), str(m.get("kept", ""))
         if m.get("imitation_slots") or (m.get("bc_accuracy") is not None and not trainer.startswith("dagger")):
             hows.append("behaviour cloning")
         if trainer.startswith("dagger") or kept.startswith("dagger"):
-            hows.append(f"DAgger imitation ({m['rounds']} rounds)" if m.get("rounds") else "DAgger imitation")
+            hows.append("DAgger imitation")
+            rounds.append(m.get("rounds"))
         if "ppo_steps" in m:
             steps += int(m["ppo_steps"] or 0)
         elif not (kept == "imitation" or trainer.startswith("dagger")):
             steps += int(m.get("steps") or 0)
-    runs = [(h, hows.count(h)) for h in dict.fromkeys(hows)]
-    how = ", then ".join(h if n == 1 or "(" in h else f"{h} ({n} runs)" for h, n in runs)
+    def counted_as(h: str, n: int) -> str:
+        if n > 1:
+            return f"{h} ({n} runs)"
+        if h == "DAgger imitation" and len(rounds) == 1 and rounds[0]:
+            return f"{h} ({rounds[0]} round{'s' if rounds[0] != 1 else ''})"
+        return h
+    how = ", then ".join(counted_as(h, hows.count(h)) for h in dict.fromkeys(hows))
     if algo == "IMITATION":
         algo = "PPO"
     wall = sum(float(m.get("train_s") or 0) + float((m.get("ppo") or {}).get("s") or 0) for m in chain)
+    wall = None if prior_s is None else wall + prior_s
     return {"algo": algo, "imitation": how or None, "steps": steps, "ppo_steps": steps if algo == "PPO" else 0,
             "train_s": wall or None}
+
+
+def _prior_runs(meta: dict):
+    """The DAgger runs whose labels ``meta``'s run took as prior, and theirs, depth first."""
+    for run in meta.get("prior_runs") or ():
+        yield from _prior_runs(run)
+        yield run
 
 
 def describe(h: dict) -> str:

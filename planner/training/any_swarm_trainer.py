@@ -17,6 +17,7 @@ command, the labels and every checkpoint tried.
 from __future__ import annotations
 
 import functools
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,11 +125,15 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
     labels = [0 if data is None else int(len(data[2]))]  # labels the kept network was fitted on (DAgger adds)
     tried = [{"step": chosen, "val_vs_greedy_search": best_score}]  # every checkpoint scored, kept or not
 
+    priors = prior_runs(cfg.dagger_prior)
+
     def save(policy, kept, score, n_labels=None):
         if n_labels is not None:
             labels[0] = n_labels
         start = {} if cfg.start is None else {"start": Path(cfg.start).name,
                                              "start_meta": load_any_swarm(cfg.start).header.get("meta")}
+        if priors:
+            start["prior_runs"] = priors
         policy.header["meta"] = {**start, "imitation_slots": cfg.imitation_slots if data is not None else 0,
                                  "expert_moves": cfg.expert_moves, "bc_accuracy": acc,
                                  "ppo_steps": cfg.steps if kept not in ("imitation", "start") else 0,
@@ -168,8 +173,28 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
         best, best_score, chosen = _dagger_rounds(cfg, model, data, best, best_score, chosen, header, slots, reference,
                                                   save, log, tried)
     save(best, chosen, best_score)
+    meta = best.header["meta"]
+    if cfg.dagger_rounds and cfg.dagger_cache is not None:  # what made these labels, for a run that takes them as prior
+        record = {"out": out.name, "train_s": meta["train_s"], "command": cfg.command, "kept": chosen,
+                  "labels": meta["labels"], "prior_runs": priors}
+        (Path(cfg.dagger_cache) / RUN_RECORD).write_text(json.dumps(record, indent=1))
     log(f"saved {out} ({chosen}), {time.perf_counter() - t0:.0f} s")
-    return best.header["meta"]
+    return meta
+
+
+#: the record a DAgger run leaves in its label cache: its output's name, wall seconds and command
+RUN_RECORD = "run.json"
+
+
+def prior_runs(dirs) -> list[dict]:
+    """What made each cache of DAgger labels in ``dirs``: the run record it holds, or only its name
+    (wall time unknown) where it holds none. The policy's meta keeps them, so its training history
+    counts the runs whose labels it was fitted on but whose weights it did not start from."""
+    out = []
+    for d in dirs:
+        path = Path(d) / RUN_RECORD
+        out.append(json.loads(path.read_text()) if path.is_file() else {"cache": Path(d).name, "train_s": None})
+    return out
 
 
 def own_steps(policy, cfg: AnySwarmConfig, view):
