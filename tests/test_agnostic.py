@@ -52,6 +52,24 @@ def test_dagger_round_labels_swarms_of_other_sizes_with_allowed_actions_and_cach
     assert [t["step"] for t in meta["tried"]] == ["imitation", "ppo", "dagger-round0"]
 
 
+def test_dagger_without_a_cache_leaves_no_labels_behind(tmp_path, monkeypatch):
+    """DAgger rounds run without --dagger-cache keep their labels in a scratch folder that goes
+    when training ends: nothing is left in the temporary directory."""
+    import tempfile
+
+    from planner.training.any_swarm_trainer import AnySwarmConfig, train
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    cfg = AnySwarmConfig(resolve_scenario(overrides={"net": "lenet"}), imitation_slots=2, expert_moves=50,
+                         bc_epochs=1, val_slots=2, n_envs=1, dagger_rounds=1, dagger_slots=1, dagger_branches=1,
+                         dagger_moves=50)
+    meta = train(cfg, tmp_path / "policy.npz", log=lambda msg: None)
+    assert [t["step"] for t in meta["tried"]] == ["imitation", "dagger-round0"]
+    assert not [p for p in scratch.iterdir() if p.name.startswith(("any-swarm-dagger-", "SB3-"))]
+
+
 def test_formation_expert_labels_cells_no_worse_than_the_policys():
     """DAgger's positioning labels (``formation``): a hill climb from the policy's own formation,
     never worse by the climb's own score, and exactly the cells the positioning rows are labelled with."""

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import json
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -170,8 +171,10 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
             best, best_score, chosen = tuned, score, "ppo"
             save(best, chosen, best_score)
     if cfg.dagger_rounds:
-        best, best_score, chosen = _dagger_rounds(cfg, model, data, best, best_score, chosen, header, slots, reference,
-                                                  save, log, tried)
+        with tempfile.TemporaryDirectory(prefix="any-swarm-dagger-") as scratch:  # labels kept only where asked
+            cache = Path(cfg.dagger_cache or scratch)
+            best, best_score, chosen = _dagger_rounds(cfg, cache, model, data, best, best_score, chosen, header,
+                                                      slots, reference, save, log, tried)
     save(best, chosen, best_score)
     meta = best.header["meta"]
     if cfg.dagger_rounds and cfg.dagger_cache is not None:  # what made these labels, for a run that takes them as prior
@@ -230,18 +233,15 @@ def _swarm_slot(base, rng, min_uavs: int):
     return sample_slot(any_swarm.sample_scenario(base, rng, min_uavs), rng)
 
 
-def _dagger_rounds(cfg: AnySwarmConfig, model, data, best, best_score, chosen, header, slots, reference, save, log,
+def _dagger_rounds(cfg: AnySwarmConfig, cache: Path, model, data, best, best_score, chosen, header, slots, reference, save, log,
                    tried: list):
     """``cfg.dagger_rounds`` rounds of :mod:`planner.training.dagger` over random swarms, from ``model``
-    (the imitation/PPO network); the best policy so far on the held-out ``slots`` is saved as it
-    is found. Returns the (possibly) new ``(best, best_score, chosen)``."""
-    import tempfile
-
+    (the imitation/PPO network), their labels cached in ``cache``; the best policy so far on the
+    held-out ``slots`` is saved as it is found. Returns the (possibly) new ``(best, best_score, chosen)``."""
     from planner.training.dagger import collect_round, load_labels
     from planner.training.imitation import clone
 
     view = any_swarm.view_of(header)
-    cache = Path(cfg.dagger_cache or tempfile.mkdtemp(prefix="any-swarm-dagger-"))
     prior = load_labels(cfg.dagger_prior) if cfg.dagger_prior else None
     if prior is not None:
         data = prior if data is None else tuple(np.concatenate([a, b]) for a, b in zip(data, prior))
