@@ -1,17 +1,18 @@
-"""The learned planner against greedy+search on the 30- and 50-UAV swarms, paired over many slots.
+"""The learned planner against greedy+search on every unseen swarm of the planner tables, paired over many slots.
 
-The planner tables (:mod:`benchmarks.planners`) run these swarms once, for a few slots, because
-``search`` and ``best-known`` take seconds to minutes a slot there. This asks one question of
-them with more slots: is the any-swarm policy's own plan (``imitation-raw``), and the policy
-followed by the search (``imitation``), lower than ``greedy+search``? Each held-out slot (a
-workload seed of 10,000 up, as :func:`planner.evaluation.episodes.workload_slot` draws them;
-the UAVs at their start cells) is planned by every planner; the per-slot difference of mean
+The planner tables (:mod:`benchmarks.planners`) run the unseen swarms (no 5-UAV policy fits them,
+so the net's any-swarm policy serves) for 10 seeded runs, and the 30- and 50-UAV ones once, for a
+few slots, because ``search`` and ``best-known`` take seconds to minutes a slot there. This asks
+one question of each with more slots: is the any-swarm policy's own plan (``imitation-raw``), and
+the policy followed by the search (``imitation``), lower than ``greedy+search``? Each held-out
+slot (a workload seed of 10,000 up, as :func:`planner.evaluation.episodes.workload_slot` draws
+them; the UAVs at their start cells) is planned by every planner; the per-slot difference of mean
 queued latency per request (the one cost model, :func:`splitinfer.core.plan.evaluate`) is
 averaged, with its normal 95 % interval (mean +- 1.96 standard errors). Budgets are counts, so
 a seeded run gives the same latencies on any machine; the decision times are this host's.
 
-    python -m benchmarks.large_swarms                  # the three swarms, 100 slots each (minutes)
-    python -m benchmarks.large_swarms --slots 10 --only unseen-lenet-30 --no-write
+    python -m benchmarks.unseen_swarms                  # every unseen swarm, 100 slots each (minutes)
+    python -m benchmarks.unseen_swarms --slots 10 --only unseen-lenet-30 --no-write
 
 Not a test: it takes minutes.
 """
@@ -26,7 +27,7 @@ import numpy as np
 from benchmarks import _results
 from benchmarks.planners import SCENARIOS
 
-SWARMS = ["unseen-lenet-30", "unseen-lenet-50", "unseen-alexnet-50"]
+SWARMS = [name for name in SCENARIOS if name.startswith("unseen-")]
 BASELINE = "greedy+search"
 LEARNED = ["imitation-raw", "imitation"]
 
@@ -76,7 +77,8 @@ def measure(name: str, n_slots: int, seed: int) -> dict:
             "policy": served_history(planners["imitation-raw"]), "slot_ms": 1e3 * scenario.slot_s}
 
 
-INTRO = ("The planner tables run the 30- and 50-UAV swarms once, for a few slots (`search` and `best-known` take "
+INTRO = ("The planner tables run each unseen swarm (no 5-UAV policy fits it: the net's any-swarm policy serves) "
+         "for 10 seeded runs, and the 30- and 50-UAV ones once, for a few slots (`search` and `best-known` take "
          "seconds to minutes a slot there). Here the any-swarm policy's own plan (`imitation-raw`) and the policy "
          "followed by the search (`imitation`) are paired with `greedy+search` on many held-out slots of the same "
          "swarms (workload seeds of 10,000 up, UAVs at their start cells, slots with requests): per slot the "
@@ -85,8 +87,28 @@ INTRO = ("The planner tables run the 30- and 50-UAV swarms once, for a few slots
          "the latencies reproduce on any machine; the decision times are this host's.\n")
 
 
+def _against(x: dict) -> str:
+    lo, hi = x["ci95_rel"]
+    return f"{100 * x['diff_rel']:+.2f} % ({100 * lo:+.2f} to {100 * hi:+.2f} %)"
+
+
+def _verdict(x: dict) -> str:
+    if x["ci95_rel"][1] < 0:
+        return "lower"
+    return "higher" if x["ci95_rel"][0] > 0 else "level"
+
+
+def summary(results: list[dict]) -> str:
+    """One line a swarm: each learned planner against the baseline, and the policy's decision time beside the slot."""
+    rows = [[r["name"], _against(r["rows"]["imitation-raw"]), _verdict(r["rows"]["imitation-raw"]),
+             _against(r["rows"]["imitation"]), f"{r['rows']['imitation-raw']['decide_ms']:.3g} / {r['slot_ms']:.0f}"]
+            for r in results]
+    return _results.table(["swarm", f"`imitation-raw` against `{BASELINE}`", "verdict",
+                           f"`imitation` against `{BASELINE}`", "`imitation-raw` decision / slot (ms)"], rows)
+
+
 def markdown(results: list[dict], seed: int) -> str:
-    lines = [INTRO]
+    lines = [INTRO, summary(results)]
     for r in results:
         s = r["scenario"]
         unit, scale = ("ms", 1e3) if s.net == "lenet" else ("s", 1.0)
@@ -96,8 +118,7 @@ def markdown(results: list[dict], seed: int) -> str:
                      f"slot {r['slot_ms']:.0f} ms)\n")
         rows = []
         for p, x in r["rows"].items():
-            lo, hi = x["ci95_rel"]
-            vs = "-" if p == BASELINE else (f"{100 * x['diff_rel']:+.2f} % ({100 * lo:+.2f} to {100 * hi:+.2f} %)")
+            vs = "-" if p == BASELINE else _against(x)
             count = "-" if p == BASELINE else f"{x['lower']} / {x['equal']} / {x['higher']}"
             rows.append([f"`{p}`", f"{scale * x['mean_s']:.4g}", vs, count, f"{x['decide_ms']:.3g}"])
         lines.append(_results.table(["planner", f"mean ({unit})", f"against `{BASELINE}` (95 % interval)",
@@ -133,7 +154,7 @@ def main() -> int:
     text = markdown(results, a.seed)
     print(text)
     if not a.no_write:
-        _results.update_section("large_swarms", text)
+        _results.update_section("unseen_swarms", text)
     return 0
 
 
