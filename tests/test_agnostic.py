@@ -70,6 +70,18 @@ def test_dagger_without_a_cache_leaves_no_labels_behind(tmp_path, monkeypatch):
     assert not [p for p in scratch.iterdir() if p.name.startswith(("any-swarm-dagger-", "SB3-"))]
 
 
+def test_going_on_from_a_policy_of_a_narrower_range_is_refused(tmp_path):
+    """The trainer draws swarms from, and writes, the full range: going on from VGG16's policy
+    (3-20 UAVs) would claim 3-50 for it, so it is refused before any work and nothing is written."""
+    from planner.training.any_swarm_trainer import AnySwarmConfig, train
+
+    cfg = AnySwarmConfig(resolve_scenario(overrides={"net": "vgg16"}), start=any_swarm_path("imitation", "vgg16"),
+                         dagger_rounds=1)
+    with pytest.raises(UserError, match=r"covers \{'uavs': \[3, 20\]"):
+        train(cfg, tmp_path / "policy.npz", log=lambda msg: None)
+    assert not list(tmp_path.iterdir())
+
+
 def test_formation_expert_labels_cells_no_worse_than_the_policys():
     """DAgger's positioning labels (``formation``): a hill climb from the policy's own formation,
     never worse by the climb's own score, and exactly the cells the positioning rows are labelled with."""

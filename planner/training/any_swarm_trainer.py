@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from splitinfer.core.config import DEVICE_KINDS, Scenario
+from splitinfer.core.errors import UserError
 
 from planner.evaluation.episodes import sample_slot
 from planner.policy import any_swarm
@@ -81,6 +82,12 @@ def train(cfg: AnySwarmConfig, out: Path, log=print) -> dict:
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     start = load_any_swarm(cfg.start) if cfg.start else None
+    cover = {k: list(v) for k, v in any_swarm.COVER.items()}
+    if start is not None and start.header.get("cover") != cover:
+        # the swarms drawn here and the range written into the new file are COVER's: going on from a
+        # policy validated on a narrower range would claim the wider one for it
+        raise UserError(f"{Path(cfg.start).name} covers {start.header.get('cover')}, and this trainer draws "
+                        f"and writes {cover}: train that net's any-swarm policy from imitation instead")
     view = start.view if start else any_swarm.VIEWS[cfg.view]
     hidden = start.layers[0][0].shape[0] if start else cfg.hidden
     venv = DummyVecEnv([lambda: AnySwarmEnv(cfg.base, view, cfg.ppo_min_uavs) for _ in range(cfg.n_envs)])
@@ -340,7 +347,11 @@ def main(argv=None) -> int:
                          dagger_min_uavs=a.dagger_min_uavs,
                          command=" ".join(["python -m planner.training.any_swarm_trainer"]  # paths by file name
                                           + [Path(t).name if "/" in t else t for t in (argv or sys.argv[1:])]))
-    train(cfg, out, log=lambda msg: print(time.strftime("%H:%M:%S"), msg, flush=True))
+    try:
+        train(cfg, out, log=lambda msg: print(time.strftime("%H:%M:%S"), msg, flush=True))
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
