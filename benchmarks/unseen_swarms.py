@@ -98,6 +98,12 @@ def _verdict(x: dict) -> str:
     return "higher" if x["ci95_rel"][0] > 0 else "level"
 
 
+#: the sentence under a swarm's table for each :func:`_verdict` of ``imitation-raw``
+VERDICTS = {"lower": f"`imitation-raw` is lower than `{BASELINE}`: the whole interval is below zero.",
+            "higher": f"`imitation-raw` is higher than `{BASELINE}`: the whole interval is above zero (target missed).",
+            "level": f"`imitation-raw` and `{BASELINE}` are level: the interval spans zero."}
+
+
 def summary(results: list[dict]) -> str:
     """One line a swarm: each learned planner against the baseline, and the policy's decision time beside the slot."""
     rows = [[r["name"], _against(r["rows"]["imitation-raw"]), _verdict(r["rows"]["imitation-raw"]),
@@ -123,14 +129,7 @@ def markdown(results: list[dict], seed: int) -> str:
             rows.append([f"`{p}`", f"{scale * x['mean_s']:.4g}", vs, count, f"{x['decide_ms']:.3g}"])
         lines.append(_results.table(["planner", f"mean ({unit})", f"against `{BASELINE}` (95 % interval)",
                                      "lower / equal / higher slots", "decision ms/slot (median)"], rows))
-        raw = r["rows"]["imitation-raw"]
-        if raw["ci95_rel"][1] < 0:
-            verdict = f"`imitation-raw` is lower than `{BASELINE}`: the whole interval is below zero."
-        elif raw["ci95_rel"][0] > 0:
-            verdict = f"`imitation-raw` is higher than `{BASELINE}`: the whole interval is above zero (target missed)."
-        else:
-            verdict = f"`imitation-raw` and `{BASELINE}` are level: the interval spans zero."
-        lines.append(verdict + "\n")
+        lines.append(VERDICTS[_verdict(r["rows"]["imitation-raw"])] + "\n")
         lines += _results.policy_notes({f"{r['name']} imitation": r["policy"]}) + [""]
     return "\n".join(lines)
 
